@@ -1,0 +1,19 @@
+"""Exceptions raised by ibvs_sim for problems a user can cause or fix."""
+
+from __future__ import annotations
+
+
+class IbvsSimError(Exception):
+    """Base class of every error ibvs_sim raises on purpose."""
+
+
+class ConfigError(IbvsSimError, ValueError):
+    """A configuration value is invalid; the message names the value and what is allowed."""
+
+
+class ScenarioError(ConfigError):
+    """A scenario file is missing, unreadable or invalid."""
+
+
+class RenderBackendError(IbvsSimError, RuntimeError):
+    """No usable OpenGL backend for offscreen rendering."""

@@ -1,0 +1,130 @@
+"""Every frame convention of the project, in one place.
+
+Conventions:
+    * Control and vision math use the **OpenCV camera frame** ("cv"): x right, y down,
+      z forward along the optical axis.
+    * A **MuJoCo camera frame** ("mjcam") looks along its -z with +y up. The two differ by
+      a rotation of pi about x: ``R_mjcam_cv = diag(1, -1, -1)``.
+    * Poses are 4x4 homogeneous matrices named ``T_a_b``: they map coordinates given in
+      frame b into frame a (``p_a = T_a_b @ p_b``).
+    * Twists are ``[v; w]`` (linear m/s first, then angular rad/s), expressed in the frame
+      named by the variable (``xi_cv``: camera twist in the OpenCV camera frame).
+    * MuJoCo quaternions are ``wxyz``; SciPy's are ``xyzw``. Convert only with the helpers
+      below.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+#: Rotation taking OpenCV-camera coordinates into MuJoCo-camera coordinates (its own inverse).
+R_MJCAM_CV: NDArray[np.float64] = np.diag([1.0, -1.0, -1.0])
+
+
+def quat_wxyz_to_xyzw(q: ArrayLike) -> NDArray[np.float64]:
+    """Reorder a MuJoCo quaternion (w, x, y, z) into SciPy's (x, y, z, w)."""
+    q = np.asarray(q, dtype=float)
+    return np.concatenate([q[..., 1:], q[..., :1]], axis=-1)
+
+
+def quat_xyzw_to_wxyz(q: ArrayLike) -> NDArray[np.float64]:
+    """Reorder a SciPy quaternion (x, y, z, w) into MuJoCo's (w, x, y, z)."""
+    q = np.asarray(q, dtype=float)
+    return np.concatenate([q[..., 3:], q[..., :3]], axis=-1)
+
+
+def make_T(R: ArrayLike, p: ArrayLike) -> NDArray[np.float64]:
+    """Homogeneous transform from a rotation matrix (3, 3) and a translation (3,) in metres."""
+    T = np.eye(4)
+    T[:3, :3] = np.asarray(R, dtype=float)
+    T[:3, 3] = np.asarray(p, dtype=float)
+    return T
+
+
+def inv_T(T: ArrayLike) -> NDArray[np.float64]:
+    """Inverse of a rigid transform: ``inv_T(T_a_b) == T_b_a``."""
+    T = np.asarray(T, dtype=float)
+    R = T[:3, :3]
+    out = np.eye(4)
+    out[:3, :3] = R.T
+    out[:3, 3] = -R.T @ T[:3, 3]
+    return out
+
+
+def transform_points(T_a_b: ArrayLike, points_b: ArrayLike) -> NDArray[np.float64]:
+    """Map points (N, 3) given in frame b into frame a."""
+    T_a_b = np.asarray(T_a_b, dtype=float)
+    P = np.atleast_2d(np.asarray(points_b, dtype=float))
+    return P @ T_a_b[:3, :3].T + T_a_b[:3, 3]
+
+
+def hat(w: ArrayLike) -> NDArray[np.float64]:
+    """Skew-symmetric matrix of a 3-vector: ``hat(w) @ x == cross(w, x)``."""
+    wx, wy, wz = np.asarray(w, dtype=float)
+    return np.array([[0.0, -wz, wy], [wz, 0.0, -wx], [-wy, wx, 0.0]])
+
+
+def so3_exp(w: ArrayLike) -> NDArray[np.float64]:
+    """Rotation matrix of the rotation vector ``w`` (rad), by Rodrigues' formula."""
+    w = np.asarray(w, dtype=float)
+    th = float(np.linalg.norm(w))
+    W = hat(w)
+    if th < 1e-8:
+        return np.eye(3) + W + 0.5 * W @ W
+    return np.eye(3) + np.sin(th) / th * W + (1.0 - np.cos(th)) / th**2 * W @ W
+
+
+def se3_exp(xi: ArrayLike) -> NDArray[np.float64]:
+    """Exponential of a twist ``xi = [v; w]`` (a displacement, m and rad) as a 4x4 transform.
+
+    ``T_a_b @ se3_exp(xi_b * dt)`` moves frame b by the body twist ``xi_b`` held for ``dt``.
+    """
+    xi = np.asarray(xi, dtype=float)
+    v, w = xi[:3], xi[3:]
+    th = float(np.linalg.norm(w))
+    W = hat(w)
+    R = so3_exp(w)
+    if th < 1e-8:
+        V = np.eye(3) + 0.5 * W + W @ W / 6.0
+    else:
+        V = np.eye(3) + (1.0 - np.cos(th)) / th**2 * W + (th - np.sin(th)) / th**3 * W @ W
+    return make_T(R, V @ v)
+
+
+def adjoint(T_a_b: ArrayLike) -> NDArray[np.float64]:
+    """Adjoint (6, 6) mapping a twist ``[v; w]`` in frame b to the same motion in frame a."""
+    T_a_b = np.asarray(T_a_b, dtype=float)
+    R, p = T_a_b[:3, :3], T_a_b[:3, 3]
+    Ad = np.zeros((6, 6))
+    Ad[:3, :3] = R
+    Ad[:3, 3:] = hat(p) @ R
+    Ad[3:, 3:] = R
+    return Ad
+
+
+def twist_cv_to_mjcam(xi_cv: ArrayLike) -> NDArray[np.float64]:
+    """Re-express a camera twist from the OpenCV camera frame in the MuJoCo camera frame.
+
+    The two frames share an origin, so both halves rotate by ``R_mjcam_cv``.
+    """
+    xi_cv = np.asarray(xi_cv, dtype=float)
+    return np.concatenate([R_MJCAM_CV @ xi_cv[:3], R_MJCAM_CV @ xi_cv[3:]])
+
+
+def twist_mjcam_to_cv(xi_mj: ArrayLike) -> NDArray[np.float64]:
+    """Inverse of :func:`twist_cv_to_mjcam` (the rotation is its own inverse)."""
+    return twist_cv_to_mjcam(xi_mj)
+
+
+def T_world_cv_from_mjcam(xpos: ArrayLike, xmat: ArrayLike) -> NDArray[np.float64]:
+    """OpenCV-convention camera pose from MuJoCo's ``cam_xpos`` (3,) and ``cam_xmat`` (9,)."""
+    R_world_mj = np.asarray(xmat, dtype=float).reshape(3, 3)
+    return make_T(R_world_mj @ R_MJCAM_CV, xpos)
+
+
+def rotation_error(R_a: ArrayLike, R_b: ArrayLike) -> float:
+    """Angle (rad) of the rotation ``R_a^T R_b``."""
+    R = np.asarray(R_a, dtype=float).T @ np.asarray(R_b, dtype=float)
+    c = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
+    return float(np.arccos(c))

@@ -1,0 +1,48 @@
+"""Generate the AprilTag 36h11 texture used by the target (``assets/tag36h11_id0.png``).
+
+The PNG holds the 8x8-cell marker (6x6 data cells inside a one-cell black border) with a
+one-cell white margin around it: 10x10 cells in all. The tag's *side length* in this
+project is the side of the black square (8 cells), which is what the detector's corners
+span; the textured face is therefore ``10/8`` of the side.
+
+Usage:
+    python tools/make_tag_texture.py [--id 0] [--cell-px 80] [--out assets/tag36h11_id0.png]
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+#: Cells across the black square of a 36h11 marker (6 data + 2 border).
+MARKER_CELLS = 8
+#: Cells across the whole texture (marker plus a one-cell white margin on each side).
+TEXTURE_CELLS = 10
+
+
+def make_texture(tag_id: int = 0, cell_px: int = 80) -> np.ndarray:
+    """Return the texture as a grayscale uint8 image (TEXTURE_CELLS * cell_px square)."""
+    dic = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
+    marker = cv2.aruco.generateImageMarker(dic, tag_id, MARKER_CELLS * cell_px, borderBits=1)
+    pad = (TEXTURE_CELLS - MARKER_CELLS) // 2 * cell_px
+    return cv2.copyMakeBorder(marker, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=255)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--id", type=int, default=0)
+    ap.add_argument("--cell-px", type=int, default=80)
+    default_out = Path(__file__).resolve().parents[1] / "assets" / "tag36h11_id0.png"
+    ap.add_argument("--out", type=Path, default=default_out)
+    args = ap.parse_args()
+    img = make_texture(args.id, args.cell_px)
+    # Stored as RGB so MuJoCo's texture loader needs no conversion.
+    cv2.imwrite(str(args.out), cv2.cvtColor(img, cv2.COLOR_GRAY2BGR))
+    print(f"wrote {args.out} ({img.shape[1]}x{img.shape[0]} px, id {args.id})")
+
+
+if __name__ == "__main__":
+    main()
