@@ -1,0 +1,1 @@
+"""Simulation layer: MJCF scene assembly, offscreen RGB-D rendering, velocity servo."""

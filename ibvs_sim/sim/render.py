@@ -1,0 +1,151 @@
+"""Offscreen RGB-D rendering of a MuJoCo camera in one pass.
+
+Images are top row first. RGB is uint8 (H, W, 3); depth is float32 (H, W), metric planar
+depth (the camera-frame Z of the surface, m), ``inf`` where nothing was hit. Shadows and
+reflections are off (they cost 5x and add nothing to the corner features).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from ibvs_sim.camera import Intrinsics
+from ibvs_sim.errors import ConfigError, RenderBackendError
+from ibvs_sim.frames import T_world_cv_from_mjcam
+
+GL_HELP = (
+    "offscreen rendering needs an OpenGL backend: set MUJOCO_GL=egl and install the EGL "
+    "runtime (Debian/Ubuntu: apt-get install libegl1 libgl1-mesa-dri)"
+)
+
+
+def intrinsics_from_model(model: mujoco.MjModel, camera: str) -> Intrinsics:
+    """Read a camera's pinhole intrinsics back from the compiled model.
+
+    MuJoCo stores ``cam_intrinsic = [fx, fy, cx, cy]`` in sensor units (m) with the
+    principal point as an offset from the sensor centre, in pixel-corner coordinates;
+    this converts to OpenCV pixels (centre of the top-left pixel at 0).
+    """
+    cid = model.camera(camera).id
+    w, h = (int(x) for x in model.cam_resolution[cid])
+    sw, sh = model.cam_sensorsize[cid]
+    if sw <= 0 or sh <= 0:
+        raise ConfigError(f"camera {camera!r} has no sensorsize; intrinsics are undefined")
+    fxl, fyl, cxl, cyl = model.cam_intrinsic[cid]
+    su, sv = w / sw, h / sh
+    return Intrinsics(
+        fx=float(fxl * su),
+        fy=float(fyl * sv),
+        cx=float(w / 2 - cxl * su - 0.5),
+        cy=float(h / 2 - cyl * sv - 0.5),
+        width=w,
+        height=h,
+    )
+
+
+class RgbdRenderer:
+    """Renders one MuJoCo camera to RGB and metric depth in a single GL pass.
+
+    Args:
+        model: Compiled model; its offscreen buffer must be at least the camera's resolution.
+        camera: Name of the camera to render.
+
+    Raises:
+        RenderBackendError: No usable GL backend (message says how to get one).
+    """
+
+    def __init__(self, model: mujoco.MjModel, camera: str) -> None:
+        self.model = model
+        self.camera_name = camera
+        self.cam_id = model.camera(camera).id
+        self.intrinsics = intrinsics_from_model(model, camera)
+        self.width, self.height = self.intrinsics.width, self.intrinsics.height
+        self._gl = None
+        self._ctx = None
+        try:
+            from mujoco import gl_context
+
+            if getattr(gl_context, "GLContext", None) is None:
+                raise RenderBackendError(f"MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}: {GL_HELP}")
+            self._gl = gl_context.GLContext(self.width, self.height)
+            self._gl.make_current()
+            self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
+        except RenderBackendError:
+            raise
+        except Exception as exc:  # any GL/EGL failure becomes one actionable message
+            self.close()
+            raise RenderBackendError(
+                f"MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} failed ({exc}); {GL_HELP}"
+            ) from exc
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
+        self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+        self._scene = mujoco.MjvScene(model, maxgeom=2000)
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+        self._opt = mujoco.MjvOption()
+        self._cam = mujoco.MjvCamera()
+        self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._cam.fixedcamid = self.cam_id
+        self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
+        self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        self._zbuf = np.empty((self.height, self.width), dtype=np.float32)
+        extent = model.stat.extent
+        znear = np.float32(model.vis.map.znear * extent)
+        zfar = np.float32(model.vis.map.zfar * extent)
+        # Reverse-Z perspective mapping, as in mujoco.Renderer.
+        c = -(zfar + znear) / (zfar - znear)
+        d = -(np.float32(2) * zfar * znear) / (zfar - znear)
+        self._c = float(np.float32(-0.5) * c - np.float32(0.5))
+        self._d = float(np.float32(-0.5) * d)
+
+    def render(self, data: mujoco.MjData) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
+        """Render the camera for the (forwarded) state in ``data``.
+
+        Returns:
+            ``(rgb, depth)``: uint8 (H, W, 3) and float32 (H, W) metres, top row first.
+        """
+        if self._ctx is None:
+            raise RuntimeError("renderer is closed")
+        self._gl.make_current()
+        mujoco.mjv_updateScene(
+            self.model, data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene
+        )
+        mujoco.mjr_render(self._rect, self._scene, self._ctx)
+        mujoco.mjr_readPixels(self._rgb, self._zbuf, self._rect, self._ctx)
+        rgb = np.flipud(self._rgb).copy()
+        z = np.flipud(self._zbuf).astype(np.float64)
+        with np.errstate(divide="ignore"):
+            depth = (self._d / (z + self._c)).astype(np.float32)
+        depth[z <= 0.0] = np.inf
+        return rgb, depth
+
+    def T_world_cam(self, data: mujoco.MjData) -> NDArray[np.float64]:
+        """Pose (4, 4) of the OpenCV camera frame in the world for the state in ``data``."""
+        return T_world_cv_from_mjcam(data.cam_xpos[self.cam_id], data.cam_xmat[self.cam_id])
+
+    def close(self) -> None:
+        """Free the GL resources (idempotent)."""
+        if self._ctx is not None:
+            if self._gl is not None:
+                self._gl.make_current()
+            self._ctx.free()
+            self._ctx = None
+        if self._gl is not None:
+            self._gl.free()
+            self._gl = None
+
+    def __enter__(self) -> RgbdRenderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        # At interpreter shutdown the GL library may already be gone; nothing to report then.
+        with contextlib.suppress(Exception):
+            self.close()
