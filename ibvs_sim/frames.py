@@ -128,3 +128,46 @@ def rotation_error(R_a: ArrayLike, R_b: ArrayLike) -> float:
     R = np.asarray(R_a, dtype=float).T @ np.asarray(R_b, dtype=float)
     c = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
     return float(np.arccos(c))
+
+
+def so3_log(R: ArrayLike) -> NDArray[np.float64]:
+    """Rotation vector (rad) of a rotation matrix; inverse of :func:`so3_exp`."""
+    R = np.asarray(R, dtype=float)
+    c = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
+    th = float(np.arccos(c))
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if th < 1e-6:
+        return 0.5 * w
+    if np.pi - th < 1e-4:
+        # Near pi the antisymmetric part vanishes; read the axis off the symmetric part.
+        B = (R + np.eye(3)) / 2.0
+        axis = np.sqrt(np.clip(np.diag(B), 0.0, None))
+        k = int(np.argmax(axis))
+        axis[k] = np.sqrt(B[k, k])
+        for j in range(3):
+            if j != k:
+                axis[j] = B[k, j] / axis[k]
+        axis /= np.linalg.norm(axis)
+        if axis @ w < 0:
+            axis = -axis
+        return th * axis
+    return th / (2.0 * np.sin(th)) * w
+
+
+def se3_log(T: ArrayLike) -> NDArray[np.float64]:
+    """Twist displacement ``[v; w]`` of a rigid transform; inverse of :func:`se3_exp`."""
+    T = np.asarray(T, dtype=float)
+    w = so3_log(T[:3, :3])
+    th = float(np.linalg.norm(w))
+    W = hat(w)
+    if th < 1e-8:
+        V_inv = np.eye(3) - 0.5 * W + W @ W / 12.0
+    else:
+        a = (1.0 - th / 2.0 * np.sin(th) / (1.0 - np.cos(th))) / th**2
+        V_inv = np.eye(3) - 0.5 * W + a * W @ W
+    return np.concatenate([V_inv @ T[:3, 3], w])
+
+
+def body_twist_between(T_w_a: ArrayLike, T_w_b: ArrayLike, dt: float) -> NDArray[np.float64]:
+    """Constant body twist (in frame a) that moves pose ``T_w_a`` to ``T_w_b`` in ``dt`` s."""
+    return se3_log(inv_T(T_w_a) @ np.asarray(T_w_b, dtype=float)) / dt

@@ -1,0 +1,89 @@
+"""The package installs from a wheel into a fresh environment and runs from anywhere."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import sysconfig
+import zipfile
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_data_folders_found_from_checkout_install() -> None:
+    from ibvs_sim.resources import asset_path, assets_dir, scenarios_dir
+
+    assert asset_path("tag36h11_id0.png").is_file()
+    assert assets_dir().name == "assets"
+    assert scenarios_dir().is_dir()
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("wheel")
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(out), str(REPO)],
+        check=True,
+        capture_output=True,
+        timeout=600,
+    )
+    (whl,) = out.glob("ibvs_sim-*.whl")
+    return whl
+
+
+def test_wheel_ships_assets_and_scenarios(wheel: Path) -> None:
+    names = zipfile.ZipFile(wheel).namelist()
+    assert "ibvs_sim/assets/tag36h11_id0.png" in names
+    assert any(n.startswith("ibvs_sim/assets/") and n.endswith(".xml") for n in names)
+    assert any(n.startswith("ibvs_sim/scenarios/") and n.endswith(".toml") for n in names)
+    assert not any(n.startswith(("tests/", "tools/")) for n in names)
+
+
+@pytest.mark.slow
+def test_wheel_in_fresh_venv_runs_from_elsewhere(wheel: Path, tmp_path: Path) -> None:
+    """Install the wheel into a new venv and run the CLI from an unrelated folder.
+
+    The venv reuses this environment's third-party packages through a path file (so the
+    test needs no network), while ``ibvs_sim`` itself comes only from the wheel.
+    """
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
+    py = venv / "bin" / "python"
+    site = subprocess.run(
+        [str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
+    # Third-party packages of the test environment; its own ibvs_sim is excluded because
+    # an editable install is wired up by a .pth file that a plain path entry never runs.
+    Path(site, "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    subprocess.run(
+        [str(py), "-m", "pip", "install", "--no-deps", "--quiet", str(wheel)],
+        check=True,
+        timeout=300,
+    )
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    where = subprocess.run(
+        [str(py), "-c", "import ibvs_sim; print(ibvs_sim.__file__)"],
+        cwd=work,
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
+    assert where.startswith(str(venv)), where
+    cli = venv / "bin" / "ibvs-sim"
+    helped = subprocess.run([str(cli), "--help"], cwd=work, env=env, capture_output=True, text=True)
+    assert helped.returncode == 0, helped.stderr
+    assert "usage" in helped.stdout.lower()
+    job = subprocess.run([str(cli)], cwd=work, env=env, capture_output=True, text=True, timeout=600)
+    assert job.returncode == 0, job.stderr[-2000:]
+    check = subprocess.run([str(py), "-m", "pip", "check"], capture_output=True, text=True)
+    assert check.returncode == 0, check.stdout
