@@ -17,11 +17,7 @@ from numpy.typing import NDArray
 from ibvs_sim.camera import Intrinsics
 from ibvs_sim.errors import ConfigError, RenderBackendError
 from ibvs_sim.frames import T_world_cv_from_mjcam
-
-GL_HELP = (
-    "offscreen rendering needs an OpenGL backend: set MUJOCO_GL=egl and install the EGL "
-    "runtime (Debian/Ubuntu: apt-get install libegl1 libgl1-mesa-dri)"
-)
+from ibvs_sim.sim.backend import GL_HELP
 
 
 def intrinsics_from_model(model: mujoco.MjModel, camera: str) -> Intrinsics:

@@ -1,0 +1,89 @@
+"""Joint-velocity servo: the simulated counterpart of a UR ``speedj`` interface.
+
+Each joint has a MuJoCo velocity actuator (force ``kv (qdot_cmd - qdot)``, limited to the
+joint effort) and gravity compensation through the actuators, so a held command is
+tracked without sag. Commands are joint velocities (rad/s) in
+:data:`~ibvs_sim.sim.ur3.JOINT_NAMES` order.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ibvs_sim.errors import ConfigError
+from ibvs_sim.sim.ur3 import actuator_indices, dof_indices, joint_speed_limits, qpos_indices
+
+
+class VelocityServo:
+    """Applies joint-velocity commands to the UR3 and advances the physics.
+
+    Args:
+        model: Compiled scene containing the UR3 (``assets/ur3.xml``).
+        data: The simulation's state; the servo steps it in place.
+
+    Attributes:
+        speed_limits: Joint speed limits (6,) rad/s; commands are clipped to them.
+        dt: Physics timestep (s).
+        saturated: Whether the last command had to be clipped.
+    """
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        self.model = model
+        self.data = data
+        self.speed_limits = joint_speed_limits(model)
+        self.dt = float(model.opt.timestep)
+        self.saturated = False
+        self._act = actuator_indices(model)
+        self._dof = dof_indices(model)
+        self._qpos = qpos_indices(model)
+
+    def command(self, qdot_cmd: ArrayLike) -> NDArray[np.float64]:
+        """Set the velocity set-point (6,) rad/s without stepping; returns the clipped command."""
+        qd = np.asarray(qdot_cmd, dtype=float).reshape(-1)
+        if qd.shape != self.speed_limits.shape or not np.all(np.isfinite(qd)):
+            raise ConfigError(f"qdot_cmd must hold 6 finite joint velocities (rad/s), got {qd}")
+        clipped = np.clip(qd, -self.speed_limits, self.speed_limits)
+        self.saturated = bool(np.any(clipped != qd))
+        self.data.ctrl[self._act] = clipped
+        return clipped
+
+    def n_steps(self, duration: float) -> int:
+        """Number of physics steps in ``duration`` (s); it must be a multiple of :attr:`dt`."""
+        n = round(duration / self.dt)
+        if n < 1 or abs(n * self.dt - duration) > 1e-9:
+            raise ConfigError(
+                f"duration={duration!r} s must be a positive multiple of the timestep {self.dt} s"
+            )
+        return n
+
+    def step(self, qdot_cmd: ArrayLike, duration: float) -> NDArray[np.float64]:
+        """Hold ``qdot_cmd`` (6,) rad/s for ``duration`` s of physics, then update kinematics.
+
+        Afterwards every kinematic quantity in ``data`` (body and camera poses) matches
+        ``data.qpos``, so the state can be rendered directly.
+
+        Returns:
+            The command actually applied (clipped to the speed limits), rad/s.
+        """
+        n = self.n_steps(duration)
+        applied = self.command(qdot_cmd)
+        for _ in range(n):
+            mujoco.mj_step(self.model, self.data)
+        mujoco.mj_forward(self.model, self.data)
+        return applied
+
+    def hold(self, duration: float) -> None:
+        """Command zero joint velocity for ``duration`` s."""
+        self.step(np.zeros_like(self.speed_limits), duration)
+
+    @property
+    def q(self) -> NDArray[np.float64]:
+        """Measured joint angles (6,) rad."""
+        return self.data.qpos[self._qpos].copy()
+
+    @property
+    def qdot(self) -> NDArray[np.float64]:
+        """Measured joint velocities (6,) rad/s."""
+        return self.data.qvel[self._dof].copy()
