@@ -133,25 +133,22 @@ def rotation_error(R_a: ArrayLike, R_b: ArrayLike) -> float:
 def so3_log(R: ArrayLike) -> NDArray[np.float64]:
     """Rotation vector (rad) of a rotation matrix; inverse of :func:`so3_exp`."""
     R = np.asarray(R, dtype=float)
-    c = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
-    th = float(np.arccos(c))
     w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    if th < 1e-6:
-        return 0.5 * w
+    s = 0.5 * float(np.linalg.norm(w))  # sin(theta)
+    c = 0.5 * (float(np.trace(R)) - 1.0)  # cos(theta)
+    th = float(np.arctan2(s, c))  # accurate at every angle, unlike arccos(c)
+    if th < 1e-4:
+        return (0.5 + th**2 / 12.0) * w
     if np.pi - th < 1e-4:
         # Near pi the antisymmetric part vanishes; read the axis off the symmetric part.
-        B = (R + np.eye(3)) / 2.0
-        axis = np.sqrt(np.clip(np.diag(B), 0.0, None))
-        k = int(np.argmax(axis))
-        axis[k] = np.sqrt(B[k, k])
-        for j in range(3):
-            if j != k:
-                axis[j] = B[k, j] / axis[k]
+        B = (0.5 * (R + R.T) - c * np.eye(3)) / (1.0 - c)  # = axis axis^T
+        k = int(np.argmax(np.diag(B)))
+        axis = B[k] / np.sqrt(max(B[k, k], 1e-300))
         axis /= np.linalg.norm(axis)
         if axis @ w < 0:
             axis = -axis
         return th * axis
-    return th / (2.0 * np.sin(th)) * w
+    return th / (2.0 * s) * w
 
 
 def se3_log(T: ArrayLike) -> NDArray[np.float64]:
@@ -160,11 +157,11 @@ def se3_log(T: ArrayLike) -> NDArray[np.float64]:
     w = so3_log(T[:3, :3])
     th = float(np.linalg.norm(w))
     W = hat(w)
-    if th < 1e-8:
-        V_inv = np.eye(3) - 0.5 * W + W @ W / 12.0
+    if th < 1e-3:
+        a = 1.0 / 12.0 + th**2 / 720.0  # series: the closed form cancels badly here
     else:
         a = (1.0 - th / 2.0 * np.sin(th) / (1.0 - np.cos(th))) / th**2
-        V_inv = np.eye(3) - 0.5 * W + a * W @ W
+    V_inv = np.eye(3) - 0.5 * W + a * W @ W
     return np.concatenate([V_inv @ T[:3, 3], w])
 
 

@@ -85,3 +85,12 @@ def test_mujoco_and_opencv_camera_frames() -> None:
     T = frames.se3_exp(xi_cv)
     L = np.real(logm(T))
     np.testing.assert_allclose(frames.se3_log(T), [*L[:3, 3], L[2, 1], L[0, 2], L[1, 0]], atol=1e-9)
+
+
+@pytest.mark.parametrize("angle", [1e-9, 1e-6, 1e-4, 1e-3, 0.5, np.pi - 1e-5])
+def test_logs_are_accurate_at_small_and_large_angles(angle: float) -> None:
+    axis = np.array([0.48, -0.6, 0.64])
+    xi = np.concatenate([[0.01, -0.02, 0.03], angle * axis])
+    R = Rotation.from_rotvec(xi[3:]).as_matrix()
+    np.testing.assert_allclose(frames.so3_log(R), xi[3:], rtol=1e-7, atol=1e-15)
+    np.testing.assert_allclose(frames.se3_log(frames.se3_exp(xi)), xi, rtol=1e-6, atol=1e-14)

@@ -1,0 +1,107 @@
+"""Camera-twist IK on the UR3: tracking, limits, and the manipulability term."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from ibvs_sim.frames import body_twist_between
+from ibvs_sim.ik import CameraTwistIK, IkConfig, manipulability, site_body_jacobian
+from ibvs_sim.sim.scene import DEFAULT_Q, build_scene
+from ibvs_sim.sim.ur3 import CAMERA_SITE, JOINT_NAMES, joint_speed_limits
+from ibvs_sim.sim.ur3_dh import fk_camera
+
+DT = 0.04
+
+
+@pytest.fixture(scope="module")
+def model() -> mujoco.MjModel:
+    return build_scene()
+
+
+def _ik(model: mujoco.MjModel, **kw: float) -> CameraTwistIK:
+    limits = dict(zip(JOINT_NAMES, joint_speed_limits(model), strict=True))
+    return CameraTwistIK(model, CAMERA_SITE, limits, IkConfig(**kw))
+
+
+def _jacobian(model: mujoco.MjModel, q: np.ndarray) -> np.ndarray:
+    d = mujoco.MjData(model)
+    d.qpos[:] = q
+    mujoco.mj_forward(model, d)
+    return site_body_jacobian(model, d, model.site(CAMERA_SITE).id)
+
+
+def test_body_jacobian_matches_differentiated_dh_kinematics(model: mujoco.MjModel) -> None:
+    rng = np.random.default_rng(0)
+    q = np.asarray(DEFAULT_Q) + rng.uniform(-0.5, 0.5, 6)
+    J = _jacobian(model, q)
+    h = 1e-6
+    J_fd = np.column_stack(
+        [body_twist_between(fk_camera(q), fk_camera(q + h * np.eye(6)[i]), h) for i in range(6)]
+    )
+    np.testing.assert_allclose(J, J_fd, atol=1e-5)
+    assert manipulability(J) == pytest.approx(abs(np.linalg.det(J_fd)), rel=1e-4)
+
+
+def test_twist_is_tracked_away_from_singularities(model: mujoco.MjModel) -> None:
+    ik = _ik(model)
+    rng = np.random.default_rng(1)
+    checked = 0
+    while checked < 30:
+        q = np.asarray(DEFAULT_Q) + rng.uniform(-0.6, 0.6, 6)
+        J = _jacobian(model, q)
+        if manipulability(J) < 2 * ik.config.manipulability_threshold:
+            continue
+        xi = rng.uniform(-0.3, 0.3, 6)
+        qd = ik.solve(q, xi, DT)
+        assert np.linalg.norm(J @ qd - xi) <= 1e-3 * np.linalg.norm(xi)
+        checked += 1
+
+
+def test_joint_speed_limits_hold_for_excessive_twists(model: mujoco.MjModel) -> None:
+    ik = _ik(model)
+    vmax = joint_speed_limits(model)
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        q = np.asarray(DEFAULT_Q) + rng.uniform(-0.5, 0.5, 6)
+        qd = ik.solve(q, rng.uniform(-8, 8, 6), DT)
+        assert np.all(np.abs(qd) <= vmax + 1e-12)
+
+
+def test_ik_leaves_the_simulation_state_alone(model: mujoco.MjModel) -> None:
+    ik = _ik(model)
+    d = mujoco.MjData(model)
+    d.qpos[:] = DEFAULT_Q
+    mujoco.mj_forward(model, d)
+    before = d.qpos.copy()
+    ik.solve(d.qpos + 0.3, np.full(6, 0.2), DT)
+    np.testing.assert_array_equal(d.qpos, before)
+
+
+def _drive_toward_wrist_singularity(model: mujoco.MjModel, weight: float) -> np.ndarray:
+    """Hold a camera twist that, by itself, straightens the wrist (wrist_2 -> 0)."""
+    ik = _ik(model, manipulability_weight=weight)
+    q = np.array(DEFAULT_Q, dtype=float)
+    q[4] = -0.6
+    e5 = np.zeros(6)
+    e5[4] = 0.5  # rad/s toward wrist_2 = 0
+    xi = _jacobian(model, q) @ e5
+    ms = []
+    for _ in range(60):
+        qd = ik.solve(q, xi, DT)
+        q = q + qd * DT
+        ms.append(manipulability(_jacobian(model, q)))
+    return np.array(ms)
+
+
+def test_manipulability_term_keeps_the_arm_away_from_a_wrist_singularity(
+    model: mujoco.MjModel,
+) -> None:
+    plain = _drive_toward_wrist_singularity(model, weight=0.0)
+    aware = _drive_toward_wrist_singularity(model, weight=IkConfig().manipulability_weight)
+    # Without the term the arm passes (close to) the singularity.
+    assert plain.min() < 0.2 * IkConfig().manipulability_threshold
+    # With it, manipulability stays clearly higher along the whole motion.
+    assert aware.min() > 2.0 * plain.min()
+    assert aware.min() > 0.3 * IkConfig().manipulability_threshold
