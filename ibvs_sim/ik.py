@@ -2,15 +2,18 @@
 
 The IK solves, at each control step, the QP (in joint velocities ``qd``, rad/s)
 
-    min  1/2 * lam * ||J(q) qd - xi||^2  -  w(q) * grad M(q) . qd
+    min  1/2 * lam * ||J(q) qd - xi||^2  +  1/2 * mu(q) * ||qd||^2  -  w(q) * grad M(q) . qd
     s.t. joint velocity limits, joint position limits (one step ahead)
 
 where ``J`` is the body Jacobian of the camera frame (6 x nv, OpenCV camera frame),
 ``xi`` the commanded camera twist ``[v; w]`` in that frame, and
 ``M(q) = sqrt(det(J J^T))`` the manipulability. The term's weight is
-``w(q) = weight * max(0, 1 - M / m_threshold)^2``: zero away from singularities, so a
-reachable twist is tracked exactly there, and growing as the arm nears one, where it
-pulls the motion toward better-conditioned configurations. mink works in displacements
+``w(q) = weight * a(q)^2`` with the activation ``a(q) = max(0, 1 - M / m_threshold)``:
+zero away from singularities, so a reachable twist is tracked exactly there, and growing
+as the arm nears one, where it pulls the motion toward better-conditioned configurations.
+The damping ``mu(q) = damping_max * a(q)^2`` is gated the same way (damped least squares
+near singularities only): without it the linear term, facing an almost singular
+Hessian, would drive the joints from one velocity limit to the other. mink works in displacements
 ``dq = qd * dt``; the objective above is scaled by ``dt^2`` to match.
 
 The solver keeps its own ``MjData`` (inside ``mink.Configuration``), never the simulation's.
@@ -38,16 +41,18 @@ class IkConfig:
         tracking_gain: ``lam``, weight of the twist-tracking residual (dimensionless).
         manipulability_weight: ``weight`` of the manipulability gradient term.
         manipulability_threshold: ``m_threshold``: below it the term is active.
-        damping: Levenberg-Marquardt damping on ``dq`` (keeps the QP strictly convex).
+        damping: Constant Levenberg-Marquardt damping (keeps the QP strictly convex).
+        damping_max: Extra damping ``mu`` at a singularity (same units as ``lam``).
         position_limit_gain: mink's configuration-limit gain in (0, 1].
         solver: qpsolvers backend.
         fd_step: Finite-difference step (rad) of the manipulability gradient.
     """
 
     tracking_gain: float = 1.0
-    manipulability_weight: float = 50.0
+    manipulability_weight: float = 20.0
     manipulability_threshold: float = 0.005
     damping: float = 1e-9
+    damping_max: float = 1.0
     position_limit_gain: float = 0.95
     solver: str = "daqp"
     fd_step: float = 1e-6
@@ -57,6 +62,8 @@ class IkConfig:
             v = getattr(self, name)
             if not np.isfinite(v) or v <= 0:
                 raise ConfigError(f"ik.{name}={v!r} must be a positive number")
+        if not np.isfinite(self.damping_max) or self.damping_max < 0:
+            raise ConfigError(f"ik.damping_max={self.damping_max!r} must be >= 0")
         if not np.isfinite(self.manipulability_weight) or self.manipulability_weight < 0:
             raise ConfigError(
                 f"ik.manipulability_weight={self.manipulability_weight!r} must be >= 0"
@@ -183,6 +190,7 @@ class CameraTwistIK:
         self.last_manipulability = m
         self.last_term_weight = w
         self._manip.c = -w * dt * grad
+        mu = self.config.damping + self.config.damping_max * act**2
         tasks: list[BaseTask] = [self._twist]
         if w > 0:
             tasks.append(self._manip)
@@ -191,7 +199,7 @@ class CameraTwistIK:
             tasks,
             dt,
             solver=self.config.solver,
-            damping=self.config.damping,
+            damping=mu,
             limits=self.limits,
             safety_break=False,
         )

@@ -79,16 +79,18 @@ def test_ik_leaves_the_simulation_state_alone(model: mujoco.MjModel) -> None:
     np.testing.assert_array_equal(d.qpos, before)
 
 
-def _drive_toward_wrist_singularity(model: mujoco.MjModel, weight: float) -> np.ndarray:
-    """Hold a camera twist that, by itself, straightens the wrist (wrist_2 -> 0)."""
-    ik = _ik(model, manipulability_weight=weight)
+def _drive_toward_wrist_singularity(
+    model: mujoco.MjModel, weight: float, damping: float
+) -> np.ndarray:
+    """Hold, for 1.2 s, a camera twist that by itself straightens the wrist (wrist_2 -> 0)."""
+    ik = _ik(model, manipulability_weight=weight, damping_max=damping)
     q = np.array(DEFAULT_Q, dtype=float)
     q[4] = -0.6
     e5 = np.zeros(6)
-    e5[4] = 0.5  # rad/s toward wrist_2 = 0
+    e5[4] = 0.5  # rad/s: reaches wrist_2 = 0 after 30 steps
     xi = _jacobian(model, q) @ e5
     ms = []
-    for _ in range(60):
+    for _ in range(30):
         qd = ik.solve(q, xi, DT)
         q = q + qd * DT
         ms.append(manipulability(_jacobian(model, q)))
@@ -98,10 +100,11 @@ def _drive_toward_wrist_singularity(model: mujoco.MjModel, weight: float) -> np.
 def test_manipulability_term_keeps_the_arm_away_from_a_wrist_singularity(
     model: mujoco.MjModel,
 ) -> None:
-    plain = _drive_toward_wrist_singularity(model, weight=0.0)
-    aware = _drive_toward_wrist_singularity(model, weight=IkConfig().manipulability_weight)
-    # Without the term the arm passes (close to) the singularity.
-    assert plain.min() < 0.2 * IkConfig().manipulability_threshold
-    # With it, manipulability stays clearly higher along the whole motion.
-    assert aware.min() > 2.0 * plain.min()
-    assert aware.min() > 0.3 * IkConfig().manipulability_threshold
+    cfg = IkConfig()
+    plain = _drive_toward_wrist_singularity(model, weight=0.0, damping=0.0)
+    aware = _drive_toward_wrist_singularity(model, cfg.manipulability_weight, cfg.damping_max)
+    # Plain least squares tracks the twist right into the singularity.
+    assert plain[-1] < 1e-3 * cfg.manipulability_threshold
+    # With the term, manipulability is never lower and ends well away from zero.
+    assert np.all(aware >= plain - 1e-12)
+    assert aware[-1] > 0.15 * cfg.manipulability_threshold
