@@ -1,0 +1,49 @@
+"""Perception: AprilTag corner features and their depths from RGB-D images.
+
+Public API:
+    * :func:`detect_tag`, :class:`TagDetector`, :class:`DetectorOptions`: detection.
+    * :class:`TagDetection`, :data:`STATUSES`: the result value (corners p1..p4 = the
+      marker's bottom-right, top-right, top-left, bottom-left corner).
+    * :class:`DepthOptions`: the corner-depth plane fit.
+    * :class:`NoiseConfig`, :func:`apply_noise`, :func:`add_depth_image_noise`: sensor noise.
+    * :class:`FeatureSource`, :class:`RenderedFeatureSource`, :class:`OracleFeatureSource`:
+      simulator state to features (imported on first use, as they need MuJoCo).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ibvs_sim.vision.depth import DepthOptions
+from ibvs_sim.vision.detector import DetectorOptions, TagDetector, detect_tag
+from ibvs_sim.vision.noise import NoiseConfig, add_depth_image_noise, apply_noise
+from ibvs_sim.vision.result import FEATURE_NAMES, STATUSES, Status, TagDetection
+
+_SOURCES = ("FeatureSource", "OracleFeatureSource", "RenderedFeatureSource")
+
+__all__ = [
+    "FEATURE_NAMES",
+    "STATUSES",
+    "DepthOptions",
+    "DetectorOptions",
+    "FeatureSource",
+    "NoiseConfig",
+    "OracleFeatureSource",
+    "RenderedFeatureSource",
+    "Status",
+    "TagDetection",
+    "TagDetector",
+    "add_depth_image_noise",
+    "apply_noise",
+    "detect_tag",
+]
+
+
+def __getattr__(name: str) -> Any:
+    # The sources bridge to the simulator; importing them lazily keeps this layer free of
+    # MuJoCo for users that only detect tags in images.
+    if name in _SOURCES:
+        from ibvs_sim.vision import sources
+
+        return getattr(sources, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

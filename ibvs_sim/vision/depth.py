@@ -1,0 +1,354 @@
+"""Corner depths from a depth image: a robust plane fit over the tag, read on each corner ray.
+
+A plane ``n . P = d`` in the OpenCV camera frame has an inverse depth that is affine in
+the normalized image coordinates: ``1/Z = a*x + b*y + c``. The fit uses the valid depth
+pixels inside the tag quadrilateral (shrunk toward its centroid so the edges' mixed pixels
+stay out): a least-median-of-squares start (robust to an occluder covering up to about half
+the tag), then a few rounds of least squares on the points within a robust threshold. Each
+corner's depth is the planar Z where the ray through the corner pixel meets the plane.
+Depth pixels that are NaN, inf, zero or negative are invalid. The same plane tells whether
+something in front of the tag covers a corner or an edge: there the depth pixels lie on
+the tag plane (the printed face has a white margin beyond the black square), an occluder
+is nearer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ibvs_sim.camera import Intrinsics
+from ibvs_sim.errors import ConfigError
+from ibvs_sim.vision.robust import NEXT, PREV, median
+
+
+@dataclass(frozen=True)
+class DepthOptions:
+    """Settings of the plane fit and the occlusion test.
+
+    Attributes:
+        shrink: Fraction by which the quadrilateral is pulled toward its centroid before
+            sampling (0 = the detected quad, 1 = a point).
+        max_samples: Most depth pixels used for the fit (a regular grid thins them).
+        min_valid_fraction: Fewest valid depth pixels, as a fraction of the sampled ones.
+        min_samples: Fewest valid depth pixels in absolute terms.
+        min_inlier_fraction: Fewest plane inliers, as a fraction of the valid pixels.
+        candidates: Planes through random point triples tried by the robust start
+            (least median of squares).
+        iterations: Least-squares refit-and-trim rounds after the robust start.
+        inlier_floor_m: Smallest trimming threshold (m); the threshold is the larger of
+            this and ``inlier_sigmas`` robust standard deviations of the residuals.
+        inlier_sigmas: Trimming threshold in robust standard deviations.
+        occlusion_m: A depth pixel this much nearer than the plane (m) belongs to an occluder.
+        occluded_fraction: A corner is occluded when more than this fraction of the depth
+            pixels in its window, or in the band along either of its edges, belong to an
+            occluder (solid patches nearer than the plane by ``occlusion_m``).
+        corner_window_cells: Half side of the square window around a corner and half
+            width of the band along an edge, in marker cells (one cell is an eighth of the
+            side, and the tag's white margin is one cell wide); clipped to 2..8 px.
+    """
+
+    shrink: float = 0.15
+    max_samples: int = 600
+    min_valid_fraction: float = 0.25
+    min_samples: int = 30
+    min_inlier_fraction: float = 0.5
+    candidates: int = 32
+    iterations: int = 3
+    inlier_floor_m: float = 0.002
+    inlier_sigmas: float = 4.0
+    occlusion_m: float = 0.01
+    occluded_fraction: float = 0.05
+    corner_window_cells: float = 0.6
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.shrink < 1.0:
+            raise ConfigError(f"DepthOptions.shrink={self.shrink!r} must be in [0, 1)")
+        for name in ("min_valid_fraction", "min_inlier_fraction", "occluded_fraction"):
+            val = getattr(self, name)
+            if not 0.0 <= val <= 1.0:
+                raise ConfigError(f"DepthOptions.{name}={val!r} must be in [0, 1]")
+        for name in ("max_samples", "min_samples", "candidates", "iterations"):
+            val = getattr(self, name)
+            if int(val) != val or val < 1:
+                raise ConfigError(f"DepthOptions.{name}={val!r} must be a positive integer")
+        for name in ("inlier_floor_m", "inlier_sigmas", "occlusion_m", "corner_window_cells"):
+            val = getattr(self, name)
+            if not np.isfinite(val) or val <= 0:
+                raise ConfigError(f"DepthOptions.{name}={val!r} must be a positive number")
+
+
+@dataclass(frozen=True)
+class PlaneFit:
+    """A tag plane fitted to a depth image.
+
+    Attributes:
+        coef: ``(a, b, c)`` with ``1/Z = a*x + b*y + c`` in normalized coordinates, or
+            None when the fit failed.
+        n_sampled: Depth pixels sampled inside the shrunk quadrilateral.
+        n_valid: Of those, finite and positive.
+        n_inliers: Of those, kept by the trimmed fit.
+        rms_m: RMS depth residual of the inliers (m).
+        detail: Why the fit failed (empty on success).
+    """
+
+    coef: NDArray[np.float64] | None
+    n_sampled: int
+    n_valid: int
+    n_inliers: int
+    rms_m: float
+    detail: str = ""
+
+    @property
+    def ok(self) -> bool:
+        """Whether a plane was fitted."""
+        return self.coef is not None
+
+    def depth_at(self, intrinsics: Intrinsics, pixels: NDArray) -> NDArray[np.float64]:
+        """Planar depth Z (N,) where the rays through ``pixels`` (N, 2) meet the plane (m).
+
+        NaN where the fit failed or a ray misses the plane (it would be behind the camera).
+        """
+        px = np.atleast_2d(np.asarray(pixels, dtype=float))
+        if self.coef is None:
+            return np.full(px.shape[0], np.nan)
+        xy = intrinsics.pixel_to_normalized(px)
+        inv = xy @ self.coef[:2] + self.coef[2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = 1.0 / inv
+        return np.where(inv > 0, z, np.nan)
+
+
+def _inside_convex(u: NDArray, v: NDArray, quad: NDArray) -> NDArray[np.bool_]:
+    """Whether points lie inside a convex quadrilateral (4, 2) given in either orientation."""
+    e = quad[NEXT] - quad
+    cross = e[:, 0, None] * (v[None, :] - quad[:, 1, None]) - e[:, 1, None] * (
+        u[None, :] - quad[:, 0, None]
+    )
+    return np.all(cross >= 0, axis=0) | np.all(cross <= 0, axis=0)
+
+
+def sample_quad(
+    shape: tuple[int, int], corners_px: NDArray, shrink: float, max_samples: int
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Integer pixels ``(u, v)`` on a regular grid inside the shrunk quadrilateral.
+
+    Args:
+        shape: Image ``(H, W)``.
+        corners_px: Quadrilateral (4, 2), px, cyclic order.
+        shrink: Fraction pulled toward the centroid.
+        max_samples: The grid stride is chosen so about this many pixels are returned.
+    """
+    q = np.asarray(corners_px, dtype=float)
+    cen = q.mean(axis=0)
+    q = cen + (1.0 - shrink) * (q - cen)
+    h, w = shape
+    u0, v0 = (max(0, int(np.floor(x))) for x in q.min(axis=0))
+    u1, v1 = int(np.ceil(q[:, 0].max())), int(np.ceil(q[:, 1].max()))
+    u1, v1 = min(w - 1, u1), min(h - 1, v1)
+    if u1 < u0 or v1 < v0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    qn = q[NEXT]
+    area = 0.5 * abs(float(np.sum(q[:, 0] * qn[:, 1] - qn[:, 0] * q[:, 1])))  # shoelace
+    stride = max(1, int(np.ceil(np.sqrt(area / max_samples))))
+    uu, vv = np.meshgrid(np.arange(u0, u1 + 1, stride), np.arange(v0, v1 + 1, stride))
+    u, v = uu.ravel(), vv.ravel()
+    inside = _inside_convex(u.astype(float), v.astype(float), q)
+    return u[inside], v[inside]
+
+
+def _residuals(A: NDArray, z: NDArray, coef: NDArray) -> NDArray[np.float64]:
+    """Depth residuals (m) of points ``A = [x, y, 1]`` (N, 3), depths ``z`` (N,), plane ``coef``."""
+    inv = A @ coef
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(inv > 0, z - 1.0 / inv, np.inf)
+
+
+def _lmeds_sigma(resid: NDArray) -> float:
+    """Robust standard deviation of least-median-of-squares residuals (Rousseeuw's scale)."""
+    n = resid.size
+    return 1.4826 * (1.0 + 5.0 / max(n - 3, 1)) * median(np.abs(resid))
+
+
+def _lmeds_plane(A: NDArray, z: NDArray, n_candidates: int) -> NDArray[np.float64]:
+    """Least-median-of-squares plane among planes through random triples of points.
+
+    Robust to up to half the points being outliers, however clustered. The triples come
+    from a fixed-seed generator, so the fit is deterministic.
+    """
+    n = z.size
+    gen = np.random.default_rng(0)
+    idx = gen.integers(0, n, size=(n_candidates, 3))
+    Ab = A[idx]  # (M, 3, 3)
+    good = np.abs(np.linalg.det(Ab)) > 1e-9
+    if not good.any():
+        return np.linalg.lstsq(A, 1.0 / z, rcond=None)[0]
+    coefs = np.linalg.solve(Ab[good], 1.0 / z[idx[good]][..., None])[..., 0]  # (G, 3)
+    step = max(1, n // 200)
+    As, zs = A[::step], z[::step]
+    inv = As @ coefs.T  # (S, G)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        resid = np.where(inv > 0, np.abs(zs[:, None] - 1.0 / inv), np.inf)
+    med = np.partition(resid, resid.shape[0] // 2, axis=0)[resid.shape[0] // 2]
+    return coefs[int(np.argmin(med))]
+
+
+def fit_tag_plane(
+    depth: NDArray, corners_px: NDArray, intrinsics: Intrinsics, options: DepthOptions
+) -> PlaneFit:
+    """Fit the tag plane to the valid depth pixels inside the tag, trimming outliers.
+
+    Args:
+        depth: Planar depth image (H, W), m; NaN, inf, zero and negative are invalid.
+        corners_px: Tag corners (4, 2), px, cyclic order.
+        intrinsics: Camera intrinsics of the depth image.
+        options: Fit settings.
+
+    Returns:
+        The plane, or a failed fit whose ``detail`` says why.
+    """
+    u, v = sample_quad(depth.shape, corners_px, options.shrink, options.max_samples)
+    z = depth[v, u].astype(np.float64)
+    valid = np.isfinite(z) & (z > 0)
+    n_sampled, n_valid = int(u.size), int(valid.sum())
+    need = max(options.min_samples, int(np.ceil(options.min_valid_fraction * n_sampled)))
+    if n_valid < need:
+        return PlaneFit(
+            None,
+            n_sampled,
+            n_valid,
+            0,
+            float("nan"),
+            f"only {n_valid} of {n_sampled} depth pixels inside the tag are valid (need {need})",
+        )
+    z = z[valid]
+    xy = intrinsics.pixel_to_normalized(np.column_stack([u[valid], v[valid]]))
+    A = np.column_stack([xy, np.ones(n_valid)])
+    coef = _lmeds_plane(A, z, options.candidates)
+    resid = _residuals(A, z, coef)
+    # Start from the points the least-median-of-squares plane explains, then refit.
+    keep = np.abs(resid) <= max(options.inlier_floor_m, 2.5 * _lmeds_sigma(resid))
+    for _ in range(options.iterations):
+        if keep.sum() < 3:
+            break
+        # Weighting the inverse-depth equations by Z^2 makes the residuals metres.
+        wgt = z[keep] ** 2
+        coef = np.linalg.lstsq(A[keep] * wgt[:, None], wgt / z[keep], rcond=None)[0]
+        resid = _residuals(A, z, coef)
+        sigma = 1.4826 * median(np.abs(resid[keep]))
+        new_keep = np.abs(resid) <= max(options.inlier_floor_m, options.inlier_sigmas * sigma)
+        if np.array_equal(new_keep, keep):
+            break
+        keep = new_keep
+    n_in = int(keep.sum())
+    rms = float(np.sqrt(np.mean(resid[keep] ** 2))) if n_in else float("nan")
+    if n_in < options.min_inlier_fraction * n_valid or not np.isfinite(rms):
+        return PlaneFit(
+            None,
+            n_sampled,
+            n_valid,
+            n_in,
+            rms,
+            f"no dominant plane: {n_in} of {n_valid} valid depth pixels fit one",
+        )
+    return PlaneFit(coef, n_sampled, n_valid, n_in, rms)
+
+
+@dataclass(frozen=True)
+class Occlusion:
+    """What the depth image says about occluders in front of the tag's corners and edges.
+
+    Attributes:
+        corner_fraction: Fraction (4,) of each corner window's depth pixels in front of
+            the tag plane.
+        side_fraction: The same (4,) for the band along each side (side k joins corner k
+            and corner k+1), where the corners' edge evidence comes from.
+        corner_occluded: Per corner (4,): its window or one of its two sides exceeds
+            ``DepthOptions.occluded_fraction``.
+    """
+
+    corner_fraction: NDArray[np.float64]
+    side_fraction: NDArray[np.float64]
+    corner_occluded: NDArray[np.bool_]
+
+
+def _near_fraction(
+    depth: NDArray,
+    uu: NDArray,
+    vv: NDArray,
+    intrinsics: Intrinsics,
+    coef: NDArray,
+    tol: float,
+) -> NDArray[np.float64]:
+    """Fraction of the in-image pixels of grids ``(uu, vv)`` (4, A, B) covered by an occluder.
+
+    A pixel counts when it is nearer than the plane by ``tol`` and so are at least four of
+    its eight grid neighbours: an occluder is a solid object, isolated spikes are noise.
+    """
+    h, w = depth.shape
+    in_img = (uu >= 0) & (uu < w) & (vv >= 0) & (vv < h)
+    z = depth[np.clip(vv, 0, h - 1), np.clip(uu, 0, w - 1)].astype(np.float64)
+    a, b, c = coef
+    inv = a * (uu - intrinsics.cx) / intrinsics.fx + b * (vv - intrinsics.cy) / intrinsics.fy + c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        near = in_img & np.isfinite(z) & (z > 0) & (inv > 0) & (z < 1.0 / inv - tol)
+    # 3x3 neighbourhood counts (the pixel included), as two separable 3-tap sums.
+    padded = np.zeros((4, near.shape[1] + 2, near.shape[2] + 2), dtype=np.int8)
+    padded[:, 1:-1, 1:-1] = near
+    rows = padded[:, :-2] + padded[:, 1:-1] + padded[:, 2:]
+    count = rows[:, :, :-2] + rows[:, :, 1:-1] + rows[:, :, 2:]
+    solid = near & (count >= 5)
+    return solid.sum(axis=(1, 2)) / np.maximum(in_img.sum(axis=(1, 2)), 1)
+
+
+def check_occlusion(
+    depth: NDArray,
+    corners_px: NDArray,
+    intrinsics: Intrinsics,
+    plane: PlaneFit,
+    options: DepthOptions,
+) -> Occlusion:
+    """Whether something in front of the tag covers a corner or the edges that locate it.
+
+    The depth pixels of a square window around each corner and of a band along each side
+    (both about ``corner_window_cells`` marker cells wide, inside the tag's white margin)
+    must lie on the tag plane; solid patches of pixels nearer by more than ``occlusion_m``
+    (or four plane RMS residuals) belong to an occluder.
+
+    Args:
+        depth: Planar depth image (H, W), m.
+        corners_px: Tag corners (4, 2), px, cyclic order.
+        intrinsics: Camera intrinsics.
+        plane: A successful :func:`fit_tag_plane` result.
+        options: Test settings.
+    """
+    if plane.coef is None:
+        raise ConfigError("check_occlusion needs a successful plane fit")
+    c = np.asarray(corners_px, dtype=float).reshape(4, 2)
+    d = c[NEXT] - c
+    lengths = np.linalg.norm(d, axis=1)
+    r = int(np.clip(round(options.corner_window_cells * lengths.min() / 8.0), 2, 8))
+    tol = max(options.occlusion_m, 4.0 * plane.rms_m)
+    offs = np.arange(-r, r + 1)
+    # Corner windows (4, 2r+1, 2r+1).
+    centre = np.round(c).astype(np.int64)
+    shape = (4, offs.size, offs.size)
+    uu = np.broadcast_to(centre[:, 0, None, None] + offs[None, None, :], shape)
+    vv = np.broadcast_to(centre[:, 1, None, None] + offs[None, :, None], shape)
+    corner_frac = _near_fraction(depth, uu, vv, intrinsics, plane.coef, tol)
+    # Side bands (4, n_t, n_o): points about every 2 px along each side and across it.
+    t = np.linspace(0.0, 1.0, int(np.ceil(lengths.max() / 2.0)) + 1)
+    across = np.arange(-r, r + 1, 2)
+    normal = np.column_stack([-d[:, 1], d[:, 0]]) / np.maximum(lengths, 1e-9)[:, None]
+    pts = (
+        c[:, None, None, :]
+        + t[None, :, None, None] * d[:, None, None, :]
+        + across[None, None, :, None] * normal[:, None, None, :]
+    )
+    pts = np.round(pts).astype(np.int64)
+    side_frac = _near_fraction(depth, pts[..., 0], pts[..., 1], intrinsics, plane.coef, tol)
+    over = options.occluded_fraction
+    corner_occ = (corner_frac > over) | (side_frac > over) | (side_frac[PREV] > over)
+    return Occlusion(corner_frac, side_frac, corner_occ)

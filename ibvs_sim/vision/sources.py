@@ -1,0 +1,177 @@
+"""Feature sources: one interface for measured (rendered + detected) and exact (oracle) features.
+
+Both sources turn a simulator state into a :class:`~ibvs_sim.vision.result.TagDetection`
+with the same statuses, feature order and noise model, so a loop can switch between the
+realistic pipeline and a fast, exact one (for long runs and learning) without other
+changes. Call ``measure(data, rng)`` on a forwarded ``MjData``.
+
+The oracle mirrors the detector's statuses where it can: "partial" when a corner is
+behind the camera or not at least ``border_margin_px`` inside the image, "not_found" when
+the tag faces away from the camera or no corner is visible. Differences remain: the
+detector decodes a tag with a corner a few pixels outside the image ("partial") but not
+one cut further ("not_found"), while the oracle reports "partial" with the projected
+(out-of-image) corners as long as one corner is visible; the oracle ignores occluders,
+image resolution (a tag too small to decode) and depth-sensor failures.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Protocol, runtime_checkable
+
+import mujoco
+import numpy as np
+
+from ibvs_sim.camera import Intrinsics
+from ibvs_sim.frames import T_world_cv_from_mjcam, inv_T, transform_points
+from ibvs_sim.sim.render import RgbdRenderer, intrinsics_from_model
+from ibvs_sim.sim.target import TAG_BODY, corners_world
+from ibvs_sim.vision.detector import DetectorOptions, TagDetector
+from ibvs_sim.vision.noise import NoiseConfig, apply_noise, draw_dropped
+from ibvs_sim.vision.result import TagDetection
+
+
+@runtime_checkable
+class FeatureSource(Protocol):
+    """Anything that measures the tag's corner features from a simulator state."""
+
+    def measure(self, data: mujoco.MjData, rng: np.random.Generator | None = None) -> TagDetection:
+        """Measure the features for the (forwarded) state ``data``."""
+        ...
+
+
+class RenderedFeatureSource:
+    """Renders the camera's RGB-D image and detects the tag in it.
+
+    Args:
+        renderer: Renderer of the camera that sees the tag.
+        tag_side_m: Side of the tag's black square (m), used to check the 3D corner
+            geometry; None keeps the one in ``options`` (which may be None: no check).
+        options: Detector settings.
+        noise: Sensor noise and drops.
+
+    Attributes:
+        last_frame: ``(rgb, depth)`` of the latest rendered frame (None before the first
+            frame and after a dropped one).
+    """
+
+    def __init__(
+        self,
+        renderer: RgbdRenderer,
+        tag_side_m: float | None,
+        options: DetectorOptions | None = None,
+        noise: NoiseConfig | None = None,
+    ) -> None:
+        options = options if options is not None else DetectorOptions()
+        self.renderer = renderer
+        if tag_side_m is not None:
+            options = dataclasses.replace(options, tag_side_m=float(tag_side_m))
+        self.detector = TagDetector(options)
+        self.noise = noise if noise is not None else NoiseConfig()
+        self.last_frame: tuple[np.ndarray, np.ndarray] | None = None
+
+    @property
+    def intrinsics(self) -> Intrinsics:
+        """Intrinsics of the rendered camera."""
+        return self.renderer.intrinsics
+
+    def measure(self, data: mujoco.MjData, rng: np.random.Generator | None = None) -> TagDetection:
+        """Render, detect and add noise; a dropped frame is not rendered.
+
+        Args:
+            data: Forwarded simulator state.
+            rng: Source of randomness; may be None only for an ideal noise config.
+        """
+        tag_id = self.detector.options.tag_id
+        if draw_dropped(self.noise, rng):
+            self.last_frame = None
+            return TagDetection.empty("dropped", tag_id, "frame dropped")
+        rgb, depth = self.renderer.render(data)
+        self.last_frame = (rgb, depth)
+        det = self.detector.detect(rgb, depth, self.renderer.intrinsics)
+        return apply_noise(det, self.noise, rng)
+
+
+class OracleFeatureSource:
+    """Projects the true tag corners from the simulator state (no rendering).
+
+    Args:
+        model: Compiled model holding the tag body and the camera.
+        camera_name: Name of the MuJoCo camera.
+        tag_side_m: Side of the tag's black square (m).
+        intrinsics: Camera intrinsics; read from the model when None.
+        noise: Sensor noise and drops (the same model as the rendered source).
+        border_margin_px: Corners closer than this to the image border are not trusted
+            (the detector's default when None).
+        tag_id: Id reported in the measurements.
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        camera_name: str,
+        tag_side_m: float,
+        intrinsics: Intrinsics | None = None,
+        noise: NoiseConfig | None = None,
+        border_margin_px: float | None = None,
+        tag_id: int = 0,
+    ) -> None:
+        self.model = model
+        self.cam_id = model.camera(camera_name).id
+        self.tag_body_id = model.body(TAG_BODY).id
+        self.tag_side_m = float(tag_side_m)
+        self.intrinsics = intrinsics or intrinsics_from_model(model, camera_name)
+        self.noise = noise if noise is not None else NoiseConfig()
+        self.border_margin_px = (
+            DetectorOptions().border_margin_px if border_margin_px is None else border_margin_px
+        )
+        self.tag_id = tag_id
+
+    def T_world_cam(self, data: mujoco.MjData) -> np.ndarray:
+        """Pose (4, 4) of the OpenCV camera frame in the world."""
+        return T_world_cv_from_mjcam(data.cam_xpos[self.cam_id], data.cam_xmat[self.cam_id])
+
+    def true_corners(self, data: mujoco.MjData) -> np.ndarray:
+        """Exact corners p1..p4 (4, 3) in the OpenCV camera frame (m)."""
+        T_cv_world = inv_T(self.T_world_cam(data))
+        return transform_points(T_cv_world, corners_world(self.model, data, self.tag_side_m))
+
+    def measure(self, data: mujoco.MjData, rng: np.random.Generator | None = None) -> TagDetection:
+        """Project the true corners, classify them like the detector and add noise.
+
+        Args:
+            data: Forwarded simulator state.
+            rng: Source of randomness; may be None only for an ideal noise config.
+        """
+        if draw_dropped(self.noise, rng):
+            return TagDetection.empty("dropped", self.tag_id, "frame dropped")
+        cam_pos = data.cam_xpos[self.cam_id]
+        normal_world = data.xmat[self.tag_body_id].reshape(3, 3)[:, 2]  # out of the face
+        if float(normal_world @ (cam_pos - data.xpos[self.tag_body_id])) <= 0.0:
+            return TagDetection.empty("not_found", self.tag_id, "tag faces away from the camera")
+        P = self.true_corners(data)  # (4, 3), camera frame
+        in_front = P[:, 2] > 1e-6
+        px = np.full((4, 2), np.nan)
+        px[in_front] = self.intrinsics.project(P[in_front])
+        ok = in_front & self.intrinsics.in_image(np.nan_to_num(px, nan=-1e9), self.border_margin_px)
+        visible = in_front & self.intrinsics.in_image(np.nan_to_num(px, nan=-1e9))
+        if not visible.any():
+            return TagDetection.empty("not_found", self.tag_id, "no corner in the image")
+        reasons = [
+            f"p{k + 1} "
+            + (
+                "behind the camera"
+                if not in_front[k]
+                else f"outside the image or within {self.border_margin_px:g} px of its border"
+            )
+            for k in np.flatnonzero(~ok)
+        ]
+        det = TagDetection(
+            status="ok" if ok.all() else "partial",
+            corners_px=px,
+            depths=np.where(in_front, P[:, 2], np.nan),
+            corner_ok=ok,
+            tag_id=self.tag_id,
+            detail="; ".join(reasons),
+        )
+        return apply_noise(det, self.noise, rng)

@@ -1,0 +1,159 @@
+"""Time ``detect_tag`` (detection + refinement + depth) on rendered 640x480 RGB-D frames.
+
+Frames come from seeded random views of the tag (0.25-0.6 m, tilts up to 45 degrees, any
+in-plane rotation), rendered once before timing; only ``detect_tag`` is timed. Stage
+medians (ArUco with cornerSubPix, edge refinement, plane fit, occlusion test) are timed
+separately on the same frames.
+
+Usage:
+    python tools/bench_vision.py [--n 300] [--seed 0] [--json]
+"""
+
+from __future__ import annotations
+
+import ibvs_sim  # noqa: F401  (selects the EGL backend before MuJoCo is imported)
+
+# isort: split
+import argparse
+import json
+import sys
+import time
+from collections import Counter
+
+import cv2
+import mujoco
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ibvs_sim.frames import inv_T, make_T, transform_points
+from ibvs_sim.sim.freecam_scene import CAMERA, build_freecam_model, set_camera_pose
+from ibvs_sim.sim.render import RgbdRenderer
+from ibvs_sim.sim.target import TagSpec, corners_world
+from ibvs_sim.vision import DetectorOptions, detect_tag
+from ibvs_sim.vision.depth import check_occlusion, fit_tag_plane
+from ibvs_sim.vision.detector import TagDetector
+from ibvs_sim.vision.edges import refine_corners_by_edges
+
+
+def random_pose(rng: np.random.Generator) -> np.ndarray:
+    """Camera pose T_world_cv looking at a point near the face-up tag at the origin."""
+    tilt = np.arccos(rng.uniform(np.cos(np.radians(45.0)), 1.0))
+    az, roll = rng.uniform(0.0, 2 * np.pi, size=2)
+    R = (
+        Rotation.from_rotvec(tilt * np.array([np.cos(az), np.sin(az), 0.0])).as_matrix()
+        @ np.diag([1.0, -1.0, -1.0])
+        @ Rotation.from_rotvec([0.0, 0.0, roll]).as_matrix()
+    )
+    look = np.array([*rng.uniform(-0.04, 0.04, size=2), 0.0])
+    return make_T(R, look - rng.uniform(0.25, 0.6) * R[:, 2])
+
+
+def render_frames(n: int, seed: int) -> tuple[list, list, object]:
+    """``n`` frames (rgb, depth) with the whole tag in view, their true corners, intrinsics."""
+    side = TagSpec().side_m
+    model = build_freecam_model()
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(seed)
+    frames, truths = [], []
+    with RgbdRenderer(model, CAMERA) as renderer:
+        K = renderer.intrinsics
+        while len(frames) < n:
+            set_camera_pose(model, data, random_pose(rng))
+            T_cv_world = inv_T(renderer.T_world_cam(data))
+            px = K.project(transform_points(T_cv_world, corners_world(model, data, side)))
+            if not K.in_image(px, margin=15.0).all():
+                continue
+            frames.append(renderer.render(data))
+            truths.append(px)
+    return frames, truths, K
+
+
+def percentiles_ms(seconds: list[float]) -> dict[str, float]:
+    ms = 1e3 * np.asarray(seconds)
+    return {
+        "median_ms": float(np.median(ms)),
+        "p90_ms": float(np.percentile(ms, 90)),
+        "p99_ms": float(np.percentile(ms, 99)),
+        "mean_ms": float(ms.mean()),
+        "max_ms": float(ms.max()),
+    }
+
+
+def time_stages(frames: list, K: object) -> dict[str, float]:
+    """Median time (ms) of each pipeline stage on the frames."""
+    det = TagDetector(DetectorOptions())
+    opt = det.options.depth
+    t = {"gray_and_aruco": [], "edge_refinement": [], "plane_fit": [], "occlusion_test": []}
+    for rgb, depth in frames:
+        t0 = time.perf_counter()
+        corners = det.find_corners(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
+        t1 = time.perf_counter()
+        if corners is None:
+            continue
+        gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+        t1b = time.perf_counter()
+        refined = refine_corners_by_edges(gray, corners).corners
+        t2 = time.perf_counter()
+        plane = fit_tag_plane(depth, refined, K, opt)
+        t3 = time.perf_counter()
+        if plane.ok:
+            check_occlusion(depth, refined, K, plane, opt)
+        t4 = time.perf_counter()
+        t["gray_and_aruco"].append(t1 - t0)
+        t["edge_refinement"].append(t2 - t1b)
+        t["plane_fit"].append(t3 - t2)
+        t["occlusion_test"].append(t4 - t3)
+    return {k: float(1e3 * np.median(v)) for k, v in t.items()}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=300, help="number of frames (default 300)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the random views")
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    args = ap.parse_args(argv)
+    if args.n < 1:
+        print(f"error: --n must be >= 1, got {args.n}", file=sys.stderr)
+        return 2
+
+    frames, truths, K = render_frames(args.n, args.seed)
+    for rgb, depth in frames[:10]:  # warm up: build the cached detector, touch the code
+        detect_tag(rgb, depth, K)
+    times, statuses, errors = [], Counter(), []
+    for (rgb, depth), px in zip(frames, truths, strict=True):
+        t0 = time.perf_counter()
+        det = detect_tag(rgb, depth, K)
+        times.append(time.perf_counter() - t0)
+        statuses[det.status] += 1
+        errors.append(np.linalg.norm(det.corners_px - px, axis=1))
+    err = np.asarray(errors)
+    result = {
+        "frames": args.n,
+        "image": f"{K.width}x{K.height}",
+        "detect_tag": percentiles_ms(times),
+        "stage_median_ms": time_stages(frames, K),
+        "statuses": dict(statuses),
+        "corner_error_px": {"mean": float(np.nanmean(err)), "max": float(np.nanmax(err))},
+        "opencv": cv2.__version__,
+    }
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        d = result["detect_tag"]
+        print(
+            f"detect_tag on {args.n} rendered {result['image']} frames: median "
+            f"{d['median_ms']:.2f} ms, p90 {d['p90_ms']:.2f} ms, p99 {d['p99_ms']:.2f} ms, "
+            f"max {d['max_ms']:.2f} ms"
+        )
+        stages = ", ".join(f"{k} {v:.2f}" for k, v in result["stage_median_ms"].items())
+        print(f"stage medians (ms): {stages}")
+        e = result["corner_error_px"]
+        print(
+            f"statuses {dict(statuses)}; corner error mean {e['mean']:.3f} px, "
+            f"max {e['max']:.3f} px"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
