@@ -42,6 +42,109 @@ def _cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _controller_name(value: str) -> str:
+    from ibvs_sim.control import CONTROLLER_NAMES
+
+    key = value.strip().lower()
+    if key not in CONTROLLER_NAMES:
+        raise argparse.ArgumentTypeError(
+            f"unknown controller {value!r}; valid: {', '.join(CONTROLLER_NAMES)}"
+        )
+    return key
+
+
+def _positive_float(value: str) -> float:
+    try:
+        v = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{value!r} is not a number") from None
+    if not v > 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"{value!r} must be a positive number")
+    return v
+
+
+def _seed(value: str) -> int:
+    try:
+        v = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{value!r} is not an integer") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"{value!r} must be >= 0")
+    return v
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from ibvs_sim.jobs import run_job
+    from ibvs_sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    plots = Path(args.plots) if args.plots else None
+    tr, summary = run_job(
+        scenario,
+        args.controller,
+        oracle=True if args.oracle else None,
+        seed=args.seed,
+        duration_s=args.duration,
+        plots=plots,
+    )
+    if args.save:
+        tr.save(args.save)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        for k, v in summary.items():
+            print(f"{k:>24}: {v}")
+        if plots:
+            print(f"{'plots':>24}: {plots}")
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from ibvs_sim.jobs import COMPARE_CONTROLLERS, compare_table, run_job
+    from ibvs_sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    results = {}
+    for name in COMPARE_CONTROLLERS:
+        plots = Path(args.plots) / name if args.plots else None
+        _, results[name] = run_job(
+            scenario,
+            name,
+            oracle=True if args.oracle else None,
+            seed=args.seed,
+            duration_s=args.duration,
+            plots=plots,
+        )
+    if args.json:
+        print(json.dumps(results))
+    else:
+        print(compare_table(scenario.name, results))
+    return 0
+
+
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    from ibvs_sim.scenario import builtin_scenarios, load_scenario
+
+    for name, path in builtin_scenarios().items():
+        print(f"{name:<12} {load_scenario(path).description}")
+    return 0
+
+
+def _add_episode_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "scenario", nargs="?", default="test1", help="built-in name or TOML path (default: test1)"
+    )
+    p.add_argument(
+        "--oracle", action="store_true", help="exact projected features instead of rendering"
+    )
+    p.add_argument(
+        "--seed", type=_seed, default=None, help="sensor-noise seed (default: the scenario's)"
+    )
+    p.add_argument("--duration", type=_positive_float, default=None, help="simulated seconds")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("--plots", default=None, metavar="DIR", help="write PNG figures into DIR")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser (one subcommand per job)."""
     parser = _Parser(
@@ -49,6 +152,24 @@ def build_parser() -> argparse.ArgumentParser:
         description="Image-based visual servoing of a simulated UR3 with fuzzy adaptive MPC.",
     )
     sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
+
+    p = sub.add_parser("run", help="run one scenario with one controller (the default job)")
+    _add_episode_args(p)
+    p.add_argument(
+        "--controller",
+        type=_controller_name,
+        default="fampc",
+        help="fampc (default), mpc-l, mpc-h or ibvs",
+    )
+    p.add_argument("--save", default=None, metavar="FILE.npz", help="save the trajectory")
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("compare", help="run MPC-L, MPC-H, FAMPC and the classic law; Table 5")
+    _add_episode_args(p)
+    p.set_defaults(func=_cmd_compare)
+
+    p = sub.add_parser("scenarios", help="list the built-in scenarios")
+    p.set_defaults(func=_cmd_scenarios)
 
     p = sub.add_parser("render", help="render the default scene from the wrist camera")
     p.add_argument("--out", default="ibvs_render", help="output folder (default: ibvs_render)")
@@ -62,7 +183,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
-        args = parser.parse_args(["render"])
+        args = parser.parse_args(["run"])
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         return func(args)

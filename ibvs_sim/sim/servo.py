@@ -22,6 +22,9 @@ class VelocityServo:
     Args:
         model: Compiled scene containing the UR3 (``assets/ur3.xml``).
         data: The simulation's state; the servo steps it in place.
+        ramp_s: Time (s) over which each new command is ramped in from the previous one.
+        feedforward: Add the ramp's inertial torque ``M(q) qdd`` (computed-torque
+            feed-forward) while it lasts.
 
     Attributes:
         speed_limits: Joint speed limits (6,) rad/s; commands are clipped to them.
@@ -29,7 +32,17 @@ class VelocityServo:
         saturated: Whether the last command had to be clipped.
     """
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        ramp_s: float = 0.006,
+        feedforward: bool = True,
+    ) -> None:
+        self.feedforward = bool(feedforward)
+        if not np.isfinite(ramp_s) or ramp_s < 0:
+            raise ConfigError(f"ramp_s={ramp_s!r} must be a number of seconds >= 0")
+        self.ramp_s = float(ramp_s)
         self.model = model
         self.data = data
         self.speed_limits = joint_speed_limits(model)
@@ -68,9 +81,26 @@ class VelocityServo:
             The command actually applied (clipped to the speed limits), rad/s.
         """
         n = self.n_steps(duration)
+        start = self.data.ctrl[self._act].copy()
         applied = self.command(qdot_cmd)
-        for _ in range(n):
+        # Move the set-point to the new command over ramp_s (as a robot's speed command
+        # interpolates): a step would excite the coupled links at every period boundary.
+        n_ramp = max(1, round(self.ramp_s / self.dt))
+        # Feed the ramp's acceleration forward through the joint-space inertia, so the
+        # coupled links follow the set-point instead of being jolted by each other.
+        qdd = np.zeros(self.model.nv)
+        qdd[self._dof] = (applied - start) / (n_ramp * self.dt)
+        ff = np.zeros(self.model.nv)
+        for i in range(n):
+            if i < n_ramp:
+                self.data.ctrl[self._act] = start + (i + 1) / n_ramp * (applied - start)
+                if self.feedforward:
+                    mujoco.mj_mulM(self.model, self.data, ff, qdd)
+                    self.data.qfrc_applied[:] = ff
+            elif i == n_ramp:
+                self.data.qfrc_applied[:] = 0.0
             mujoco.mj_step(self.model, self.data)
+        self.data.qfrc_applied[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
         return applied
 

@@ -1,0 +1,352 @@
+"""Linear MPC of the feature dynamics as a QP on OSQP (Eq. 15-17, 23).
+
+At each step, with ``Y`` the stacked predictions and ``U`` the stacked velocity changes:
+
+    minimize    q ||Y - Y*||^2 + alpha^2 ||U||^2 + rho1 eps + rho2 eps^2
+    subject to  Y = Y0 + Phi U                      (prediction, Eq. 14)
+                y_min - eps <= Y <= y_max + eps     (output bounds, every predicted step)
+                v_min <= u(k+j) <= v_max            (velocity bounds)
+                -a Ts <= du(k+j) <= a Ts            (velocity-change bounds)
+                eps >= 0
+
+The single slack ``eps`` (px) softens the output bounds so the QP always has a solution;
+its linear penalty ``rho1`` makes it exact (zero whenever the hard problem is feasible and
+``rho1`` exceeds the bound multipliers). Internally ``U = D z`` with ``D`` the velocity-
+change bounds, so ``z`` is dimensionless in [-1, 1]. The problem is set up once; every
+step updates ``P``, ``q``, ``A``, ``l``, ``u`` with the same sparsity and warm starts.
+
+One row per predicted output carries its bounds. Over the box of ``z`` the row can only
+reach ``[min, max]`` of ``Phi_i D z``; a bound it cannot reach is redundant and is set to
+infinity (the row becomes loose when both are), which changes no solution but spares
+OSQP hundreds of iterations on inactive rows. The slack enters each row with the sign
+that softens its reachable bound. Only when a row can reach both bounds (the reachable
+set spans the whole window; not possible with the default bounds) is its second bound
+tightened by ``eps`` instead: still exact while the hard problem is feasible (``eps = 0``).
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+import time
+
+import numpy as np
+import osqp
+import scipy.sparse as spa
+from numpy.typing import ArrayLike, NDArray
+
+from ibvs_sim.camera import Intrinsics
+from ibvs_sim.control.config import ControllerConfig
+from ibvs_sim.control.prediction import HorizonPredictor, stack_phi
+from ibvs_sim.control.types import Controller, ControlOutput
+from ibvs_sim.errors import ConfigError
+
+_OSQP_OK = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+_INF = 1.0e30
+
+
+class AlphaPolicy(abc.ABC):
+    """Source of the input weight ``alpha`` from the predicted error level ``S`` (px)."""
+
+    def __init__(self, Ts: float) -> None:
+        self.Ts = float(Ts)
+        self._s_prev = math.nan
+
+    def reset(self) -> None:
+        """Forget the previous error level."""
+        self._s_prev = math.nan
+
+    def rate(self, S: float) -> float:
+        """``M = |S(k) - S(k-1)| / Ts`` (px/s), 0 on the first call; remembers ``S``."""
+        M = 0.0 if math.isnan(self._s_prev) else abs(S - self._s_prev) / self.Ts
+        self._s_prev = S
+        return M
+
+    @abc.abstractmethod
+    def __call__(self, S: float) -> tuple[float, float]:
+        """``(alpha, M)`` for the current error level."""
+
+
+class FixedAlpha(AlphaPolicy):
+    """A constant ``alpha`` (MPC-L, MPC-H); ``M`` is still reported."""
+
+    def __init__(self, alpha: float, Ts: float) -> None:
+        super().__init__(Ts)
+        if not (math.isfinite(alpha) and alpha >= 0):
+            raise ConfigError(f"alpha={alpha!r} must be a finite number >= 0")
+        self.alpha = float(alpha)
+
+    def __call__(self, S: float) -> tuple[float, float]:
+        return self.alpha, self.rate(S)
+
+
+class LinearMPC(Controller):
+    """Successively linearized MPC with a fixed or scheduled input weight.
+
+    Args:
+        config: Controller parameters.
+        intrinsics: Camera intrinsics.
+        alpha_policy: Source of ``alpha`` each step.
+        name: Name reported by the controller.
+        n_points: Number of feature points.
+    """
+
+    name = "mpc"
+
+    def __init__(
+        self,
+        config: ControllerConfig,
+        intrinsics: Intrinsics,
+        alpha_policy: AlphaPolicy,
+        *,
+        name: str | None = None,
+        n_points: int = 4,
+    ) -> None:
+        super().__init__(config, intrinsics, n_points)
+        if name is not None:
+            self.name = name
+        self.alpha_policy = alpha_policy
+        c = config
+        self.Np, self.Nc = c.Np, c.Nc
+        self.predictor = HorizonPredictor(intrinsics, c.Ts, c.Np, propagate_depth=c.propagate_depth)
+        self._ny = 2 * self.n_points
+        lo, hi = c.output_bounds(self.n_points)
+        self._y_lo = np.tile(lo, self.Np)  # (ny Np,)
+        self._y_hi = np.tile(hi, self.Np)
+        self._w = float(c.output_weight)
+        self._D = np.tile(self._du_max, self.Nc)  # (6 Nc,) scale of z
+        self._build_qp()
+        self.reset()
+
+    # QP layout ---------------------------------------------------------------------
+
+    def _build_qp(self) -> None:
+        c = self.config
+        ny, Np, Nc = self._ny, self.Np, self.Nc
+        nu = 6 * Nc
+        nz = nu + 1
+        nyp = ny * Np
+        self._nu, self._nz, self._nyp = nu, nz, nyp
+        r3 = nyp
+        r4 = r3 + nu
+        r5 = r4 + 6 * (Nc - 1)
+        m = r5 + 1
+        self._r3, self._r4, self._r5, self._m = r3, r4, r5, m
+
+        # Structural pattern of Phi: block (i, j) is nonzero for i >= j (0-based).
+        phi_mask = np.zeros((Np, ny, Nc, 6), dtype=bool)
+        for j in range(Nc):
+            phi_mask[j:, :, j, :] = True
+        phi_mask = phi_mask.reshape(nyp, nu)
+
+        A = np.zeros((m, nz))
+        mask = np.zeros((m, nz), dtype=bool)
+        A[:nyp, nu] = 1.0
+        mask[:nyp, :nu] = phi_mask
+        A[r3:r4, :nu] = np.eye(nu)
+        for j in range(1, Nc):
+            for n in range(j + 1):
+                A[r4 + 6 * (j - 1) : r4 + 6 * j, 6 * n : 6 * (n + 1)] = np.eye(6)
+        A[r5, nu] = 1.0
+        mask |= A != 0.0
+        self._A = A
+        csc = spa.csc_matrix(mask.astype(float))
+        csc.sort_indices()
+        self._a_rows = csc.indices.copy()
+        self._a_cols = np.repeat(np.arange(nz), np.diff(csc.indptr))
+        self._a_ind = (csc.indices.copy(), csc.indptr.copy())
+
+        pmask = np.triu(np.ones((nz, nz), dtype=bool))
+        pmask[:nu, nu] = False
+        pcsc = spa.csc_matrix(pmask.astype(float))
+        pcsc.sort_indices()
+        self._p_rows = pcsc.indices.copy()
+        self._p_cols = np.repeat(np.arange(nz), np.diff(pcsc.indptr))
+        self._p_ind = (pcsc.indices.copy(), pcsc.indptr.copy())
+        self._P = np.zeros((nz, nz))
+        self._P[nu, nu] = 2.0 * c.slack_quadratic
+
+        self._q = np.zeros(nz)
+        self._q[nu] = c.slack_weight
+        self._l = np.full(m, -_INF)
+        self._u = np.full(m, _INF)
+        self._l[r3:r4] = -1.0
+        self._u[r3:r4] = 1.0
+        self._l[r5] = 0.0
+        self._zlo = -np.ones(nu)
+        self._zhi = np.ones(nu)
+        self._reach_margin = 1.0e-6  # px
+
+        # Set up at a nominal operating point (the factorization pattern is what matters).
+        side = 60.0
+        cx, cy = self.intrinsics.cx, self.intrinsics.cy
+        base = np.array([[side, side], [side, -side], [-side, -side], [-side, side]])
+        reps = -(-self.n_points // 4)
+        p_nom = np.tile(base, (reps, 1))[: self.n_points] + np.array([cx, cy])
+        z_nom = np.full(self.n_points, self.intrinsics.fx * 0.1 / (2 * side))
+        G, Y0 = self.predictor.predict(p_nom, z_nom, np.zeros(6))
+        self._fill(
+            G,
+            Y0,
+            np.broadcast_to(p_nom.reshape(1, -1), Y0.shape),
+            0.5 * (c.alpha_low + c.alpha_high),
+        )
+        P0 = spa.csc_matrix((self._P[self._p_rows, self._p_cols], *self._p_ind), shape=(nz, nz))
+        A0 = spa.csc_matrix((self._A[self._a_rows, self._a_cols], *self._a_ind), shape=(m, nz))
+        self._solver = osqp.OSQP()
+        self._solver.setup(
+            P0,
+            self._q,
+            A0,
+            self._l,
+            self._u,
+            verbose=False,
+            eps_abs=c.osqp_eps_abs,
+            eps_rel=c.osqp_eps_rel,
+            max_iter=int(c.osqp_max_iter),
+            polishing=False,
+            warm_starting=True,
+            # z is already normalized by the velocity-change bounds; OSQP's equilibration,
+            # frozen at setup while P and A change every step, slowed convergence
+            # (hundreds of iterations at p99), so it is off.
+            scaling=0,
+            check_termination=5,
+            adaptive_rho_interval=50,
+        )
+
+    def _fill(
+        self,
+        G: NDArray[np.float64],
+        Y0: NDArray[np.float64],
+        ref: NDArray[np.float64],
+        alpha: float,
+    ) -> NDArray[np.float64]:
+        """Write this step's QP data into the dense work arrays; returns ``Phi D`` (ny Np, nu)."""
+        nu, nyp = self._nu, self._nyp
+        Phis = stack_phi(G, self.Nc) * self._D  # (ny Np, nu)
+        e0 = (Y0 - ref).reshape(-1)  # (ny Np,)
+        w = self._w
+        H = Phis.T @ Phis
+        H *= 2.0 * w
+        H[np.diag_indices(nu)] += (2.0 * alpha * alpha) * self._D * self._D
+        self._P[:nu, :nu] = H
+        self._q[:nu] = (2.0 * w) * (Phis.T @ e0)
+        self._A[:nyp, :nu] = Phis
+        # Velocity bounds in z units: block 0 meets the velocity-change box directly.
+        up = self._u_prev
+        vlo = (-self._twist_max - up) / self._du_max
+        vhi = (self._twist_max - up) / self._du_max
+        zlo = self._zlo
+        zhi = self._zhi
+        np.maximum(-1.0, vlo, out=zlo[:6])
+        np.minimum(1.0, vhi, out=zhi[:6])
+        r3 = self._r3
+        self._l[r3 : r3 + nu] = zlo
+        self._u[r3 : r3 + nu] = zhi
+        if self.Nc > 1:
+            r4 = self._r4
+            self._l[r4 : self._r5] = np.tile(vlo, self.Nc - 1)
+            self._u[r4 : self._r5] = np.tile(vhi, self.Nc - 1)
+        # Reachable range of every output row over the z box; unreachable bounds drop.
+        a = Phis * zlo
+        b = Phis * zhi
+        reach_lo = np.minimum(a, b).sum(axis=1)
+        reach_hi = np.maximum(a, b).sum(axis=1)
+        y0 = Y0.reshape(-1)
+        lo = self._y_lo - y0
+        hi = self._y_hi - y0
+        need_lo = reach_lo <= lo + self._reach_margin
+        need_hi = reach_hi >= hi - self._reach_margin
+        self._l[:nyp] = np.where(need_lo, lo, -_INF)
+        self._u[:nyp] = np.where(need_hi, hi, _INF)
+        # slack sign: +1 softens the lower bound, -1 the upper one
+        self._A[:nyp, nu] = np.where(need_hi & ~need_lo, -1.0, 1.0)
+        return Phis
+
+    # Controller API ----------------------------------------------------------------
+
+    def reset(self, u_prev: ArrayLike | None = None) -> None:
+        """Set the previous command (zero by default); clear the weight's memory and warm start."""
+        self._u_prev = self._initial_command(u_prev)
+        self.alpha_policy.reset()
+        self._solver.warm_start(x=np.zeros(self._nz), y=np.zeros(self._m))
+
+    def step(self, features: ArrayLike, depths: ArrayLike, desired: ArrayLike) -> ControlOutput:
+        """One MPC step (see :meth:`Controller.step`)."""
+        t0 = time.perf_counter()
+        p, Z, ref, usable = self._parse(features, depths, desired, self.Np)
+        if not usable:
+            return self._fallback(
+                t0, "invalid measurement", None, None, math.nan, math.nan, math.nan
+            )
+        up = self._u_prev
+        G, Y0 = self.predictor.predict(p, Z, up)  # (Np, ny, 6), (Np, ny)
+        S = float(np.abs(ref - Y0).sum()) / self.Np
+        alpha, M = self.alpha_policy(S)
+        Phis = self._fill(G, Y0, ref, alpha)
+        solver = self._solver
+        solver.update(
+            q=self._q,
+            l=self._l,
+            u=self._u,
+            Px=self._P[self._p_rows, self._p_cols],
+            Ax=self._A[self._a_rows, self._a_cols],
+        )
+        res = solver.solve(raise_error=False)
+        info = res.info
+        if info.status_val not in _OSQP_OK or not np.isfinite(res.x).all():
+            solver.warm_start(x=np.zeros(self._nz), y=np.zeros(self._m))
+            return self._fallback(t0, info.status, G, Y0, alpha, S, M, int(info.iter))
+        nu = self._nu
+        z = res.x
+        slack = max(0.0, float(z[nu]))
+        u_raw = up + self._D[:6] * z[:6]
+        u_cmd, clip = self._clip_command(u_raw)
+        U = self._D * z[:nu]
+        U[:6] = u_cmd - up
+        predicted = Y0 + (Phis @ (U / self._D)).reshape(self.Np, self._ny)
+        self._u_prev = u_cmd
+        status = "soft" if slack > self.config.slack_tol_px else "ok"
+        return ControlOutput(
+            twist=u_cmd.copy(),
+            status=status,
+            alpha=alpha,
+            S=S,
+            M=M,
+            predicted=predicted,
+            solve_time_s=time.perf_counter() - t0,
+            slack=slack,
+            solver_status=info.status,
+            iterations=int(info.iter),
+            clip=clip,
+        )
+
+    def _fallback(
+        self,
+        t0: float,
+        reason: str,
+        G: NDArray[np.float64] | None,
+        Y0: NDArray[np.float64] | None,
+        alpha: float,
+        S: float,
+        M: float,
+        iterations: int = 0,
+    ) -> ControlOutput:
+        u = self._decelerate()
+        if G is not None and Y0 is not None:
+            predicted = Y0 + G @ (u - self._u_prev)
+        else:
+            predicted = np.full((self.Np, self._ny), np.nan)
+        self._u_prev = u
+        return ControlOutput(
+            twist=u.copy(),
+            status="fallback",
+            alpha=alpha,
+            S=S,
+            M=M,
+            predicted=predicted,
+            solve_time_s=time.perf_counter() - t0,
+            slack=math.nan,
+            solver_status=reason,
+            iterations=iterations,
+        )

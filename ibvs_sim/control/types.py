@@ -1,0 +1,168 @@
+"""The controller interface and its diagnostic result.
+
+Every controller maps the measured features and depths of one control period to a
+camera twist in the OpenCV camera frame, ``[vx, vy, vz, wx, wy, wz]`` (m/s, rad/s),
+and keeps whatever memory it needs (the previous command, warm starts) between calls.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ibvs_sim.camera import Intrinsics
+from ibvs_sim.control.config import ControllerConfig
+from ibvs_sim.errors import ConfigError
+
+#: Values of :attr:`ControlOutput.status`.
+STATUSES = ("ok", "soft", "fallback")
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """One control step's command and diagnostics.
+
+    Attributes:
+        twist: Commanded camera twist (6,), OpenCV camera frame, m/s and rad/s.
+        status: "ok" (solved, output bounds held), "soft" (solved with a positive
+            output-bound slack) or "fallback" (no usable solution: the previous command
+            was decelerated toward zero within the velocity-change bounds).
+        alpha: Input weight used this step (nan for controllers without one).
+        S: Predicted error level of Eq. 22 (px), nan where not computed.
+        M: Its rate ``|S(k) - S(k-1)| / Ts`` (px/s), nan where not computed.
+        predicted: Predicted features ``y(k+1|k) .. y(k+Np|k)`` (Np, 2N), px, under the
+            returned command (nan when no prediction was possible).
+        solve_time_s: Wall time of the whole step (linearize, predict, weight, solve), s.
+        slack: Output-bound slack of the solution (px); 0 when the bounds hold.
+        solver_status: The solver's own status text ("solved", "max iterations reached",
+            ...), or a short reason for a fallback.
+        iterations: Solver iterations (0 where no iterative solver ran).
+        clip: Largest correction (m/s or rad/s) applied when clipping the solver's command
+            into the velocity and velocity-change bounds (solver tolerance).
+    """
+
+    twist: NDArray[np.float64]
+    status: str
+    alpha: float = math.nan
+    S: float = math.nan
+    M: float = math.nan
+    predicted: NDArray[np.float64] | None = None
+    solve_time_s: float = 0.0
+    slack: float = 0.0
+    solver_status: str = ""
+    iterations: int = 0
+    clip: float = 0.0
+
+
+class Controller(abc.ABC):
+    """Base of every visual-servo controller.
+
+    Args:
+        config: Controller parameters.
+        intrinsics: Camera intrinsics.
+        n_points: Number of feature points.
+    """
+
+    #: Name used by :func:`ibvs_sim.control.make_controller`.
+    name: str = "controller"
+
+    def __init__(self, config: ControllerConfig, intrinsics: Intrinsics, n_points: int = 4) -> None:
+        if not isinstance(config, ControllerConfig):
+            raise ConfigError(f"config must be a ControllerConfig, got {type(config).__name__}")
+        if not isinstance(intrinsics, Intrinsics):
+            raise ConfigError(f"intrinsics must be an Intrinsics, got {type(intrinsics).__name__}")
+        if int(n_points) != n_points or n_points < 1:
+            raise ConfigError(f"n_points={n_points!r} must be a positive integer")
+        self.config = config
+        self.intrinsics = intrinsics
+        self.n_points = int(n_points)
+        self._twist_max = config.twist_max
+        self._du_max = config.du_max
+        self._u_prev = np.zeros(6)
+
+    @property
+    def u_prev(self) -> NDArray[np.float64]:
+        """The last command (6,) (zero after :meth:`reset`)."""
+        return self._u_prev.copy()
+
+    @abc.abstractmethod
+    def reset(self, u_prev: ArrayLike | None = None) -> None:
+        """Forget every internal memory and start from the previous command ``u_prev``.
+
+        Args:
+            u_prev: The twist (6,) in force before the first step (zero when None); it
+                must lie within the speed bounds.
+        """
+
+    @abc.abstractmethod
+    def step(self, features: ArrayLike, depths: ArrayLike, desired: ArrayLike) -> ControlOutput:
+        """Command for one control period.
+
+        Args:
+            features: Measured features (N, 2) in order p1..pN, px.
+            depths: Measured depths (N,), m.
+            desired: Desired features (N, 2), or a reference over the horizon (Np, N, 2), px.
+        """
+
+    # helpers shared by the implementations
+
+    def _initial_command(self, u_prev: ArrayLike | None) -> NDArray[np.float64]:
+        """Validated starting command (6,)."""
+        if u_prev is None:
+            return np.zeros(6)
+        u = np.asarray(u_prev, dtype=float).reshape(-1)
+        if u.shape != (6,) or not np.isfinite(u).all():
+            raise ConfigError(f"u_prev must be 6 finite numbers, got {np.asarray(u_prev).tolist()}")
+        if np.any(np.abs(u) > self._twist_max * (1.0 + 1e-12)):
+            raise ConfigError(
+                f"u_prev={u.tolist()} exceeds the speed bounds {self._twist_max.tolist()}"
+            )
+        return np.clip(u, -self._twist_max, self._twist_max)
+
+    def _parse(
+        self, features: ArrayLike, depths: ArrayLike, desired: ArrayLike, Np: int
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], bool]:
+        """Features (N, 2), depths (N,), reference (Np, 2N) and whether the data are usable.
+
+        Shape errors raise :class:`ConfigError`; non-finite values or non-positive depths
+        (a lost detection) only make the data unusable, so the caller falls back.
+        """
+        n = self.n_points
+        p = np.asarray(features, dtype=float)
+        if p.shape != (n, 2):
+            if p.size != 2 * n:
+                raise ConfigError(f"features must have shape ({n}, 2), got {p.shape}")
+            p = p.reshape(n, 2)
+        z = np.asarray(depths, dtype=float)
+        if z.shape != (n,):
+            if z.size != n:
+                raise ConfigError(f"depths must have shape ({n},), got {z.shape}")
+            z = z.reshape(n)
+        d = np.asarray(desired, dtype=float)
+        if d.size == 2 * n:
+            ref = np.broadcast_to(d.reshape(1, 2 * n), (Np, 2 * n))
+        elif d.size == 2 * n * Np:
+            ref = d.reshape(Np, 2 * n)
+        else:
+            raise ConfigError(f"desired must have shape ({n}, 2) or ({Np}, {n}, 2), got {d.shape}")
+        ok = bool(np.isfinite(p).all() and np.isfinite(z).all() and (z > 0.0).all())
+        ok = ok and bool(np.isfinite(ref).all())
+        return p, z, ref, ok
+
+    def _decelerate(self) -> NDArray[np.float64]:
+        """The previous command moved toward zero by at most the velocity-change bound."""
+        u = self._u_prev
+        return np.clip(
+            u - np.clip(u, -self._du_max, self._du_max), -self._twist_max, self._twist_max
+        )
+
+    def _clip_command(self, u_raw: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
+        """Command clipped into the velocity-change box around ``u_prev`` and the speed box."""
+        up = self._u_prev
+        du = np.clip(u_raw - up, -self._du_max, self._du_max)
+        u = np.clip(up + du, -self._twist_max, self._twist_max)
+        return u, float(np.abs(u - u_raw).max())

@@ -1,0 +1,99 @@
+"""The jobs behind the command line: run one episode, compare controllers."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from ibvs_sim.paper import TABLE5
+from ibvs_sim.progress import ProgressBar
+from ibvs_sim.scenario import Scenario
+from ibvs_sim.trajectory import Trajectory
+
+#: Keys of ``ibvs-sim run --json``, in order.
+RUN_KEYS = (
+    "scenario",
+    "controller",
+    "converged",
+    "rt_s",
+    "itae",
+    "mse",
+    "final_error_px",
+    "visibility_violation_px",
+    "max_linear_speed",
+    "max_angular_speed",
+    "max_linear_accel",
+    "max_angular_accel",
+    "sim_time_s",
+    "wall_time_s",
+)
+#: Controllers of ``compare``: the paper's three, then the classic law.
+COMPARE_CONTROLLERS = ("mpc-l", "mpc-h", "fampc", "ibvs")
+
+
+def run_summary(tr: Trajectory) -> dict[str, Any]:
+    """The ``run --json`` object of a trajectory."""
+    m = tr.metrics().as_dict()
+    out = {"scenario": tr.meta["scenario"], "controller": tr.meta["controller"], **m}
+    out["sim_time_s"] = tr.meta["sim_time_s"]
+    out["wall_time_s"] = round(tr.meta["wall_time_s"], 4)
+    return {k: out[k] for k in RUN_KEYS}
+
+
+def run_job(
+    scenario: Scenario,
+    controller: str,
+    *,
+    oracle: bool | None,
+    seed: int | None,
+    duration_s: float | None,
+    plots: Path | None = None,
+    progress: bool | None = None,
+) -> tuple[Trajectory, dict[str, Any]]:
+    """Run one episode (with a progress bar on a terminal) and optionally write figures."""
+    from ibvs_sim.runner import run_scenario
+
+    bar = ProgressBar(f"{scenario.name}/{controller}", enabled=progress)
+    tr = run_scenario(
+        scenario, controller, oracle=oracle, seed=seed, duration_s=duration_s, progress=bar
+    )
+    if plots is not None:
+        from ibvs_sim.control.fuzzy import FuzzyAlphaTable
+        from ibvs_sim.plots import save_run_plots
+
+        table = FuzzyAlphaTable.from_config(scenario.controller)
+        save_run_plots(tr, plots, alpha_fn=table if controller == "fampc" else None)
+    return tr, run_summary(tr)
+
+
+def _fmt(v: Any, nd: int = 3) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.{nd}f}"
+    return str(v)
+
+
+def compare_table(scenario_name: str, results: dict[str, dict[str, Any]]) -> str:
+    """Text table: our indices per controller beside the paper's Table 5 values."""
+    paper = TABLE5.get(scenario_name, {})
+    head = (
+        f"{'controller':<10} {'RT s':>7} {'ITAE':>9} {'MSE px2':>8} {'final px':>8} "
+        f"{'viol px':>7} {'max v':>6} {'max w':>6} | {'paper RT':>8} {'ITAE':>9} {'MSE':>7}"
+    )
+    lines = [f"scenario {scenario_name}", head, "-" * len(head)]
+    for name, r in results.items():
+        p = paper.get(name, {})
+        lines.append(
+            f"{name:<10} {_fmt(r['rt_s'], 2):>7} {_fmt(r['itae'], 1):>9} {_fmt(r['mse'], 2):>8} "
+            f"{_fmt(r['final_error_px'], 2):>8} {_fmt(r['visibility_violation_px'], 1):>7} "
+            f"{_fmt(r['max_linear_speed'], 3):>6} {_fmt(r['max_angular_speed'], 3):>6} | "
+            f"{_fmt(p.get('rt_s'), 2):>8} {_fmt(p.get('itae'), 1):>9} {_fmt(p.get('mse'), 2):>7}"
+        )
+    lines.append(
+        "RT: settling time to 5 % of the initial mean pixel error; ITAE over 10 s (px s^2); "
+        "MSE over 5 s after RT (px^2). Paper: real UR3 (Table 5)."
+    )
+    return "\n".join(lines)

@@ -1,0 +1,266 @@
+"""The multi-rate closed loop: physics at 2 ms, camera and controller at Ts.
+
+One control step k (time ``t = k Ts``):
+
+1. the sensor takes a measurement of the current state (rendered RGB-D + detection, or the
+   exact projection) and queues it;
+2. the controller gets the measurement taken ``latency_steps`` periods earlier (the
+   oldest one during the first steps); a lost or invalid one is passed as NaN, so the
+   controller decelerates its previous command to zero within the velocity-change bounds
+   and resumes servoing when the tag is seen again;
+3. the IK turns the camera twist into joint velocities;
+4. the velocity servo holds them for Ts of physics (Ts / 2 ms steps).
+
+Everything is recorded in a :class:`~ibvs_sim.trajectory.Trajectory`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import asdict
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from ibvs_sim.control import make_controller
+from ibvs_sim.errors import ConfigError
+from ibvs_sim.frames import T_world_cv_from_mjcam, body_twist_between
+from ibvs_sim.ik import CameraTwistIK, manipulability, site_body_jacobian
+from ibvs_sim.scenario import Scenario
+from ibvs_sim.setup_pose import initial_state
+from ibvs_sim.sim.render import RgbdRenderer
+from ibvs_sim.sim.scene import CAMERA, build_scene, set_joint_positions, set_tag_pose
+from ibvs_sim.sim.servo import VelocityServo
+from ibvs_sim.sim.target import TagSpec
+from ibvs_sim.sim.ur3 import CAMERA_SITE, JOINT_NAMES, joint_speed_limits
+from ibvs_sim.trajectory import Trajectory
+from ibvs_sim.vision import NoiseConfig, OracleFeatureSource, RenderedFeatureSource, TagDetection
+
+#: Called after every step with (step index, number of steps).
+ProgressFn = Callable[[int, int], None]
+#: Target motion: time (s) -> ``T_world_tag`` (4, 4), or None for a fixed target.
+TargetMotion = Callable[[float], NDArray[np.float64]]
+#: Called after every step with the loop and the step index (recording hooks).
+StepHook = Callable[["ServoLoop", int], None]
+
+
+class ServoLoop:
+    """The simulated robot, its sensor and a controller, wired together.
+
+    Args:
+        scenario: The scenario to run.
+        controller: Controller name (see :data:`ibvs_sim.control.CONTROLLER_NAMES`).
+        oracle: Use the exact projection instead of rendering and detecting.
+        seed: Seed of the sensor noise (the scenario's when None).
+        target_motion: Optional moving-target trajectory.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        controller: str = "fampc",
+        *,
+        oracle: bool | None = None,
+        seed: int | None = None,
+        target_motion: TargetMotion | None = None,
+    ) -> None:
+        self.scenario = scenario
+        self.controller_name = controller
+        self.controller = make_controller(controller, scenario.controller, scenario.intrinsics)
+        self.oracle = scenario.sensor.source == "oracle" if oracle is None else bool(oracle)
+        self.seed = scenario.seed if seed is None else int(seed)
+        self.rng = np.random.default_rng(self.seed)
+        self.target_motion = target_motion
+        self.Ts = scenario.controller.Ts
+        T_world_tag, q0 = initial_state(scenario)
+        self.tag = TagSpec(side_m=scenario.target.side_m)
+        self.model = build_scene(self.tag, T_world_tag, intrinsics=scenario.intrinsics)
+        self.data = mujoco.MjData(self.model)
+        set_joint_positions(self.model, self.data, q0)
+        if target_motion is not None:
+            set_tag_pose(self.model, self.data, target_motion(0.0))
+        self.servo = VelocityServo(self.model, self.data)
+        self.servo.n_steps(self.Ts)  # Ts must be a multiple of the physics step
+        limits = dict(zip(JOINT_NAMES, joint_speed_limits(self.model), strict=True))
+        self.ik = CameraTwistIK(self.model, CAMERA_SITE, limits, scenario.ik)
+        s = scenario.sensor
+        noise = NoiseConfig(s.pixel_noise_px, s.depth_noise_k_per_m, s.drop_probability)
+        self.renderer: RgbdRenderer | None = None
+        if self.oracle:
+            self.source = OracleFeatureSource(
+                self.model, CAMERA, self.tag.side_m, scenario.intrinsics, noise
+            )
+        else:
+            self.renderer = RgbdRenderer(self.model, CAMERA)
+            self.source = RenderedFeatureSource(self.renderer, self.tag.side_m, noise=noise)
+        self._exact = OracleFeatureSource(self.model, CAMERA, self.tag.side_m, scenario.intrinsics)
+        self._cam_id = self.model.camera(CAMERA).id
+        self._site_id = self.model.site(CAMERA_SITE).id
+        self.last_measurement: TagDetection | None = None
+        self.last_output = None
+
+    def close(self) -> None:
+        """Free the renderer's GL context."""
+        if self.renderer is not None:
+            self.renderer.close()
+            self.renderer = None
+
+    def __enter__(self) -> ServoLoop:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def camera_pose(self) -> NDArray[np.float64]:
+        """``T_world_cam`` (4, 4) of the wrist camera's OpenCV frame now."""
+        return T_world_cv_from_mjcam(
+            self.data.cam_xpos[self._cam_id], self.data.cam_xmat[self._cam_id]
+        )
+
+    def run(
+        self,
+        duration_s: float | None = None,
+        progress: ProgressFn | None = None,
+        on_step: StepHook | None = None,
+    ) -> Trajectory:
+        """Run the loop and return its trajectory.
+
+        Args:
+            duration_s: Simulated time (s); the scenario's when None.
+            progress: Progress callback.
+            on_step: Called after each step (e.g. to record it).
+        """
+        sc = self.scenario
+        duration = sc.duration_s if duration_s is None else float(duration_s)
+        if not np.isfinite(duration) or duration < self.Ts:
+            raise ConfigError(f"duration={duration!r} s must be at least one period ({self.Ts} s)")
+        n = round(duration / self.Ts)
+        Np = sc.controller.Np
+        desired = sc.desired_px
+        rec: dict[str, list] = {k: [] for k in _FIELDS}
+        queue: deque[TagDetection] = deque(maxlen=sc.sensor.latency_steps + 1)
+        self.controller.reset()
+        wall0 = time.perf_counter()
+        for k in range(n):
+            t = k * self.Ts
+            if self.target_motion is not None:
+                set_tag_pose(self.model, self.data, self.target_motion(t))
+            queue.append(self.source.measure(self.data, self.rng))
+            meas = queue[0]
+            self.last_measurement = meas
+            if meas.status == "ok":
+                feats, deps = meas.corners_px, meas.depths
+            else:
+                feats, deps = np.full((4, 2), np.nan), np.full(4, np.nan)
+            out = self.controller.step(feats, deps, desired)
+            self.last_output = out
+            q = self.servo.q.copy()
+            T0 = self.camera_pose()
+            exact = self._exact.true_corners(self.data)
+            jac = site_body_jacobian(self.model, self.data, self._site_id)
+            qdot = self.ik.solve(q, out.twist, self.Ts)
+            applied = self.servo.step(qdot, self.Ts)
+            T1 = self.camera_pose()
+            rec["t"].append(t)
+            rec["features"].append(feats)
+            rec["depths"].append(deps)
+            rec["features_true"].append(sc.intrinsics.project(exact))
+            rec["depths_true"].append(exact[:, 2])
+            rec["detection_status"].append(meas.status)
+            rec["control_status"].append(out.status)
+            rec["twist_cmd"].append(out.twist)
+            rec["twist_measured"].append(body_twist_between(T0, T1, self.Ts))
+            rec["alpha"].append(out.alpha)
+            rec["S"].append(out.S)
+            rec["M"].append(out.M)
+            pred = out.predicted if out.predicted is not None else np.full((Np, 8), np.nan)
+            rec["predicted"].append(pred)
+            rec["solve_time_s"].append(out.solve_time_s)
+            rec["slack"].append(out.slack)
+            rec["q"].append(q)
+            rec["qdot"].append(applied)
+            rec["manipulability"].append(manipulability(jac))
+            rec["T_world_cam"].append(T0)
+            rec["T_world_tag"].append(self._tag_pose())
+            if on_step is not None:
+                on_step(self, k)
+            if progress is not None:
+                progress(k + 1, n)
+        wall = time.perf_counter() - wall0
+        cfg = sc.controller
+        meta = {
+            "scenario": sc.name,
+            "controller": self.controller_name,
+            "seed": self.seed,
+            "oracle": self.oracle,
+            "Ts": self.Ts,
+            "u_min_px": cfg.u_min_px,
+            "u_max_px": cfg.u_max_px,
+            "v_min_px": cfg.v_min_px,
+            "v_max_px": cfg.v_max_px,
+            "v_max": cfg.v_max,
+            "w_max": cfg.w_max,
+            "a_lin_max": cfg.a_lin_max,
+            "a_ang_max": cfg.a_ang_max,
+            "latency_steps": sc.sensor.latency_steps,
+            "sensor": asdict(sc.sensor),
+            "sim_time_s": n * self.Ts,
+            "wall_time_s": wall,
+        }
+        arrays = {k: np.array(v) for k, v in rec.items()}
+        return Trajectory(desired=np.asarray(desired, dtype=float), meta=meta, **arrays)
+
+    def _tag_pose(self) -> NDArray[np.float64]:
+        bid = self.model.body("tag").id
+        T = np.eye(4)
+        T[:3, :3] = self.data.xmat[bid].reshape(3, 3)
+        T[:3, 3] = self.data.xpos[bid]
+        return T
+
+
+_FIELDS = (
+    "t",
+    "features",
+    "depths",
+    "features_true",
+    "depths_true",
+    "detection_status",
+    "control_status",
+    "twist_cmd",
+    "twist_measured",
+    "alpha",
+    "S",
+    "M",
+    "predicted",
+    "solve_time_s",
+    "slack",
+    "q",
+    "qdot",
+    "manipulability",
+    "T_world_cam",
+    "T_world_tag",
+)
+
+
+def run_scenario(
+    scenario: Scenario,
+    controller: str = "fampc",
+    *,
+    oracle: bool | None = None,
+    seed: int | None = None,
+    duration_s: float | None = None,
+    progress: ProgressFn | None = None,
+    target_motion: TargetMotion | None = None,
+    on_step: StepHook | None = None,
+) -> Trajectory:
+    """Build the loop, run it, free it: one episode."""
+    with ServoLoop(
+        scenario, controller, oracle=oracle, seed=seed, target_motion=target_motion
+    ) as loop:
+        return loop.run(duration_s, progress, on_step)
+
+
+__all__ = ["ServoLoop", "run_scenario"]
