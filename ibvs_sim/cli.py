@@ -7,6 +7,7 @@ backend) ends with one line on stderr, ``ibvs-sim: error: ...``, and exit status
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import sys
 from collections.abc import Callable, Sequence
@@ -15,6 +16,10 @@ from pathlib import Path
 from ibvs_sim.errors import IbvsSimError
 
 EXIT_USAGE = 2
+
+#: Modules that add a subcommand: each has ``register(subparsers)`` which adds its parser
+#: and sets ``func`` (taking the parsed namespace, returning the exit status).
+EXTRA_COMMANDS: tuple[str, ...] = ()
 
 
 class _Parser(argparse.ArgumentParser):
@@ -170,6 +175,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.set_defaults(func=_cmd_scenarios)
+
+    for name in EXTRA_COMMANDS:
+        importlib.import_module(name).register(sub)
 
     p = sub.add_parser("render", help="render the default scene from the wrist camera")
     p.add_argument("--out", default="ibvs_render", help="output folder (default: ibvs_render)")

@@ -76,12 +76,11 @@ class ServoLoop:
         self.target_motion = target_motion
         self.Ts = scenario.controller.Ts
         T_world_tag, q0 = initial_state(scenario)
+        self.T_world_tag0 = T_world_tag
+        self.q0 = q0
         self.tag = TagSpec(side_m=scenario.target.side_m)
         self.model = build_scene(self.tag, T_world_tag, intrinsics=scenario.intrinsics)
         self.data = mujoco.MjData(self.model)
-        set_joint_positions(self.model, self.data, q0)
-        if target_motion is not None:
-            set_tag_pose(self.model, self.data, target_motion(0.0))
         self.servo = VelocityServo(self.model, self.data)
         self.servo.n_steps(self.Ts)  # Ts must be a multiple of the physics step
         limits = dict(zip(JOINT_NAMES, joint_speed_limits(self.model), strict=True))
@@ -101,6 +100,57 @@ class ServoLoop:
         self._site_id = self.model.site(CAMERA_SITE).id
         self.last_measurement: TagDetection | None = None
         self.last_output = None
+        self._queue: deque[TagDetection] = deque(maxlen=scenario.sensor.latency_steps + 1)
+        self.k = 0
+        self.reset()
+
+    def reset(self, seed: int | None = None, q0: NDArray[np.float64] | None = None) -> None:
+        """Back to the initial state: joints at ``q0`` (the scenario's by default), target
+        at its start pose, empty sensor queue, controller reset, noise reseeded."""
+        if seed is not None:
+            self.seed = int(seed)
+        self.rng = np.random.default_rng(self.seed)
+        mujoco.mj_resetData(self.model, self.data)
+        set_tag_pose(self.model, self.data, self.T_world_tag0)
+        set_joint_positions(self.model, self.data, self.q0 if q0 is None else q0)
+        if self.target_motion is not None:
+            set_tag_pose(self.model, self.data, self.target_motion(0.0))
+        self.controller.reset()
+        self._queue.clear()
+        self.k = 0
+        self.last_measurement = None
+        self.last_output = None
+
+    @property
+    def t(self) -> float:
+        """Time of the current control step (s)."""
+        return self.k * self.Ts
+
+    def observe(self) -> TagDetection:
+        """Take this step's measurement and return the one the controller may use now
+        (taken ``latency_steps`` periods earlier; the oldest one at the start)."""
+        if self.target_motion is not None:
+            set_tag_pose(self.model, self.data, self.target_motion(self.t))
+        self._queue.append(self.source.measure(self.data, self.rng))
+        self.last_measurement = self._queue[0]
+        return self._queue[0]
+
+    def exact_corners(self) -> NDArray[np.float64]:
+        """Exact corners p1..p4 (4, 3) in the camera's OpenCV frame now (m)."""
+        return self._exact.true_corners(self.data)
+
+    def act(self, twist_cv: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Realise a camera twist for one period: IK, then Ts of physics.
+
+        Returns:
+            ``(qdot, twist_measured)``: the joint velocities applied (rad/s) and the camera
+            twist achieved over the period (OpenCV frame, from the simulated poses).
+        """
+        T0 = self.camera_pose()
+        qdot = self.ik.solve(self.servo.q, twist_cv, self.Ts)
+        applied = self.servo.step(qdot, self.Ts)
+        self.k += 1
+        return applied, body_twist_between(T0, self.camera_pose(), self.Ts)
 
     def close(self) -> None:
         """Free the renderer's GL context."""
@@ -141,16 +191,11 @@ class ServoLoop:
         Np = sc.controller.Np
         desired = sc.desired_px
         rec: dict[str, list] = {k: [] for k in _FIELDS}
-        queue: deque[TagDetection] = deque(maxlen=sc.sensor.latency_steps + 1)
-        self.controller.reset()
+        self.reset()
         wall0 = time.perf_counter()
         for k in range(n):
-            t = k * self.Ts
-            if self.target_motion is not None:
-                set_tag_pose(self.model, self.data, self.target_motion(t))
-            queue.append(self.source.measure(self.data, self.rng))
-            meas = queue[0]
-            self.last_measurement = meas
+            t = self.t
+            meas = self.observe()
             if meas.status == "ok":
                 feats, deps = meas.corners_px, meas.depths
             else:
@@ -159,11 +204,10 @@ class ServoLoop:
             self.last_output = out
             q = self.servo.q.copy()
             T0 = self.camera_pose()
-            exact = self._exact.true_corners(self.data)
+            exact = self.exact_corners()
             jac = site_body_jacobian(self.model, self.data, self._site_id)
-            qdot = self.ik.solve(q, out.twist, self.Ts)
-            applied = self.servo.step(qdot, self.Ts)
-            T1 = self.camera_pose()
+            tag_pose = self._tag_pose()
+            applied, twist_measured = self.act(out.twist)
             rec["t"].append(t)
             rec["features"].append(feats)
             rec["depths"].append(deps)
@@ -172,7 +216,7 @@ class ServoLoop:
             rec["detection_status"].append(meas.status)
             rec["control_status"].append(out.status)
             rec["twist_cmd"].append(out.twist)
-            rec["twist_measured"].append(body_twist_between(T0, T1, self.Ts))
+            rec["twist_measured"].append(twist_measured)
             rec["alpha"].append(out.alpha)
             rec["S"].append(out.S)
             rec["M"].append(out.M)
@@ -184,7 +228,7 @@ class ServoLoop:
             rec["qdot"].append(applied)
             rec["manipulability"].append(manipulability(jac))
             rec["T_world_cam"].append(T0)
-            rec["T_world_tag"].append(self._tag_pose())
+            rec["T_world_tag"].append(tag_pose)
             if on_step is not None:
                 on_step(self, k)
             if progress is not None:
