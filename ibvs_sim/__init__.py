@@ -15,3 +15,7 @@ if os.environ["MUJOCO_GL"] == "egl":
 __version__ = "0.1.0"
 
 __all__ = ["__version__"]
+
+from ibvs_sim.registration import register_envs as _register_envs
+
+_register_envs()

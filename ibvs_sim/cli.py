@@ -11,7 +11,9 @@ import importlib
 import json
 import sys
 from collections.abc import Callable, Sequence
+from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
+from typing import Any
 
 from ibvs_sim.errors import IbvsSimError
 
@@ -19,7 +21,7 @@ EXIT_USAGE = 2
 
 #: Modules that add a subcommand: each has ``register(subparsers)`` which adds its parser
 #: and sets ``func`` (taking the parsed namespace, returning the exit status).
-EXTRA_COMMANDS: tuple[str, ...] = ()
+EXTRA_COMMANDS: tuple[str, ...] = ("ibvs_sim.commands.sweep", "ibvs_sim.replay")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -84,14 +86,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario)
     plots = Path(args.plots) if args.plots else None
-    tr, summary = run_job(
-        scenario,
-        args.controller,
-        oracle=True if args.oracle else None,
-        seed=args.seed,
-        duration_s=args.duration,
-        plots=plots,
-    )
+    with _recording(args.record, [args.controller]) as rec:
+        tr, summary = run_job(
+            scenario,
+            args.controller,
+            oracle=True if args.oracle else None,
+            seed=args.seed,
+            duration_s=args.duration,
+            plots=plots,
+            recording=rec,
+        )
     if args.save:
         tr.save(args.save)
     if args.json:
@@ -101,7 +105,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print(f"{k:>24}: {v}")
         if plots:
             print(f"{'plots':>24}: {plots}")
+        if args.record:
+            print(f"{'recording':>24}: {args.record}")
     return 0
+
+
+def _recording(path: str | None, controllers: Sequence[str]) -> AbstractContextManager[Any]:
+    """The ``--record`` file for these controllers' episodes (a no-op context without one)."""
+    if not path:
+        return nullcontext()
+    from ibvs_sim.recording import Recording
+
+    return Recording(path, controllers)
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -110,20 +125,24 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario)
     results = {}
-    for name in COMPARE_CONTROLLERS:
-        plots = Path(args.plots) / name if args.plots else None
-        _, results[name] = run_job(
-            scenario,
-            name,
-            oracle=True if args.oracle else None,
-            seed=args.seed,
-            duration_s=args.duration,
-            plots=plots,
-        )
+    with _recording(args.record, COMPARE_CONTROLLERS) as rec:
+        for name in COMPARE_CONTROLLERS:
+            plots = Path(args.plots) / name if args.plots else None
+            _, results[name] = run_job(
+                scenario,
+                name,
+                oracle=True if args.oracle else None,
+                seed=args.seed,
+                duration_s=args.duration,
+                plots=plots,
+                recording=rec,
+            )
     if args.json:
         print(json.dumps(results))
     else:
         print(compare_table(scenario.name, results))
+        if args.record:
+            print(f"recording: {args.record}")
     return 0
 
 
@@ -148,6 +167,12 @@ def _add_episode_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=_positive_float, default=None, help="simulated seconds")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--plots", default=None, metavar="DIR", help="write PNG figures into DIR")
+    p.add_argument(
+        "--record",
+        default=None,
+        metavar="FILE.rrd",
+        help="record every step for the rerun viewer (see 'ibvs-sim replay')",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ibvs_sim.paper import TABLE5
 from ibvs_sim.progress import ProgressBar
 from ibvs_sim.scenario import Scenario
 from ibvs_sim.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from ibvs_sim.recording import Recording
 
 #: Keys of ``ibvs-sim run --json``, in order.
 RUN_KEYS = (
@@ -49,14 +52,22 @@ def run_job(
     duration_s: float | None,
     plots: Path | None = None,
     progress: bool | None = None,
+    recording: Recording | None = None,
 ) -> tuple[Trajectory, dict[str, Any]]:
-    """Run one episode (with a progress bar on a terminal) and optionally write figures."""
-    from ibvs_sim.runner import run_scenario
+    """Run one episode (with a progress bar on a terminal) and optionally write figures.
+
+    With a ``recording`` (:class:`ibvs_sim.recording.Recording`) every step goes into it.
+    """
+    from ibvs_sim.runner import ServoLoop, run_scenario
 
     bar = ProgressBar(f"{scenario.name}/{controller}", enabled=progress)
-    tr = run_scenario(
-        scenario, controller, oracle=oracle, seed=seed, duration_s=duration_s, progress=bar
-    )
+    if recording is None:
+        tr = run_scenario(
+            scenario, controller, oracle=oracle, seed=seed, duration_s=duration_s, progress=bar
+        )
+    else:
+        with ServoLoop(scenario, controller, oracle=oracle, seed=seed) as loop:
+            tr = recording.record(loop, duration_s, progress=bar)
     if plots is not None:
         from ibvs_sim.control.fuzzy import FuzzyAlphaTable
         from ibvs_sim.plots import save_run_plots

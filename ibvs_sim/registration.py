@@ -1,0 +1,26 @@
+"""Registration of the gymnasium environments, without importing MuJoCo.
+
+``register_envs()`` registers ``ibvs_sim/UR3Servo-v0`` (entry point
+``ibvs_sim.env:UR3ServoEnv``, imported only when an environment is made). It is idempotent
+and does nothing when gymnasium is not installed.
+"""
+
+from __future__ import annotations
+
+#: Id of the visual-servoing environment (see :mod:`ibvs_sim.env`).
+ENV_ID = "ibvs_sim/UR3Servo-v0"
+#: Entry point of :data:`ENV_ID`.
+ENTRY_POINT = "ibvs_sim.env:UR3ServoEnv"
+
+
+def register_envs() -> None:
+    """Register the package's environments with gymnasium (once)."""
+    try:
+        import gymnasium
+    except ImportError:  # gymnasium is optional for everything but the environment
+        return
+    if ENV_ID not in gymnasium.registry:
+        gymnasium.register(id=ENV_ID, entry_point=ENTRY_POINT)
+
+
+__all__ = ["ENTRY_POINT", "ENV_ID", "register_envs"]

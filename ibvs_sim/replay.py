@@ -1,0 +1,308 @@
+"""Read a run back from its ``.rrd`` recording, and the ``ibvs-sim replay`` command.
+
+:func:`read_recording` rebuilds, for each controller in the file, the
+:class:`~ibvs_sim.trajectory.Trajectory` of the recorded steps from the exact float64
+values of ``/{c}/data`` (see :mod:`ibvs_sim.recording`), so the metrics and figures of a
+run can be recomputed from the file alone and equal the runner's.
+
+``ibvs-sim replay FILE.rrd`` opens the rerun viewer on the file when a display is available
+(``DISPLAY`` or ``WAYLAND_DISPLAY`` set; otherwise it says so and exits with status 0);
+``--summary`` prints the metrics computed from the recording (``--json``: the object of
+``run --json`` plus ``status`` and ``steps``, or one such object per controller for a
+``compare`` recording), ``--plots DIR`` redraws the run's figures from it
+(``DIR/{controller}`` when the file holds several controllers).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from ibvs_sim.errors import ConfigError
+
+if TYPE_CHECKING:
+    from ibvs_sim.trajectory import Trajectory
+
+# numpy, rerun and the recording layout are imported where used: registering the
+# subcommand (every ``ibvs-sim`` start) stays cheap.
+
+_ROW_ID = "rerun.controls.RowId"
+#: Shape of one step of each numeric field (Np is filled in from the setup).
+_SHAPES: dict[str, tuple[int, ...]] = {
+    "t": (),
+    "features": (4, 2),
+    "depths": (4,),
+    "features_true": (4, 2),
+    "depths_true": (4,),
+    "twist_cmd": (6,),
+    "twist_measured": (6,),
+    "alpha": (),
+    "S": (),
+    "M": (),
+    "solve_time_s": (),
+    "slack": (),
+    "q": (6,),
+    "qdot": (6,),
+    "manipulability": (),
+    "T_world_cam": (4, 4),
+    "T_world_tag": (4, 4),
+}
+
+
+@dataclass
+class RecordedEpisode:
+    """One controller's episode as read from a recording.
+
+    Attributes:
+        controller: Controller name (the root of its entities).
+        status: "completed", "interrupted", "failed" or "running" (the writer stopped
+            without saying how the episode ended).
+        detail: Why it ended early (exception text), empty otherwise.
+        setup: Scenario, desired features, intrinsics and controller configuration.
+        trajectory: The recorded steps (None when no step was recorded).
+    """
+
+    controller: str
+    status: str
+    detail: str
+    setup: dict[str, Any]
+    trajectory: Trajectory | None
+
+    @property
+    def n_steps(self) -> int:
+        """Number of recorded control steps."""
+        return 0 if self.trajectory is None else len(self.trajectory.t)
+
+
+@dataclass
+class RecordingContents:
+    """Everything :func:`read_recording` found in a file.
+
+    Attributes:
+        path: The file.
+        controllers: Controllers declared when the file was opened, in order.
+        episodes: Episodes that have at least their start in the file, by controller.
+        truncated: The file ended in the middle of a message (the writer was killed).
+    """
+
+    path: Path
+    controllers: tuple[str, ...]
+    episodes: dict[str, RecordedEpisode] = field(default_factory=dict)
+    truncated: bool = False
+
+
+def _column(rb: Any, name: str) -> list[Any]:
+    return rb.column(name).to_pylist()
+
+
+def _last_static(rows: list[dict[str, Any]], key: str, default: Any = None) -> Any:
+    """The latest value of a static component (rows ordered by their rerun row id)."""
+    best, best_id = default, b""
+    for row in rows:
+        for rid, v in zip(row.get(_ROW_ID, []), row.get(key, []), strict=False):
+            if v and rid >= best_id:
+                best, best_id = v[0], rid
+    return best
+
+
+def read_recording(path: str | Path) -> RecordingContents:
+    """Read a recording written by :class:`ibvs_sim.recording.Recording`.
+
+    Raises:
+        ConfigError: The file is missing, not an ``.rrd`` recording, or not one of ours.
+    """
+    import rerun as rr
+
+    from ibvs_sim.recording import APP_ID
+
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"recording {str(path)!r} does not exist")
+    try:
+        reader = rr.chunk.RrdReader(str(path))
+        stores = [s for s in reader.recordings() if s.application_id == APP_ID]
+    except Exception as exc:  # the reader's own error types are not public
+        raise ConfigError(f"{str(path)!r} is not a readable .rrd file ({exc})") from None
+    if not stores:
+        raise ConfigError(f"{str(path)!r} holds no {APP_ID} recording")
+    static: dict[str, list[dict[str, Any]]] = {}
+    data: dict[str, list[Any]] = {}
+    truncated = False
+    try:
+        for ch in reader.stream(store=stores[0]):
+            ent = ch.entity_path
+            if ch.is_static and (ent == "/recording" or ent.endswith("/meta")):
+                static.setdefault(ent, []).append(ch.to_record_batch().to_pydict())
+            elif not ch.is_static and ent.endswith("/data"):
+                data.setdefault(ent[: -len("/data")], []).append(ch.to_record_batch())
+    except Exception:  # a file cut short by a killed writer: keep what was read
+        truncated = True
+    head = static.get("/recording")
+    if not head:
+        raise ConfigError(f"{str(path)!r} is not an ibvs_sim run recording (no /recording)")
+    controllers = tuple(json.loads(_last_static(head, "controllers", "[]")))
+    out = RecordingContents(path=path, controllers=controllers, truncated=truncated)
+    for c in controllers:
+        root = "/" + rr.escape_entity_path_part(c)
+        rows = static.get(f"{root}/meta")
+        if not rows:
+            continue
+        setup = json.loads(_last_static(rows, "setup", "{}"))
+        meta = json.loads(_last_static(rows, "meta", "{}"))
+        status = str(_last_static(rows, "status", "running"))
+        detail = str(_last_static(rows, "detail", ""))
+        tr = _trajectory(data.get(root, []), setup, meta)
+        if tr is not None and status == "running":
+            meta = dict(meta)
+            meta.setdefault("sim_time_s", len(tr.t) * float(setup["Ts"]))
+            meta.setdefault("wall_time_s", float("nan"))
+            tr.meta = meta
+        out.episodes[c] = RecordedEpisode(c, status, detail, setup, tr)
+    return out
+
+
+def _trajectory(
+    batches: list[Any], setup: dict[str, Any], meta: dict[str, Any]
+) -> Trajectory | None:
+    """Stack the per-step rows of ``/{c}/data`` (ordered by step) into a Trajectory."""
+    import numpy as np
+
+    from ibvs_sim.recording import NUMERIC_FIELDS, TEXT_FIELDS
+    from ibvs_sim.trajectory import Trajectory
+
+    steps: list[int] = []
+    cols: dict[str, list[Any]] = {k: [] for k in (*NUMERIC_FIELDS, *TEXT_FIELDS)}
+    for rb in batches:
+        steps.extend(_column(rb, "step"))
+        for k in cols:
+            cols[k].extend(_column(rb, k))
+    if not steps:
+        return None
+    # first row of each step (a flush interrupted half-way and resumed may repeat rows)
+    uniq, first = np.unique(np.asarray(steps), return_index=True)
+    if not np.array_equal(uniq, np.arange(len(uniq))):
+        raise ConfigError("the recording's steps are not 0, 1, 2, ... (a corrupt or merged file)")
+    order = first
+    Np = int(setup["Np"])
+    shapes = dict(_SHAPES, predicted=(Np, 8))
+    arrays: dict[str, Any] = {}
+    for k in NUMERIC_FIELDS:
+        rows = [cols[k][i] for i in order]
+        a = np.array(rows, dtype=np.float64).reshape((len(rows), *shapes[k]))
+        arrays[k] = a
+    for k in TEXT_FIELDS:
+        arrays[k] = np.array([cols[k][i][0] for i in order])
+    return Trajectory(desired=np.asarray(setup["desired"], dtype=float), meta=dict(meta), **arrays)
+
+
+# ------------------------------------------------------------------ command line
+
+
+def _display_available() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def _viewer_command(path: Path) -> list[str]:
+    exe = shutil.which("rerun")
+    if exe is None:
+        cand = Path(sys.executable).with_name("rerun")
+        exe = str(cand) if cand.exists() else None
+    if exe is None:
+        raise ConfigError("the rerun viewer ('rerun' from rerun-sdk) is not on PATH")
+    return [exe, str(path)]
+
+
+def _summaries(contents: RecordingContents) -> dict[str, dict[str, Any]]:
+    import numpy as np
+
+    from ibvs_sim.jobs import run_summary
+
+    out: dict[str, dict[str, Any]] = {}
+    for c, ep in contents.episodes.items():
+        if ep.trajectory is not None:
+            s = {
+                k: None if isinstance(v, float) and not np.isfinite(v) else v
+                for k, v in run_summary(ep.trajectory).items()
+            }
+            s["status"] = ep.status
+            s["steps"] = ep.n_steps
+            out[c] = s
+    return out
+
+
+def _alpha_fn(ep: RecordedEpisode) -> Any:
+    """The fuzzy weight table of a recorded FAMPC episode (None if it cannot be rebuilt)."""
+    if ep.controller != "fampc":
+        return None
+    from dataclasses import fields
+
+    from ibvs_sim.control.config import ControllerConfig
+    from ibvs_sim.control.fuzzy import FuzzyAlphaTable
+
+    raw = ep.setup.get("controller_config", {})
+    known = {f.name for f in fields(ControllerConfig)}
+    kw = {k: tuple(v) if isinstance(v, list) else v for k, v in raw.items() if k in known}
+    try:
+        return FuzzyAlphaTable.from_config(ControllerConfig(**kw))
+    except Exception:  # a config written by another version: skip only the surface
+        return None
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """``ibvs-sim replay``: viewer, summary or figures of a recording."""
+    contents = read_recording(args.file)
+    if args.summary or args.json:
+        summaries = _summaries(contents)
+        if args.json:
+            print(json.dumps(summaries if len(summaries) != 1 else next(iter(summaries.values()))))
+        else:
+            for c, ep in contents.episodes.items():
+                why = f" ({ep.detail})" if ep.detail else ""
+                print(f"{c}: {ep.status}, {ep.n_steps} steps{why}")
+                for k, v in summaries.get(c, {}).items():
+                    if k not in ("status", "steps"):
+                        print(f"{k:>24}: {v}")
+            if contents.truncated:
+                print("(the file ends mid-message: the writer was killed)")
+    if args.plots:
+        from ibvs_sim.plots import save_run_plots
+
+        eps = [ep for ep in contents.episodes.values() if ep.trajectory is not None]
+        for ep in eps:
+            out = Path(args.plots) / ep.controller if len(eps) > 1 else Path(args.plots)
+            save_run_plots(ep.trajectory, out, alpha_fn=_alpha_fn(ep))
+        if not args.json:
+            print(f"{'plots':>24}: {args.plots}")
+    if args.summary or args.json or args.plots:
+        return 0
+    if not _display_available():
+        sys.stderr.write(
+            "ibvs-sim: no display (DISPLAY and WAYLAND_DISPLAY are unset), so no viewer; "
+            f"use --summary or --plots DIR, or run 'rerun {args.file}' on a machine with one\n"
+        )
+        return 0
+    return subprocess.call(_viewer_command(Path(args.file)))
+
+
+def register(subparsers: Any) -> None:
+    """Add ``replay`` to the ``ibvs-sim`` subcommands."""
+    p = subparsers.add_parser(
+        "replay", help="open a run recording (.rrd) in the viewer, or summarize / plot it"
+    )
+    p.add_argument("file", metavar="FILE.rrd", help="a recording written with --record")
+    p.add_argument(
+        "--summary", action="store_true", help="print the metrics computed from the recording"
+    )
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument("--plots", default=None, metavar="DIR", help="redraw the run's figures")
+    p.set_defaults(func=cmd_replay)
+
+
+__all__ = ["RecordedEpisode", "RecordingContents", "cmd_replay", "read_recording", "register"]

@@ -1,0 +1,223 @@
+"""The gymnasium environment ``ibvs_sim/UR3Servo-v0``."""
+
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+import sys
+import warnings
+from functools import partial
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from ibvs_sim.env import UR3ServoEnv
+from ibvs_sim.perturb import PoseNoise
+from ibvs_sim.registration import ENV_ID, register_envs
+from ibvs_sim.scenario import load_scenario
+
+register_envs()
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _no_warnings(fn, *args, **kwargs) -> list[str]:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fn(*args, **kwargs)
+    return [str(w.message) for w in caught]
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"oracle": True, "render_mode": "rgb_array", "render_camera": "overview"},
+        {"oracle": False, "image_obs": True, "render_mode": "rgb_array"},
+    ],
+    ids=["oracle-overview", "rendered-image"],
+)
+def test_check_env_passes_without_warnings(kwargs: dict) -> None:
+    env = gym.make(ENV_ID, **kwargs)
+    try:
+        assert _no_warnings(check_env, env.unwrapped) == []
+        env.reset(seed=0)
+        frame = env.render()
+        assert frame.shape == (480, 640, 3) and frame.dtype == np.uint8 and frame.std() > 5
+    finally:
+        env.close()
+    env.close()  # idempotent
+    base = env.unwrapped
+    assert base.loop.renderer is None and not base._renderers  # GL contexts freed
+
+
+def test_registration_does_not_import_mujoco() -> None:
+    code = (
+        "import sys, ibvs_sim.registration as r; r.register_envs(); import gymnasium; "
+        "assert 'mujoco' not in sys.modules, 'mujoco imported'; "
+        "assert r.ENV_ID in gymnasium.registry; "
+        "assert gymnasium.spec(r.ENV_ID).entry_point == 'ibvs_sim.env:UR3ServoEnv'"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
+
+
+def test_import_ibvs_sim_registers_the_env() -> None:
+    code = (
+        "import sys, ibvs_sim, gymnasium; assert 'mujoco' not in sys.modules; "
+        "assert 'ibvs_sim/UR3Servo-v0' in gymnasium.registry"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
+
+
+def _rollout(env: gym.Env, seed: int, actions: np.ndarray) -> list:
+    obs, info = env.reset(seed=seed)
+    out = [(obs, info["initial_px"])]
+    for a in actions:
+        obs, r, term, trunc, info = env.step(a)
+        out.append((obs, r, term, trunc, info["features_true"]))
+    return out
+
+
+def _equal(a, b) -> bool:
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
+    if isinstance(a, tuple | list):
+        return len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b, strict=True))
+    return bool(np.array_equal(a, b))
+
+
+def test_seeded_resets_are_reproducible_and_starts_follow_the_pose_noise() -> None:
+    actions = np.random.default_rng(0).uniform(-0.3, 0.3, (8, 6)).astype(np.float32)
+    env1, env2 = UR3ServoEnv(), UR3ServoEnv()
+    try:
+        r1, r2 = _rollout(env1, 7, actions), _rollout(env2, 7, actions)
+        assert _equal(r1, r2)
+        assert _equal(_rollout(env1, 7, actions), r1)  # the same env again, after other resets
+        assert not np.array_equal(_rollout(env1, 8, actions)[0][1], r1[0][1])
+        sc, c = env1.scenario, env1.scenario.controller
+        m = PoseNoise().margin_px
+        starts = np.array([env1.reset(seed=s)[1]["initial_px"] for s in range(6)])
+        assert np.all(starts[..., 0] >= c.u_min_px + m) and np.all(starts[..., 0] <= c.u_max_px - m)
+        assert np.all(starts[..., 1] >= c.v_min_px + m) and np.all(starts[..., 1] <= c.v_max_px - m)
+        assert np.abs(starts - sc.initial_px).max() > 5.0  # really random
+        # the exact projection at reset matches the drawn start
+        obs, info = env1.reset(seed=3)
+        np.testing.assert_allclose(
+            env1._true_features(), info["initial_px"], atol=1e-5
+        )  # pose solved to 1e-6
+        # a fixed start: the scenario's, or one given in the options
+        obs, info = env1.reset(seed=0, options={"random_start": False})
+        np.testing.assert_allclose(obs["features"].reshape(4, 2), sc.initial_px, atol=0.5)
+        fixed = starts[2]  # a start drawn above (so a view a camera can have)
+        obs, info = env1.reset(seed=0, options={"initial_px": fixed})
+        np.testing.assert_allclose(env1._true_features(), fixed, atol=1e-5)
+    finally:
+        env1.close()
+        env2.close()
+
+
+def test_raw_actions_equal_scaled_normalized_actions() -> None:
+    a = np.random.default_rng(1).uniform(-1, 1, (5, 6)).astype(np.float32)
+    norm, raw = UR3ServoEnv(), UR3ServoEnv(raw_action=True)
+    try:
+        np.testing.assert_allclose(raw.action_space.high, norm.twist_scale, rtol=1e-7)
+        r_norm = _rollout(norm, 4, a)
+        r_raw = _rollout(raw, 4, [x.astype(np.float64) * norm.twist_scale for x in a])
+        for s_norm, s_raw in zip(r_norm[1:], r_raw[1:], strict=True):
+            np.testing.assert_allclose(s_norm[4], s_raw[4], atol=1e-6)  # same motion
+    finally:
+        norm.close()
+        raw.close()
+
+
+def test_reward_is_the_sum_of_its_documented_terms() -> None:
+    env = UR3ServoEnv(random_start=False)
+    try:
+        env.reset(seed=0)
+        desired = env.scenario.desired_px
+        a_prev = np.zeros(6)
+        for k in range(6):
+            a = np.full(6, 0.1 * (k + 1), dtype=np.float32)
+            _, r, _, _, info = env.step(a)
+            terms = info["reward_terms"]
+            assert r == pytest.approx(sum(terms.values()), abs=1e-12)
+            e = np.linalg.norm(info["features_true"].reshape(4, 2) - desired, axis=1).mean()
+            assert terms["error"] == pytest.approx(-e / 100.0, rel=1e-12)
+            assert terms["action"] == pytest.approx(-0.01 * np.mean(a.astype(float) ** 2))
+            smooth = -0.1 * np.mean((a.astype(float) - a_prev) ** 2)
+            assert terms["smoothness"] == pytest.approx(smooth)
+            assert terms["bounds"] == 0.0 and terms["success"] == 0.0 and terms["lost"] == 0.0
+            a_prev = a.astype(float)
+            np.testing.assert_allclose(info["twist_cmd"], a * env.twist_scale, rtol=1e-6)
+    finally:
+        env.close()
+
+
+def test_losing_the_target_terminates_with_the_lost_penalty() -> None:
+    env = UR3ServoEnv(random_start=False)
+    try:
+        env.reset(seed=0)
+        push = np.array([1.0, 0, 0, 0, 0, 0], dtype=np.float32)  # camera moves right: tag leaves
+        for _ in range(200):
+            _, _, term, trunc, info = env.step(push)
+            if term or trunc:
+                break
+        assert term and not trunc and info["target_lost"] and not info["is_success"]
+        assert info["detection_status"] != "ok"
+        assert info["reward_terms"]["lost"] == -10.0
+        assert info["reward_terms"]["bounds"] < 0.0  # a corner is beyond the output bounds
+    finally:
+        env.close()
+
+
+def test_time_limit_truncates() -> None:
+    env = gym.make(ENV_ID, max_steps=4, random_start=False)
+    try:
+        env.reset(seed=0)
+        flags = [env.step(np.zeros(6, np.float32))[2:4] for _ in range(4)]
+        assert flags == [(False, False)] * 3 + [(False, True)]
+    finally:
+        env.close()
+
+
+def _load_example():
+    spec = importlib.util.spec_from_file_location("fampc_gym", ROOT / "examples" / "fampc_gym.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("random_start,seed", [(False, 0), (True, 3)])
+def test_fampc_drives_the_env_to_convergence_on_test1(random_start: bool, seed: int) -> None:
+    example = _load_example()
+    env = gym.make(ENV_ID, scenario="test1", random_start=random_start)
+    try:
+        res = example.run_episode(env, seed=seed)
+    finally:
+        env.close()
+    assert res["success"] and res["final_error_px"] < 1.0
+    assert res["t_s"] < load_scenario("test1").duration_s
+
+
+def test_async_vector_env_with_two_rendering_workers() -> None:
+    actions = np.random.default_rng(2).uniform(-0.3, 0.3, (4, 2, 6)).astype(np.float32)
+    fns = [partial(gym.make, gym.spec(ENV_ID), oracle=False) for _ in range(2)]
+    venv = gym.vector.AsyncVectorEnv(fns, context="forkserver")
+    try:
+        obs, _ = venv.reset(seed=[11, 12])
+        vec = [obs["features"].copy()]
+        for a in actions:
+            obs, *_ = venv.step(a)
+            vec.append(obs["features"].copy())
+    finally:
+        venv.close()
+    vec = np.array(vec)  # (steps, 2, 8)
+    for i, seed in enumerate((11, 12)):  # each worker ran what a single env runs
+        env = UR3ServoEnv(oracle=False)
+        try:
+            single = [o[0]["features"] for o in _rollout(env, seed, actions[:, i])]
+        finally:
+            env.close()
+        np.testing.assert_allclose(vec[:, i], np.array(single), atol=1e-4)
