@@ -192,7 +192,7 @@ def _jacobian_blocks(
     A[:, 1, 2] = (fy * vy - vb * vz) * iz2
     A[:, 2, 0] = Z * wy / fx
     A[:, 2, 1] = -Z * wx / fy
-    A[:, 2, 2] = (wy / fx) * ub + (wx / fy) * vb
+    A[:, 2, 2] = (wy / fx) * ub - (wx / fy) * vb
     return A, B
 
 

@@ -136,7 +136,10 @@ def test_linearization_equals_finite_differences_of_dynamics(seed: int, propagat
     n = x0.size
     h_x = np.where(np.arange(n) < 8, 1e-4, 1e-7)  # px steps, and m steps for depths
     A_fd = np.column_stack(
-        [(F(x0 + h_x[i] * e, u) - F(x0 - h_x[i] * e, u)) / (2 * h_x[i]) for i, e in enumerate(np.eye(n))]
+        [
+            (F(x0 + h_x[i] * e, u) - F(x0 - h_x[i] * e, u)) / (2 * h_x[i])
+            for i, e in enumerate(np.eye(n))
+        ]
     )
     B_fd = np.column_stack([(F(x0, u + 1e-6 * e) - F(x0, u - 1e-6 * e)) / 2e-6 for e in np.eye(6)])
     assert np.allclose(lin.A_J, A_fd, rtol=1e-6, atol=1e-6)

@@ -35,7 +35,9 @@ def bench(
 ) -> dict[str, object]:
     """Statistics (ms) of ``n`` timed steps."""
     feats, deps = record_states(controller_name, duration_s, config)
+    t0 = time.perf_counter()
     ctrl = make_controller(controller_name, config)
+    build_s = time.perf_counter() - t0
     times = np.empty(n)
     statuses: dict[str, int] = {}
     k = len(feats)
@@ -57,6 +59,7 @@ def bench(
         "p99_ms": float(np.percentile(ms, 99)),
         "mean_ms": float(ms.mean()),
         "max_ms": float(ms.max()),
+        "construction_s": build_s,
         **{f"status_{s}": c for s, c in sorted(statuses.items())},
     }
 
@@ -77,7 +80,8 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"{stats['controller']}: {stats['steps']} steps over {stats['states']} states: "
         f"median {stats['median_ms']:.3f} ms, p99 {stats['p99_ms']:.3f} ms, "
-        f"mean {stats['mean_ms']:.3f} ms, max {stats['max_ms']:.3f} ms"
+        f"mean {stats['mean_ms']:.3f} ms, max {stats['max_ms']:.3f} ms; "
+        f"construction {stats['construction_s']:.3f} s"
     )
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:

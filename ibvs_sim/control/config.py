@@ -36,22 +36,33 @@ class ControllerConfig:
         v_min_px: Lower output bound on v (px).
         v_max_px: Upper output bound on v (px).
         output_weight: Weight ``q`` of the squared pixel error in the cost (1/px^2); the
-            cost is ``q ||Y* - Y||^2 + alpha^2 ||U||^2`` (Eq. 16 with ``Q = q I``). The
-            default ``1 / (8 Np)`` makes the first term the mean squared per-coordinate
-            error over the horizon, so ``alpha`` (in [0, 200]) trades it against the
-            squared velocity change in (m/s)^2 and (rad/s)^2.
-        alpha_low: Fixed input weight of MPC-L.
-        alpha_high: Fixed input weight of MPC-H.
+            cost is ``q ||Y* - Y||^2 + alpha^2 ||U||^2`` (Eq. 16 with ``Q = q I``), so only
+            ``alpha^2 / q`` matters. The image is weakly sensitive to the coupled
+            translation-rotation motions (the smallest singular value of ``L`` is about
+            1/140 of the largest), and a large ``alpha^2 / q`` all but freezes those
+            directions: with ``q = 5`` even ``alpha = 200`` still converges (slowly),
+            while ``alpha = 10`` leaves every direction limited by the velocity and
+            velocity-change bounds only.
+        alpha_low: Fixed input weight of MPC-L (10: as fast as the bounds allow).
+        alpha_high: Fixed input weight of MPC-H (200, the top of the range: slow final
+            approach, smooth commands).
         alpha_min: Lower end of the fuzzy output universe.
         alpha_max: Upper end of the fuzzy output universe.
-        slack_weight: Linear (exact) penalty on the output-bound slack (cost per px).
+        slack_weight: Linear penalty on the output-bound slack (cost per px). It is exact
+            while it exceeds the sum of the bound multipliers; where it does not, the
+            controller re-solves with the slack capped at its least value (see
+            :mod:`ibvs_sim.control.mpc`). Larger values slow OSQP down.
         slack_quadratic: Small quadratic penalty on the slack (cost per px^2).
         slack_tol_px: Slack above this is reported as status "soft" (px).
         osqp_eps_abs: OSQP absolute tolerance.
         osqp_eps_rel: OSQP relative tolerance.
-        osqp_max_iter: OSQP iteration limit; beyond it the fallback is applied.
+        osqp_max_iter: OSQP iteration limit; beyond it the least-violation LP supplies
+            the command (and the fallback, should that fail too).
         fuzzy_s_centers: Cores of the sets C1, C2, C3 on the normalized ``S`` axis [0, 1]
             (C1 is 1 below the first, C3 is 1 above the last; triangles in between).
+            The defaults keep ``alpha`` low until the error is within a few tenths of
+            a percent of the largest one seen, so FAMPC moves like MPC-L and holds the
+            goal like MPC-H (smooth commands under measurement noise).
         fuzzy_m_centers: Cores of D1, D2, D3 on the normalized ``M`` axis [0, 1].
         fuzzy_s_floor_px: Smallest normalizer of ``S`` (px), so a start at the goal does
             not divide by zero.

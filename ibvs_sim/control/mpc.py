@@ -9,11 +9,17 @@ At each step, with ``Y`` the stacked predictions and ``U`` the stacked velocity 
                 -a Ts <= du(k+j) <= a Ts            (velocity-change bounds)
                 eps >= 0
 
-The single slack ``eps`` (px) softens the output bounds so the QP always has a solution;
-its linear penalty ``rho1`` makes it exact (zero whenever the hard problem is feasible and
-``rho1`` exceeds the bound multipliers). Internally ``U = D z`` with ``D`` the velocity-
-change bounds, so ``z`` is dimensionless in [-1, 1]. The problem is set up once; every
-step updates ``P``, ``q``, ``A``, ``l``, ``u`` with the same sparsity and warm starts.
+The single slack ``eps`` (px) softens the output bounds so the QP always has a solution.
+Its linear penalty ``rho1`` is exact (zero slack whenever the hard problem is feasible)
+only while ``rho1`` exceeds the sum of the bound multipliers, which nearly infeasible
+states can break. So when a solve returns a positive slack, an LP finds the least slack
+any admissible command achieves and the QP is solved again with the slack capped there:
+the result tracks best among the commands of least violation (zero when the hard bounds
+can be met). The QP's bounds sit 0.1 px inside the nominal ones, which absorbs OSQP's
+tolerance; the reported slack is the violation of the nominal bounds. Internally
+``U = D z`` with ``D`` the velocity-change bounds, so ``z`` is dimensionless in [-1, 1].
+The problem is set up once; every step updates ``P``, ``q``, ``A``, ``l``, ``u`` with the
+same sparsity and warm starts.
 
 One row per predicted output carries its bounds. Over the box of ``z`` the row can only
 reach ``[min, max]`` of ``Phi_i D z``; a bound it cannot reach is redundant and is set to
@@ -34,6 +40,7 @@ import numpy as np
 import osqp
 import scipy.sparse as spa
 from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import linprog
 
 from ibvs_sim.camera import Intrinsics
 from ibvs_sim.control.config import ControllerConfig
@@ -43,6 +50,9 @@ from ibvs_sim.errors import ConfigError
 
 _OSQP_OK = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 _INF = 1.0e30
+_OUTPUT_MARGIN_PX = 0.1
+_RHO0 = 0.1  # OSQP's default initial ADMM step size
+_SLACK_CAP_PX = 0.03  # room above the least violation when the slack is capped
 
 
 class AlphaPolicy(abc.ABC):
@@ -83,6 +93,12 @@ class FixedAlpha(AlphaPolicy):
 class LinearMPC(Controller):
     """Successively linearized MPC with a fixed or scheduled input weight.
 
+    Each step linearizes at ``(p(k), u(k-1))``, predicts over the horizon, evaluates
+    ``S(k)`` of Eq. 22 on the free response (the prediction with ``u(k-1)`` held, known
+    before the QP is solved), asks the policy for ``alpha``, solves the QP and applies
+    ``u(k) = u(k-1) + du*`` (first block), clipped into the bounds to remove OSQP's
+    tolerance (the correction is reported as ``clip``).
+
     Args:
         config: Controller parameters.
         intrinsics: Camera intrinsics.
@@ -111,8 +127,10 @@ class LinearMPC(Controller):
         self.predictor = HorizonPredictor(intrinsics, c.Ts, c.Np, propagate_depth=c.propagate_depth)
         self._ny = 2 * self.n_points
         lo, hi = c.output_bounds(self.n_points)
-        self._y_lo = np.tile(lo, self.Np)  # (ny Np,)
-        self._y_hi = np.tile(hi, self.Np)
+        # The QP sees the output bounds moved 0.1 px inward: more than OSQP's primal
+        # tolerance, and room for the small slack an inexact penalty may leave.
+        self._y_lo = np.tile(lo + _OUTPUT_MARGIN_PX, self.Np)  # (ny Np,)
+        self._y_hi = np.tile(hi - _OUTPUT_MARGIN_PX, self.Np)
         self._w = float(c.output_weight)
         self._D = np.tile(self._du_max, self.Nc)  # (6 Nc,) scale of z
         self._build_qp()
@@ -204,6 +222,7 @@ class LinearMPC(Controller):
             eps_abs=c.osqp_eps_abs,
             eps_rel=c.osqp_eps_rel,
             max_iter=int(c.osqp_max_iter),
+            rho=_RHO0,
             polishing=False,
             warm_starting=True,
             # z is already normalized by the velocity-change bounds; OSQP's equilibration,
@@ -257,6 +276,7 @@ class LinearMPC(Controller):
         hi = self._y_hi - y0
         need_lo = reach_lo <= lo + self._reach_margin
         need_hi = reach_hi >= hi - self._reach_margin
+        self._u[self._r5] = _INF  # slack uncapped unless a step needs it
         self._l[:nyp] = np.where(need_lo, lo, -_INF)
         self._u[:nyp] = np.where(need_hi, hi, _INF)
         # slack sign: +1 softens the lower bound, -1 the upper one
@@ -269,6 +289,11 @@ class LinearMPC(Controller):
         """Set the previous command (zero by default); clear the weight's memory and warm start."""
         self._u_prev = self._initial_command(u_prev)
         self.alpha_policy.reset()
+        self._restart_solver()
+
+    def _restart_solver(self) -> None:
+        """Initial step size and a zero warm start, so a run does not depend on the last one."""
+        self._solver.update_settings(rho=_RHO0)
         self._solver.warm_start(x=np.zeros(self._nz), y=np.zeros(self._m))
 
     def step(self, features: ArrayLike, depths: ArrayLike, desired: ArrayLike) -> ControlOutput:
@@ -294,12 +319,34 @@ class LinearMPC(Controller):
         )
         res = solver.solve(raise_error=False)
         info = res.info
-        if info.status_val not in _OSQP_OK or not np.isfinite(res.x).all():
-            solver.warm_start(x=np.zeros(self._nz), y=np.zeros(self._m))
-            return self._fallback(t0, info.status, G, Y0, alpha, S, M, int(info.iter))
+        iterations = int(info.iter)
         nu = self._nu
+        ok = info.status_val in _OSQP_OK and np.isfinite(res.x).all()
         z = res.x
-        slack = max(0.0, float(z[nu]))
+        solver_status = info.status
+        if not ok or z[nu] > _OUTPUT_MARGIN_PX:
+            # Either the penalty was too weak for this state or ADMM stalled (nearly
+            # degenerate geometry). Cap the slack at the least violation any admissible
+            # command achieves and solve again: lexicographic soft bounds.
+            lp = self._least_violation()
+            if lp is None:
+                self._restart_solver()
+                return self._fallback(t0, solver_status, G, Y0, alpha, S, M, iterations)
+            self._u[self._r5] = lp[nu] + _SLACK_CAP_PX
+            solver.update(u=self._u)
+            if not ok:
+                self._restart_solver()
+                solver.warm_start(x=lp)
+            res = solver.solve(raise_error=False)
+            iterations += int(res.info.iter)
+            if res.info.status_val in _OSQP_OK and np.isfinite(res.x).all():
+                z, solver_status = res.x, res.info.status
+            else:
+                # thin feasible sets can stall ADMM: the LP's command is admissible too
+                self._restart_solver()
+                z, solver_status = lp, f"least-violation LP ({res.info.status})"
+        # violation of the nominal bounds (the QP's bounds sit the margin inside them)
+        slack = max(0.0, float(z[nu]) - _OUTPUT_MARGIN_PX)
         u_raw = up + self._D[:6] * z[:6]
         u_cmd, clip = self._clip_command(u_raw)
         U = self._D * z[:nu]
@@ -316,10 +363,27 @@ class LinearMPC(Controller):
             predicted=predicted,
             solve_time_s=time.perf_counter() - t0,
             slack=slack,
-            solver_status=info.status,
-            iterations=int(info.iter),
+            solver_status=solver_status,
+            iterations=iterations,
             clip=clip,
         )
+
+    def _least_violation(self) -> NDArray[np.float64] | None:
+        """``[z; eps]`` of least slack (px) that the current constraints admit (LP, HiGHS)."""
+        A = self._A
+        lo, hi = self._l, self._u
+        rows = np.arange(self._r5)  # every row but the slack's own bound
+        has_lo = rows[lo[rows] > -_INF]
+        has_hi = rows[hi[rows] < _INF]
+        A_ub = np.vstack([-A[has_lo], A[has_hi]])
+        b_ub = np.concatenate([-lo[has_lo], hi[has_hi]])
+        cost = np.zeros(self._nz)
+        cost[self._nu] = 1.0
+        bounds = [(None, None)] * self._nu + [(0.0, None)]
+        res = linprog(cost, A_ub=A_ub, b_ub=b_ub, bounds=bounds, method="highs")
+        if res.status != 0:
+            return None
+        return np.asarray(res.x, dtype=float)
 
     def _fallback(
         self,
