@@ -21,7 +21,12 @@ EXIT_USAGE = 2
 
 #: Modules that add a subcommand: each has ``register(subparsers)`` which adds its parser
 #: and sets ``func`` (taking the parsed namespace, returning the exit status).
-EXTRA_COMMANDS: tuple[str, ...] = ("ibvs_sim.commands.sweep", "ibvs_sim.replay")
+EXTRA_COMMANDS: tuple[str, ...] = (
+    "ibvs_sim.commands.sweep",
+    "ibvs_sim.replay",
+    "ibvs_sim.bench",
+    "ibvs_sim.tracking",
+)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -128,7 +133,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     with _recording(args.record, COMPARE_CONTROLLERS) as rec:
         for name in COMPARE_CONTROLLERS:
             plots = Path(args.plots) / name if args.plots else None
-            _, results[name] = run_job(
+            tr, summary = run_job(
                 scenario,
                 name,
                 oracle=True if args.oracle else None,
@@ -137,6 +142,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                 plots=plots,
                 recording=rec,
             )
+            results[name] = {**summary, "settle_s": tr.metrics().as_dict()["settle_s"]}
     if args.json:
         print(json.dumps(results))
     else:

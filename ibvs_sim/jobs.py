@@ -91,20 +91,21 @@ def compare_table(scenario_name: str, results: dict[str, dict[str, Any]]) -> str
     """Text table: our indices per controller beside the paper's Table 5 values."""
     paper = TABLE5.get(scenario_name, {})
     head = (
-        f"{'controller':<10} {'RT s':>7} {'ITAE':>9} {'MSE px2':>8} {'final px':>8} "
+        f"{'controller':<10} {'RT s':>7} {'<1px s':>7} {'ITAE':>9} {'MSE px2':>8} {'final px':>8} "
         f"{'viol px':>7} {'max v':>6} {'max w':>6} | {'paper RT':>8} {'ITAE':>9} {'MSE':>7}"
     )
     lines = [f"scenario {scenario_name}", head, "-" * len(head)]
     for name, r in results.items():
         p = paper.get(name, {})
         lines.append(
-            f"{name:<10} {_fmt(r['rt_s'], 2):>7} {_fmt(r['itae'], 1):>9} {_fmt(r['mse'], 2):>8} "
+            f"{name:<10} {_fmt(r['rt_s'], 2):>7} {_fmt(r.get('settle_s'), 2):>7} "
+            f"{_fmt(r['itae'], 1):>9} {_fmt(r['mse'], 2):>8} "
             f"{_fmt(r['final_error_px'], 2):>8} {_fmt(r['visibility_violation_px'], 1):>7} "
             f"{_fmt(r['max_linear_speed'], 3):>6} {_fmt(r['max_angular_speed'], 3):>6} | "
             f"{_fmt(p.get('rt_s'), 2):>8} {_fmt(p.get('itae'), 1):>9} {_fmt(p.get('mse'), 2):>7}"
         )
     lines.append(
-        "RT: settling time to 5 % of the initial mean pixel error; ITAE over 10 s (px s^2); "
-        "MSE over 5 s after RT (px^2). Paper: real UR3 (Table 5)."
+        "RT: settling to 5 % of the initial mean pixel error; <1px: settling below 1 px; "
+        "ITAE over 10 s (px s^2);\nMSE over 5 s after RT (px^2). Paper: real UR3 (Table 5)."
     )
     return "\n".join(lines)

@@ -11,6 +11,9 @@ All indices are computed on the control-rate samples of a trajectory:
   trapezoidal rule.
 * **MSE** (px^2): mean of the squared per-coordinate errors ``(s - s*)^2`` over the
   samples in ``[RT, RT + mse_window_s]`` (5 s); ``nan`` without an RT.
+* **settling time** (s): the first time after which ``e`` stays below
+  ``converged_px`` (1 px) until the end; ``nan`` if it never does. It separates the
+  controllers' final approach when RT is set by the velocity bounds.
 * **final error** (px): mean of ``e`` over the last ``final_window_s`` (0.5 s).
 * **visibility violation** (px): the largest distance by which any feature went beyond
   the output bounds (0 when every feature stayed inside).
@@ -49,6 +52,7 @@ class RunMetrics:
     mse: float
     final_error_px: float
     visibility_violation_px: float
+    settle_s: float
     max_linear_speed: float
     max_angular_speed: float
     max_linear_accel: float
@@ -98,6 +102,14 @@ def violation_px(
         [u_bounds[0] - f[:, 0], f[:, 0] - u_bounds[1], v_bounds[0] - f[:, 1], f[:, 1] - v_bounds[1]]
     )
     return float(max(0.0, exc.max()))
+
+
+def _settling_time(t: NDArray[np.float64], e: NDArray[np.float64], thr: float) -> float:
+    outside = ~(e < thr)
+    if outside[-1]:
+        return float("nan")
+    idx = np.flatnonzero(outside)
+    return float(t[0 if idx.size == 0 else idx[-1] + 1])
 
 
 def compute_metrics(
@@ -150,6 +162,7 @@ def compute_metrics(
         mse=mse,
         final_error_px=final,
         visibility_violation_px=violation_px(f, u_bounds, v_bounds),
+        settle_s=_settling_time(t0, e, settings.converged_px),
         max_linear_speed=_absmax(tw[:, :3]),
         max_angular_speed=_absmax(tw[:, 3:]),
         max_linear_accel=_absmax(acc[:, :3]),

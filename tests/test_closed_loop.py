@@ -116,3 +116,16 @@ def test_cli_json_agrees_with_the_recorded_trajectory(tmp_path: Path) -> None:
     assert summary["max_linear_speed"] == pytest.approx(np.abs(tw[:, :3]).max(), rel=1e-9)
     assert summary["sim_time_s"] == pytest.approx(len(t) * 0.04)
     assert summary["scenario"] == "test2" and summary["controller"] == "fampc"
+
+
+def test_paper_findings_on_test1(runs: dict) -> None:
+    """FAMPC approaches as fast as MPC-L and much faster than MPC-H.
+
+    RT (5 % of the initial error) is set by the velocity and acceleration bounds for all
+    three MPCs, so the comparison uses the settling time below 1 px. The paper's third
+    finding, MSE(FAMPC) < MSE(MPC-L), does not reproduce here (see the README).
+    """
+    m = {c: runs[("test1", c)].metrics() for c in ("mpc-l", "mpc-h", "fampc")}
+    assert m["fampc"].settle_s <= 1.15 * m["mpc-l"].settle_s
+    assert m["fampc"].settle_s <= 0.75 * m["mpc-h"].settle_s
+    assert m["fampc"].rt_s <= 1.15 * m["mpc-l"].rt_s
