@@ -55,6 +55,9 @@ class RgbdRenderer:
         RenderBackendError: No usable GL backend (message says how to get one).
     """
 
+    #: Number of renderers whose GL context is alive in this process (a leak check).
+    live_contexts: int = 0
+
     def __init__(self, model: mujoco.MjModel, camera: str) -> None:
         self.model = model
         self.camera_name = camera
@@ -78,6 +81,7 @@ class RgbdRenderer:
             raise RenderBackendError(
                 f"MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} failed ({exc}); {GL_HELP}"
             ) from exc
+        RgbdRenderer.live_contexts += 1
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
         self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
         self._scene = mujoco.MjvScene(model, maxgeom=2000)
@@ -131,6 +135,7 @@ class RgbdRenderer:
                 self._gl.make_current()
             self._ctx.free()
             self._ctx = None
+            RgbdRenderer.live_contexts -= 1
         if self._gl is not None:
             self._gl.free()
             self._gl = None
