@@ -125,7 +125,7 @@ def _recording(path: str | None, controllers: Sequence[str]) -> AbstractContextM
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from ibvs_sim.jobs import COMPARE_CONTROLLERS, compare_table, run_job
+    from ibvs_sim.jobs import COMPARE_CONTROLLERS, compare_summary, compare_table, run_job
     from ibvs_sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
@@ -133,7 +133,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     with _recording(args.record, COMPARE_CONTROLLERS) as rec:
         for name in COMPARE_CONTROLLERS:
             plots = Path(args.plots) / name if args.plots else None
-            tr, summary = run_job(
+            tr, _ = run_job(
                 scenario,
                 name,
                 oracle=True if args.oracle else None,
@@ -142,7 +142,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                 plots=plots,
                 recording=rec,
             )
-            results[name] = {**summary, "settle_s": tr.metrics().as_dict()["settle_s"]}
+            results[name] = compare_summary(tr)
     if args.json:
         print(json.dumps(results))
     else:

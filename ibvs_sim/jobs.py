@@ -43,6 +43,11 @@ def run_summary(tr: Trajectory) -> dict[str, Any]:
     return {k: out[k] for k in RUN_KEYS}
 
 
+def compare_summary(tr: Trajectory) -> dict[str, Any]:
+    """One controller's entry of ``compare --json``: the ``run`` fields plus ``settle_s``."""
+    return {**run_summary(tr), "settle_s": tr.metrics().as_dict()["settle_s"]}
+
+
 def run_job(
     scenario: Scenario,
     controller: str,

@@ -36,6 +36,7 @@ from ibvs_sim.sim.scene import CAMERA, build_scene, set_joint_positions, set_tag
 from ibvs_sim.sim.servo import VelocityServo
 from ibvs_sim.sim.target import TagSpec
 from ibvs_sim.sim.ur3 import CAMERA_SITE, JOINT_NAMES, joint_speed_limits
+from ibvs_sim.target_motion import motion_function
 from ibvs_sim.trajectory import Trajectory
 from ibvs_sim.vision import NoiseConfig, OracleFeatureSource, RenderedFeatureSource, TagDetection
 
@@ -55,7 +56,8 @@ class ServoLoop:
         controller: Controller name (see :data:`ibvs_sim.control.CONTROLLER_NAMES`).
         oracle: Use the exact projection instead of rendering and detecting.
         seed: Seed of the sensor noise (the scenario's when None).
-        target_motion: Optional moving-target trajectory.
+        target_motion: Optional moving-target trajectory; the scenario's
+            ``[target.motion]`` when None (a static target when that is "none").
     """
 
     def __init__(
@@ -73,9 +75,11 @@ class ServoLoop:
         self.oracle = scenario.sensor.source == "oracle" if oracle is None else bool(oracle)
         self.seed = scenario.seed if seed is None else int(seed)
         self.rng = np.random.default_rng(self.seed)
-        self.target_motion = target_motion
         self.Ts = scenario.controller.Ts
         T_world_tag, q0 = initial_state(scenario)
+        if target_motion is None:
+            target_motion = motion_function(scenario.target.motion, T_world_tag)
+        self.target_motion = target_motion
         self.T_world_tag0 = T_world_tag
         self.q0 = q0
         self.tag = TagSpec(side_m=scenario.target.side_m)
@@ -100,6 +104,8 @@ class ServoLoop:
         self._site_id = self.model.site(CAMERA_SITE).id
         self.last_measurement: TagDetection | None = None
         self.last_output = None
+        #: Extra entries for the trajectory's meta (e.g. the fault log of ibvs_sim.faults).
+        self.extra_meta: dict[str, object] = {}
         self._queue: deque[TagDetection] = deque(maxlen=scenario.sensor.latency_steps + 1)
         self.k = 0
         self.reset()
@@ -253,6 +259,7 @@ class ServoLoop:
             "sensor": asdict(sc.sensor),
             "sim_time_s": n * self.Ts,
             "wall_time_s": wall,
+            **self.extra_meta,
         }
         arrays = {k: np.array(v) for k, v in rec.items()}
         return Trajectory(desired=np.asarray(desired, dtype=float), meta=meta, **arrays)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,11 +28,7 @@ from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.errors import ConfigError, ScenarioError
 from ibvs_sim.ik import IkConfig
 from ibvs_sim.resources import scenarios_dir
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from ibvs_sim.target_motion import TargetMotionConfig
 
 FEATURE_SOURCES = ("rendered", "oracle")
 
@@ -45,11 +41,14 @@ class TargetConfig:
         side_m: Side of the tag's black square (m).
         position_m: Centre of the tag face in the world (m); the table top is z = 0.
         rpy_deg: Roll, pitch, yaw of the tag frame in the world (deg, fixed axes x-y-z).
+        motion: How the tag moves about that start pose (the ``[target.motion]`` table;
+            static by default), see :mod:`ibvs_sim.target_motion`.
     """
 
     side_m: float = 0.065
     position_m: tuple[float, float, float] = (0.425, 0.075, 0.004)
     rpy_deg: tuple[float, float, float] = (0.0, 0.0, -87.534)
+    motion: TargetMotionConfig = field(default_factory=TargetMotionConfig)
 
 
 @dataclass(frozen=True)
@@ -239,9 +238,13 @@ def _parse(raw: dict[str, Any], where: str, default_name: str) -> Scenario:
     initial = _points(ctx, "features.initial_px", feats["initial_px"], K)
     desired = _points(ctx, "features.desired_px", feats["desired_px"], K)
 
-    target = _dataclass_from(
-        ctx, "target", TargetConfig, _table(ctx, "target", raw.get("target", {}))
+    target_raw = dict(_table(ctx, "target", raw.get("target", {})))
+    motion_raw = target_raw.pop("motion", {})
+    target = _dataclass_from(ctx, "target", TargetConfig, target_raw)
+    motion = _dataclass_from(
+        ctx, "target.motion", TargetMotionConfig, _table(ctx, "target.motion", motion_raw)
     )
+    target = dataclasses.replace(target, motion=motion)
     _number(ctx, "target.side_m", target.side_m, lo=0.0, lo_open=True, hi=1.0)
     sensor = _dataclass_from(
         ctx, "sensor", SensorConfig, _table(ctx, "sensor", raw.get("sensor", {}))

@@ -27,7 +27,7 @@ what is allowed.
 from __future__ import annotations
 
 import math
-import sys
+import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -36,11 +36,6 @@ from ibvs_sim.errors import ConfigError, ScenarioError
 from ibvs_sim.perturb import PoseNoise
 from ibvs_sim.resources import scenarios_dir
 from ibvs_sim.scenario import FEATURE_SOURCES, Scenario, builtin_scenarios, load_scenario
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 _KEYS = (
     "name",

@@ -212,9 +212,9 @@ def test_compare_records_one_root_per_controller(tmp_path: Path, capsys) -> None
     for name, summary in printed.items():
         ep = contents.episodes[name]
         assert ep.status == "completed" and ep.n_steps == 10
-        from ibvs_sim.jobs import run_summary
+        from ibvs_sim.jobs import compare_summary
 
-        assert run_summary(ep.trajectory) == summary
+        assert compare_summary(ep.trajectory) == summary
 
 
 def test_replay_plots_redraw_the_runs_figures(tmp_path: Path, capsys) -> None:

@@ -1,4 +1,5 @@
-"""Visual-servo controllers: linear MPC (fixed or fuzzy weight) and the classic IBVS law.
+"""Visual-servo controllers: linear MPC (fixed or fuzzy weight), nonlinear MPC and the
+classic IBVS law.
 
 All controllers share :class:`~ibvs_sim.control.types.Controller`'s interface
 (``reset()``, ``step(features, depths, desired) -> ControlOutput``), take every parameter
@@ -13,11 +14,12 @@ from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.fampc import FuzzyAdaptiveMPC, mpc_high, mpc_low
 from ibvs_sim.control.ibvs import ClassicIBVS
 from ibvs_sim.control.mpc import FixedAlpha, LinearMPC
+from ibvs_sim.control.nmpc import NMPCOptions, NonlinearMPC
 from ibvs_sim.control.types import STATUSES, Controller, ControlOutput
 from ibvs_sim.errors import ConfigError
 
 #: Names accepted by :func:`make_controller`.
-CONTROLLER_NAMES = ("fampc", "mpc-l", "mpc-h", "ibvs")
+CONTROLLER_NAMES = ("fampc", "mpc-l", "mpc-h", "ibvs", "nmpc")
 
 
 def make_controller(
@@ -46,6 +48,8 @@ def make_controller(
         return mpc_high(cfg, intr)
     if key == "ibvs":
         return ClassicIBVS(cfg, intr)
+    if key == "nmpc":
+        return NonlinearMPC(cfg, intr)
     raise ConfigError(f"unknown controller {name!r}; valid names: {', '.join(CONTROLLER_NAMES)}")
 
 
@@ -59,5 +63,7 @@ __all__ = [
     "FixedAlpha",
     "FuzzyAdaptiveMPC",
     "LinearMPC",
+    "NMPCOptions",
+    "NonlinearMPC",
     "make_controller",
 ]

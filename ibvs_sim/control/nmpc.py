@@ -1,0 +1,412 @@
+"""Nonlinear MPC of the point features and their depths, on CasADi and IPOPT.
+
+The same problem as :class:`~ibvs_sim.control.mpc.LinearMPC` (cost, constraints,
+horizons, slack), with the nonlinear model in place of the successive linearization:
+
+    minimize    q ||Y - Y*||^2 + alpha^2 ||U||^2 + rho1 eps + rho2 eps^2
+    subject to  x(k+j+1) = RK4(x(k+j), u(k+j))      (features and depths, j < Np)
+                y_min - eps <= Y <= y_max + eps     (output bounds, every predicted step)
+                v_min <= u(k+j) <= v_max            (velocity bounds)
+                -a Ts <= du(k+j) <= a Ts            (velocity-change bounds)
+                eps >= 0
+
+The state of each point is ``(u, v, Z)`` (px, px, m) with ``pdot = L_p(p, Z) u`` and
+``Zdot = L_Z(p, Z) u`` (see :mod:`ibvs_sim.model`): the depths are always propagated.
+Each period of Ts is integrated by explicit RK4 in ``substeps`` steps, with the twist
+``u(k+j) = u(k-1) + du(k) + ... + du(k+min(j, Nc-1))`` held over the period. The decision
+variables are ``z = du / (a Ts)`` (dimensionless, in [-1, 1], as in the linear MPC) and
+the slack ``eps`` (px); the output bounds sit the same 0.1 px inside the nominal ones.
+
+The slack's linear penalty is exact only while it exceeds the sum of the bound
+multipliers; so, as in the linear MPC, a solution with a positive slack triggers a
+second NLP that finds the least slack any admissible command achieves, and the problem
+is solved again with the slack capped 0.03 px above it.
+
+The input weight comes from the same fuzzy schedule as FAMPC (``alpha="fuzzy"``, with
+``S(k)`` from the nonlinear free response under ``u(k-1)``), or is fixed at
+``alpha_low`` / ``alpha_high`` of the configuration.
+
+The NLP (single shooting, exact Hessian) is built once: symbolic expressions, their
+derivatives and the IPOPT instance. Each step passes the measured state, ``u(k-1)``, the
+reference and ``alpha`` as parameters and warm starts IPOPT from the previous solution
+and its multipliers.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ibvs_sim.camera import Intrinsics
+from ibvs_sim.control.config import ControllerConfig
+from ibvs_sim.control.fampc import FuzzyAlpha
+from ibvs_sim.control.mpc import AlphaPolicy, FixedAlpha
+from ibvs_sim.control.types import Controller, ControlOutput
+from ibvs_sim.errors import ConfigError
+
+#: Sources of the input weight.
+NMPC_ALPHAS = ("fuzzy", "low", "high")
+_OUTPUT_MARGIN_PX = 0.1  # as the linear MPC: the NLP's output bounds sit this far inside
+_INF = math.inf
+_IPOPT_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+_SLACK_CAP_PX = 0.03  # room above the least slack when the slack is capped (as the MPC)
+
+
+@dataclass(frozen=True)
+class NMPCOptions:
+    """Options of the nonlinear MPC only (everything shared is in ``ControllerConfig``).
+
+    Attributes:
+        alpha: Input weight: "fuzzy" (the FAMPC schedule), "low" (``alpha_low``) or
+            "high" (``alpha_high``).
+        substeps: RK4 steps per control period.
+        tol: IPOPT's convergence tolerance ``tol``.
+        max_iter: Iteration limit; beyond it the step falls back.
+        warm_start: Start each solve from the previous solution (and multipliers).
+    """
+
+    alpha: str = "fuzzy"
+    substeps: int = 1
+    tol: float = 1.0e-8
+    max_iter: int = 100
+    warm_start: bool = True
+
+    def __post_init__(self) -> None:
+        if self.alpha not in NMPC_ALPHAS:
+            raise ConfigError(f"NMPCOptions.alpha={self.alpha!r}; allowed: {NMPC_ALPHAS}")
+        for name in ("substeps", "max_iter"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or int(v) != v or v < 1:
+                raise ConfigError(f"NMPCOptions.{name}={v!r} must be an integer >= 1")
+        if not (math.isfinite(self.tol) and self.tol > 0):
+            raise ConfigError(f"NMPCOptions.tol={self.tol!r} must be a positive number")
+        if not isinstance(self.warm_start, bool):
+            raise ConfigError(f"NMPCOptions.warm_start={self.warm_start!r} must be a bool")
+
+
+def point_rates(x: ca.SX, u: ca.SX, k: Intrinsics, n: int) -> ca.SX:
+    """Rates (3N,) of the state ``x = [u1, v1, Z1, ..., uN, vN, ZN]`` under twist ``u`` (6,).
+
+    Pixel rows of :func:`ibvs_sim.model.interaction_matrix` and the depth rate
+    ``Zdot = -vz + Z (x wy - y wx)`` with normalized ``x = ub / fx``, ``y = vb / fy``.
+    """
+    fx, fy = k.fx, k.fy
+    vx, vy, vz, wx, wy, wz = (u[i] for i in range(6))
+    out = []
+    for i in range(n):
+        ub = x[3 * i] - k.cx
+        vb = x[3 * i + 1] - k.cy
+        Z = x[3 * i + 2]
+        iz = 1.0 / Z
+        du = -fx * iz * vx + ub * iz * vz + ub * vb / fy * wx - (fx + ub * ub / fx) * wy
+        du += fx / fy * vb * wz
+        dv = -fy * iz * vy + vb * iz * vz + (fy + vb * vb / fy) * wx - ub * vb / fx * wy
+        dv -= fy / fx * ub * wz
+        dZ = -vz + Z * (ub / fx * wy - vb / fy * wx)
+        out += [du, dv, dZ]
+    return ca.vertcat(*out)
+
+
+def rk4_period(x: ca.SX, u: ca.SX, k: Intrinsics, n: int, Ts: float, substeps: int) -> ca.SX:
+    """State after one period ``Ts`` with the twist held, by ``substeps`` RK4 steps."""
+    h = Ts / substeps
+    for _ in range(substeps):
+        k1 = point_rates(x, u, k, n)
+        k2 = point_rates(x + 0.5 * h * k1, u, k, n)
+        k3 = point_rates(x + 0.5 * h * k2, u, k, n)
+        k4 = point_rates(x + h * k3, u, k, n)
+        x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return x
+
+
+class NonlinearMPC(Controller):
+    """NMPC with the nonlinear feature and depth dynamics (see the module docstring).
+
+    Args:
+        config: Controller parameters (horizons, bounds, weights, fuzzy sets).
+        intrinsics: Camera intrinsics.
+        options: NMPC-only options (defaults when None).
+        n_points: Number of feature points.
+    """
+
+    name = "nmpc"
+
+    def __init__(
+        self,
+        config: ControllerConfig,
+        intrinsics: Intrinsics,
+        options: NMPCOptions | None = None,
+        *,
+        n_points: int = 4,
+    ) -> None:
+        super().__init__(config, intrinsics, n_points)
+        self.options = NMPCOptions() if options is None else options
+        if not isinstance(self.options, NMPCOptions):
+            raise ConfigError(f"options must be NMPCOptions, got {type(options).__name__}")
+        c = config
+        self.Np, self.Nc = c.Np, c.Nc
+        self._ny = 2 * self.n_points
+        self.alpha_policy: AlphaPolicy
+        if self.options.alpha == "fuzzy":
+            self.alpha_policy = FuzzyAlpha(c)
+        else:
+            a = c.alpha_low if self.options.alpha == "low" else c.alpha_high
+            self.alpha_policy = FixedAlpha(a, c.Ts)
+        self._D = np.tile(self._du_max, self.Nc)  # (6 Nc,) scale of z
+        lo, hi = c.output_bounds(self.n_points)
+        self._y_lo = np.tile(lo + _OUTPUT_MARGIN_PX, self.Np)  # (ny Np,)
+        self._y_hi = np.tile(hi - _OUTPUT_MARGIN_PX, self.Np)
+        self._build()
+        self.reset()
+
+    # problem construction -----------------------------------------------------------
+
+    def _horizon(self, x0: ca.SX, up: ca.SX, z: ca.SX) -> ca.SX:
+        """Stacked outputs ``y(k+1) .. y(k+Np)`` (ny Np,) for the scaled changes ``z``."""
+        c, n, o = self.config, self.n_points, self.options
+        D = ca.DM(self._du_max)
+        x, u, ys = x0, up, []
+        for j in range(self.Np):
+            if j < self.Nc:
+                u = u + D * z[6 * j : 6 * (j + 1)]
+            x = rk4_period(x, u, self.intrinsics, n, c.Ts, o.substeps)
+            ys.append(ca.vertcat(*[x[3 * i + r] for i in range(n) for r in (0, 1)]))
+        return ca.vertcat(*ys)
+
+    def _build(self) -> None:
+        c, o, n = self.config, self.options, self.n_points
+        ny, Np, Nc = self._ny, self.Np, self.Nc
+        nu = 6 * Nc
+        self._nu, self._nw = nu, nu + 1
+        x0 = ca.SX.sym("x0", 3 * n)
+        up = ca.SX.sym("up", 6)
+        ref = ca.SX.sym("ref", ny * Np)
+        alpha = ca.SX.sym("alpha")
+        w = ca.SX.sym("w", nu + 1)
+        z, eps = w[:nu], w[nu]
+        Y = self._horizon(x0, up, z)
+        U = ca.DM(self._D) * z
+        e = Y - ref
+        J = c.output_weight * ca.dot(e, e) + alpha**2 * ca.dot(U, U)
+        J += c.slack_weight * eps + c.slack_quadratic * eps**2
+        g = [Y + eps, Y - eps]
+        # velocity bounds of u(k+1) .. u(k+Nc-1): u(k) is bounded through z's box
+        for j in range(1, Nc):
+            g.append(ca.DM(self._du_max) * sum(z[6 * i : 6 * (i + 1)] for i in range(j + 1)))
+        P = ca.vertcat(x0, up, ref, alpha)
+        nlp = {"x": w, "p": P, "f": J, "g": ca.vertcat(*g)}
+        self._ng = 2 * ny * Np + 6 * (Nc - 1)
+        opts = {
+            "print_time": False,
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "ipopt.tol": o.tol,
+            "ipopt.max_iter": int(o.max_iter),
+        }
+        if o.warm_start:
+            opts.update(
+                {
+                    "ipopt.warm_start_init_point": "yes",
+                    "ipopt.warm_start_bound_push": 1e-6,
+                    "ipopt.warm_start_mult_bound_push": 1e-6,
+                    "ipopt.mu_init": 1e-3,
+                }
+            )
+        self._solver = ca.nlpsol("nmpc", "ipopt", nlp, opts)
+        # least slack the constraints admit (a tiny term on z makes the optimum unique)
+        slack_nlp = {**nlp, "f": eps + 1e-8 * ca.dot(z, z)}
+        cold = {k: v for k, v in opts.items() if "warm_start" not in k and "mu_init" not in k}
+        self._slack_solver = ca.nlpsol("nmpc_slack", "ipopt", slack_nlp, cold)
+        # the free response (du = 0) for S(k), the prediction under a given z, the cost
+        self._predict = ca.Function("predict", [x0, up, z], [Y])
+        J_track = c.output_weight * ca.dot(e, e) + alpha**2 * ca.dot(U, U)
+        self._cost = ca.Function("cost", [x0, up, ref, alpha, z], [J_track])
+        # constant bounds of g
+        lbg = np.full(self._ng, -_INF)
+        ubg = np.full(self._ng, _INF)
+        lbg[: ny * Np] = self._y_lo
+        ubg[ny * Np : 2 * ny * Np] = self._y_hi
+        self._lbg, self._ubg = lbg, ubg
+        self._lbx = np.concatenate([-np.ones(nu), [0.0]])
+        self._ubx = np.concatenate([np.ones(nu), [_INF]])
+
+    # Controller API -----------------------------------------------------------------
+
+    def reset(self, u_prev: ArrayLike | None = None) -> None:
+        """Set the previous command (zero by default); forget the weight's memory and the
+        warm start."""
+        self._u_prev = self._initial_command(u_prev)
+        self.alpha_policy.reset()
+        self._w0 = np.zeros(self._nw)
+        self._lam_x0 = np.zeros(self._nw)
+        self._lam_g0 = np.zeros(self._ng)
+        self._warm = False
+
+    @staticmethod
+    def _call(solver: ca.Function, args: dict) -> tuple[dict, str, int, bool]:
+        """Run an IPOPT instance: solution, status text, iterations, success."""
+        sol = solver(**args)
+        st = solver.stats()
+        status = str(st.get("return_status", ""))
+        ok = bool(st.get("success", False)) or status in _IPOPT_OK
+        ok = ok and bool(np.isfinite(np.asarray(sol["x"])).all())
+        return sol, status, int(st.get("iter_count", 0)), ok
+
+    def _state(self, p: NDArray[np.float64], Z: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.column_stack([p, Z]).reshape(-1)
+
+    def predict(
+        self, features: ArrayLike, depths: ArrayLike, u_prev: ArrayLike, du: ArrayLike
+    ) -> NDArray[np.float64]:
+        """Nonlinear prediction (Np, 2N), px, of the features under the changes ``du``.
+
+        Args:
+            features: Current features (N, 2), px.
+            depths: Current depths (N,), m.
+            u_prev: Previous twist (6,).
+            du: Velocity changes (Nc, 6) (or (6,) when Nc = 1), m/s and rad/s.
+        """
+        p = np.asarray(features, dtype=float).reshape(self.n_points, 2)
+        Z = np.asarray(depths, dtype=float).reshape(self.n_points)
+        z = np.asarray(du, dtype=float).reshape(-1) / self._D
+        Y = self._predict(self._state(p, Z), np.asarray(u_prev, dtype=float), z)
+        return np.asarray(Y).reshape(self.Np, self._ny)
+
+    def objective(
+        self,
+        features: ArrayLike,
+        depths: ArrayLike,
+        u_prev: ArrayLike,
+        twist: ArrayLike,
+        desired: ArrayLike,
+        alpha: float,
+    ) -> float:
+        """Cost ``q ||Y - Y*||^2 + alpha^2 ||U||^2`` of a command under the nonlinear model.
+
+        The command ``twist`` (6,) is ``u(k)``; later changes are zero (the whole ``U``
+        when Nc = 1). Used to compare another controller's command with this optimum.
+        """
+        p, Z, ref, usable = self._parse(features, depths, desired, self.Np)
+        if not usable:
+            raise ConfigError("objective() needs finite features and positive depths")
+        z = np.zeros(self._nu)
+        up = np.asarray(u_prev, dtype=float).reshape(6)
+        z[:6] = (np.asarray(twist, dtype=float).reshape(6) - up) / self._du_max
+        r = np.ascontiguousarray(ref).reshape(-1)
+        return float(self._cost(self._state(p, Z), up, r, float(alpha), z))
+
+    def step(self, features: ArrayLike, depths: ArrayLike, desired: ArrayLike) -> ControlOutput:
+        """One NMPC step (see :meth:`Controller.step`)."""
+        t0 = time.perf_counter()
+        p, Z, ref, usable = self._parse(features, depths, desired, self.Np)
+        if not usable:
+            return self._fallback(t0, "invalid measurement", None, math.nan, math.nan, math.nan)
+        up = self._u_prev
+        x0 = self._state(p, Z)
+        Y0 = np.asarray(self._predict(x0, up, np.zeros(self._nu))).reshape(self.Np, self._ny)
+        S = float(np.abs(ref - Y0).sum()) / self.Np
+        alpha, M = self.alpha_policy(S)
+        par = np.concatenate([x0, up, np.ascontiguousarray(ref).reshape(-1), [alpha]])
+        nu = self._nu
+        lbx, ubx = self._lbx.copy(), self._ubx.copy()
+        lbx[:6] = np.maximum(-1.0, (-self._twist_max - up) / self._du_max)
+        ubx[:6] = np.minimum(1.0, (self._twist_max - up) / self._du_max)
+        lbg, ubg = self._lbg, self._ubg
+        if self.Nc > 1:
+            lbg, ubg = lbg.copy(), ubg.copy()
+            r = 2 * self._ny * self.Np
+            lbg[r:] = np.tile(-self._twist_max - up, self.Nc - 1)
+            ubg[r:] = np.tile(self._twist_max - up, self.Nc - 1)
+        w0 = np.clip(self._w0, lbx, ubx) if self._warm else np.zeros(self._nw)
+        args = {"x0": w0, "p": par, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+        if self._warm:
+            args["lam_x0"] = self._lam_x0
+            args["lam_g0"] = self._lam_g0
+        sol, status, iters, solved = self._call(self._solver, args)
+        if not solved:
+            self._warm = False
+            return self._fallback(t0, status or "solver failed", x0, alpha, S, M, iters)
+        w = np.asarray(sol["x"]).reshape(-1)
+        if w[nu] > _OUTPUT_MARGIN_PX:
+            # The penalty may have been too weak: find the least slack any admissible
+            # command achieves and solve again with the slack capped just above it.
+            args_s = {k: v for k, v in args.items() if k not in ("lam_x0", "lam_g0")}
+            sol_s, _, it_s, ok_s = self._call(self._slack_solver, args_s)
+            iters += it_s
+            if ok_s:
+                ubx_c = ubx.copy()
+                ubx_c[nu] = float(np.asarray(sol_s["x"])[nu, 0]) + _SLACK_CAP_PX
+                capped = {**args, "ubx": ubx_c, "x0": np.clip(w, lbx, ubx_c)}
+                sol_c, st_c, it_c, ok_c = self._call(self._solver, capped)
+                iters += it_c
+                if ok_c:
+                    sol, status = sol_c, st_c
+                else:
+                    sol, status = sol_s, "least-slack NLP"
+                w = np.asarray(sol["x"]).reshape(-1)
+        if self.options.warm_start:
+            # shift: du(k+1..) starts from du(k+1..) of this solution, the last block repeated
+            self._w0 = w.copy()
+            if self.Nc > 1:
+                self._w0[: nu - 6] = w[6:nu]
+            self._lam_x0 = np.asarray(sol["lam_x"]).reshape(-1)
+            self._lam_g0 = np.asarray(sol["lam_g"]).reshape(-1)
+            self._warm = True
+        slack = max(0.0, float(w[nu]) - _OUTPUT_MARGIN_PX)
+        u_cmd, clip = self._clip_command(up + self._du_max * w[:6])
+        z = w[:nu].copy()
+        z[:6] = (u_cmd - up) / self._du_max
+        predicted = np.asarray(self._predict(x0, up, z)).reshape(self.Np, self._ny)
+        self._u_prev = u_cmd
+        return ControlOutput(
+            twist=u_cmd.copy(),
+            status="soft" if slack > self.config.slack_tol_px else "ok",
+            alpha=alpha,
+            S=S,
+            M=M,
+            predicted=predicted,
+            solve_time_s=time.perf_counter() - t0,
+            slack=slack,
+            solver_status=status,
+            iterations=iters,
+            clip=clip,
+        )
+
+    def _fallback(
+        self,
+        t0: float,
+        reason: str,
+        x0: NDArray[np.float64] | None,
+        alpha: float,
+        S: float,
+        M: float,
+        iterations: int = 0,
+    ) -> ControlOutput:
+        u = self._decelerate()
+        if x0 is None:
+            predicted = np.full((self.Np, self._ny), np.nan)
+        else:
+            z = np.zeros(self._nu)
+            z[:6] = (u - self._u_prev) / self._du_max
+            predicted = np.asarray(self._predict(x0, self._u_prev, z)).reshape(self.Np, self._ny)
+        self._u_prev = u
+        return ControlOutput(
+            twist=u.copy(),
+            status="fallback",
+            alpha=alpha,
+            S=S,
+            M=M,
+            predicted=predicted,
+            solve_time_s=time.perf_counter() - t0,
+            slack=math.nan,
+            solver_status=reason,
+            iterations=iterations,
+        )
+
+
+__all__ = ["NMPC_ALPHAS", "NMPCOptions", "NonlinearMPC", "point_rates"]
