@@ -220,7 +220,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
-    parser = build_parser()
+    try:
+        # MuJoCo first, through the package's GL guard: a broken backend is one line too.
+        importlib.import_module("ibvs_sim.sim")
+        parser = build_parser()
+    except IbvsSimError as exc:
+        sys.stderr.write(f"ibvs-sim: error: {exc}\n")
+        return EXIT_USAGE
     args = parser.parse_args(argv)
     if args.command is None:
         args = parser.parse_args(["run"])
