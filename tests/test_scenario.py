@@ -104,3 +104,36 @@ def test_cli_errors_are_one_line_with_exit_status_2(argv: list[str], tmp_path: P
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("ibvs-sim: error:"), r.stderr
     assert "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize(
+    ("content", "words"),
+    [
+        (GOOD.replace("Nc = 1", "Nc = 11"), ["bad.toml", "Nc", "Np"]),
+        (GOOD.replace("[features]", "[features"), ["bad.toml", "invalid TOML"]),
+        (
+            GOOD.replace("duration_s = 2.0", "duration_s = 'long'"),
+            ["bad.toml", "duration_s", "number"],
+        ),
+        (b"\xff\xfe\x00bad", ["bad.toml", "cannot read"]),
+    ],
+)
+def test_cli_reports_a_bad_scenario_file_in_one_line(
+    tmp_path: Path, content: str | bytes, words: list[str]
+) -> None:
+    p = tmp_path / "bad.toml"
+    if isinstance(content, bytes):
+        p.write_bytes(content)
+    else:
+        p.write_text(content)
+    r = subprocess.run(
+        [sys.executable, "-m", "ibvs_sim.cli", "run", str(p), "--oracle"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    for w in words:
+        assert w in lines[0], lines[0]
