@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ibvs_sim import cli_args
 from ibvs_sim.control import Controller, NonlinearMPC, make_controller
 from ibvs_sim.errors import ConfigError
 from ibvs_sim.paper import SOLVE_TIME_MS
@@ -301,36 +302,6 @@ def format_summary(s: dict[str, Any]) -> str:
 # command line ------------------------------------------------------------------------
 
 
-def _count(value: str) -> int:
-    try:
-        v = int(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{value!r} is not an integer") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{value!r} must be >= 1")
-    return v
-
-
-def _seed(value: str) -> int:
-    try:
-        v = int(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{value!r} is not an integer") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{value!r} must be >= 0")
-    return v
-
-
-def _duration(value: str) -> float:
-    try:
-        v = float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{value!r} is not a number") from None
-    if not 0 < v < float("inf"):
-        raise argparse.ArgumentTypeError(f"{value!r} must be a positive number")
-    return v
-
-
 def _cmd_bench(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     res = run_bench(
@@ -358,15 +329,21 @@ def register(subparsers: Any) -> None:
         "bench", help="time FAMPC and NMPC on the same recorded problems (Sec. 4.4)"
     )
     p.add_argument("scenario", nargs="?", default="test1", help="run to record (default: test1)")
-    p.add_argument("--n", type=_count, default=5000, help="solves per controller (default 5000)")
+    p.add_argument(
+        "--n", type=cli_args.positive_int, default=5000, help="solves per controller (default 5000)"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--plots", default=None, metavar="DIR", help="write the Fig. 14 analogue")
     p.add_argument("--save", default=None, metavar="FILE.npz", help="save the per-solve records")
-    p.add_argument("--duration", type=_duration, default=None, help="recorded run length (s)")
+    p.add_argument(
+        "--duration", type=cli_args.positive_float, default=None, help="recorded run length (s)"
+    )
     p.add_argument(
         "--rendered", action="store_true", help="record from rendered features (default: exact)"
     )
-    p.add_argument("--seed", type=_seed, default=None, help="sensor-noise seed of the recording")
+    p.add_argument(
+        "--seed", type=cli_args.seed, default=None, help="sensor-noise seed of the recording"
+    )
     p.set_defaults(func=_cmd_bench)
 
 

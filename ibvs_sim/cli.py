@@ -16,6 +16,7 @@ from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 from typing import Any
 
+from ibvs_sim import cli_args
 from ibvs_sim.errors import IbvsSimError
 
 EXIT_USAGE = 2
@@ -53,37 +54,6 @@ def _cmd_render(args: argparse.Namespace) -> int:
         )
         print(f"tag corners (px): {info['tag_corners_px']}")
     return 0
-
-
-def _controller_name(value: str) -> str:
-    from ibvs_sim.control import CONTROLLER_NAMES
-
-    key = value.strip().lower()
-    if key not in CONTROLLER_NAMES:
-        raise argparse.ArgumentTypeError(
-            f"unknown controller {value!r}; valid: {', '.join(CONTROLLER_NAMES)}"
-        )
-    return key
-
-
-def _positive_float(value: str) -> float:
-    try:
-        v = float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{value!r} is not a number") from None
-    if not v > 0 or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"{value!r} must be a positive number")
-    return v
-
-
-def _seed(value: str) -> int:
-    try:
-        v = int(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{value!r} is not an integer") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{value!r} must be >= 0")
-    return v
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -169,9 +139,14 @@ def _add_episode_args(p: argparse.ArgumentParser) -> None:
         "--oracle", action="store_true", help="exact projected features instead of rendering"
     )
     p.add_argument(
-        "--seed", type=_seed, default=None, help="sensor-noise seed (default: the scenario's)"
+        "--seed",
+        type=cli_args.seed,
+        default=None,
+        help="sensor-noise seed (default: the scenario's)",
     )
-    p.add_argument("--duration", type=_positive_float, default=None, help="simulated seconds")
+    p.add_argument(
+        "--duration", type=cli_args.positive_float, default=None, help="simulated seconds"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--plots", default=None, metavar="DIR", help="write PNG figures into DIR")
     p.add_argument(
@@ -194,7 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_episode_args(p)
     p.add_argument(
         "--controller",
-        type=_controller_name,
+        type=cli_args.controller_name,
         default="fampc",
         help="fampc (default), mpc-l, mpc-h or ibvs",
     )

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from ibvs_sim import cli_args
 from ibvs_sim.errors import ConfigError
 from ibvs_sim.metrics import mean_pixel_error, violation_px
 from ibvs_sim.scenario import Scenario, load_scenario
@@ -194,30 +195,6 @@ def _cmd_track(args: argparse.Namespace) -> int:
     return 0
 
 
-def _controller(value: str) -> str:
-    from ibvs_sim.control import CONTROLLER_NAMES
-
-    key = value.strip().lower()
-    if key not in CONTROLLER_NAMES:
-        raise argparse.ArgumentTypeError(
-            f"unknown controller {value!r}; valid: {', '.join(CONTROLLER_NAMES)}"
-        )
-    return key
-
-
-def _nonneg(kind: type) -> Any:
-    def parse(value: str) -> Any:
-        try:
-            v = kind(value)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{value!r} is not a number") from None
-        if not 0 <= v < float("inf"):
-            raise argparse.ArgumentTypeError(f"{value!r} must be a number >= 0")
-        return v
-
-    return parse
-
-
 def register(subparsers: Any) -> None:
     """Add ``track`` to the ``ibvs-sim`` command line."""
     p = subparsers.add_parser(
@@ -226,15 +203,19 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "scenario", nargs="?", default="moving", help="built-in name or TOML path (default: moving)"
     )
-    p.add_argument("--controller", type=_controller, default="fampc", help="default: fampc")
+    p.add_argument(
+        "--controller", type=cli_args.controller_name, default="fampc", help="default: fampc"
+    )
     p.add_argument(
         "--oracle", action="store_true", help="exact projected features instead of rendering"
     )
-    p.add_argument("--seed", type=_nonneg(int), default=None, help="sensor-noise seed")
-    p.add_argument("--duration", type=_nonneg(float), default=None, help="simulated seconds")
+    p.add_argument("--seed", type=cli_args.seed, default=None, help="sensor-noise seed")
+    p.add_argument(
+        "--duration", type=cli_args.positive_float, default=None, help="simulated seconds"
+    )
     p.add_argument(
         "--start",
-        type=_nonneg(float),
+        type=cli_args.nonneg_float,
         default=None,
         help="start of the tracking window, s (default: when the target starts to move)",
     )

@@ -9,6 +9,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ibvs_sim import cli_args
+
 HELP = """\
 Run every episode of a sweep spec (scenarios x random initial poses x noise seeds x
 controllers) on dask.distributed, one task per episode. Rows stream into OUT/episodes/
@@ -17,14 +19,6 @@ every row, a summary is printed and its figures are written to OUT/figures/.
 SPEC is a TOML file or a built-in name (example)."""
 
 
-def _positive_int(value: str) -> int:
-    try:
-        v = int(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{value!r} is not an integer") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{value!r} must be >= 1")
-    return v
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -38,7 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     where = p.add_mutually_exclusive_group()
     where.add_argument(
         "--workers",
-        type=_positive_int,
+        type=cli_args.positive_int,
         default=None,
         metavar="N",
         help="worker processes of a local Dask cluster (default: the CPU count)",
