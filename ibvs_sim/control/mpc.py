@@ -396,21 +396,8 @@ class LinearMPC(Controller):
         M: float,
         iterations: int = 0,
     ) -> ControlOutput:
-        u = self._decelerate()
-        if G is not None and Y0 is not None:
-            predicted = Y0 + G @ (u - self._u_prev)
-        else:
-            predicted = np.full((self.Np, self._ny), np.nan)
-        self._u_prev = u
-        return ControlOutput(
-            twist=u.copy(),
-            status="fallback",
-            alpha=alpha,
-            S=S,
-            M=M,
-            predicted=predicted,
-            solve_time_s=time.perf_counter() - t0,
-            slack=math.nan,
-            solver_status=reason,
-            iterations=iterations,
+        up = self._u_prev.copy()
+        predict = None if G is None or Y0 is None else (lambda u: Y0 + G @ (u - up))
+        return self._fallback_output(
+            t0, reason, predict, (self.Np, self._ny), alpha, S, M, iterations
         )

@@ -387,25 +387,22 @@ class NonlinearMPC(Controller):
         M: float,
         iterations: int = 0,
     ) -> ControlOutput:
-        u = self._decelerate()
-        if x0 is None:
-            predicted = np.full((self.Np, self._ny), np.nan)
-        else:
+        up = self._u_prev.copy()
+
+        def predict(u: NDArray[np.float64]) -> NDArray[np.float64]:
             z = np.zeros(self._nu)
-            z[:6] = (u - self._u_prev) / self._du_max
-            predicted = np.asarray(self._predict(x0, self._u_prev, z)).reshape(self.Np, self._ny)
-        self._u_prev = u
-        return ControlOutput(
-            twist=u.copy(),
-            status="fallback",
-            alpha=alpha,
-            S=S,
-            M=M,
-            predicted=predicted,
-            solve_time_s=time.perf_counter() - t0,
-            slack=math.nan,
-            solver_status=reason,
-            iterations=iterations,
+            z[:6] = (u - up) / self._du_max
+            return np.asarray(self._predict(x0, up, z)).reshape(self.Np, self._ny)
+
+        return self._fallback_output(
+            t0,
+            reason,
+            None if x0 is None else predict,
+            (self.Np, self._ny),
+            alpha,
+            S,
+            M,
+            iterations,
         )
 
 

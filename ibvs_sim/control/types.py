@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import abc
 import math
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -158,6 +160,45 @@ class Controller(abc.ABC):
         u = self._u_prev
         return np.clip(
             u - np.clip(u, -self._du_max, self._du_max), -self._twist_max, self._twist_max
+        )
+
+    def _fallback_output(
+        self,
+        t0: float,
+        reason: str,
+        predict: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None,
+        n_outputs: tuple[int, int],
+        alpha: float,
+        S: float,
+        M: float,
+        iterations: int = 0,
+    ) -> ControlOutput:
+        """Decelerate the previous command (the safe fallback) and report it.
+
+        Args:
+            t0: ``time.perf_counter()`` at the start of the step.
+            reason: Why (the solver's status, or "invalid measurement").
+            predict: Predicted outputs (Np, 2N) px under a command (6,), or None.
+            n_outputs: Shape ``(Np, 2N)`` of the prediction (filled with nan without one).
+            alpha: Input weight of the step (nan if none was computed).
+            S: Predicted error level (nan if none).
+            M: Its rate (nan if none).
+            iterations: Solver iterations spent before giving up.
+        """
+        u = self._decelerate()
+        predicted = np.full(n_outputs, np.nan) if predict is None else predict(u)
+        self._u_prev = u
+        return ControlOutput(
+            twist=u.copy(),
+            status="fallback",
+            alpha=alpha,
+            S=S,
+            M=M,
+            predicted=predicted,
+            solve_time_s=time.perf_counter() - t0,
+            slack=math.nan,
+            solver_status=reason,
+            iterations=iterations,
         )
 
     def _clip_command(self, u_raw: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
