@@ -239,8 +239,7 @@ def test_unusable_gl_backend_raises_an_actionable_error(backend: str) -> None:
         text=True,
         timeout=120,
     )
-    if backend == "osmesa" and proc.returncode == 0:
-        pytest.skip("OSMesa is installed here, so it is not an unusable backend")
+    # (osmesa: the library is not installed on the machines this project runs on)
     assert proc.returncode == 3, proc.stdout + proc.stderr
     assert "MUJOCO_GL=egl" in proc.stdout
     assert "apt-get install libegl1" in proc.stdout
