@@ -58,6 +58,7 @@ from ibvs_sim.errors import ConfigError
 from ibvs_sim.frames import quat_wxyz_to_xyzw
 from ibvs_sim.ik import manipulability, site_body_jacobian
 from ibvs_sim.rerun_columns import StepBuffer
+from ibvs_sim.trajectory import STEP_FIELDS, TEXT_STEP_FIELDS
 
 if TYPE_CHECKING:
     from ibvs_sim.runner import ProgressFn, ServoLoop
@@ -68,28 +69,9 @@ FORMAT_VERSION = 1
 #: Rerun application id of every recording.
 APP_ID = "ibvs_sim"
 #: Numeric per-step fields of ``/{c}/data`` (Trajectory fields, flattened).
-NUMERIC_FIELDS = (
-    "t",
-    "features",
-    "depths",
-    "features_true",
-    "depths_true",
-    "twist_cmd",
-    "twist_measured",
-    "alpha",
-    "S",
-    "M",
-    "predicted",
-    "solve_time_s",
-    "slack",
-    "q",
-    "qdot",
-    "manipulability",
-    "T_world_cam",
-    "T_world_tag",
-)
+NUMERIC_FIELDS = tuple(f for f in STEP_FIELDS if f not in TEXT_STEP_FIELDS)
 #: Text per-step fields of ``/{c}/data``.
-TEXT_FIELDS = ("detection_status", "control_status")
+TEXT_FIELDS = TEXT_STEP_FIELDS
 #: Episode statuses in ``/{c}/meta``.
 END_STATUSES = ("completed", "interrupted", "failed")
 

@@ -37,7 +37,7 @@ from ibvs_sim.sim.servo import VelocityServo
 from ibvs_sim.sim.target import TagSpec
 from ibvs_sim.sim.ur3 import CAMERA_SITE, JOINT_NAMES, joint_speed_limits
 from ibvs_sim.target_motion import motion_function
-from ibvs_sim.trajectory import Trajectory
+from ibvs_sim.trajectory import STEP_FIELDS, Trajectory
 from ibvs_sim.vision import NoiseConfig, OracleFeatureSource, RenderedFeatureSource, TagDetection
 
 #: Called after every step with (step index, number of steps).
@@ -272,28 +272,7 @@ class ServoLoop:
         return T
 
 
-_FIELDS = (
-    "t",
-    "features",
-    "depths",
-    "features_true",
-    "depths_true",
-    "detection_status",
-    "control_status",
-    "twist_cmd",
-    "twist_measured",
-    "alpha",
-    "S",
-    "M",
-    "predicted",
-    "solve_time_s",
-    "slack",
-    "q",
-    "qdot",
-    "manipulability",
-    "T_world_cam",
-    "T_world_tag",
-)
+_FIELDS = STEP_FIELDS
 
 
 def run_scenario(

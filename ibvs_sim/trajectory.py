@@ -92,3 +92,11 @@ class Trajectory:
         arrays = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "meta"}
         np.savez_compressed(path, meta=np.array(repr(self.meta)), **arrays)
         return path
+
+
+#: Trajectory fields holding one row per control step, in declaration order.
+STEP_FIELDS: tuple[str, ...] = tuple(
+    f.name for f in fields(Trajectory) if f.name not in ("desired", "meta")
+)
+#: The text-valued ones among them.
+TEXT_STEP_FIELDS: tuple[str, ...] = ("detection_status", "control_status")

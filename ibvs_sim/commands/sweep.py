@@ -19,8 +19,6 @@ every row, a summary is printed and its figures are written to OUT/figures/.
 SPEC is a TOML file or a built-in name (example)."""
 
 
-
-
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``sweep`` subcommand."""
     p = subparsers.add_parser(
