@@ -56,7 +56,6 @@ from numpy.typing import NDArray
 
 from ibvs_sim.errors import ConfigError
 from ibvs_sim.frames import quat_wxyz_to_xyzw
-from ibvs_sim.ik import manipulability, site_body_jacobian
 from ibvs_sim.rerun_columns import StepBuffer
 from ibvs_sim.trajectory import STEP_FIELDS, TEXT_STEP_FIELDS
 
@@ -357,11 +356,9 @@ class EpisodeRecorder:
         self._saved: tuple[Any, Any] | None = None
         self.buffer = StepBuffer(self.stream, recording.flush_every)
         from ibvs_sim.sim.target import TAG_BODY
-        from ibvs_sim.sim.ur3 import CAMERA_SITE
 
         m = loop.model
         self._tag_id = m.body(TAG_BODY).id
-        self._site_id = m.site(CAMERA_SITE).id
         self._bodies = [
             b for b in range(1, m.nbody) if b != self._tag_id and np.any(m.geom_bodyid == b)
         ]
@@ -382,10 +379,7 @@ class EpisodeRecorder:
 
         def wrapped_act(twist_cv):
             self._capture_pre()
-            applied, measured = act(twist_cv)
-            self._pre["qdot"] = np.asarray(applied, dtype=float).copy()
-            self._pre["twist_measured"] = np.asarray(measured, dtype=float).copy()
-            return applied, measured
+            return act(twist_cv)
 
         loop.act = wrapped_act  # type: ignore[method-assign]
         loop.source.measure = wrapped_measure  # type: ignore[method-assign]
@@ -402,20 +396,9 @@ class EpisodeRecorder:
     # ------------------------------------------------------------------ capture
 
     def _capture_pre(self) -> None:
-        loop = self.loop
-        m, d = loop.model, loop.data
-        exact = loop.exact_corners()
-        bid = self._tag_id
-        T_tag = np.eye(4)
-        T_tag[:3, :3] = d.xmat[bid].reshape(3, 3)
-        T_tag[:3, 3] = d.xpos[bid]
+        """Body poses before the step (the row's camera and tag poses are pre-step too)."""
+        d = self.loop.data
         self._pre = {
-            "q": loop.servo.q.copy(),
-            "T_world_cam": loop.camera_pose(),
-            "features_true": loop.scenario.intrinsics.project(exact),
-            "depths_true": exact[:, 2].copy(),
-            "manipulability": manipulability(site_body_jacobian(m, d, self._site_id)),
-            "T_world_tag": T_tag,
             "xpos": d.xpos[self._bodies].copy(),
             "xmat": d.xmat[self._bodies].reshape(-1, 3, 3).copy(),
         }
@@ -444,25 +427,7 @@ class EpisodeRecorder:
 
     def _start_meta(self) -> dict[str, Any]:
         """The runner's meta keys with what is known before the run."""
-        loop = self.loop
-        sc, cfg = loop.scenario, loop.scenario.controller
-        return {
-            "scenario": sc.name,
-            "controller": loop.controller_name,
-            "seed": loop.seed,
-            "oracle": loop.oracle,
-            "Ts": loop.Ts,
-            "u_min_px": cfg.u_min_px,
-            "u_max_px": cfg.u_max_px,
-            "v_min_px": cfg.v_min_px,
-            "v_max_px": cfg.v_max_px,
-            "v_max": cfg.v_max,
-            "w_max": cfg.w_max,
-            "a_lin_max": cfg.a_lin_max,
-            "a_ang_max": cfg.a_ang_max,
-            "latency_steps": sc.sensor.latency_steps,
-            "sensor": asdict(sc.sensor),
-        }
+        return self.loop.static_meta()
 
     def _log_meta(self, status: str, detail: str, meta: dict[str, Any]) -> None:
         self.stream.log(
@@ -558,44 +523,18 @@ class EpisodeRecorder:
 
     def on_step(self, loop: ServoLoop, k: int) -> None:
         """The runner's ``on_step`` hook: queue step ``k`` (called after the step)."""
-        r, pre = self.root, self._pre
-        t = k * loop.Ts
-        meas, out = loop.last_measurement, loop.last_output
-        if meas is not None and meas.status == "ok":
-            feats, deps = np.array(meas.corners_px), np.array(meas.depths)
-        else:
-            feats, deps = np.full((4, 2), np.nan), np.full(4, np.nan)
-        Np = loop.scenario.controller.Np
-        pred = out.predicted if out.predicted is not None else np.full((Np, 8), np.nan)
-        pred = np.asarray(pred, dtype=float)
-        twist = np.asarray(out.twist, dtype=float).copy()
-        items: dict[str, tuple[str, Any]] = {
-            f"{r}/data": (
-                "any",
-                {
-                    "t": float(t),
-                    "features": feats,
-                    "depths": deps,
-                    "features_true": pre["features_true"],
-                    "depths_true": pre["depths_true"],
-                    "detection_status": str(meas.status if meas is not None else "dropped"),
-                    "control_status": str(out.status),
-                    "twist_cmd": twist,
-                    "twist_measured": pre["twist_measured"],
-                    "alpha": float(out.alpha),
-                    "S": float(out.S),
-                    "M": float(out.M),
-                    "predicted": pred.copy(),
-                    "solve_time_s": float(out.solve_time_s),
-                    "slack": float(out.slack),
-                    "q": pre["q"],
-                    "qdot": pre["qdot"],
-                    "manipulability": float(pre["manipulability"]),
-                    "T_world_cam": pre["T_world_cam"],
-                    "T_world_tag": pre["T_world_tag"],
-                },
-            )
+        r = self.root
+        row = loop.last_row
+        data = {
+            name: str(v) if name in TEXT_FIELDS else np.array(v, dtype=float)
+            for name, v in row.items()
         }
+        for name in ("t", "alpha", "S", "M", "solve_time_s", "slack", "manipulability"):
+            data[name] = float(row[name])
+        pre = {**data, **self._pre}
+        t, out = data["t"], loop.last_output
+        feats, pred, twist = data["features"], data["predicted"], data["twist_cmd"]
+        items: dict[str, tuple[str, Any]] = {f"{r}/data": ("any", data)}
         self._scene_items(items, pre)
         self._image_items(items, loop, feats, pred)
         self._plot_items(items, loop, out, twist, pre)
@@ -628,7 +567,7 @@ class EpisodeRecorder:
             c = np.asarray(fresh.corners_px, dtype=float)
             det = c[np.all(np.isfinite(c), axis=1)]
         items[f"{img}/features/detected"] = ("points2d", det)
-        items[f"{img}/features/true"] = ("points2d", self._pre["features_true"])
+        items[f"{img}/features/true"] = ("points2d", loop.last_row["features_true"])
         ok = bool(np.all(np.isfinite(feats)))
         items[f"{img}/features/used"] = ("points2d", feats if ok else np.zeros((0, 2)))
         strips: list[NDArray] = []

@@ -28,11 +28,11 @@ from numpy.typing import NDArray
 from ibvs_sim.control import make_controller
 from ibvs_sim.errors import ConfigError
 from ibvs_sim.frames import T_world_cv_from_mjcam, body_twist_between
-from ibvs_sim.ik import CameraTwistIK, manipulability, site_body_jacobian
+from ibvs_sim.ik import CameraTwistIK
 from ibvs_sim.scenario import Scenario
 from ibvs_sim.setup_pose import initial_state
 from ibvs_sim.sim.render import RgbdRenderer
-from ibvs_sim.sim.scene import CAMERA, build_scene, set_joint_positions, set_tag_pose
+from ibvs_sim.sim.scene import CAMERA, build_scene, set_joint_positions, set_tag_pose, tag_pose
 from ibvs_sim.sim.servo import VelocityServo
 from ibvs_sim.sim.target import TagSpec
 from ibvs_sim.sim.ur3 import CAMERA_SITE, JOINT_NAMES, joint_speed_limits
@@ -101,9 +101,10 @@ class ServoLoop:
             self.source = RenderedFeatureSource(self.renderer, self.tag.side_m, noise=noise)
         self._exact = OracleFeatureSource(self.model, CAMERA, self.tag.side_m, scenario.intrinsics)
         self._cam_id = self.model.camera(CAMERA).id
-        self._site_id = self.model.site(CAMERA_SITE).id
         self.last_measurement: TagDetection | None = None
         self.last_output = None
+        #: The trajectory row of the latest step (field -> value), for ``on_step`` hooks.
+        self.last_row: dict[str, object] = {}
         #: Extra entries for the trajectory's meta (e.g. the fault log of ibvs_sim.faults).
         self.extra_meta: dict[str, object] = {}
         self._queue: deque[TagDetection] = deque(maxlen=scenario.sensor.latency_steps + 1)
@@ -211,37 +212,53 @@ class ServoLoop:
             q = self.servo.q.copy()
             T0 = self.camera_pose()
             exact = self.exact_corners()
-            jac = site_body_jacobian(self.model, self.data, self._site_id)
-            tag_pose = self._tag_pose()
+            tag = tag_pose(self.model, self.data)
             applied, twist_measured = self.act(out.twist)
-            rec["t"].append(t)
-            rec["features"].append(feats)
-            rec["depths"].append(deps)
-            rec["features_true"].append(sc.intrinsics.project(exact))
-            rec["depths_true"].append(exact[:, 2])
-            rec["detection_status"].append(meas.status)
-            rec["control_status"].append(out.status)
-            rec["twist_cmd"].append(out.twist)
-            rec["twist_measured"].append(twist_measured)
-            rec["alpha"].append(out.alpha)
-            rec["S"].append(out.S)
-            rec["M"].append(out.M)
             pred = out.predicted if out.predicted is not None else np.full((Np, 8), np.nan)
-            rec["predicted"].append(pred)
-            rec["solve_time_s"].append(out.solve_time_s)
-            rec["slack"].append(out.slack)
-            rec["q"].append(q)
-            rec["qdot"].append(applied)
-            rec["manipulability"].append(manipulability(jac))
-            rec["T_world_cam"].append(T0)
-            rec["T_world_tag"].append(tag_pose)
+            row = {
+                "t": t,
+                "features": feats,
+                "depths": deps,
+                "features_true": sc.intrinsics.project(exact),
+                "depths_true": exact[:, 2],
+                "detection_status": meas.status,
+                "control_status": out.status,
+                "twist_cmd": out.twist,
+                "twist_measured": twist_measured,
+                "alpha": out.alpha,
+                "S": out.S,
+                "M": out.M,
+                "predicted": pred,
+                "solve_time_s": out.solve_time_s,
+                "slack": out.slack,
+                "q": q,
+                "qdot": applied,
+                # the IK evaluated it at this very q while solving
+                "manipulability": self.ik.last_manipulability,
+                "T_world_cam": T0,
+                "T_world_tag": tag,
+            }
+            for name in _FIELDS:
+                rec[name].append(row[name])
+            self.last_row = row
             if on_step is not None:
                 on_step(self, k)
             if progress is not None:
                 progress(k + 1, n)
         wall = time.perf_counter() - wall0
-        cfg = sc.controller
         meta = {
+            **self.static_meta(),
+            "sim_time_s": n * self.Ts,
+            "wall_time_s": wall,
+            **self.extra_meta,
+        }
+        arrays = {k: np.array(v) for k, v in rec.items()}
+        return Trajectory(desired=np.asarray(desired, dtype=float), meta=meta, **arrays)
+
+    def static_meta(self) -> dict[str, object]:
+        """The trajectory meta entries known before the run (scenario, bounds, sensor)."""
+        sc, cfg = self.scenario, self.scenario.controller
+        return {
             "scenario": sc.name,
             "controller": self.controller_name,
             "seed": self.seed,
@@ -257,19 +274,7 @@ class ServoLoop:
             "a_ang_max": cfg.a_ang_max,
             "latency_steps": sc.sensor.latency_steps,
             "sensor": asdict(sc.sensor),
-            "sim_time_s": n * self.Ts,
-            "wall_time_s": wall,
-            **self.extra_meta,
         }
-        arrays = {k: np.array(v) for k, v in rec.items()}
-        return Trajectory(desired=np.asarray(desired, dtype=float), meta=meta, **arrays)
-
-    def _tag_pose(self) -> NDArray[np.float64]:
-        bid = self.model.body("tag").id
-        T = np.eye(4)
-        T[:3, :3] = self.data.xmat[bid].reshape(3, 3)
-        T[:3, 3] = self.data.xpos[bid]
-        return T
 
 
 _FIELDS = STEP_FIELDS
