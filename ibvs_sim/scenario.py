@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,6 +28,7 @@ from ibvs_sim.errors import ConfigError, ScenarioError
 from ibvs_sim.ik import IkConfig
 from ibvs_sim.resources import scenarios_dir
 from ibvs_sim.target_motion import TargetMotionConfig
+from ibvs_sim.toml_files import builtin_tomls, parse_toml, read_text, resolve_toml
 
 FEATURE_SOURCES = ("rendered", "oracle")
 
@@ -283,23 +283,12 @@ def _parse(raw: dict[str, Any], where: str, default_name: str) -> Scenario:
 
 def builtin_scenarios() -> dict[str, Path]:
     """Names and paths of the scenarios shipped with the package."""
-    return {p.stem: p for p in sorted(scenarios_dir().glob("*.toml"))}
+    return builtin_tomls(scenarios_dir())
 
 
 def resolve_scenario_path(name_or_path: str | Path) -> Path:
     """Path of a scenario given by built-in name (``"test1"``) or by a file path."""
-    s = str(name_or_path)
-    builtin = builtin_scenarios()
-    if s in builtin:
-        return builtin[s]
-    p = Path(s)
-    if p.suffix == ".toml" or p.exists() or "/" in s:
-        if not p.is_file():
-            raise ScenarioError(f"{p}: scenario file not found")
-        return p
-    raise ScenarioError(
-        f"unknown scenario {s!r}; built-in: {', '.join(builtin)} (or give a .toml path)"
-    )
+    return resolve_toml(name_or_path, builtin_scenarios(), "scenario", ScenarioError)
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
@@ -309,17 +298,10 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         ScenarioError: With the file, the key, the value and what is allowed.
     """
     path = resolve_scenario_path(name_or_path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{path}: cannot read scenario file ({exc})") from exc
+    text = read_text(path, "scenario", ScenarioError)
     return loads_scenario(text, where=str(path), default_name=path.stem)
 
 
 def loads_scenario(text: str, where: str = "<string>", default_name: str = "scenario") -> Scenario:
     """Parse and validate a scenario from TOML text."""
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{where}: invalid TOML ({exc})") from exc
-    return _parse(raw, where, default_name)
+    return _parse(parse_toml(text, where, ScenarioError), where, default_name)

@@ -27,7 +27,6 @@ what is allowed.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -36,6 +35,7 @@ from ibvs_sim.errors import ConfigError, ScenarioError
 from ibvs_sim.perturb import PoseNoise
 from ibvs_sim.resources import scenarios_dir
 from ibvs_sim.scenario import FEATURE_SOURCES, Scenario, builtin_scenarios, load_scenario
+from ibvs_sim.toml_files import builtin_tomls, parse_toml, read_text, resolve_toml
 
 _KEYS = (
     "name",
@@ -228,24 +228,12 @@ def _parse(raw: dict[str, Any], where: str, default_name: str, base_dir: Path | 
 
 def builtin_sweeps() -> dict[str, Path]:
     """Names and paths of the sweep specs shipped with the package."""
-    folder = scenarios_dir() / "sweeps"
-    return {p.stem: p for p in sorted(folder.glob("*.toml"))} if folder.is_dir() else {}
+    return builtin_tomls(scenarios_dir() / "sweeps")
 
 
 def resolve_sweep_path(name_or_path: str | Path) -> Path:
     """Path of a sweep spec given by built-in name (``"example"``) or by a file path."""
-    s = str(name_or_path)
-    builtin = builtin_sweeps()
-    if s in builtin:
-        return builtin[s]
-    p = Path(s)
-    if p.suffix == ".toml" or "/" in s or p.exists():
-        if not p.is_file():
-            raise ConfigError(f"{p}: sweep spec not found")
-        return p
-    raise ConfigError(
-        f"unknown sweep spec {s!r}; built-in: {', '.join(builtin) or 'none'} (or give a .toml path)"
-    )
+    return resolve_toml(name_or_path, builtin_sweeps(), "sweep spec", ConfigError)
 
 
 def load_sweep_spec(name_or_path: str | Path) -> SweepSpec:
@@ -255,10 +243,7 @@ def load_sweep_spec(name_or_path: str | Path) -> SweepSpec:
         ConfigError: With the file, the key, the value and what is allowed.
     """
     path = resolve_sweep_path(name_or_path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot read sweep spec ({exc})") from exc
+    text = read_text(path, "sweep spec", ConfigError)
     return loads_sweep_spec(text, where=str(path), default_name=path.stem, base_dir=path.parent)
 
 
@@ -269,11 +254,7 @@ def loads_sweep_spec(
     base_dir: Path | None = None,
 ) -> SweepSpec:
     """Parse and validate a sweep spec from TOML text."""
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{where}: invalid TOML ({exc})") from exc
-    return _parse(raw, where, default_name, base_dir)
+    return _parse(parse_toml(text, where, ConfigError), where, default_name, base_dir)
 
 
 __all__ = ["SweepSpec", "builtin_sweeps", "load_sweep_spec", "loads_sweep_spec"]
