@@ -90,14 +90,14 @@ class ClassicIBVS(Controller):
         c = self.config
         p, Z, ref, usable = self._parse(features, depths, desired, c.Np)
         if not usable:
-            u = self._decelerate()
-            self._u_prev = u
-            return ControlOutput(
-                twist=u.copy(),
-                status="fallback",
-                predicted=np.full((c.Np, 2 * self.n_points), np.nan),
-                solve_time_s=time.perf_counter() - t0,
-                solver_status="invalid measurement",
+            return self._fallback_output(
+                t0,
+                "invalid measurement",
+                None,
+                (c.Np, 2 * self.n_points),
+                math.nan,
+                math.nan,
+                math.nan,
             )
         target = ref[0]
         e = p.reshape(-1) - target  # (2N,)
@@ -126,14 +126,6 @@ class ClassicIBVS(Controller):
         S = float(np.abs(ref - predicted).sum()) / c.Np
         M = 0.0 if math.isnan(self._s_prev) else abs(S - self._s_prev) / c.Ts
         self._s_prev = S
-        self._u_prev = u
-        return ControlOutput(
-            twist=u.copy(),
-            status="ok",
-            S=S,
-            M=M,
-            predicted=predicted,
-            solve_time_s=time.perf_counter() - t0,
-            solver_status="closed form",
-            clip=clip,
+        return self._commit(
+            u, "ok", t0, predicted, S=S, M=M, solver_status="closed form", clip=clip
         )

@@ -352,20 +352,8 @@ class LinearMPC(Controller):
         U = self._D * z[:nu]
         U[:6] = u_cmd - up
         predicted = Y0 + (Phis @ (U / self._D)).reshape(self.Np, self._ny)
-        self._u_prev = u_cmd
-        status = "soft" if slack > self.config.slack_tol_px else "ok"
-        return ControlOutput(
-            twist=u_cmd.copy(),
-            status=status,
-            alpha=alpha,
-            S=S,
-            M=M,
-            predicted=predicted,
-            solve_time_s=time.perf_counter() - t0,
-            slack=slack,
-            solver_status=solver_status,
-            iterations=iterations,
-            clip=clip,
+        return self._commit(
+            u_cmd, "solved", t0, predicted, alpha, S, M, slack, solver_status, iterations, clip
         )
 
     def _least_violation(self) -> NDArray[np.float64] | None:

@@ -362,20 +362,7 @@ class NonlinearMPC(Controller):
         z = w[:nu].copy()
         z[:6] = (u_cmd - up) / self._du_max
         predicted = np.asarray(self._predict(x0, up, z)).reshape(self.Np, self._ny)
-        self._u_prev = u_cmd
-        return ControlOutput(
-            twist=u_cmd.copy(),
-            status="soft" if slack > self.config.slack_tol_px else "ok",
-            alpha=alpha,
-            S=S,
-            M=M,
-            predicted=predicted,
-            solve_time_s=time.perf_counter() - t0,
-            slack=slack,
-            solver_status=status,
-            iterations=iters,
-            clip=clip,
-        )
+        return self._commit(u_cmd, "solved", t0, predicted, alpha, S, M, slack, status, iters, clip)
 
     def _fallback(
         self,

@@ -187,18 +187,41 @@ class Controller(abc.ABC):
         """
         u = self._decelerate()
         predicted = np.full(n_outputs, np.nan) if predict is None else predict(u)
+        return self._commit(u, "fallback", t0, predicted, alpha, S, M, math.nan, reason, iterations)
+
+    def _commit(
+        self,
+        u: NDArray[np.float64],
+        status: str,
+        t0: float,
+        predicted: NDArray[np.float64] | None,
+        alpha: float = math.nan,
+        S: float = math.nan,
+        M: float = math.nan,
+        slack: float = 0.0,
+        solver_status: str = "",
+        iterations: int = 0,
+        clip: float = 0.0,
+    ) -> ControlOutput:
+        """Make ``u`` (6,) the applied command (the next step's ``u_prev``) and report it.
+
+        ``status`` "solved" becomes "soft" when ``slack`` exceeds the tolerance, else "ok".
+        """
+        if status == "solved":
+            status = "soft" if slack > self.config.slack_tol_px else "ok"
         self._u_prev = u
         return ControlOutput(
             twist=u.copy(),
-            status="fallback",
+            status=status,
             alpha=alpha,
             S=S,
             M=M,
             predicted=predicted,
             solve_time_s=time.perf_counter() - t0,
-            slack=math.nan,
-            solver_status=reason,
+            slack=slack,
+            solver_status=solver_status,
             iterations=iterations,
+            clip=clip,
         )
 
     def _clip_command(self, u_raw: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
