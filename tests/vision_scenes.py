@@ -12,11 +12,9 @@ from scipy.spatial.transform import Rotation
 
 from ibvs_sim.camera import PAPER_INTRINSICS, Intrinsics
 from ibvs_sim.frames import inv_T, make_T, transform_points
-from ibvs_sim.sim.cameras import add_pinhole_camera
-from ibvs_sim.sim.freecam_scene import CAMERA, RIG_BODY
-from ibvs_sim.sim.lighting import add_soft_lighting
+from ibvs_sim.sim.freecam_scene import build_freecam_spec
 from ibvs_sim.sim.render import RgbdRenderer
-from ibvs_sim.sim.target import TagSpec, add_tag, corners_world
+from ibvs_sim.sim.target import TagSpec, corners_world
 
 SIDE = TagSpec().side_m
 #: OpenCV camera orientation that sees the face-up tag upright (R_world_cv = R_tag_cv).
@@ -98,17 +96,8 @@ def build_occluder_model(
     intrinsics: Intrinsics = PAPER_INTRINSICS,
 ) -> mujoco.MjModel:
     """The free-camera scene plus a movable (mocap) box ``occluder`` of the given colour."""
-    spec = mujoco.MjSpec()
+    spec = build_freecam_spec(TagSpec(), intrinsics)
     spec.modelname = "ibvs_freecam_occluder"
-    add_soft_lighting(spec, intrinsics)
-    spec.worldbody.add_geom(
-        name="floor",
-        type=mujoco.mjtGeom.mjGEOM_PLANE,
-        size=[2.0, 2.0, 0.05],
-        pos=[0.0, 0.0, -0.05],
-        rgba=[0.35, 0.37, 0.40, 1.0],
-    )
-    add_tag(spec, TagSpec())
     body = spec.worldbody.add_body(name=OCCLUDER, mocap=True, pos=list(OCCLUDER_AWAY))
     body.add_geom(
         name=OCCLUDER,
@@ -118,8 +107,6 @@ def build_occluder_model(
         contype=0,
         conaffinity=0,
     )
-    rig = spec.worldbody.add_body(name=RIG_BODY, mocap=True, pos=[0.0, 0.0, 0.4])
-    add_pinhole_camera(rig, CAMERA, intrinsics)
     return spec.compile()
 
 

@@ -21,10 +21,10 @@ CAMERA = "freecam"
 RIG_BODY = "camera_rig"
 
 
-def build_freecam_model(
+def build_freecam_spec(
     tag: TagSpec | None = None, intrinsics: Intrinsics = PAPER_INTRINSICS
-) -> mujoco.MjModel:
-    """Compile a scene with the tag at the world origin (face up) and a mocap camera."""
+) -> mujoco.MjSpec:
+    """The scene as an uncompiled spec: the tag at the world origin (face up), a mocap camera."""
     tag = tag or TagSpec()
     spec = mujoco.MjSpec()
     spec.modelname = "ibvs_freecam"
@@ -39,7 +39,14 @@ def build_freecam_model(
     add_tag(spec, tag)
     rig = spec.worldbody.add_body(name=RIG_BODY, mocap=True, pos=[0.0, 0.0, 0.4])
     add_pinhole_camera(rig, CAMERA, intrinsics)
-    return spec.compile()
+    return spec
+
+
+def build_freecam_model(
+    tag: TagSpec | None = None, intrinsics: Intrinsics = PAPER_INTRINSICS
+) -> mujoco.MjModel:
+    """Compile :func:`build_freecam_spec`."""
+    return build_freecam_spec(tag, intrinsics).compile()
 
 
 def set_camera_pose(model: mujoco.MjModel, data: mujoco.MjData, T_world_cv: ArrayLike) -> None:
