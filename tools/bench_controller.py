@@ -71,21 +71,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--controller", default="fampc", choices=CONTROLLER_NAMES)
     ap.add_argument("--duration", type=float, default=10.0, help="recorded run length (s)")
     ap.add_argument("--propagate-depth", action="store_true", help="predict the depths too")
-    ap.add_argument("--json", default=None, help="also write the statistics to this file")
+    ap.add_argument("--json", action="store_true", help="print one JSON object instead")
     args = ap.parse_args(argv)
     if args.n < 1:
         ap.error("--n must be >= 1")
     config = ControllerConfig(propagate_depth=args.propagate_depth)
     stats = bench(args.controller, args.n, args.duration, config)
+    if args.json:
+        print(json.dumps(stats))
+        return 0
     print(
         f"{stats['controller']}: {stats['steps']} steps over {stats['states']} states: "
         f"median {stats['median_ms']:.3f} ms, p99 {stats['p99_ms']:.3f} ms, "
         f"mean {stats['mean_ms']:.3f} ms, max {stats['max_ms']:.3f} ms; "
         f"construction {stats['construction_s']:.3f} s"
     )
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(stats, fh, indent=2)
     return 0
 
 

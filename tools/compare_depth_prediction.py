@@ -115,20 +115,20 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=500, help="random states (default 500)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--json", default=None, help="also write the statistics to this file")
+    ap.add_argument("--json", action="store_true", help="print one JSON object instead")
     args = ap.parse_args(argv)
     if args.samples < 1:
         ap.error("--samples must be >= 1")
     stats = study(args.samples, args.seed)
+    if args.json:
+        print(json.dumps(stats))
+        return 0
     print(f"{'states/predictor':36s} {'mean@Np':>9s} {'p95@Np':>9s} {'max':>9s} {'mean':>9s}  (px)")
     for k, v in stats.items():
         print(
             f"{k:36s} {v['mean_final_step_px']:9.4f} {v['p95_final_step_px']:9.4f} "
             f"{v['max_px']:9.4f} {v['mean_over_horizon_px']:9.4f}"
         )
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(stats, fh, indent=2)
     return 0
 
 
