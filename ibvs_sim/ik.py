@@ -152,25 +152,30 @@ class CameraTwistIK:
         self.last_manipulability = float("nan")
         self.last_term_weight = 0.0
 
-    def manipulability_and_gradient(self, q: ArrayLike) -> tuple[float, NDArray[np.float64]]:
-        """``M(q)`` and its gradient (nv,) by forward finite differences."""
+    def _manipulability_at(self, q: NDArray[np.float64]) -> float:
         d = self._fd_data
+        d.qpos[:] = q
+        mujoco.mj_kinematics(self.model, d)
+        mujoco.mj_comPos(self.model, d)
+        return manipulability(site_body_jacobian(self.model, d, self.site_id))
+
+    def manipulability_gradient(self, q: ArrayLike, m0: float | None = None) -> NDArray[np.float64]:
+        """Gradient (nv,) of ``M`` at ``q`` by forward finite differences (``m0 = M(q)``)."""
         q = np.asarray(q, dtype=float)
-
-        def m_at(qq: NDArray[np.float64]) -> float:
-            d.qpos[:] = qq
-            mujoco.mj_kinematics(self.model, d)
-            mujoco.mj_comPos(self.model, d)
-            return manipulability(site_body_jacobian(self.model, d, self.site_id))
-
-        m0 = m_at(q)
+        m0 = self._manipulability_at(q) if m0 is None else m0
         h = self.config.fd_step
         grad = np.empty(self.model.nv)
         for i in range(self.model.nv):
             qq = q.copy()
             qq[i] += h
-            grad[i] = (m_at(qq) - m0) / h
-        return m0, grad
+            grad[i] = (self._manipulability_at(qq) - m0) / h
+        return grad
+
+    def manipulability_and_gradient(self, q: ArrayLike) -> tuple[float, NDArray[np.float64]]:
+        """``M(q)`` and its gradient (nv,) by forward finite differences."""
+        q = np.asarray(q, dtype=float)
+        m0 = self._manipulability_at(q)
+        return m0, self.manipulability_gradient(q, m0)
 
     def solve(self, q: ArrayLike, xi_cv: ArrayLike, dt: float) -> NDArray[np.float64]:
         """Joint velocities (nv,) rad/s for the camera twist ``xi_cv`` held over ``dt`` s.
@@ -184,12 +189,14 @@ class CameraTwistIK:
         xi = np.asarray(xi_cv, dtype=float)
         self.configuration.update(q)
         self._twist.displacement = xi * dt
-        m, grad = self.manipulability_and_gradient(q)
+        # M from the Jacobian mink already has at q; its gradient only where the term acts
+        m = manipulability(self.configuration.get_frame_jacobian(self.site, "site"))
         act = max(0.0, 1.0 - m / self.config.manipulability_threshold)
         w = self.config.manipulability_weight * act**2
         self.last_manipulability = m
         self.last_term_weight = w
-        self._manip.c = -w * dt * grad
+        if w > 0:
+            self._manip.c = -w * dt * self.manipulability_gradient(q, m)
         mu = self.config.damping + self.config.damping_max * act**2
         tasks: list[BaseTask] = [self._twist]
         if w > 0:
