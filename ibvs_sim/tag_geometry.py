@@ -16,7 +16,11 @@ from numpy.typing import NDArray
 from ibvs_sim.errors import ConfigError
 
 #: Feature order used everywhere in the project.
-CORNER_NAMES = ("bottom_right", "top_right", "top_left", "bottom_left")
+CORNER_NAMES: tuple[str, str, str, str] = ("bottom_right", "top_right", "top_left", "bottom_left")
+#: Cells across the black square of a 36h11 marker (6 data + 2 border), and across the
+#: printed face (a one-cell white margin on each side): the face is 10/8 of the side.
+MARKER_CELLS = 8
+TEXTURE_CELLS = 10
 
 #: Rotation of an OpenCV camera frame that sees the tag upright, expressed in the tag frame.
 R_TAG_CV_UPRIGHT: NDArray[np.float64] = np.diag([1.0, -1.0, -1.0])

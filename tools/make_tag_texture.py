@@ -17,10 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-#: Cells across the black square of a 36h11 marker (6 data + 2 border).
-MARKER_CELLS = 8
-#: Cells across the whole texture (marker plus a one-cell white margin on each side).
-TEXTURE_CELLS = 10
+from ibvs_sim.tag_geometry import MARKER_CELLS, TEXTURE_CELLS
 
 
 def make_texture(tag_id: int = 0, cell_px: int = 80) -> np.ndarray:

@@ -20,12 +20,8 @@ from numpy.typing import NDArray
 
 from ibvs_sim.errors import ConfigError
 from ibvs_sim.resources import asset_path
+from ibvs_sim.tag_geometry import CORNER_NAMES, MARKER_CELLS, TEXTURE_CELLS, corners_in_tag
 
-#: Texture cells across the black square and across the whole printed face.
-MARKER_CELLS = 8
-TEXTURE_CELLS = 10
-#: Feature order used everywhere in the project.
-CORNER_NAMES = ("bottom_right", "top_right", "top_left", "bottom_left")
 #: Thickness of the target plate (m).
 PLATE_THICKNESS = 0.004
 
@@ -57,12 +53,6 @@ class TagSpec:
     def face_half(self) -> float:
         """Half side of the printed face including the white margin (m)."""
         return 0.5 * self.side_m * TEXTURE_CELLS / MARKER_CELLS
-
-
-def corners_in_tag(side_m: float) -> NDArray[np.float64]:
-    """Corners p1..p4 (4, 3) in the tag body frame (m), on the printed face (z = 0)."""
-    h = 0.5 * side_m
-    return np.array([[h, -h, 0.0], [h, h, 0.0], [-h, h, 0.0], [-h, -h, 0.0]])
 
 
 def add_tag(
@@ -113,3 +103,15 @@ def corners_world(model: mujoco.MjModel, data: mujoco.MjData, side_m: float) -> 
     bid = model.body(TAG_BODY).id
     R = data.xmat[bid].reshape(3, 3)
     return corners_in_tag(side_m) @ R.T + data.xpos[bid]
+
+
+__all__ = [
+    "CORNER_NAMES",
+    "PLATE_THICKNESS",
+    "TAG_BODY",
+    "TAG_GEOM",
+    "TagSpec",
+    "add_tag",
+    "corners_in_tag",
+    "corners_world",
+]

@@ -20,10 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ibvs_sim.tag_geometry import MARKER_CELLS
 from ibvs_sim.vision.robust import NEXT, median
-
-#: Cells across a 36h11 marker's black square: its outer border is one cell wide.
-MARKER_CELLS = 8
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ibvs_sim.errors import ConfigError
+from ibvs_sim.tag_geometry import CORNER_NAMES
 
 Status = Literal["ok", "partial", "not_found", "depth_invalid", "dropped"]
 
@@ -31,7 +32,7 @@ STATUSES: dict[str, str] = {
 #: Position in OpenCV's corner order (TL, TR, BR, BL) of each feature p1..p4.
 OPENCV_TO_FEATURE: tuple[int, int, int, int] = (2, 1, 0, 3)
 #: Names of p1..p4 on the canonical marker.
-FEATURE_NAMES: tuple[str, str, str, str] = ("bottom_right", "top_right", "top_left", "bottom_left")
+FEATURE_NAMES = CORNER_NAMES
 
 
 def _frozen(a: ArrayLike, shape: tuple[int, ...], dtype: type) -> NDArray:
