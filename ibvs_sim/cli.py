@@ -197,7 +197,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     try:
         # MuJoCo first, through the package's GL guard: a broken backend is one line too.
-        importlib.import_module("ibvs_sim.sim")
+        importlib.import_module("ibvs_sim.sim").backend.check_backend()
         parser = build_parser()
     except IbvsSimError as exc:
         sys.stderr.write(f"ibvs-sim: error: {exc}\n")

@@ -4,4 +4,6 @@ Importing it imports MuJoCo through :mod:`ibvs_sim.sim.backend`, so a broken GL 
 surfaces as one :class:`~ibvs_sim.errors.RenderBackendError`, whichever module comes first.
 """
 
-from ibvs_sim.sim import backend as _backend  # noqa: F401
+from ibvs_sim.sim import backend
+
+__all__ = ["backend"]

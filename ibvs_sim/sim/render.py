@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from ibvs_sim.camera import Intrinsics
 from ibvs_sim.errors import ConfigError, RenderBackendError
 from ibvs_sim.frames import T_world_cv_from_mjcam
-from ibvs_sim.sim.backend import GL_HELP
+from ibvs_sim.sim.backend import GL_HELP, create_gl_context
 
 
 def intrinsics_from_model(model: mujoco.MjModel, camera: str) -> Intrinsics:
@@ -66,21 +66,14 @@ class RgbdRenderer:
         self.width, self.height = self.intrinsics.width, self.intrinsics.height
         self._gl = None
         self._ctx = None
+        self._gl = create_gl_context(self.width, self.height)
         try:
-            from mujoco import gl_context
-
-            if getattr(gl_context, "GLContext", None) is None:
-                raise RenderBackendError(f"MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}: {GL_HELP}")
-            self._gl = gl_context.GLContext(self.width, self.height)
-            self._gl.make_current()
             self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
-        except RenderBackendError:
-            raise
-        except Exception as exc:  # any GL/EGL failure becomes one actionable message
+        except Exception as exc:  # a context without GL functions fails here
             self.close()
             raise RenderBackendError(
                 f"MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} failed ({exc}); {GL_HELP}"
-            ) from exc
+            ) from None
         RgbdRenderer.live_contexts += 1
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
         self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
