@@ -54,6 +54,12 @@ statistics are fixed, so the renderer's near clipping plane stays at 18 mm.
     <!-- Joint speed limits (rad/s), in joint order; read by ibvs_sim.sim.ur3. -->
     <numeric name="joint_speed_limits"
              data="3.141592653589793 3.141592653589793 3.141592653589793 6.283185307179586 6.283185307179586 6.283185307179586"/>
+    <!-- Joint acceleration limits (rad/s^2) of the velocity commands, in joint order: the
+         IK and the joint-aware controllers keep |qd(k) - qd(k-1)| <= a Ts. 15 rad/s^2 is
+         above what the camera's 0.6 m/s^2 asks of any joint away from singularities (at
+         most 9.2 rad/s^2, the elbow, in Test 1), so it binds only where the Jacobian
+         changes fast. -->
+    <numeric name="joint_accel_limits" data="15 15 15 15 15 15"/>
   </custom>
 
   <asset>

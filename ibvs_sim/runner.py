@@ -8,8 +8,15 @@ One control step k (time ``t = k Ts``):
    oldest one during the first steps); a lost or invalid one is passed as NaN, so the
    controller decelerates its previous command to zero within the velocity-change bounds
    and resumes servoing when the tag is seen again;
-3. the IK turns the camera twist into joint velocities;
-4. the velocity servo holds them for Ts of physics (Ts / 2 ms steps).
+   Controllers that predict also get the arm's state (camera Jacobian, joint velocities
+   and limits, :class:`~ibvs_sim.control.arm.ArmState`) and keep their command within
+   the joint limits;
+3. the IK turns the camera twist into joint velocities, scaling the twist uniformly when
+   the joint speed or acceleration limits cannot realize it (the realized twist then
+   becomes the controller's previous command);
+4. the velocity servo holds them for Ts of physics (Ts / 2 ms steps);
+5. the stall detector (:mod:`ibvs_sim.stall`) flags a run whose error stopped shrinking
+   while the arm's limits held the command back.
 
 Everything is recorded in a :class:`~ibvs_sim.trajectory.Trajectory`.
 """
@@ -26,16 +33,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ibvs_sim.control import make_controller
+from ibvs_sim.control.arm import ArmState, limiting_joint
 from ibvs_sim.errors import ConfigError
 from ibvs_sim.frames import T_world_cv_from_mjcam, body_twist_between
-from ibvs_sim.ik import CameraTwistIK
+from ibvs_sim.ik import CameraTwistIK, site_body_jacobian
 from ibvs_sim.scenario import Scenario
 from ibvs_sim.setup_pose import initial_state
 from ibvs_sim.sim.render import RgbdRenderer
 from ibvs_sim.sim.scene import CAMERA, build_scene, set_joint_positions, set_tag_pose, tag_pose
 from ibvs_sim.sim.servo import VelocityServo
 from ibvs_sim.sim.target import TagSpec
-from ibvs_sim.sim.ur3 import CAMERA_SITE, JOINT_NAMES, joint_speed_limits
+from ibvs_sim.sim.ur3 import CAMERA_SITE, JOINT_NAMES, joint_accel_limits, joint_speed_limits
+from ibvs_sim.stall import StallDetector
 from ibvs_sim.target_motion import motion_function
 from ibvs_sim.trajectory import STEP_FIELDS, Trajectory
 from ibvs_sim.vision import NoiseConfig, OracleFeatureSource, RenderedFeatureSource, TagDetection
@@ -87,8 +96,18 @@ class ServoLoop:
         self.data = mujoco.MjData(self.model)
         self.servo = VelocityServo(self.model, self.data)
         self.servo.n_steps(self.Ts)  # Ts must be a multiple of the physics step
-        limits = dict(zip(JOINT_NAMES, joint_speed_limits(self.model), strict=True))
-        self.ik = CameraTwistIK(self.model, CAMERA_SITE, limits, scenario.ik)
+        self.speed_limits = joint_speed_limits(self.model)
+        self.accel_limits = joint_accel_limits(self.model)
+        self.ik = CameraTwistIK(
+            self.model,
+            CAMERA_SITE,
+            dict(zip(JOINT_NAMES, self.speed_limits, strict=True)),
+            scenario.ik,
+            accel_limits=dict(zip(JOINT_NAMES, self.accel_limits, strict=True)),
+        )
+        self._site_id = self.model.site(CAMERA_SITE).id
+        self._dof = np.array([self.model.joint(j).dofadr[0] for j in JOINT_NAMES])
+        self.stall = StallDetector(scenario.stall)
         s = scenario.sensor
         noise = NoiseConfig(s.pixel_noise_px, s.depth_noise_k_per_m, s.drop_probability)
         self.renderer: RgbdRenderer | None = None
@@ -123,6 +142,8 @@ class ServoLoop:
         if self.target_motion is not None:
             set_tag_pose(self.model, self.data, self.target_motion(0.0))
         self.controller.reset()
+        self.ik.reset()
+        self.stall.reset()
         self._queue.clear()
         self.k = 0
         self.last_measurement = None
@@ -142,6 +163,20 @@ class ServoLoop:
         self.last_measurement = self._queue[0]
         return self._queue[0]
 
+    def arm_state(self) -> ArmState:
+        """The arm now: camera Jacobian (OpenCV frame), last joint velocities, limits."""
+        J = site_body_jacobian(self.model, self.data, self._site_id)[:, self._dof]
+        m, grad = self.ik.manipulability_and_gradient(self.servo.q)
+        return ArmState(
+            J,
+            self.ik.last_joint_velocity,
+            self.speed_limits,
+            self.accel_limits,
+            manipulability=m,
+            manipulability_gradient=grad,
+            manipulability_min=self.ik.config.manipulability_floor,
+        )
+
     def exact_corners(self) -> NDArray[np.float64]:
         """Exact corners p1..p4 (4, 3) in the camera's OpenCV frame now (m)."""
         return self._exact.true_corners(self.data)
@@ -155,6 +190,9 @@ class ServoLoop:
         """
         T0 = self.camera_pose()
         qdot = self.ik.solve(self.servo.q, twist_cv, self.Ts)
+        if self.ik.last_scale < 1.0 - 1e-9:
+            # the arm moves slower than commanded: the next step starts from what it does
+            self.controller.set_applied(self.ik.last_twist_realized)
         applied = self.servo.step(qdot, self.Ts)
         self.k += 1
         return applied, body_twist_between(T0, self.camera_pose(), self.Ts)
@@ -207,13 +245,22 @@ class ServoLoop:
                 feats, deps = meas.corners_px, meas.depths
             else:
                 feats, deps = np.full((4, 2), np.nan), np.full(4, np.nan)
-            out = self.controller.step(feats, deps, desired)
+            arm = self.arm_state()
+            out = self.controller.step(feats, deps, desired, arm=arm)
             self.last_output = out
             q = self.servo.q.copy()
             T0 = self.camera_pose()
             exact = self.exact_corners()
             tag = tag_pose(self.model, self.data)
             applied, twist_measured = self.act(out.twist)
+            joint = self.ik.last_limiting_joint
+            if joint < 0:
+                joint = limiting_joint(arm, out.twist)
+            limited = self.ik.last_scale < 1.0 - 1e-6 or joint >= 0
+            err = float(np.linalg.norm(feats - desired, axis=1).mean())
+            arm_status = "limited" if limited else "ok"
+            if self.stall.update(t, err, limited):
+                arm_status = "stalled"
             pred = out.predicted if out.predicted is not None else np.full((Np, 8), np.nan)
             row = {
                 "t": t,
@@ -233,6 +280,10 @@ class ServoLoop:
                 "slack": out.slack,
                 "q": q,
                 "qdot": applied,
+                "twist_realized": self.ik.last_twist_realized,
+                "ik_scale": self.ik.last_scale,
+                "limiting_joint": joint,
+                "arm_status": arm_status,
                 # the IK evaluated it at this very q while solving
                 "manipulability": self.ik.last_manipulability,
                 "T_world_cam": T0,

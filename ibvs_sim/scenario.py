@@ -27,6 +27,7 @@ from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.errors import ConfigError, ScenarioError
 from ibvs_sim.ik import IkConfig
 from ibvs_sim.resources import scenarios_dir
+from ibvs_sim.stall import StallConfig
 from ibvs_sim.target_motion import TargetMotionConfig
 from ibvs_sim.toml_files import builtin_tomls, parse_toml, read_text, resolve_toml
 
@@ -97,6 +98,7 @@ class Scenario:
     robot: RobotConfig = field(default_factory=RobotConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     ik: IkConfig = field(default_factory=IkConfig)
+    stall: StallConfig = field(default_factory=StallConfig)
     intrinsics: Intrinsics = PAPER_INTRINSICS
     path: str = ""
 
@@ -118,6 +120,7 @@ _TOP_KEYS = {
     "robot",
     "controller",
     "ik",
+    "stall",
 }
 
 
@@ -260,6 +263,7 @@ def _parse(raw: dict[str, Any], where: str, default_name: str) -> Scenario:
         ctx, "controller", ControllerConfig, _table(ctx, "controller", raw.get("controller", {}))
     )
     ik = _dataclass_from(ctx, "ik", IkConfig, _table(ctx, "ik", raw.get("ik", {})))
+    stall = _dataclass_from(ctx, "stall", StallConfig, _table(ctx, "stall", raw.get("stall", {})))
     if duration < controller.Ts:
         raise ctx.fail(
             "duration_s", duration, f"must cover at least one period ({controller.Ts} s)"
@@ -276,6 +280,7 @@ def _parse(raw: dict[str, Any], where: str, default_name: str) -> Scenario:
         robot=robot,
         controller=controller,
         ik=ik,
+        stall=stall,
         intrinsics=K,
         path=where,
     )

@@ -32,6 +32,13 @@ class Trajectory:
         solve_time_s: Controller time per step (K,), s.
         slack: Output-bound slack (K,), px.
         q: Joint angles at ``t`` (K, 6), rad; qdot: commanded joint velocities (K, 6), rad/s.
+        twist_realized: Camera twist the joint velocities realize at ``t`` (K, 6),
+            ``J(q) qdot`` in the OpenCV camera frame.
+        ik_scale: Uniform scale the IK applied to the command (K,); 1 when realized.
+        limiting_joint: Index of the joint whose limit held the command back (K,), -1
+            when none did.
+        arm_status: "ok", "limited" (scaled, or planned at a joint's limit) or "stalled"
+            (see :mod:`ibvs_sim.stall`) (K,).
         manipulability: Manipulability of the camera Jacobian at ``t`` (K,).
         T_world_cam: Camera pose at ``t`` (K, 4, 4); T_world_tag: target pose (K, 4, 4).
         desired: Desired features (4, 2), px.
@@ -55,11 +62,25 @@ class Trajectory:
     slack: NDArray[np.float64]
     q: NDArray[np.float64]
     qdot: NDArray[np.float64]
+    twist_realized: NDArray[np.float64]
+    ik_scale: NDArray[np.float64]
+    limiting_joint: NDArray[np.float64]
+    arm_status: NDArray[np.str_]
     manipulability: NDArray[np.float64]
     T_world_cam: NDArray[np.float64]
     T_world_tag: NDArray[np.float64]
     desired: NDArray[np.float64]
     meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def stalled(self) -> bool:
+        """Whether any step was stalled."""
+        return bool(np.any(self.arm_status == "stalled"))
+
+    def stall_joint(self) -> int:
+        """The joint limiting the first stalled step (-1 when the run never stalled)."""
+        k = np.flatnonzero(self.arm_status == "stalled")
+        return int(self.limiting_joint[k[0]]) if k.size else -1
 
     @property
     def events(self) -> list[tuple[float, str]]:
@@ -99,4 +120,4 @@ STEP_FIELDS: tuple[str, ...] = tuple(
     f.name for f in fields(Trajectory) if f.name not in ("desired", "meta")
 )
 #: The text-valued ones among them.
-TEXT_STEP_FIELDS: tuple[str, ...] = ("detection_status", "control_status")
+TEXT_STEP_FIELDS: tuple[str, ...] = ("detection_status", "control_status", "arm_status")

@@ -54,9 +54,91 @@ def test_twist_is_tracked_away_from_singularities(model: mujoco.MjModel) -> None
         if manipulability(J) < 2 * ik.config.manipulability_threshold:
             continue
         xi = rng.uniform(-0.3, 0.3, 6)
+        ik.reset(np.linalg.solve(J, xi))  # already moving so: no acceleration limit binds
         qd = ik.solve(q, xi, DT)
-        assert np.linalg.norm(J @ qd - xi) <= 1e-3 * np.linalg.norm(xi)
+        # the twist realized over the period, from the independent DH kinematics
+        realized = body_twist_between(fk_camera(q), fk_camera(q + qd * DT), DT)
+        assert np.linalg.norm(realized - xi) <= 5e-3 * np.linalg.norm(xi)
+        assert ik.last_scale == 1.0 and ik.last_limiting_joint == -1
         checked += 1
+
+
+def _ik_limited(model: mujoco.MjModel, accel: float = 15.0) -> CameraTwistIK:
+    limits = dict(zip(JOINT_NAMES, joint_speed_limits(model), strict=True))
+    acc = dict.fromkeys(JOINT_NAMES, accel)
+    return CameraTwistIK(model, CAMERA_SITE, limits, IkConfig(), accel_limits=acc)
+
+
+def test_unrealizable_twist_is_scaled_keeping_its_direction(model: mujoco.MjModel) -> None:
+    """Too fast for the joints: the realized twist is s xi (same direction), s reported."""
+    ik = _ik_limited(model, accel=1e6)
+    vmax = joint_speed_limits(model)
+    rng = np.random.default_rng(4)
+    scaled = 0
+    for _ in range(20):
+        q = np.asarray(DEFAULT_Q) + rng.uniform(-0.5, 0.5, 6)
+        if manipulability(_jacobian(model, q)) < 2 * ik.config.manipulability_threshold:
+            continue
+        xi = rng.uniform(-3, 3, 6)
+        ik.reset()
+        qd = ik.solve(q, xi, DT)
+        assert np.all(np.abs(qd) <= vmax + 1e-12)
+        s = ik.last_scale
+        if s < 1:
+            scaled += 1
+            realized = body_twist_between(fk_camera(q), fk_camera(q + qd * DT), DT)
+            cos = realized @ xi / (np.linalg.norm(realized) * np.linalg.norm(xi))
+            assert cos > 1 - 1e-3  # the direction is kept over the period (to O(dt^2))
+            assert np.linalg.norm(realized) == pytest.approx(s * np.linalg.norm(xi), rel=3e-2)
+            assert np.max(np.abs(qd) / vmax) > 0.9  # scaled to (about) the limit, not below
+            assert 0 <= ik.last_limiting_joint < 6
+    assert scaled >= 5
+
+
+def test_joint_acceleration_limit_holds(model: mujoco.MjModel) -> None:
+    """A twist step from rest is taken in steps of at most a_max Ts per joint."""
+    ik = _ik_limited(model, accel=5.0)
+    q = np.asarray(DEFAULT_Q, dtype=float)
+    xi = np.array([0.2, -0.1, 0.15, 0.3, -0.2, 0.3])
+    prev = np.zeros(6)
+    scales = []
+    for _ in range(15):
+        qd = ik.solve(q, xi, DT)
+        assert np.all(np.abs(qd - prev) <= 5.0 * DT + 1e-9)
+        scales.append(ik.last_scale)
+        prev = qd
+        q = q + qd * DT
+    assert scales[0] < 1 and scales[-1] == 1.0  # it ramps up, then tracks
+
+
+def test_no_step_in_joint_speed_at_the_singularity_threshold(model: mujoco.MjModel) -> None:
+    """Joint velocities are continuous in q where the singularity terms switch on."""
+    ik = _ik(model)
+    th = ik.config.manipulability_threshold
+    q0 = np.array(DEFAULT_Q, dtype=float)
+    xi = np.array([0.05, 0.0, 0.0, 0.0, 0.1, 0.0])
+
+    def at(w2: float) -> tuple[np.ndarray, float]:
+        q = q0.copy()
+        q[4] = w2  # wrist_2 -> 0 is a wrist singularity
+        ik.reset()
+        return ik.solve(q, xi, DT), ik.last_manipulability
+
+    # bisect wrist_2 to the activation threshold
+    lo, hi = -0.6, -0.005
+    assert at(lo)[1] > th > at(hi)[1]
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if at(mid)[1] > th else (lo, mid)
+    # straddling the threshold by 2e-7 rad changes the joint speeds by O(2e-7), not a step
+    (qa, ma), (qb, mb) = at(lo - 1e-7), at(hi + 1e-7)
+    assert ma > th > mb
+    assert np.max(np.abs(qa - qb)) < 1e-4
+    # and the response stays Lipschitz along the whole walk into the singularity
+    ws = np.linspace(-0.6, -0.02, 300)
+    qds = np.array([at(w)[0] for w in ws])
+    slope = np.abs(np.diff(qds, axis=0)).max(axis=1) / np.diff(ws)
+    assert slope.max() < 50.0  # (rad/s) per rad of wrist motion
 
 
 def test_joint_speed_limits_hold_for_excessive_twists(model: mujoco.MjModel) -> None:

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ibvs_sim.camera import Intrinsics
+from ibvs_sim.control.arm import ArmState
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.prediction import HorizonPredictor
 from ibvs_sim.control.types import Controller, ControlOutput
@@ -84,8 +85,14 @@ class ClassicIBVS(Controller):
             return c.ibvs_gain
         return adaptive_gain(e_inf_px, c.ibvs_gain_zero, c.ibvs_gain_inf, c.ibvs_gain_slope)
 
-    def step(self, features: ArrayLike, depths: ArrayLike, desired: ArrayLike) -> ControlOutput:
-        """One step of the classic law (see :meth:`Controller.step`)."""
+    def step(
+        self,
+        features: ArrayLike,
+        depths: ArrayLike,
+        desired: ArrayLike,
+        arm: ArmState | None = None,
+    ) -> ControlOutput:
+        """One step of the classic law (see :meth:`Controller.step`); ``arm`` is unused."""
         t0 = time.perf_counter()
         c = self.config
         p, Z, ref, usable = self._parse(features, depths, desired, c.Np)

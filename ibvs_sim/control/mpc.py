@@ -7,6 +7,7 @@ At each step, with ``Y`` the stacked predictions and ``U`` the stacked velocity 
                 y_min - eps <= Y <= y_max + eps     (output bounds, every predicted step)
                 v_min <= u(k+j) <= v_max            (velocity bounds)
                 -a Ts <= du(k+j) <= a Ts            (velocity-change bounds)
+                joint speed and acceleration bounds (with an arm: ibvs_sim.control.arm)
                 eps >= 0
 
 The single slack ``eps`` (px) softens the output bounds so the QP always has a solution.
@@ -43,6 +44,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import linprog
 
 from ibvs_sim.camera import Intrinsics
+from ibvs_sim.control.arm import ArmState, joint_rows
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.prediction import HorizonPredictor, stack_phi
 from ibvs_sim.control.types import Controller, ControlOutput
@@ -148,8 +150,11 @@ class LinearMPC(Controller):
         r3 = nyp
         r4 = r3 + nu
         r5 = r4 + 6 * (Nc - 1)
-        m = r5 + 1
-        self._r3, self._r4, self._r5, self._m = r3, r4, r5, m
+        # joint-limit rows of a 6-joint arm (zero and loose without one), then the slack's
+        self._n_arm = 6 * (2 * Nc - 1) + 1
+        rs = r5 + self._n_arm
+        m = rs + 1
+        self._r3, self._r4, self._r5, self._rs, self._m = r3, r4, r5, rs, m
 
         # Structural pattern of Phi: block (i, j) is nonzero for i >= j (0-based).
         phi_mask = np.zeros((Np, ny, Nc, 6), dtype=bool)
@@ -165,8 +170,9 @@ class LinearMPC(Controller):
         for j in range(1, Nc):
             for n in range(j + 1):
                 A[r4 + 6 * (j - 1) : r4 + 6 * j, 6 * n : 6 * (n + 1)] = np.eye(6)
-        A[r5, nu] = 1.0
+        A[rs, nu] = 1.0
         mask |= A != 0.0
+        mask[r5:rs, :nu] = True
         self._A = A
         csc = spa.csc_matrix(mask.astype(float))
         csc.sort_indices()
@@ -190,7 +196,7 @@ class LinearMPC(Controller):
         self._u = np.full(m, _INF)
         self._l[r3:r4] = -1.0
         self._u[r3:r4] = 1.0
-        self._l[r5] = 0.0
+        self._l[rs] = 0.0
         self._zlo = -np.ones(nu)
         self._zhi = np.ones(nu)
         self._reach_margin = 1.0e-6  # px
@@ -239,6 +245,7 @@ class LinearMPC(Controller):
         Y0: NDArray[np.float64],
         ref: NDArray[np.float64],
         alpha: float,
+        arm: ArmState | None = None,
     ) -> NDArray[np.float64]:
         """Write this step's QP data into the dense work arrays; returns ``Phi D`` (ny Np, nu)."""
         nu, nyp = self._nu, self._nyp
@@ -276,12 +283,28 @@ class LinearMPC(Controller):
         hi = self._y_hi - y0
         need_lo = reach_lo <= lo + self._reach_margin
         need_hi = reach_hi >= hi - self._reach_margin
-        self._u[self._r5] = _INF  # slack uncapped unless a step needs it
+        self._fill_arm(arm)
+        self._u[self._rs] = _INF  # slack uncapped unless a step needs it
         self._l[:nyp] = np.where(need_lo, lo, -_INF)
         self._u[:nyp] = np.where(need_hi, hi, _INF)
         # slack sign: +1 softens the lower bound, -1 the upper one
         self._A[:nyp, nu] = np.where(need_hi & ~need_lo, -1.0, 1.0)
         return Phis
+
+    def _fill_arm(self, arm: ArmState | None) -> None:
+        """The joint-limit rows: the arm's bounds, or loose zero rows without an arm."""
+        r5, rs, nu = self._r5, self._rs, self._nu
+        if arm is None:
+            self._A[r5:rs, :nu] = 0.0
+            self._l[r5:rs] = -_INF
+            self._u[r5:rs] = _INF
+            return
+        if arm.n_joints != 6:
+            raise ConfigError(f"the MPC's joint rows are for a 6-joint arm, got {arm.n_joints}")
+        A, lo, hi = joint_rows(arm, self._u_prev, self._du_max, self.config.Ts, self.Nc)
+        self._A[r5:rs, :nu] = A
+        self._l[r5:rs] = lo
+        self._u[r5:rs] = hi
 
     # Controller API ----------------------------------------------------------------
 
@@ -296,7 +319,13 @@ class LinearMPC(Controller):
         self._solver.update_settings(rho=_RHO0)
         self._solver.warm_start(x=np.zeros(self._nz), y=np.zeros(self._m))
 
-    def step(self, features: ArrayLike, depths: ArrayLike, desired: ArrayLike) -> ControlOutput:
+    def step(
+        self,
+        features: ArrayLike,
+        depths: ArrayLike,
+        desired: ArrayLike,
+        arm: ArmState | None = None,
+    ) -> ControlOutput:
         """One MPC step (see :meth:`Controller.step`)."""
         t0 = time.perf_counter()
         p, Z, ref, usable = self._parse(features, depths, desired, self.Np)
@@ -308,7 +337,7 @@ class LinearMPC(Controller):
         G, Y0 = self.predictor.predict(p, Z, up)  # (Np, ny, 6), (Np, ny)
         S = float(np.abs(ref - Y0).sum()) / self.Np
         alpha, M = self.alpha_policy(S)
-        Phis = self._fill(G, Y0, ref, alpha)
+        Phis = self._fill(G, Y0, ref, alpha, arm)
         solver = self._solver
         solver.update(
             q=self._q,
@@ -332,7 +361,7 @@ class LinearMPC(Controller):
             if lp is None:
                 self._restart_solver()
                 return self._fallback(t0, solver_status, G, Y0, alpha, S, M, iterations)
-            self._u[self._r5] = lp[nu] + _SLACK_CAP_PX
+            self._u[self._rs] = lp[nu] + _SLACK_CAP_PX
             solver.update(u=self._u)
             if not ok:
                 self._restart_solver()
@@ -360,7 +389,7 @@ class LinearMPC(Controller):
         """``[z; eps]`` of least slack (px) that the current constraints admit (LP, HiGHS)."""
         A = self._A
         lo, hi = self._l, self._u
-        rows = np.arange(self._r5)  # every row but the slack's own bound
+        rows = np.arange(self._rs)  # every row but the slack's own bound
         has_lo = rows[lo[rows] > -_INF]
         has_hi = rows[hi[rows] < _INF]
         A_ub = np.vstack([-A[has_lo], A[has_hi]])

@@ -43,6 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ibvs_sim.camera import Intrinsics
+from ibvs_sim.control.arm import ArmState, joint_rows
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.fampc import FuzzyAlpha
 from ibvs_sim.control.mpc import AlphaPolicy, FixedAlpha
@@ -187,6 +188,9 @@ class NonlinearMPC(Controller):
         up = ca.SX.sym("up", 6)
         ref = ca.SX.sym("ref", ny * Np)
         alpha = ca.SX.sym("alpha")
+        # joint-limit rows on z (ibvs_sim.control.arm), zero and loose without an arm
+        self._n_arm = 6 * (2 * Nc - 1) + 1
+        A_arm = ca.SX.sym("A_arm", self._n_arm, nu)
         w = ca.SX.sym("w", nu + 1)
         z, eps = w[:nu], w[nu]
         Y = self._horizon(x0, up, z)
@@ -198,9 +202,11 @@ class NonlinearMPC(Controller):
         # velocity bounds of u(k+1) .. u(k+Nc-1): u(k) is bounded through z's box
         for j in range(1, Nc):
             g.append(ca.DM(self._du_max) * sum(z[6 * i : 6 * (i + 1)] for i in range(j + 1)))
-        P = ca.vertcat(x0, up, ref, alpha)
+        g.append(ca.mtimes(A_arm, z))
+        P = ca.vertcat(x0, up, ref, alpha, ca.vec(A_arm))
         nlp = {"x": w, "p": P, "f": J, "g": ca.vertcat(*g)}
-        self._ng = 2 * ny * Np + 6 * (Nc - 1)
+        self._ng = 2 * ny * Np + 6 * (Nc - 1) + self._n_arm
+        self._r_arm = self._ng - self._n_arm
         opts = {
             "print_time": False,
             "ipopt.print_level": 0,
@@ -300,7 +306,13 @@ class NonlinearMPC(Controller):
         r = np.ascontiguousarray(ref).reshape(-1)
         return float(self._cost(self._state(p, Z), up, r, float(alpha), z))
 
-    def step(self, features: ArrayLike, depths: ArrayLike, desired: ArrayLike) -> ControlOutput:
+    def step(
+        self,
+        features: ArrayLike,
+        depths: ArrayLike,
+        desired: ArrayLike,
+        arm: ArmState | None = None,
+    ) -> ControlOutput:
         """One NMPC step (see :meth:`Controller.step`)."""
         t0 = time.perf_counter()
         p, Z, ref, usable = self._parse(features, depths, desired, self.Np)
@@ -311,17 +323,23 @@ class NonlinearMPC(Controller):
         Y0 = np.asarray(self._predict(x0, up, np.zeros(self._nu))).reshape(self.Np, self._ny)
         S = float(np.abs(ref - Y0).sum()) / self.Np
         alpha, M = self.alpha_policy(S)
-        par = np.concatenate([x0, up, np.ascontiguousarray(ref).reshape(-1), [alpha]])
+        lbg, ubg = self._lbg.copy(), self._ubg.copy()
+        A_arm = np.zeros((self._n_arm, self._nu))
+        if arm is not None:
+            A_arm, lbg[self._r_arm :], ubg[self._r_arm :] = joint_rows(
+                arm, up, self._du_max, self.config.Ts, self.Nc
+            )
+        par = np.concatenate(
+            [x0, up, np.ascontiguousarray(ref).reshape(-1), [alpha], A_arm.reshape(-1, order="F")]
+        )
         nu = self._nu
         lbx, ubx = self._lbx.copy(), self._ubx.copy()
         lbx[:6] = np.maximum(-1.0, (-self._twist_max - up) / self._du_max)
         ubx[:6] = np.minimum(1.0, (self._twist_max - up) / self._du_max)
-        lbg, ubg = self._lbg, self._ubg
         if self.Nc > 1:
-            lbg, ubg = lbg.copy(), ubg.copy()
             r = 2 * self._ny * self.Np
-            lbg[r:] = np.tile(-self._twist_max - up, self.Nc - 1)
-            ubg[r:] = np.tile(self._twist_max - up, self.Nc - 1)
+            lbg[r : self._r_arm] = np.tile(-self._twist_max - up, self.Nc - 1)
+            ubg[r : self._r_arm] = np.tile(self._twist_max - up, self.Nc - 1)
         w0 = np.clip(self._w0, lbx, ubx) if self._warm else np.zeros(self._nw)
         args = {"x0": w0, "p": par, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
         if self._warm:

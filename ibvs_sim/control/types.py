@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ibvs_sim.camera import Intrinsics
+from ibvs_sim.control.arm import ArmState
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.errors import ConfigError
 
@@ -101,14 +102,35 @@ class Controller(abc.ABC):
         """
 
     @abc.abstractmethod
-    def step(self, features: ArrayLike, depths: ArrayLike, desired: ArrayLike) -> ControlOutput:
+    def step(
+        self,
+        features: ArrayLike,
+        depths: ArrayLike,
+        desired: ArrayLike,
+        arm: ArmState | None = None,
+    ) -> ControlOutput:
         """Command for one control period.
 
         Args:
             features: Measured features (N, 2) in order p1..pN, px.
             depths: Measured depths (N,), m.
             desired: Desired features (N, 2), or a reference over the horizon (Np, N, 2), px.
+            arm: The arm's Jacobian, joint velocities and limits now (None on a free-flying
+                camera). Controllers that predict keep their command within the joint
+                limits it implies; the classic law ignores it.
         """
+
+    def set_applied(self, twist: ArrayLike) -> None:
+        """Tell the controller which twist was realized in place of its last command.
+
+        When the arm could not realize the command (the IK scaled it), the realized twist
+        (6,) becomes the previous command of the next step, so the velocity-change bounds
+        hold for the motion that actually happened. It is clipped into the speed bounds.
+        """
+        u = np.asarray(twist, dtype=float).reshape(-1)
+        if u.shape != (6,) or not np.isfinite(u).all():
+            raise ConfigError(f"twist must be 6 finite numbers, got {np.asarray(twist).tolist()}")
+        self._u_prev = np.clip(u, -self._twist_max, self._twist_max)
 
     # helpers shared by the implementations
 

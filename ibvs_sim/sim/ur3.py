@@ -26,6 +26,8 @@ CAMERA_BODY = "camera_mount"
 CAMERA_SITE = "camera_site"
 #: Name of the ``<numeric>`` holding the joint speed limits (rad/s).
 SPEED_LIMITS_NUMERIC = "joint_speed_limits"
+#: Name of the ``<numeric>`` holding the joint acceleration limits (rad/s^2).
+ACCEL_LIMITS_NUMERIC = "joint_accel_limits"
 
 
 def ur3_xml_path() -> str:
@@ -33,17 +35,24 @@ def ur3_xml_path() -> str:
     return str(asset_path(UR3_XML))
 
 
+def _joint_numeric(model: mujoco.MjModel, name: str) -> NDArray[np.float64]:
+    try:
+        data = np.array(model.numeric(name).data, dtype=float)
+    except KeyError as exc:
+        raise ConfigError(f"model has no <numeric name={name!r}>; load it from {UR3_XML}") from exc
+    if data.shape != (len(JOINT_NAMES),) or np.any(data <= 0):
+        raise ConfigError(f"{name} must hold 6 positive values, got {data}")
+    return data
+
+
 def joint_speed_limits(model: mujoco.MjModel) -> NDArray[np.float64]:
     """Joint speed limits (6,) rad/s, in :data:`JOINT_NAMES` order, from the model's custom data."""
-    try:
-        data = np.array(model.numeric(SPEED_LIMITS_NUMERIC).data, dtype=float)
-    except KeyError as exc:
-        raise ConfigError(
-            f"model has no <numeric name={SPEED_LIMITS_NUMERIC!r}>; load it from {UR3_XML}"
-        ) from exc
-    if data.shape != (len(JOINT_NAMES),) or np.any(data <= 0):
-        raise ConfigError(f"{SPEED_LIMITS_NUMERIC} must hold 6 positive values, got {data}")
-    return data
+    return _joint_numeric(model, SPEED_LIMITS_NUMERIC)
+
+
+def joint_accel_limits(model: mujoco.MjModel) -> NDArray[np.float64]:
+    """Joint acceleration limits (6,) rad/s^2, in :data:`JOINT_NAMES` order."""
+    return _joint_numeric(model, ACCEL_LIMITS_NUMERIC)
 
 
 def joint_ranges(model: mujoco.MjModel) -> NDArray[np.float64]:

@@ -1,0 +1,186 @@
+"""What the arm can do, as linear constraints on the camera twist.
+
+A controller that knows the arm keeps its command realizable. With ``J`` the camera's
+body Jacobian (6, n) at the current joint angles (twist ``xi = J qd`` in the OpenCV
+camera frame) and ``K`` its inverse (n, 6) (``qd = K xi`` is the joint motion that
+realizes ``xi``; a tiny damping keeps ``K`` finite at a singularity), holding ``J`` over
+the horizon turns the joint limits into linear bounds on the twist:
+
+    -qd_max * margin <= K u(k+j) <= qd_max * margin          (joint speed, every block)
+    |K u(k) - qd(k-1)| <= qdd_max Ts                         (joint acceleration, block 0)
+    |K (u(k+j) - u(k+j-1))| <= qdd_max Ts                    (joint acceleration, j >= 1)
+
+where ``qd(k-1)`` is the joint velocity applied over the last period. With the
+manipulability ``m(q)`` and its gradient ``g``, a velocity damper keeps the arm out of
+its singularities (the camera motion stays exact there, instead of being bent by the
+IK's singularity terms):
+
+    g . K u(k) >= -(m - m_min) / T_d                         (manipulability)
+
+so ``m`` can approach ``m_min`` no faster than exponentially with time constant ``T_d``
+(:data:`DAMPER_TIME_S`), and must grow again when below it. The controllers
+of :mod:`ibvs_sim.control` take an :class:`ArmState` per step; on the free-flying camera
+there is none and the constraints are absent. Nothing here imports MuJoCo: the Jacobian
+is a plain array.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ibvs_sim.errors import ConfigError
+
+#: Damping (in the units of J's singular values) of the Jacobian inverse.
+INVERSE_DAMPING = 1.0e-6
+#: Fraction of the joint speed limits the controllers plan with, so that the IK's own
+#: corrections (position limits, singularity terms) stay within the servo's limits.
+SPEED_MARGIN = 0.95
+#: Time constant of the manipulability damper (s).
+DAMPER_TIME_S = 0.5
+_INF = 1.0e30
+
+
+@dataclass(frozen=True)
+class ArmState:
+    """The arm at the start of a control step.
+
+    Attributes:
+        jacobian: Camera body Jacobian (6, n): ``[v; w] = J qd`` in the OpenCV camera
+            frame, m/s and rad/s per rad/s.
+        joint_velocity: Joint velocities (n,) applied over the last period, rad/s.
+        speed_limits: Joint speed limits (n,), rad/s.
+        accel_limits: Joint acceleration limits (n,), rad/s^2.
+        manipulability: ``m = sqrt(det(J J^T))`` now (nan: no damper).
+        manipulability_gradient: ``dm/dq`` (n,) per rad, or None (no damper).
+        manipulability_min: The damper's floor ``m_min`` (0: no damper).
+    """
+
+    jacobian: NDArray[np.float64]
+    joint_velocity: NDArray[np.float64]
+    speed_limits: NDArray[np.float64]
+    accel_limits: NDArray[np.float64]
+    manipulability: float = float("nan")
+    manipulability_gradient: NDArray[np.float64] | None = None
+    manipulability_min: float = 0.0
+
+    def __post_init__(self) -> None:
+        J = np.asarray(self.jacobian, dtype=float)
+        if J.ndim != 2 or J.shape[0] != 6:
+            raise ConfigError(f"jacobian must have shape (6, n), got {J.shape}")
+        n = J.shape[1]
+        for name in ("joint_velocity", "speed_limits", "accel_limits"):
+            v = np.asarray(getattr(self, name), dtype=float).reshape(-1)
+            if v.shape != (n,) or not np.isfinite(v).all():
+                raise ConfigError(f"{name} must be {n} finite numbers, got {v.tolist()}")
+            if name != "joint_velocity" and np.any(v <= 0):
+                raise ConfigError(f"{name} must be positive, got {v.tolist()}")
+            object.__setattr__(self, name, v)
+        if not np.isfinite(J).all():
+            raise ConfigError("jacobian must be finite")
+        object.__setattr__(self, "jacobian", J)
+        if self.manipulability_gradient is not None:
+            g = np.asarray(self.manipulability_gradient, dtype=float).reshape(-1)
+            if g.shape != (n,) or not np.isfinite(g).all():
+                raise ConfigError(f"manipulability_gradient must be {n} finite numbers")
+            object.__setattr__(self, "manipulability_gradient", g)
+
+    @property
+    def has_damper(self) -> bool:
+        """Whether the manipulability damper applies."""
+        return (
+            self.manipulability_gradient is not None
+            and self.manipulability_min > 0
+            and bool(np.isfinite(self.manipulability))
+        )
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints."""
+        return int(self.jacobian.shape[1])
+
+    def inverse(self) -> NDArray[np.float64]:
+        """``K`` (n, 6): joint velocities per unit camera twist (damped least squares)."""
+        J = self.jacobian
+        return J.T @ np.linalg.solve(J @ J.T + INVERSE_DAMPING**2 * np.eye(6), np.eye(6))
+
+
+def joint_rows(
+    arm: ArmState,
+    u_prev: NDArray[np.float64],
+    du_max: NDArray[np.float64],
+    Ts: float,
+    Nc: int,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Joint-limit rows on the scaled velocity changes ``z`` (``du = du_max * z``).
+
+    Rows ``0 .. n Nc - 1`` bound the joint speeds of the blocks ``u(k) .. u(k+Nc-1)``
+    (block 0 also by the acceleration from ``qd(k-1)``); rows ``n Nc ..`` bound the
+    joint accelerations between later blocks. The bounds always admit the command that
+    decelerates ``u_prev`` uniformly within the velocity-change bounds, so the rows never
+    make the problem infeasible on their own: when the arm is already past a limit they
+    ask only for that deceleration.
+
+    Args:
+        arm: The arm's state.
+        u_prev: The previous twist (6,).
+        du_max: Velocity-change bounds (6,) per period, m/s and rad/s.
+        Ts: Control period (s).
+        Nc: Control horizon (blocks of 6 in ``z``).
+
+    The last row is the manipulability damper on block 0 (zero and loose without one).
+
+    Returns:
+        ``(A, lo, hi)``: (n (2 Nc - 1) + 1, 6 Nc) rows and their bounds.
+    """
+    n = arm.n_joints
+    K = arm.inverse()
+    KD = K * du_max  # (n, 6): joint velocity per unit z of one block
+    vmax = SPEED_MARGIN * arm.speed_limits
+    amax = arm.accel_limits * Ts
+    qu = K @ u_prev  # joint velocities of the held command
+    rows = n * (2 * Nc - 1) + 1
+    A = np.zeros((rows, 6 * Nc))
+    lo = np.empty(rows)
+    hi = np.empty(rows)
+    for j in range(Nc):
+        for i in range(j + 1):
+            A[n * j : n * (j + 1), 6 * i : 6 * (i + 1)] = KD
+        lo[n * j : n * (j + 1)] = -vmax - qu
+        hi[n * j : n * (j + 1)] = vmax - qu
+    # block 0: also the acceleration from the joint velocity of the last period
+    qd0 = arm.joint_velocity
+    lo[:n] = np.maximum(lo[:n], qd0 - amax - qu)
+    hi[:n] = np.minimum(hi[:n], qd0 + amax - qu)
+    for j in range(1, Nc):
+        r = n * (Nc + j - 1)
+        A[r : r + n, 6 * j : 6 * (j + 1)] = KD
+        lo[r : r + n] = -amax
+        hi[r : r + n] = amax
+    # the manipulability damper on the held command
+    lo[-1], hi[-1] = -_INF, _INF
+    if arm.has_damper:
+        gK = arm.manipulability_gradient @ K  # (6,): dm/dt per unit twist
+        A[-1, :6] = gK * du_max
+        rate = -(arm.manipulability - arm.manipulability_min) / DAMPER_TIME_S
+        lo[-1] = rate - gK @ u_prev
+    # the uniform deceleration of u_prev (held afterwards) is always admitted
+    scale = np.abs(u_prev) / du_max
+    s = min(1.0, 1.0 / scale.max()) if scale.max() > 0 else 0.0
+    z_dec = np.zeros(6 * Nc)
+    z_dec[:6] = -s * u_prev / du_max
+    at_dec = A @ z_dec
+    lo, hi = np.minimum(lo, at_dec), np.maximum(hi, at_dec)
+    # unit rows: the QP solver sees every constraint on the same scale
+    norm = np.linalg.norm(A, axis=1)
+    norm[norm == 0.0] = 1.0
+    return A / norm[:, None], lo / norm, hi / norm
+
+
+def limiting_joint(arm: ArmState, twist: ArrayLike, tol: float = 0.98) -> int:
+    """Index of the joint whose speed limit ``twist`` uses most, if above ``tol``, else -1."""
+    use = np.abs(arm.inverse() @ np.asarray(twist, dtype=float)) / arm.speed_limits
+    i = int(np.argmax(use))
+    return i if use[i] >= tol * SPEED_MARGIN else -1

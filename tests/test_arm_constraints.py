@@ -1,0 +1,125 @@
+"""Joint limits inside the controllers: rows checked against the joint motion they stand for."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ibvs_sim.camera import PAPER_INTRINSICS
+from ibvs_sim.control import ControllerConfig, make_controller
+from ibvs_sim.control.arm import DAMPER_TIME_S, SPEED_MARGIN, ArmState, joint_rows
+from ibvs_sim.errors import ConfigError
+
+CFG = ControllerConfig()
+TS = CFG.Ts
+DU = CFG.du_max
+VMAX = np.array([np.pi] * 3 + [2 * np.pi] * 3)
+AMAX = np.full(6, 15.0)
+
+
+def _random_arm(rng: np.random.Generator, scale: float = 0.3) -> ArmState:
+    J = rng.normal(size=(6, 6)) * scale
+    J += np.eye(6) * scale  # well conditioned
+    qd = rng.uniform(-0.5, 0.5, 6) * VMAX  # within the speed limits
+    return ArmState(J, qd, VMAX, AMAX)
+
+
+def _joint_ok(arm: ArmState, u_prev: np.ndarray, u: np.ndarray, tol: float = 1e-9) -> bool:
+    qd = np.linalg.solve(arm.jacobian, u)  # the joint motion that realizes u, independently
+    speed = np.all(np.abs(qd) <= SPEED_MARGIN * arm.speed_limits + tol)
+    accel = np.all(np.abs(qd - arm.joint_velocity) <= arm.accel_limits * TS + tol)
+    return bool(speed and accel)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_rows_are_the_joint_limits(seed: int) -> None:
+    """For random z: inside the rows <=> the joint speeds and accelerations are in bounds."""
+    rng = np.random.default_rng(seed)
+    arm = _random_arm(rng, scale=0.05)  # small J: joint limits are reachable in one step
+    u_prev = arm.jacobian @ arm.joint_velocity  # the arm realized the previous command
+    A, lo, hi = joint_rows(arm, u_prev, DU, TS, 1)
+    agree = inside = 0
+    for _ in range(400):
+        z = rng.uniform(-1, 1, 6)
+        in_rows = bool(np.all(A[:6] @ z >= lo[:6] - 1e-9) and np.all(A[:6] @ z <= hi[:6] + 1e-9))
+        agree += in_rows == _joint_ok(arm, u_prev, u_prev + DU * z)
+        inside += in_rows
+    assert agree == 400
+    assert 0 < inside < 400  # both sides of the limits were sampled
+
+
+def test_deceleration_always_admitted() -> None:
+    """Even past every limit, the uniform deceleration of the last command stays admissible."""
+    rng = np.random.default_rng(3)
+    J = np.eye(6) * 0.02  # tiny J: the held command needs 15 rad/s, beyond the limits
+    u_prev = np.full(6, 0.3)
+    arm = ArmState(J, rng.uniform(-1, 1, 6), VMAX, AMAX)
+    A, lo, hi = joint_rows(arm, u_prev, DU, TS, 1)
+    z_dec = -(min(1.0, 1.0 / (np.abs(u_prev) / DU).max()) * u_prev) / DU
+    assert np.all(A @ z_dec >= lo - 1e-12) and np.all(A @ z_dec <= hi + 1e-12)
+
+
+def test_arm_state_is_validated() -> None:
+    with pytest.raises(ConfigError, match="jacobian"):
+        ArmState(np.zeros((5, 6)), np.zeros(6), VMAX, AMAX)
+    with pytest.raises(ConfigError, match="speed_limits"):
+        ArmState(np.eye(6), np.zeros(6), -VMAX, AMAX)
+    with pytest.raises(ConfigError, match="joint_velocity"):
+        ArmState(np.eye(6), np.full(6, np.nan), VMAX, AMAX)
+
+
+def _task() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A view of the tag 0.4 m away, 60 px off the goal square (px, m)."""
+    side = 0.065
+    P = np.array([[1, 1, 0], [1, -1, 0], [-1, -1, 0], [-1, 1, 0]]) * side / 2
+    feats = PAPER_INTRINSICS.project(P + np.array([0.03, 0.02, 0.4]))
+    desired = np.array([[380.0, 300.0], [380.0, 180.0], [260.0, 180.0], [260.0, 300.0]])
+    return feats, np.full(4, 0.4), desired
+
+
+@pytest.mark.parametrize("name", ["fampc", "mpc-l", "mpc-h", "nmpc"])
+def test_controllers_keep_the_joint_speeds(name: str) -> None:
+    """With a weak arm (small J), the command stays realizable; without it, it would not be."""
+    feats, Z, desired = _task()
+    J = np.diag([0.004, 0.004, 0.004, 0.01, 0.01, 0.01])  # max speed ~0.012 m/s
+    arm = ArmState(J, np.zeros(6), VMAX, np.full(6, 1e3))
+    free = make_controller(name, CFG, PAPER_INTRINSICS)
+    held = make_controller(name, CFG, PAPER_INTRINSICS)
+    worst_free = worst_held = 0.0
+    for _ in range(15):
+        u_free = free.step(feats, Z, desired).twist
+        out = held.step(feats, Z, desired, arm=arm)
+        assert out.status in ("ok", "soft")
+        worst_free = max(worst_free, float(np.max(np.abs(np.linalg.solve(J, u_free)) / VMAX)))
+        worst_held = max(worst_held, float(np.max(np.abs(np.linalg.solve(J, out.twist)) / VMAX)))
+    assert worst_free > 1.5  # the free command would need more than the arm can do ...
+    assert worst_held <= SPEED_MARGIN + 1e-4  # ... the arm-aware one never does
+
+
+@pytest.mark.parametrize("name", ["fampc", "nmpc"])
+def test_manipulability_damper(name: str) -> None:
+    """The command's manipulability rate never falls below -(m - m_min) / T_d."""
+    feats, Z, desired = _task()
+    rng = np.random.default_rng(0)
+    ctrl = make_controller(name, CFG, PAPER_INTRINSICS)
+    J = np.eye(6) * 0.3
+    g = rng.normal(size=6)  # dm/dq
+    m, m_min = 0.01, 0.0095
+    arm = ArmState(
+        J,
+        np.zeros(6),
+        VMAX,
+        np.full(6, 1e3),
+        m,
+        manipulability_gradient=g,
+        manipulability_min=m_min,
+    )
+    free = make_controller(name, CFG, PAPER_INTRINSICS)
+    rates_free, rates = [], []
+    for _ in range(10):
+        u = ctrl.step(feats, Z, desired, arm=arm).twist
+        rates.append(g @ np.linalg.solve(J, u))
+        rates_free.append(g @ np.linalg.solve(J, free.step(feats, Z, desired).twist))
+    floor = -(m - m_min) / DAMPER_TIME_S
+    assert min(rates_free) < floor  # the free command would run into the singularity
+    assert min(rates) >= floor - 1e-5

@@ -1,0 +1,63 @@
+"""Stall detection on synthetic error histories (times in s, errors in px)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ibvs_sim.errors import ConfigError
+from ibvs_sim.stall import StallConfig, StallDetector
+
+TS = 0.04
+
+
+def _run(errors: np.ndarray, limited: np.ndarray, **cfg: float) -> np.ndarray:
+    det = StallDetector(StallConfig(**cfg))
+    return np.array(
+        [det.update(k * TS, e, lim) for k, (e, lim) in enumerate(zip(errors, limited, strict=True))]
+    )
+
+
+def test_flat_error_while_limited_stalls_after_the_window() -> None:
+    n = 100
+    out = _run(np.full(n, 40.0), np.ones(n, bool), window_s=1.0)
+    first = int(np.argmax(out))
+    assert out.any() and first * TS == pytest.approx(1.0, abs=TS)
+    assert out[first:].all()
+
+
+def test_shrinking_error_never_stalls() -> None:
+    n = 200
+    e = 40.0 * np.exp(-np.arange(n) * TS / 2.0)  # -2 % per 0.04 s: progress in every window
+    assert not _run(e, np.ones(n, bool)).any()
+
+
+def test_flat_error_without_limits_is_not_a_stall() -> None:
+    n = 100
+    assert not _run(np.full(n, 40.0), np.zeros(n, bool)).any()
+
+
+def test_converged_is_not_a_stall() -> None:
+    n = 100
+    assert not _run(np.full(n, 0.5), np.ones(n, bool)).any()
+
+
+def test_progress_clears_the_stall() -> None:
+    e = np.concatenate([np.full(50, 40.0), np.linspace(40.0, 10.0, 50)])
+    out = _run(e, np.ones(100, bool))
+    assert out[:50].any() and not out[-10:].any()
+
+
+def test_limited_fraction_matters() -> None:
+    n = 100
+    lim = np.arange(n) % 4 == 0  # a quarter of the steps
+    assert not _run(np.full(n, 40.0), lim, limited_fraction=0.5).any()
+    assert _run(np.full(n, 40.0), lim, limited_fraction=0.2).any()
+
+
+@pytest.mark.parametrize(
+    "kw", [{"window_s": 0.0}, {"min_progress": 1.0}, {"limited_fraction": 0.0}]
+)
+def test_config_is_validated(kw: dict[str, float]) -> None:
+    with pytest.raises(ConfigError, match="stall"):
+        StallConfig(**kw)
