@@ -27,6 +27,8 @@ RUN_KEYS = (
     "max_angular_speed",
     "max_linear_accel",
     "max_angular_accel",
+    "stalled",
+    "stall_limit",
     "sim_time_s",
     "wall_time_s",
 )
@@ -38,6 +40,8 @@ def run_summary(tr: Trajectory) -> dict[str, Any]:
     """The ``run --json`` object of a trajectory."""
     m = tr.metrics().as_dict()
     out = {"scenario": tr.meta["scenario"], "controller": tr.meta["controller"], **m}
+    out["stalled"] = tr.stalled
+    out["stall_limit"] = tr.stall_limit()
     out["sim_time_s"] = tr.meta["sim_time_s"]
     out["wall_time_s"] = round(tr.meta["wall_time_s"], 4)
     return {k: out[k] for k in RUN_KEYS}

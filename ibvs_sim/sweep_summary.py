@@ -8,6 +8,7 @@ Per controller:
   (RT only exists for episodes that settled);
 * **visibility violations**: number of episodes in which a feature left the output
   bounds (violation > 0 px) and the largest violation (px);
+* **stalled**: number of episodes that stalled (:mod:`ibvs_sim.stall`);
 * **success vs initial error**: success rate in equal-width bins of the initial mean
   pixel error, the bins shared by every controller.
 
@@ -91,6 +92,7 @@ def summarize(table: pa.Table, n_bins: int = 4) -> dict[str, dict[str, Any]]:
             "itae": _quartiles(_values(ok, "itae")),
             "visibility_violations": int(np.count_nonzero(viol > 0)),
             "max_visibility_violation_px": float(viol.max()) if viol.size else None,
+            "stalled": sum(bool(r.get("stalled")) for r in ok),
             "success_vs_initial_error": bins,
         }
     return out
@@ -106,7 +108,8 @@ def format_summary(summary: dict[str, dict[str, Any]]) -> str:
     """Text tables of a :func:`summarize` result."""
     head = (
         f"{'controller':<10} {'episodes':>8} {'errors':>6} {'success':>7} "
-        f"{'RT s median [IQR]':>22} {'ITAE median [IQR]':>26} {'viol.':>5} {'max viol px':>11}"
+        f"{'RT s median [IQR]':>22} {'ITAE median [IQR]':>26} {'viol.':>5} {'max viol px':>11} "
+        f"{'stalled':>7}"
     )
     lines = [head, "-" * len(head)]
     for c, s in summary.items():
@@ -114,7 +117,7 @@ def format_summary(summary: dict[str, dict[str, Any]]) -> str:
         lines.append(
             f"{c:<10} {s['episodes']:>8} {s['errors']:>6} {100 * s['success_rate']:>6.1f}% "
             f"{_q(s['rt_s'], 2):>22} {_q(s['itae'], 1):>26} {s['visibility_violations']:>5} "
-            f"{'-' if mv is None else f'{mv:.1f}':>11}"
+            f"{'-' if mv is None else f'{mv:.1f}':>11} {s['stalled']:>7}"
         )
     if summary:
         first = next(iter(summary.values()))["success_vs_initial_error"]

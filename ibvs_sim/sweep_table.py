@@ -52,7 +52,13 @@ CONFIG_FIELDS: tuple[pa.Field, ...] = (
     pa.field("initial_error_px", pa.float64()),
     pa.field("error", pa.string()),
 )
-_METRIC_TYPES = {"converged": pa.bool_(), "scenario": pa.string(), "controller": pa.string()}
+_METRIC_TYPES = {
+    "converged": pa.bool_(),
+    "stalled": pa.bool_(),
+    "stall_limit": pa.string(),
+    "scenario": pa.string(),
+    "controller": pa.string(),
+}
 _CONFIG_NAMES = {f.name for f in CONFIG_FIELDS}
 #: Schema of a row: configuration, then every ``run --json`` key not already there.
 SCHEMA = pa.schema(

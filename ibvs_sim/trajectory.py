@@ -11,6 +11,18 @@ from numpy.typing import NDArray
 
 from ibvs_sim.metrics import MetricSettings, RunMetrics, compute_metrics
 
+#: Names of the values of :attr:`Trajectory.limiting_joint` (the UR3's joints, then the
+#: controllers' manipulability damper).
+LIMIT_NAMES: tuple[str, ...] = (
+    "shoulder_pan",
+    "shoulder_lift",
+    "elbow",
+    "wrist_1",
+    "wrist_2",
+    "wrist_3",
+    "manipulability",
+)
+
 
 @dataclass
 class Trajectory:
@@ -35,8 +47,9 @@ class Trajectory:
         twist_realized: Camera twist the joint velocities realize at ``t`` (K, 6),
             ``J(q) qdot`` in the OpenCV camera frame.
         ik_scale: Uniform scale the IK applied to the command (K,); 1 when realized.
-        limiting_joint: Index of the joint whose limit held the command back (K,), -1
-            when none did.
+        limiting_joint: What held the command back (K,): a joint index (its speed or
+            acceleration limit), 6 for the manipulability damper (:data:`LIMIT_NAMES`),
+            -1 when nothing did.
         arm_status: "ok", "limited" (scaled, or planned at a joint's limit) or "stalled"
             (see :mod:`ibvs_sim.stall`) (K,).
         manipulability: Manipulability of the camera Jacobian at ``t`` (K,).
@@ -77,10 +90,13 @@ class Trajectory:
         """Whether any step was stalled."""
         return bool(np.any(self.arm_status == "stalled"))
 
-    def stall_joint(self) -> int:
-        """The joint limiting the first stalled step (-1 when the run never stalled)."""
+    def stall_limit(self) -> str | None:
+        """What held the first stalled step back (a joint name or "manipulability"), or None."""
         k = np.flatnonzero(self.arm_status == "stalled")
-        return int(self.limiting_joint[k[0]]) if k.size else -1
+        if not k.size:
+            return None
+        i = int(self.limiting_joint[k[0]])
+        return LIMIT_NAMES[i] if 0 <= i < len(LIMIT_NAMES) else None
 
     @property
     def events(self) -> list[tuple[float, str]]:

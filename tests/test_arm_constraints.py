@@ -7,7 +7,14 @@ import pytest
 
 from ibvs_sim.camera import PAPER_INTRINSICS
 from ibvs_sim.control import ControllerConfig, make_controller
-from ibvs_sim.control.arm import DAMPER_TIME_S, SPEED_MARGIN, ArmState, joint_rows
+from ibvs_sim.control.arm import (
+    DAMPER_TIME_S,
+    SPEED_MARGIN,
+    ArmState,
+    damper_rate,
+    joint_rows,
+    limiting_joint,
+)
 from ibvs_sim.errors import ConfigError
 
 CFG = ControllerConfig()
@@ -120,6 +127,25 @@ def test_manipulability_damper(name: str) -> None:
         u = ctrl.step(feats, Z, desired, arm=arm).twist
         rates.append(g @ np.linalg.solve(J, u))
         rates_free.append(g @ np.linalg.solve(J, free.step(feats, Z, desired).twist))
-    floor = -(m - m_min) / DAMPER_TIME_S
+    floor = damper_rate(arm)
+    assert floor == pytest.approx(-(m * m - m_min * m_min) / (2 * m * DAMPER_TIME_S))
     assert min(rates_free) < floor  # the free command would run into the singularity
     assert min(rates) >= floor - 1e-5
+
+
+def test_limiting_joint_names_what_binds() -> None:
+    J = np.eye(6) * 0.1
+    arm = ArmState(J, np.zeros(6), VMAX, AMAX)
+    u = np.zeros(6)
+    assert limiting_joint(arm, u) == -1
+    u[2] = 0.1 * SPEED_MARGIN * VMAX[2]  # joint 2 exactly at its planned limit
+    assert limiting_joint(arm, u) == 2
+    g = np.zeros(6)
+    g[0] = 1.0
+    damped = ArmState(
+        J, np.zeros(6), VMAX, AMAX, 0.01, manipulability_gradient=g, manipulability_min=0.005
+    )
+    v = np.zeros(6)
+    v[0] = 0.1 * damper_rate(damped)  # joint 0 moves m down at the least admitted rate
+    assert limiting_joint(damped, v) == 6
+    assert limiting_joint(damped, 0.5 * v) == -1

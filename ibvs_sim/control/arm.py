@@ -15,10 +15,12 @@ manipulability ``m(q)`` and its gradient ``g``, a velocity damper keeps the arm 
 its singularities (the camera motion stays exact there, instead of being bent by the
 IK's singularity terms):
 
-    g . K u(k) >= -(m - m_min) / T_d                         (manipulability)
+    d(m^2)/dt = 2 m g . K u(k) >= -(m^2 - m_min^2) / T_d     (manipulability)
 
-so ``m`` can approach ``m_min`` no faster than exponentially with time constant ``T_d``
-(:data:`DAMPER_TIME_S`), and must grow again when below it. The controllers
+so ``m^2`` can approach ``m_min^2`` no faster than exponentially with time constant
+``T_d`` (:data:`DAMPER_TIME_S`), and must grow again when below it. (On ``m^2`` because
+near a singularity ``m`` is proportional to the distance to it and ``g K`` to ``1/m``:
+the constraint's gain stays nearly constant, so the approach can be braked in time.) The controllers
 of :mod:`ibvs_sim.control` take an :class:`ArmState` per step; on the free-flying camera
 there is none and the constraints are absent. Nothing here imports MuJoCo: the Jacobian
 is a plain array.
@@ -26,6 +28,7 @@ is a plain array.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -121,7 +124,8 @@ def joint_rows(
     joint accelerations between later blocks. The bounds always admit the command that
     decelerates ``u_prev`` uniformly within the velocity-change bounds, so the rows never
     make the problem infeasible on their own: when the arm is already past a limit they
-    ask only for that deceleration.
+    ask only for that deceleration. The damper row asks for at most 90 % of the change of
+    the manipulability rate that one period's velocity changes can make.
 
     Args:
         arm: The arm's state.
@@ -164,23 +168,51 @@ def joint_rows(
     if arm.has_damper:
         gK = arm.manipulability_gradient @ K  # (6,): dm/dt per unit twist
         A[-1, :6] = gK * du_max
-        rate = -(arm.manipulability - arm.manipulability_min) / DAMPER_TIME_S
-        lo[-1] = rate - gK @ u_prev
-    # the uniform deceleration of u_prev (held afterwards) is always admitted
+        lo[-1] = damper_rate(arm) - gK @ u_prev
+    # the uniform deceleration of u_prev (held afterwards) is always admitted by the
+    # joint rows; the damper asks at most 90 % of the rate change one period can make
     scale = np.abs(u_prev) / du_max
     s = min(1.0, 1.0 / scale.max()) if scale.max() > 0 else 0.0
     z_dec = np.zeros(6 * Nc)
     z_dec[:6] = -s * u_prev / du_max
-    at_dec = A @ z_dec
-    lo, hi = np.minimum(lo, at_dec), np.maximum(hi, at_dec)
+    at_dec = A[:-1] @ z_dec
+    lo[:-1], hi[:-1] = np.minimum(lo[:-1], at_dec), np.maximum(hi[:-1], at_dec)
+    lo[-1] = min(lo[-1], 0.9 * float(np.abs(A[-1]).sum()))
     # unit rows: the QP solver sees every constraint on the same scale
     norm = np.linalg.norm(A, axis=1)
     norm[norm == 0.0] = 1.0
     return A / norm[:, None], lo / norm, hi / norm
 
 
+def damper_rate(arm: ArmState) -> float:
+    """The least manipulability rate ``dm/dt`` the damper admits now (-inf without one)."""
+    if not arm.has_damper:
+        return -math.inf
+    m, m_min = arm.manipulability, arm.manipulability_min
+    # on m^2: near a singularity m ~ distance and g K ~ 1/m, so d(m^2)/dt = 2 m g K u has
+    # a nearly constant gain, and the approach can be braked in time
+    return -(m * m - m_min * m_min) / (2.0 * max(m, 1e-9) * DAMPER_TIME_S)
+
+
 def limiting_joint(arm: ArmState, twist: ArrayLike, tol: float = 0.98) -> int:
-    """Index of the joint whose speed limit ``twist`` uses most, if above ``tol``, else -1."""
-    use = np.abs(arm.inverse() @ np.asarray(twist, dtype=float)) / arm.speed_limits
+    """What holds ``twist`` back: a joint index (its speed or acceleration limit), ``n``
+    (:attr:`ArmState.n_joints`: the manipulability damper) or -1 (nothing).
+
+    A joint counts when ``twist`` uses at least ``tol`` of its planned speed or its
+    acceleration bound; the damper when the command's manipulability rate is within
+    ``1 - tol`` of the least it admits.
+    """
+    K = arm.inverse()
+    qd = K @ np.asarray(twist, dtype=float)
+    use = np.abs(qd) / (SPEED_MARGIN * arm.speed_limits)
     i = int(np.argmax(use))
-    return i if use[i] >= tol * SPEED_MARGIN else -1
+    if use[i] >= tol:
+        return i
+    if arm.has_damper:
+        floor = damper_rate(arm)
+        rate = float(arm.manipulability_gradient @ qd)
+        if floor < 0 and rate <= tol * floor:
+            return arm.n_joints
+        if floor >= 0 and rate <= floor + (1 - tol) * abs(floor):
+            return arm.n_joints
+    return -1
