@@ -54,7 +54,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from ibvs_sim.errors import ConfigError
+from ibvs_sim.errors import ConfigError, ScenarioError
 from ibvs_sim.perturb import PoseNoise, sample_initial_features
 from ibvs_sim.runner import ServoLoop
 from ibvs_sim.scenario import Scenario, load_scenario
@@ -210,7 +210,11 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
         if np.array_equal(px, sc.initial_px):
             q0 = self.loop.q0
         else:
-            _, q0 = initial_state(sc.replace(initial_px=px))
+            try:  # the same checks as a scenario file's initial_px (ibvs_sim.task_check)
+                start = sc.replace(initial_px=px, path="")
+            except ScenarioError as exc:
+                raise ConfigError(f"reset options['initial_px'] refused: {exc}") from None
+            _, q0 = initial_state(start)
         self._initial_px = px.copy()
         self.loop.reset(seed=int(rng.integers(2**31 - 1)), q0=q0)
         self._a_prev = np.zeros(6)

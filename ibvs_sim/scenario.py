@@ -6,9 +6,10 @@ configuration is *derived*: the camera pose that sees the initial features is fo
 PnP on the tag corners, then reached by inverse kinematics from ``robot.q_seed``.
 See the README's "Scenario files" section for the schema.
 
-Every problem (missing file, invalid TOML, unknown key, wrong type, out-of-range value)
-raises :class:`~ibvs_sim.errors.ScenarioError` naming the file, the key, the value and
-what is allowed.
+Every problem (missing file, invalid TOML, unknown key, wrong type, out-of-range value,
+an ill-posed task: see :mod:`ibvs_sim.task_check`) raises
+:class:`~ibvs_sim.errors.ScenarioError` naming the file, the key, the value and what is
+allowed. A :class:`Scenario` built or changed in code is checked the same way.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from ibvs_sim.errors import ConfigError, ScenarioError
 from ibvs_sim.ik import IkConfig
 from ibvs_sim.resources import scenarios_dir
 from ibvs_sim.target_motion import TargetMotionConfig
+from ibvs_sim.task_check import check_task
 from ibvs_sim.toml_files import builtin_tomls, parse_toml, read_text, resolve_toml
 
 FEATURE_SOURCES = ("rendered", "oracle")
@@ -99,6 +101,18 @@ class Scenario:
     ik: IkConfig = field(default_factory=IkConfig)
     intrinsics: Intrinsics = PAPER_INTRINSICS
     path: str = ""
+
+    def __post_init__(self) -> None:
+        """Refuse an ill-posed task (see :mod:`ibvs_sim.task_check`), however it was built."""
+        c = self.controller
+        check_task(
+            self.initial_px,
+            self.desired_px,
+            self.target.side_m,
+            self.intrinsics,
+            (c.u_min_px, c.u_max_px, c.v_min_px, c.v_max_px),
+            where=self.path,
+        )
 
     def replace(self, **changes: Any) -> Scenario:
         """A copy with some fields changed (nested configs are replaced whole)."""
