@@ -333,8 +333,20 @@ def register(subparsers: Any) -> None:
         "--n", type=cli_args.positive_int, default=5000, help="solves per controller (default 5000)"
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    p.add_argument("--plots", default=None, metavar="DIR", help="write the Fig. 14 analogue")
-    p.add_argument("--save", default=None, metavar="FILE.npz", help="save the per-solve records")
+    p.add_argument(
+        "--plots",
+        type=cli_args.output_dir,
+        default=None,
+        metavar="DIR",
+        help="write the Fig. 14 analogue",
+    )
+    p.add_argument(
+        "--save",
+        type=cli_args.output_npz,
+        default=None,
+        metavar="FILE.npz",
+        help="save the per-solve records",
+    )
     p.add_argument(
         "--duration", type=cli_args.positive_float, default=None, help="recorded run length (s)"
     )

@@ -2,6 +2,8 @@
 
 Every failure a user can cause (a bad flag, an unknown name, an invalid scenario, no GL
 backend) ends with one line on stderr, ``ibvs-sim: error: ...``, and exit status 2.
+Ctrl-C ends a command with status 130, SIGTERM (``timeout``, batch schedulers) with 143;
+both close open recordings with their status "interrupted".
 """
 
 from __future__ import annotations
@@ -16,8 +18,9 @@ from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 from typing import Any
 
-from ibvs_sim import cli_args
+from ibvs_sim import __version__, cli_args
 from ibvs_sim.errors import IbvsSimError
+from ibvs_sim.signals import EXIT_SIGTERM, Terminated, sigterm_as_interrupt
 
 EXIT_USAGE = 2
 
@@ -148,9 +151,16 @@ def _add_episode_args(p: argparse.ArgumentParser) -> None:
         "--duration", type=cli_args.positive_float, default=None, help="simulated seconds"
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    p.add_argument("--plots", default=None, metavar="DIR", help="write PNG figures into DIR")
+    p.add_argument(
+        "--plots",
+        type=cli_args.output_dir,
+        default=None,
+        metavar="DIR",
+        help="write PNG figures into DIR",
+    )
     p.add_argument(
         "--record",
+        type=cli_args.output_rrd,
         default=None,
         metavar="FILE.rrd",
         help="record every step for the rerun viewer (see 'ibvs-sim replay')",
@@ -163,6 +173,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="ibvs-sim",
         description="Image-based visual servoing of a simulated UR3 with fuzzy adaptive MPC.",
     )
+    parser.add_argument("--version", action="version", version=f"ibvs-sim {__version__}")
     sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
 
     p = sub.add_parser("run", help="run one scenario with one controller (the default job)")
@@ -171,9 +182,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--controller",
         type=cli_args.controller_name,
         default="fampc",
-        help="fampc (default), mpc-l, mpc-h or ibvs",
+        help="fampc (default), mpc-l, mpc-h, ibvs or nmpc",
     )
-    p.add_argument("--save", default=None, metavar="FILE.npz", help="save the trajectory")
+    p.add_argument(
+        "--save",
+        type=cli_args.output_npz,
+        default=None,
+        metavar="FILE.npz",
+        help="save the trajectory",
+    )
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("compare", help="run MPC-L, MPC-H, FAMPC and the classic law; Table 5")
@@ -187,7 +204,12 @@ def build_parser() -> argparse.ArgumentParser:
         importlib.import_module(name).register(sub)
 
     p = sub.add_parser("render", help="render the default scene from the wrist camera")
-    p.add_argument("--out", default="ibvs_render", help="output folder (default: ibvs_render)")
+    p.add_argument(
+        "--out",
+        type=cli_args.output_dir,
+        default="ibvs_render",
+        help="output folder (default: ibvs_render)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_render)
     return parser
@@ -207,10 +229,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(["run"])
     func: Callable[[argparse.Namespace], int] = args.func
     try:
-        return func(args)
+        with sigterm_as_interrupt():
+            return func(args)
     except IbvsSimError as exc:
         sys.stderr.write(f"ibvs-sim: error: {exc}\n")
         return EXIT_USAGE
+    except Terminated:
+        sys.stderr.write("ibvs-sim: terminated (SIGTERM)\n")
+        return EXIT_SIGTERM
     except KeyboardInterrupt:
         sys.stderr.write("ibvs-sim: interrupted\n")
         return 130

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import tempfile
+from pathlib import Path
 
 
 def controller_name(value: str) -> str:
@@ -56,3 +59,67 @@ def seed(value: str) -> int:
     if v < 0:
         raise argparse.ArgumentTypeError(f"{value!r} must be an integer >= 0")
     return v
+
+
+def _writable_folder(folder: Path) -> str | None:
+    """Why no file can be created in the existing folder ``folder``, or None."""
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        return f"cannot write in {str(folder)!r} ({exc.strerror or exc})"
+    return None
+
+
+def output_dir(value: str) -> str:
+    """A folder to write into: an existing writable folder, or one that can be created.
+
+    Checked when the command line is read, so a bad path fails before any work.
+    """
+    p = Path(value)
+    if p.exists():
+        if not p.is_dir():
+            raise argparse.ArgumentTypeError(f"{value!r} is a file, not a folder")
+        why = _writable_folder(p)
+    else:
+        parent = next(a for a in p.absolute().parents if a.exists())
+        if not parent.is_dir():
+            raise argparse.ArgumentTypeError(
+                f"cannot create folder {value!r}: {str(parent)!r} is a file, not a folder"
+            )
+        why = _writable_folder(parent)
+    if why:
+        raise argparse.ArgumentTypeError(f"{value!r}: {why}")
+    return value
+
+
+def _output_file(value: str, suffix: str | None) -> str:
+    p = Path(value)
+    if suffix is not None and p.suffix != suffix:
+        raise argparse.ArgumentTypeError(f"{value!r} must end in {suffix}")
+    if p.is_dir():
+        raise argparse.ArgumentTypeError(f"{value!r} is a folder; give a file name")
+    folder = p.absolute().parent
+    if not folder.is_dir():
+        raise argparse.ArgumentTypeError(f"{value!r}: folder {str(folder)!r} does not exist")
+    why = _writable_folder(folder)
+    if why is None and p.exists() and not os.access(p, os.W_OK):
+        why = "the file exists and is not writable"
+    if why:
+        raise argparse.ArgumentTypeError(f"{value!r}: {why}")
+    return value
+
+
+def output_file(value: str) -> str:
+    """A file to write: not a folder, in an existing writable folder."""
+    return _output_file(value, None)
+
+
+def output_npz(value: str) -> str:
+    """An ``.npz`` file to write (see :func:`output_file`)."""
+    return _output_file(value, ".npz")
+
+
+def output_rrd(value: str) -> str:
+    """An ``.rrd`` recording to write (see :func:`output_file`)."""
+    return _output_file(value, ".rrd")

@@ -35,7 +35,8 @@ controller; ``run`` one root), with the timelines ``step`` (control step k) and
                                      manipulability
 =================================== ==========================================================
 
-The file is written as the run goes; a run that ends, is interrupted (Ctrl-C) or fails
+The file is written as the run goes; a run that ends, is interrupted (Ctrl-C, or SIGTERM
+from the command line) or fails
 leaves every completed step in it and says which in ``/{c}/meta``'s ``status``.
 """
 
@@ -303,8 +304,8 @@ class Recording:
         try:
             ep.attach()
             tr = loop.run(duration_s, progress, on_step=ep.on_step)
-        except KeyboardInterrupt:
-            ep.end("interrupted", "KeyboardInterrupt")
+        except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (ibvs_sim.signals.Terminated)
+            ep.end("interrupted", str(exc) or type(exc).__name__)
             raise
         except BaseException as exc:
             ep.end("failed", f"{type(exc).__name__}: {exc}")

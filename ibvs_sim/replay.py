@@ -10,7 +10,8 @@ run can be recomputed from the file alone and equal the runner's.
 ``--summary`` prints the metrics computed from the recording (``--json``: the object of
 ``run --json`` plus ``status`` and ``steps``, or one such object per controller for a
 ``compare`` recording), ``--plots DIR`` redraws the run's figures from it
-(``DIR/{controller}`` when the file holds several controllers).
+(``DIR/{controller}`` when the file holds several controllers). A recording without a
+single step is an error.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ibvs_sim import cli_args
 from ibvs_sim.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -258,6 +260,12 @@ def _alpha_fn(ep: RecordedEpisode) -> Any:
 def cmd_replay(args: argparse.Namespace) -> int:
     """``ibvs-sim replay``: viewer, summary or figures of a recording."""
     contents = read_recording(args.file)
+    if not any(ep.trajectory is not None for ep in contents.episodes.values()):
+        ended = ", ".join(f"{c}: {ep.status}" for c, ep in contents.episodes.items())
+        raise ConfigError(
+            f"{args.file!r} holds no recorded step ({ended or 'no episode started'}); "
+            "the run stopped before its first control step, so there is nothing to replay"
+        )
     if args.summary or args.json:
         summaries = _summaries(contents)
         if args.json:
@@ -301,7 +309,13 @@ def register(subparsers: Any) -> None:
         "--summary", action="store_true", help="print the metrics computed from the recording"
     )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    p.add_argument("--plots", default=None, metavar="DIR", help="redraw the run's figures")
+    p.add_argument(
+        "--plots",
+        type=cli_args.output_dir,
+        default=None,
+        metavar="DIR",
+        help="redraw the run's figures",
+    )
     p.set_defaults(func=cmd_replay)
 
 

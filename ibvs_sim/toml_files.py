@@ -31,6 +31,8 @@ def resolve_toml(
         return builtin[s]
     p = Path(s)
     if p.suffix == ".toml" or "/" in s or p.exists():
+        if p.is_dir():
+            raise error(f"{p}: is a folder, not a {what} file")
         if not p.is_file():
             raise error(f"{p}: {what} file not found")
         return p

@@ -204,7 +204,10 @@ def register(subparsers: Any) -> None:
         "scenario", nargs="?", default="moving", help="built-in name or TOML path (default: moving)"
     )
     p.add_argument(
-        "--controller", type=cli_args.controller_name, default="fampc", help="default: fampc"
+        "--controller",
+        type=cli_args.controller_name,
+        default="fampc",
+        help="fampc (default), mpc-l, mpc-h, ibvs or nmpc",
     )
     p.add_argument(
         "--oracle", action="store_true", help="exact projected features instead of rendering"
@@ -220,7 +223,13 @@ def register(subparsers: Any) -> None:
         help="start of the tracking window, s (default: when the target starts to move)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    p.add_argument("--plots", default=None, metavar="DIR", help="write PNG figures into DIR")
+    p.add_argument(
+        "--plots",
+        type=cli_args.output_dir,
+        default=None,
+        metavar="DIR",
+        help="write PNG figures into DIR",
+    )
     p.set_defaults(func=_cmd_track)
 
 

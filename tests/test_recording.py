@@ -257,7 +257,9 @@ def test_bad_files_are_one_line_errors(tmp_path: Path, capsys) -> None:
     junk.write_bytes(b"not a recording")
     assert main(["replay", str(junk), "--summary"]) == 2
     assert main(["replay", str(tmp_path / "missing.rrd"), "--summary"]) == 2
-    assert main(["run", "--oracle", "--record", str(tmp_path / "run.txt")]) == 2
+    with pytest.raises(SystemExit) as exc:  # refused while the command line is read
+        main(["run", "--oracle", "--record", str(tmp_path / "run.txt")])
+    assert exc.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 3 and all(line.startswith("ibvs-sim: error: ") for line in err)
 

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from ibvs_sim import cli_args
+from ibvs_sim.errors import ConfigError
 
 HELP = """\
 Run every episode of a sweep spec (scenarios x random initial poses x noise seeds x
@@ -42,7 +43,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="use a running Dask cluster, e.g. tcp://10.0.0.1:8786",
     )
     p.add_argument(
-        "--out", default=None, metavar="DIR", help="results folder (default: sweep_<name>)"
+        "--out",
+        type=cli_args.output_dir,
+        default=None,
+        metavar="DIR",
+        help="results folder (default: sweep_<name>)",
     )
     p.add_argument("--no-plots", action="store_true", help="do not write the summary figures")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -66,6 +71,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     spec = load_sweep_spec(args.spec)
     out = Path(args.out) if args.out else Path(f"sweep_{spec.name}")
+    if not args.out:  # the default folder is checked as --out is, before any work
+        try:
+            cli_args.output_dir(str(out))
+        except argparse.ArgumentTypeError as exc:
+            raise ConfigError(f"default results folder: {exc} (give --out DIR)") from None
     res = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler)
     summary = summarize(res.table)
     figures = (
