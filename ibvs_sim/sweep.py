@@ -209,16 +209,23 @@ def run_episode(ep: Episode) -> dict[str, Any]:
 
 
 EpisodeFn = Callable[[Episode], dict[str, Any]]
+#: Where a local cluster listens: loopback only.
+LOCAL_HOST = "127.0.0.1"
 RowFn = Callable[[dict[str, Any]], None]
 
 
 @contextmanager
-def sweep_client(workers: int | None = None, scheduler: str | None = None) -> Iterator[Client]:
+def sweep_client(
+    workers: int | None = None, scheduler: str | None = None, host: str = LOCAL_HOST
+) -> Iterator[Client]:
     """A Dask client: on an existing cluster (``scheduler``) or a new ``LocalCluster``.
 
     Args:
         workers: Worker processes of the local cluster (default: the CPU count).
         scheduler: Address of a running scheduler, e.g. ``tcp://10.0.0.1:8786``.
+        host: Interface every listening socket of the local cluster (scheduler, its HTTP
+            endpoints, workers, nannies) binds to; loopback by default, so nothing is
+            reachable from another machine (the cluster has no authentication).
 
     Raises:
         SweepError: The scheduler cannot be reached.
@@ -244,8 +251,9 @@ def sweep_client(workers: int | None = None, scheduler: str | None = None) -> It
             threads_per_worker=1,
             processes=True,
             silence_logs=logging.ERROR,
-            # no dashboard; the scheduler's HTTP endpoints on any free port
-            scheduler_kwargs={"dashboard": False, "dashboard_address": ":0"},
+            host=host,
+            # no dashboard; the scheduler's HTTP endpoints on any free port of ``host``
+            scheduler_kwargs={"dashboard": False, "dashboard_address": f"{host}:0"},
         ) as cluster,
         Client(cluster) as client,
     ):
