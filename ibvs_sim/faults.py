@@ -9,11 +9,12 @@ A fault is active over ``[start_s, end_s)`` of loop time (step k is at ``k Ts``)
   depths are (oracle): the measurement is "depth_invalid";
 * ``tag_shift``: the tag is moved by ``shift_m`` (world frame, m) and put back at the end,
   so it can leave the image;
-* ``qp_failure``: the MPC's OSQP solve and its least-violation LP both fail, so the
-  controller takes its safe fallback (decelerate toward zero within the velocity-change
-  bounds).
+* ``qp_failure``: the MPC's solve fails (OSQP and its least-violation LP, or IPOPT for
+  NMPC), through the controller's public hook
+  :meth:`~ibvs_sim.control.types.Controller.set_solver_fault`, so the controller takes
+  its safe fallback (decelerate toward zero within the velocity-change bounds).
 
-:func:`inject_faults` wraps the loop's sensor (and the controller's solver) in place; the
+:func:`inject_faults` wraps the loop's sensor (and sets the controller's fault hook); the
 start and end of every fault are logged in ``loop.extra_meta["faults"]`` and so in the
 trajectory's ``meta``. The loop's own statuses (detection, control) record the effects.
 """
@@ -22,7 +23,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -78,9 +78,10 @@ class FaultInjector:
         self.events: list[dict[str, Any]] = []
         self._on: set[int] = set()
         kinds = {f.kind for f in self.faults}
-        if "qp_failure" in kinds and not hasattr(loop.controller, "_solver"):
+        if "qp_failure" in kinds and not loop.controller.solves_online:
             raise ConfigError(
-                f"qp_failure needs a QP-based controller; {loop.controller_name!r} has no QP"
+                f"qp_failure needs a controller that solves a QP or NLP online (an MPC); "
+                f"{loop.controller_name!r} has none"
             )
         self._install()
 
@@ -142,23 +143,8 @@ class FaultInjector:
 
         source.measure = faulty_measure  # type: ignore[method-assign]
 
-        ctrl = loop.controller
-        if hasattr(ctrl, "_solver"):
-            solver = ctrl._solver
-            solve = solver.solve
-            least_violation = ctrl._least_violation
-
-            def faulty_solve(*args, **kwargs):  # type: ignore[no-untyped-def]
-                if self._active("qp_failure"):
-                    info = SimpleNamespace(status_val=-3, status="injected QP failure", iter=0)
-                    return SimpleNamespace(x=np.full(ctrl._nz, np.nan), info=info)
-                return solve(*args, **kwargs)
-
-            def faulty_least_violation():  # type: ignore[no-untyped-def]
-                return None if self._active("qp_failure") else least_violation()
-
-            solver.solve = faulty_solve
-            ctrl._least_violation = faulty_least_violation
+        if any(f.kind == "qp_failure" for f in self.faults):
+            loop.controller.set_solver_fault(lambda: bool(self._active("qp_failure")))
 
 
 def inject_faults(loop: ServoLoop, faults: Sequence[Fault]) -> FaultInjector:

@@ -45,7 +45,7 @@ from scipy.optimize import linprog
 from ibvs_sim.camera import Intrinsics
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.prediction import HorizonPredictor, stack_phi
-from ibvs_sim.control.types import Controller, ControlOutput
+from ibvs_sim.control.types import INJECTED_FAILURE, Controller, ControlOutput
 from ibvs_sim.errors import ConfigError
 
 _OSQP_OK = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
@@ -108,6 +108,7 @@ class LinearMPC(Controller):
     """
 
     name = "mpc"
+    solves_online = True
 
     def __init__(
         self,
@@ -308,6 +309,9 @@ class LinearMPC(Controller):
         G, Y0 = self.predictor.predict(p, Z, up)  # (Np, ny, 6), (Np, ny)
         S = float(np.abs(ref - Y0).sum()) / self.Np
         alpha, M = self.alpha_policy(S)
+        if self._solver_fault_active():
+            self._restart_solver()
+            return self._fallback(t0, INJECTED_FAILURE, G, Y0, alpha, S, M)
         Phis = self._fill(G, Y0, ref, alpha)
         solver = self._solver
         solver.update(

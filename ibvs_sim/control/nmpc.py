@@ -46,7 +46,7 @@ from ibvs_sim.camera import Intrinsics
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.fampc import FuzzyAlpha
 from ibvs_sim.control.mpc import AlphaPolicy, FixedAlpha
-from ibvs_sim.control.types import Controller, ControlOutput
+from ibvs_sim.control.types import INJECTED_FAILURE, Controller, ControlOutput
 from ibvs_sim.errors import ConfigError
 
 #: Sources of the input weight.
@@ -135,6 +135,7 @@ class NonlinearMPC(Controller):
     """
 
     name = "nmpc"
+    solves_online = True
 
     def __init__(
         self,
@@ -311,6 +312,9 @@ class NonlinearMPC(Controller):
         Y0 = np.asarray(self._predict(x0, up, np.zeros(self._nu))).reshape(self.Np, self._ny)
         S = float(np.abs(ref - Y0).sum()) / self.Np
         alpha, M = self.alpha_policy(S)
+        if self._solver_fault_active():
+            self._warm = False
+            return self._fallback(t0, INJECTED_FAILURE, x0, alpha, S, M)
         par = np.concatenate([x0, up, np.ascontiguousarray(ref).reshape(-1), [alpha]])
         nu = self._nu
         lbx, ubx = self._lbx.copy(), self._ubx.copy()

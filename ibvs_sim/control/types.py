@@ -22,6 +22,8 @@ from ibvs_sim.errors import ConfigError
 
 #: Values of :attr:`ControlOutput.status`.
 STATUSES = ("ok", "soft", "fallback")
+#: ``solver_status`` of a step whose solve failed by :meth:`Controller.set_solver_fault`.
+INJECTED_FAILURE = "injected solver failure"
 
 
 @dataclass(frozen=True)
@@ -71,6 +73,10 @@ class Controller(abc.ABC):
 
     #: Name used by :func:`ibvs_sim.control.make_controller`.
     name: str = "controller"
+    #: Whether each step solves an optimization problem (QP, NLP) that can fail; only
+    #: such controllers take :meth:`set_solver_fault`.
+    solves_online: bool = False
+    _solver_fault: Callable[[], bool] | None = None
 
     def __init__(self, config: ControllerConfig, intrinsics: Intrinsics, n_points: int = 4) -> None:
         if not isinstance(config, ControllerConfig):
@@ -109,6 +115,27 @@ class Controller(abc.ABC):
             depths: Measured depths (N,), m.
             desired: Desired features (N, 2), or a reference over the horizon (Np, N, 2), px.
         """
+
+    def set_solver_fault(self, active: Callable[[], bool] | None) -> None:
+        """Make every solve fail while ``active()`` is true (a fault hook for testing).
+
+        While it is on, a step takes the controller's own failure path (every solver and
+        its fallback solver failed): the safe fallback, with status "fallback" and
+        solver status :data:`INJECTED_FAILURE`. ``None`` removes the hook.
+
+        Raises:
+            ConfigError: The controller solves nothing online (:attr:`solves_online`).
+        """
+        if active is not None and not self.solves_online:
+            raise ConfigError(
+                f"controller {self.name!r} solves no QP or NLP online, so no solver fault "
+                "can be injected"
+            )
+        self._solver_fault = active
+
+    def _solver_fault_active(self) -> bool:
+        """Whether this step's solve must fail (consulted by the solve path)."""
+        return self._solver_fault is not None and bool(self._solver_fault())
 
     # helpers shared by the implementations
 
