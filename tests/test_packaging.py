@@ -43,12 +43,55 @@ def test_wheel_ships_assets_and_scenarios(wheel: Path) -> None:
     assert not any(n.startswith(("tests/", "tools/")) for n in names)
 
 
+def _is_own_entry(name: str) -> bool:
+    """Whether a site-packages entry belongs to this project's own installation.
+
+    Plain install: the ``ibvs_sim`` package and its dist-info; editable install: the
+    dist-info, the ``__editable__`` path file and its finder module.
+    """
+    key = name.lower().replace("-", "_")
+    return key == "ibvs_sim" or key.startswith(("ibvs_sim_", "ibvs_sim.", "__editable__"))
+
+
+def third_party_view(dest: Path) -> Path:
+    """A folder of links to this environment's installed packages, except ibvs_sim itself.
+
+    Whether the test environment installed the project plainly or editable, a fresh venv
+    that reads this folder (through a path file) finds every dependency and no ibvs_sim.
+    """
+    dest.mkdir()
+    folders = dict.fromkeys(Path(sysconfig.get_paths()[k]) for k in ("purelib", "platlib"))
+    for folder in folders:
+        for entry in folder.iterdir():
+            link = dest / entry.name
+            if _is_own_entry(entry.name) or entry.suffix == ".pth" or link.exists():
+                continue
+            link.symlink_to(entry)
+    return dest
+
+
+def test_third_party_view_hides_both_kinds_of_install(tmp_path: Path) -> None:
+    own = [
+        "ibvs_sim",
+        "ibvs_sim-0.1.0.dist-info",
+        "__editable__.ibvs_sim-0.1.0.pth",
+        "__editable___ibvs_sim_0_1_0_finder.py",
+    ]
+    assert all(_is_own_entry(n) for n in own)
+    assert not any(_is_own_entry(n) for n in ("ibvs", "numpy", "mujoco-4.0.1.dist-info"))
+    view = third_party_view(tmp_path / "view")
+    names = {p.name for p in view.iterdir()}
+    assert "numpy" in names and "mujoco" in names
+    assert not any(_is_own_entry(n) for n in names)
+
+
 @pytest.mark.slow
 def test_wheel_in_fresh_venv_runs_from_elsewhere(wheel: Path, tmp_path: Path) -> None:
     """Install the wheel into a new venv and run the CLI from an unrelated folder.
 
     The venv reuses this environment's third-party packages through a path file (so the
-    test needs no network), while ``ibvs_sim`` itself comes only from the wheel.
+    test needs no network), while ``ibvs_sim`` itself comes only from the wheel; this holds
+    for a plain and for an editable install of the test environment.
     """
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
@@ -59,9 +102,10 @@ def test_wheel_in_fresh_venv_runs_from_elsewhere(wheel: Path, tmp_path: Path) ->
         capture_output=True,
         text=True,
     ).stdout.strip()
-    # Third-party packages of the test environment; its own ibvs_sim is excluded because
-    # an editable install is wired up by a .pth file that a plain path entry never runs.
-    Path(site, "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    # Third-party packages of the test environment, without its own ibvs_sim: pip must
+    # not find it already installed, and the import must find the wheel's copy.
+    deps = third_party_view(tmp_path / "deps")
+    Path(site, "deps.pth").write_text(f"{deps}\n")
     subprocess.run(
         [str(py), "-m", "pip", "install", "--no-deps", "--quiet", str(wheel)],
         check=True,
@@ -79,6 +123,19 @@ def test_wheel_in_fresh_venv_runs_from_elsewhere(wheel: Path, tmp_path: Path) ->
         text=True,
     ).stdout.strip()
     assert where.startswith(str(venv)), where
+    installed = subprocess.run(
+        [
+            str(py),
+            "-c",
+            "import importlib.metadata as m; print(m.distribution('ibvs_sim').locate_file(''))",
+        ],
+        cwd=work,
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
+    assert installed.startswith(site), installed  # the wheel's metadata, not the test env's
     cli = venv / "bin" / "ibvs-sim"
     helped = subprocess.run([str(cli), "--help"], cwd=work, env=env, capture_output=True, text=True)
     assert helped.returncode == 0, helped.stderr
