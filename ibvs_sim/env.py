@@ -213,7 +213,9 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
             try:  # the same checks as a scenario file's initial_px (ibvs_sim.task_check)
                 start = sc.replace(initial_px=px, path="")
             except ScenarioError as exc:
-                raise ConfigError(f"reset options['initial_px'] refused: {exc}") from None
+                given = options.get("initial_px") is not None
+                what = "reset options['initial_px']" if given else "the random start"
+                raise ConfigError(f"{what} refused: {exc}") from None
             _, q0 = initial_state(start)
         self._initial_px = px.copy()
         self.loop.reset(seed=int(rng.integers(2**31 - 1)), q0=q0)
