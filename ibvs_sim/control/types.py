@@ -23,6 +23,8 @@ from ibvs_sim.errors import ConfigError
 
 #: Values of :attr:`ControlOutput.status`.
 STATUSES = ("ok", "soft", "fallback")
+#: ``solver_status`` of a step whose solve failed by :meth:`Controller.set_solver_fault`.
+INJECTED_FAILURE = "injected solver failure"
 
 
 @dataclass(frozen=True)
@@ -72,6 +74,10 @@ class Controller(abc.ABC):
 
     #: Name used by :func:`ibvs_sim.control.make_controller`.
     name: str = "controller"
+    #: Whether each step solves an optimization problem (QP, NLP) that can fail; only
+    #: such controllers take :meth:`set_solver_fault`.
+    solves_online: bool = False
+    _solver_fault: Callable[[], bool] | None = None
 
     def __init__(self, config: ControllerConfig, intrinsics: Intrinsics, n_points: int = 4) -> None:
         if not isinstance(config, ControllerConfig):
@@ -131,6 +137,27 @@ class Controller(abc.ABC):
         if u.shape != (6,) or not np.isfinite(u).all():
             raise ConfigError(f"twist must be 6 finite numbers, got {np.asarray(twist).tolist()}")
         self._u_prev = np.clip(u, -self._twist_max, self._twist_max)
+
+    def set_solver_fault(self, active: Callable[[], bool] | None) -> None:
+        """Make every solve fail while ``active()`` is true (a fault hook for testing).
+
+        While it is on, a step takes the controller's own failure path (every solver and
+        its fallback solver failed): the safe fallback, with status "fallback" and
+        solver status :data:`INJECTED_FAILURE`. ``None`` removes the hook.
+
+        Raises:
+            ConfigError: The controller solves nothing online (:attr:`solves_online`).
+        """
+        if active is not None and not self.solves_online:
+            raise ConfigError(
+                f"controller {self.name!r} solves no QP or NLP online, so no solver fault "
+                "can be injected"
+            )
+        self._solver_fault = active
+
+    def _solver_fault_active(self) -> bool:
+        """Whether this step's solve must fail (consulted by the solve path)."""
+        return self._solver_fault is not None and bool(self._solver_fault())
 
     # helpers shared by the implementations
 
