@@ -2,8 +2,9 @@
 
 1. **Record**: one closed-loop run of a scenario (Test 1 by default) with FAMPC; every
    step where the controller got a usable measurement gives one problem: the features
-   (4, 2) px and depths (4,) m it was given and the command in force before the step,
-   ``u(k-1)`` (6,) (the previous step's command; zero at the first step).
+   (4, 2) px and depths (4,) m it was given, the command in force before the step,
+   ``u(k-1)`` (6,) (the previous step's command; zero at the first step), and the arm's
+   state (Jacobian, joint velocities, manipulability: the joint-limit rows).
 2. **Solve**: FAMPC then NMPC (each built once, before timing) solve ``n`` problems:
    problem ``i`` is recorded state ``i mod K`` (``K`` states), so when ``n > K`` the
    sequence is cycled, and both controllers are reset at the start of every cycle (warm
@@ -11,6 +12,8 @@
    each solve the controller's previous command is set to the recorded ``u(k-1)``, so
    both controllers always answer exactly the same problem, whatever they commanded the
    step before.
+   FAMPC solves the same problems once more without the arm's rows, which gives the
+   cost of the joint constraints.
 3. **Report**: per controller the mean, median, 99th percentile and largest wall time of
    one ``step()`` (everything the controller does for one period) in ms; the ratio of the
    means (and of the medians); how close the two commands are on the same problem.
@@ -34,12 +37,15 @@ from numpy.typing import NDArray
 
 from ibvs_sim import cli_args
 from ibvs_sim.control import Controller, NonlinearMPC, make_controller
+from ibvs_sim.control.arm import ArmState
 from ibvs_sim.errors import ConfigError
 from ibvs_sim.paper import SOLVE_TIME_MS
 from ibvs_sim.scenario import Scenario, load_scenario
 
 #: The two controllers compared, in order.
 BENCH_CONTROLLERS = ("fampc", "nmpc")
+#: FAMPC timed again without the arm's joint-limit rows.
+FREE = "fampc_without_arm"
 
 
 @dataclass(frozen=True)
@@ -53,6 +59,7 @@ class RecordedStates:
         desired: Desired features (4, 2), px.
         scenario: Scenario name.
         oracle: Whether the run used exact projections instead of rendering.
+        arms: The arm's state at each step (K,), or None (a free-flying camera).
     """
 
     features: NDArray[np.float64]
@@ -61,6 +68,7 @@ class RecordedStates:
     desired: NDArray[np.float64]
     scenario: str
     oracle: bool
+    arms: tuple[ArmState, ...] | None = None
 
     def __len__(self) -> int:
         return int(self.features.shape[0])
@@ -75,9 +83,11 @@ def record_states(
     controller: str = "fampc",
 ) -> RecordedStates:
     """Run the scenario once and keep every step with a usable measurement."""
-    from ibvs_sim.runner import run_scenario
+    from ibvs_sim.runner import ServoLoop
 
-    tr = run_scenario(scenario, controller, oracle=oracle, seed=seed, duration_s=duration_s)
+    arms: list[ArmState] = []
+    with ServoLoop(scenario, controller, oracle=oracle, seed=seed) as loop:
+        tr = loop.run(duration_s, on_step=lambda lp, k: arms.append(lp.last_arm))
     u_prev = np.vstack([np.zeros((1, 6)), tr.twist_cmd[:-1]])
     ok = np.isfinite(tr.features).all(axis=(1, 2)) & np.isfinite(tr.depths).all(axis=1)
     return RecordedStates(
@@ -87,6 +97,7 @@ def record_states(
         desired=np.asarray(tr.desired, dtype=float).copy(),
         scenario=scenario.name,
         oracle=bool(tr.meta["oracle"]),
+        arms=tuple(a for a, keep in zip(arms, ok, strict=True) if keep),
     )
 
 
@@ -146,6 +157,9 @@ class BenchResult:
                 **time_stats(self.times_ms[name]),
                 "ok": int(np.sum(self.statuses[name] == "ok")),
             }
+        if FREE in self.times_ms:
+            out[FREE] = time_stats(self.times_ms[FREE])
+            out["arm_rows_ms_median"] = out["fampc"]["median_ms"] - out[FREE]["median_ms"]
         f, m = out["fampc"], out["nmpc"]
         out["ratio_mean"] = m["mean_ms"] / f["mean_ms"]
         out["ratio_median"] = m["median_ms"] / f["median_ms"]
@@ -210,7 +224,10 @@ def solve_sequence(
         du_max=first.config.du_max,
         twist_max=first.config.twist_max,
     )
-    for name, ctrl in controllers.items():
+    runs = [(name, ctrl, True) for name, ctrl in controllers.items()]
+    if "fampc" in controllers and states.arms is not None:
+        runs.append((FREE, controllers["fampc"], False))
+    for name, ctrl, with_arm in runs:
         times = np.empty(n)
         twists = np.empty((n, 6))
         statuses = []
@@ -222,7 +239,8 @@ def solve_sequence(
             # the warm start and the fuzzy memory, which must follow the sequence)
             ctrl._u_prev = states.u_prev[j].copy()
             t0 = time.perf_counter()
-            out = ctrl.step(states.features[j], states.depths[j], states.desired)
+            arm = states.arms[j] if with_arm and states.arms is not None else None
+            out = ctrl.step(states.features[j], states.depths[j], states.desired, arm=arm)
             times[i] = time.perf_counter() - t0
             twists[i] = out.twist
             alphas[i] = out.alpha
@@ -283,6 +301,13 @@ def format_summary(s: dict[str, Any]) -> str:
         lines.append(
             f"{name:<10} {r['mean_ms']:>8.3f} {r['median_ms']:>8.3f} {r['p99_ms']:>8.3f} "
             f"{r['max_ms']:>8.3f} {r['ok']:>6}"
+        )
+    if FREE in s:
+        r = s[FREE]
+        lines.append(
+            f"{'(no arm)':<10} {r['mean_ms']:>8.3f} {r['median_ms']:>8.3f} {r['p99_ms']:>8.3f} "
+            f"{r['max_ms']:>8.3f}    FAMPC without the joint-limit rows: they cost "
+            f"{s['arm_rows_ms_median']:+.3f} ms at the median"
         )
     a = s["agreement"]
     lines += [

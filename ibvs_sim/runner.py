@@ -122,6 +122,8 @@ class ServoLoop:
         self._cam_id = self.model.camera(CAMERA).id
         self.last_measurement: TagDetection | None = None
         self.last_output = None
+        #: The arm state given to the controller at the latest step.
+        self.last_arm: ArmState | None = None
         #: The trajectory row of the latest step (field -> value), for ``on_step`` hooks.
         self.last_row: dict[str, object] = {}
         #: Extra entries for the trajectory's meta (e.g. the fault log of ibvs_sim.faults).
@@ -245,7 +247,7 @@ class ServoLoop:
                 feats, deps = meas.corners_px, meas.depths
             else:
                 feats, deps = np.full((4, 2), np.nan), np.full(4, np.nan)
-            arm = self.arm_state()
+            arm = self.last_arm = self.arm_state()
             out = self.controller.step(feats, deps, desired, arm=arm)
             self.last_output = out
             q = self.servo.q.copy()

@@ -28,6 +28,7 @@ is a plain array.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -104,10 +105,14 @@ class ArmState:
         """Number of joints."""
         return int(self.jacobian.shape[1])
 
+    @functools.cached_property
+    def _inverse(self) -> NDArray[np.float64]:
+        J = self.jacobian
+        return J.T @ np.linalg.inv(J @ J.T + INVERSE_DAMPING**2 * np.eye(6))
+
     def inverse(self) -> NDArray[np.float64]:
         """``K`` (n, 6): joint velocities per unit camera twist (damped least squares)."""
-        J = self.jacobian
-        return J.T @ np.linalg.solve(J @ J.T + INVERSE_DAMPING**2 * np.eye(6), np.eye(6))
+        return self._inverse.copy()
 
 
 def joint_rows(
@@ -140,7 +145,7 @@ def joint_rows(
         ``(A, lo, hi)``: (n (2 Nc - 1) + 1, 6 Nc) rows and their bounds.
     """
     n = arm.n_joints
-    K = arm.inverse()
+    K = arm._inverse
     KD = K * du_max  # (n, 6): joint velocity per unit z of one block
     vmax = SPEED_MARGIN * arm.speed_limits
     amax = arm.accel_limits * Ts
@@ -149,16 +154,15 @@ def joint_rows(
     A = np.zeros((rows, 6 * Nc))
     lo = np.empty(rows)
     hi = np.empty(rows)
-    for j in range(Nc):
-        for i in range(j + 1):
-            A[n * j : n * (j + 1), 6 * i : 6 * (i + 1)] = KD
+    # block 0: speed, and the acceleration from the joint velocity of the last period
+    qd0 = arm.joint_velocity
+    A[:n, :6] = KD
+    lo[:n] = np.maximum(-vmax, qd0 - amax) - qu
+    hi[:n] = np.minimum(vmax, qd0 + amax) - qu
+    for j in range(1, Nc):
+        A[n * j : n * (j + 1), : 6 * (j + 1)] = np.tile(KD, j + 1)
         lo[n * j : n * (j + 1)] = -vmax - qu
         hi[n * j : n * (j + 1)] = vmax - qu
-    # block 0: also the acceleration from the joint velocity of the last period
-    qd0 = arm.joint_velocity
-    lo[:n] = np.maximum(lo[:n], qd0 - amax - qu)
-    hi[:n] = np.minimum(hi[:n], qd0 + amax - qu)
-    for j in range(1, Nc):
         r = n * (Nc + j - 1)
         A[r : r + n, 6 * j : 6 * (j + 1)] = KD
         lo[r : r + n] = -amax
@@ -170,18 +174,23 @@ def joint_rows(
         A[-1, :6] = gK * du_max
         lo[-1] = damper_rate(arm) - gK @ u_prev
     # the uniform deceleration of u_prev (held afterwards) is always admitted by the
-    # joint rows; the damper asks at most 90 % of the rate change one period can make
-    scale = np.abs(u_prev) / du_max
-    s = min(1.0, 1.0 / scale.max()) if scale.max() > 0 else 0.0
-    z_dec = np.zeros(6 * Nc)
-    z_dec[:6] = -s * u_prev / du_max
-    at_dec = A[:-1] @ z_dec
-    lo[:-1], hi[:-1] = np.minimum(lo[:-1], at_dec), np.maximum(hi[:-1], at_dec)
+    # joint rows (its joint velocities: (1 - s) K u_prev in every speed row, no change in
+    # the later acceleration rows); the damper asks at most 90 % of the rate change one
+    # period can make
+    peak = float((np.abs(u_prev) / du_max).max())
+    s = min(1.0, 1.0 / peak) if peak > 0 else 0.0
+    at_dec = np.zeros(rows - 1)
+    at_dec[: n * Nc] = np.tile(-s * qu, Nc)
+    np.minimum(lo[:-1], at_dec, out=lo[:-1])
+    np.maximum(hi[:-1], at_dec, out=hi[:-1])
     lo[-1] = min(lo[-1], 0.9 * float(np.abs(A[-1]).sum()))
     # unit rows: the QP solver sees every constraint on the same scale
-    norm = np.linalg.norm(A, axis=1)
+    norm = np.sqrt(np.einsum("ij,ij->i", A, A))
     norm[norm == 0.0] = 1.0
-    return A / norm[:, None], lo / norm, hi / norm
+    A /= norm[:, None]
+    lo /= norm
+    hi /= norm
+    return A, lo, hi
 
 
 def damper_rate(arm: ArmState) -> float:

@@ -303,9 +303,13 @@ class LinearMPC(Controller):
         if arm.n_joints != 6:
             raise ConfigError(f"the MPC's joint rows are for a 6-joint arm, got {arm.n_joints}")
         A, lo, hi = joint_rows(arm, self._u_prev, self._du_max, self.config.Ts, self.Nc)
+        # as for the output rows: a bound the z box cannot reach is dropped
+        a, b = A * self._zlo, A * self._zhi
+        reach_lo = np.minimum(a, b).sum(axis=1)
+        reach_hi = np.maximum(a, b).sum(axis=1)
         self._A[r5:rs, :nu] = A
-        self._l[r5:rs] = lo
-        self._u[r5:rs] = hi
+        self._l[r5:rs] = np.where(reach_lo <= lo + self._reach_margin, lo, -_INF)
+        self._u[r5:rs] = np.where(reach_hi >= hi - self._reach_margin, hi, _INF)
 
     # Controller API ----------------------------------------------------------------
 
