@@ -257,7 +257,7 @@ class ServoLoop:
             applied, twist_measured = self.act(out.twist)
             joint = self.ik.last_limiting_joint
             if joint < 0:
-                joint = limiting_joint(arm, out.twist)
+                joint = limiting_joint(arm, out.twist, du_max=sc.controller.du_max)
             limited = self.ik.last_scale < 1.0 - 1e-6 or joint >= 0
             err = float(np.linalg.norm(feats - desired, axis=1).mean())
             arm_status = "limited" if limited else "ok"

@@ -147,5 +147,5 @@ def test_limiting_joint_names_what_binds() -> None:
     )
     v = np.zeros(6)
     v[0] = 0.1 * damper_rate(damped)  # joint 0 moves m down at the least admitted rate
-    assert limiting_joint(damped, v) == 6
-    assert limiting_joint(damped, 0.5 * v) == -1
+    assert limiting_joint(damped, v, du_max=DU) == 6
+    assert limiting_joint(damped, 0.1 * v, du_max=DU) == -1

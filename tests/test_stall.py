@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -61,3 +63,43 @@ def test_limited_fraction_matters() -> None:
 def test_config_is_validated(kw: dict[str, float]) -> None:
     with pytest.raises(ConfigError, match="stall"):
         StallConfig(**kw)
+
+
+FAR_GOAL = """
+name = "far_goal"
+duration_s = 8.0
+[features]
+initial_px = [[380, 300], [380, 180], [260, 180], [260, 300]]
+desired_px = [[335, 255], [335, 225], [305, 225], [305, 255]]
+"""
+
+
+def test_out_of_reach_goal_stalls_at_the_manipulability_floor(tmp_path: Path) -> None:
+    """A goal 4x farther than the start (about 0.8 m from the tag, beyond a UR3's reach):
+    the arm stretches until the controllers' damper holds it, then the run stalls, and the
+    CLI says so; the camera motion keeps its bounds throughout."""
+    import json
+    import subprocess
+    import sys
+
+    from ibvs_sim.runner import run_scenario
+    from ibvs_sim.scenario import loads_scenario
+
+    sc = loads_scenario(FAR_GOAL)
+    tr = run_scenario(sc, "fampc", oracle=True)
+    assert tr.stalled and tr.stall_limit() == "manipulability"
+    assert tr.manipulability.min() >= 0.95 * sc.ik.manipulability_floor
+    m = tr.metrics()
+    assert m.final_error_px > 2.0  # it did not get there
+    assert m.max_linear_accel <= 1.15 * sc.controller.a_lin_max
+    assert m.max_angular_accel <= 1.15 * sc.controller.a_ang_max
+    path = tmp_path / "far_goal.toml"
+    path.write_text(FAR_GOAL)
+    r = subprocess.run(
+        [sys.executable, "-m", "ibvs_sim.cli", "run", str(path), "--oracle", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    out = json.loads(r.stdout)
+    assert out["stalled"] is True and out["stall_limit"] == "manipulability"

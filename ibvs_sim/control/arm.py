@@ -18,11 +18,13 @@ IK's singularity terms):
     d(m^2)/dt = 2 m g . K u(k) >= -(m^2 - m_min^2) / T_d     (manipulability)
 
 so ``m^2`` can approach ``m_min^2`` no faster than exponentially with time constant
-``T_d`` (:data:`DAMPER_TIME_S`), and must grow again when below it. (On ``m^2`` because
-near a singularity ``m`` is proportional to the distance to it and ``g K`` to ``1/m``:
-the constraint's gain stays nearly constant, so the approach can be braked in time.) The controllers
-of :mod:`ibvs_sim.control` take an :class:`ArmState` per step; on the free-flying camera
-there is none and the constraints are absent. Nothing here imports MuJoCo: the Jacobian
+``T_d`` (:data:`DAMPER_TIME_S`); below the floor it must not fall further (the bound is
+capped at zero: the damper never forces a motion, which could cost the visibility). It
+acts on ``m^2`` because near a singularity ``m`` is proportional to the distance to it
+and ``g K`` to ``1/m``: the constraint's gain stays nearly constant, so the approach can
+be braked in time. The controllers of :mod:`ibvs_sim.control` take an
+:class:`ArmState` per step; on the free-flying camera there is none and the constraints
+are absent. Nothing here imports MuJoCo: the Jacobian
 is a plain array.
 """
 
@@ -200,16 +202,24 @@ def damper_rate(arm: ArmState) -> float:
     m, m_min = arm.manipulability, arm.manipulability_min
     # on m^2: near a singularity m ~ distance and g K ~ 1/m, so d(m^2)/dt = 2 m g K u has
     # a nearly constant gain, and the approach can be braked in time
-    return -(m * m - m_min * m_min) / (2.0 * max(m, 1e-9) * DAMPER_TIME_S)
+    # below the floor it forbids going further down, but never forces motion (which could
+    # cost the features' visibility): the task then stalls, and that is reported
+    return min(0.0, -(m * m - m_min * m_min) / (2.0 * max(m, 1e-9) * DAMPER_TIME_S))
 
 
-def limiting_joint(arm: ArmState, twist: ArrayLike, tol: float = 0.98) -> int:
+def limiting_joint(
+    arm: ArmState,
+    twist: ArrayLike,
+    tol: float = 0.98,
+    du_max: NDArray[np.float64] | None = None,
+) -> int:
     """What holds ``twist`` back: a joint index (its speed or acceleration limit), ``n``
     (:attr:`ArmState.n_joints`: the manipulability damper) or -1 (nothing).
 
     A joint counts when ``twist`` uses at least ``tol`` of its planned speed or its
     acceleration bound; the damper when the command's manipulability rate is within
-    ``1 - tol`` of the least it admits.
+    ``1 - tol`` of the rate change one period's velocity changes ``du_max`` (6,) can make
+    (the command's own size when None) of the least it admits.
     """
     K = arm.inverse()
     qd = K @ np.asarray(twist, dtype=float)
@@ -218,10 +228,11 @@ def limiting_joint(arm: ArmState, twist: ArrayLike, tol: float = 0.98) -> int:
     if use[i] >= tol:
         return i
     if arm.has_damper:
-        floor = damper_rate(arm)
-        rate = float(arm.manipulability_gradient @ qd)
-        if floor < 0 and rate <= tol * floor:
-            return arm.n_joints
-        if floor >= 0 and rate <= floor + (1 - tol) * abs(floor):
+        gK = arm.manipulability_gradient @ K
+        rate = float(gK @ np.asarray(twist, dtype=float))
+        # within (1 - tol) of the rate change one period of velocity changes can make
+        if du_max is None:
+            du_max = np.abs(np.asarray(twist, dtype=float)) + 1e-12
+        if rate - damper_rate(arm) <= (1 - tol) * float(np.abs(gK * du_max).sum()):
             return arm.n_joints
     return -1
