@@ -169,7 +169,8 @@ statistics are fixed, so the renderer's near clipping plane stays at 18 mm.
                 <body name="wrist_3_link" pos="0 0 0.08535" quat="0.7071067811865476 -0.7071067811865476 0 0"
                       gravcomp="1">
                   <inertial pos="0 0 0.0619" mass="0.35" diaginertia="0.0001363 0.0001363 0.0001792"/>
-                  <joint name="wrist_3" class="size1"/>
+                  <!-- the UR3's tool joint turns without end (UR3 data sheet: infinite rotation) -->
+                  <joint name="wrist_3" class="size1" limited="false"/>
                   <geom name="wrist_3_column" type="cylinder" size="0.030 0.019" pos="0 0 0.057"/>
                   <geom name="flange_disc" class="dark" type="cylinder" size="0.0315 0.003" pos="0 0 0.0789"/>
 

@@ -43,7 +43,13 @@ from ibvs_sim.sim.render import RgbdRenderer
 from ibvs_sim.sim.scene import CAMERA, build_scene, set_joint_positions, set_tag_pose, tag_pose
 from ibvs_sim.sim.servo import VelocityServo
 from ibvs_sim.sim.target import TagSpec
-from ibvs_sim.sim.ur3 import CAMERA_SITE, JOINT_NAMES, joint_accel_limits, joint_speed_limits
+from ibvs_sim.sim.ur3 import (
+    CAMERA_SITE,
+    JOINT_NAMES,
+    joint_accel_limits,
+    joint_ranges,
+    joint_speed_limits,
+)
 from ibvs_sim.stall import StallDetector
 from ibvs_sim.target_motion import motion_function
 from ibvs_sim.trajectory import STEP_FIELDS, Trajectory
@@ -98,6 +104,10 @@ class ServoLoop:
         self.servo.n_steps(self.Ts)  # Ts must be a multiple of the physics step
         self.speed_limits = joint_speed_limits(self.model)
         self.accel_limits = joint_accel_limits(self.model)
+        limited = self.model.jnt_limited[[self.model.joint(j).id for j in JOINT_NAMES]]
+        self.position_limits = np.where(
+            limited[:, None].astype(bool), joint_ranges(self.model), [[-np.inf, np.inf]]
+        )
         self.ik = CameraTwistIK(
             self.model,
             CAMERA_SITE,
@@ -177,6 +187,8 @@ class ServoLoop:
             manipulability=m,
             manipulability_gradient=grad,
             manipulability_min=self.ik.config.manipulability_floor,
+            joint_positions=self.servo.q,
+            position_limits=self.position_limits,
         )
 
     def exact_corners(self) -> NDArray[np.float64]:

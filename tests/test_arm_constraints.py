@@ -149,3 +149,32 @@ def test_limiting_joint_names_what_binds() -> None:
     v[0] = 0.1 * damper_rate(damped)  # joint 0 moves m down at the least admitted rate
     assert limiting_joint(damped, v, du_max=DU) == 6
     assert limiting_joint(damped, 0.1 * v, du_max=DU) == -1
+
+
+def test_position_damper_stops_short_of_the_limit() -> None:
+    """Driving a joint toward its limit: the command slows it so it never crosses."""
+    from ibvs_sim.control.arm import POSITION_MARGIN
+
+    J = np.eye(6) * 0.1
+    lim = np.tile([-2 * np.pi, 2 * np.pi], (6, 1))
+    q = np.zeros(6)
+    q[0] = 2 * np.pi - 0.3  # 0.3 rad from the upper limit of joint 0
+    u_prev = np.zeros(6)
+    u_prev[0] = 0.1 * 0.3  # joint 0 moving up at 0.3 rad/s
+    arm = ArmState(
+        J, np.linalg.solve(J, u_prev), VMAX, AMAX, joint_positions=q, position_limits=lim
+    )
+    A, lo, hi = joint_rows(arm, u_prev, DU, TS, 1)
+    # the largest joint-0 velocity the rows admit, from an independent LP over the z box
+    from scipy.optimize import linprog
+
+    c = -A[0]  # maximize row 0 (joint 0's velocity change, scaled)
+    res = linprog(
+        c,
+        A_ub=np.vstack([A[:6], -A[:6]]),
+        b_ub=np.concatenate([hi[:6], -lo[:6]]),
+        bounds=[(-1, 1)] * 6,
+    )
+    qd0 = np.linalg.solve(J, u_prev + DU * res.x)[0]
+    assert qd0 <= (0.3 - POSITION_MARGIN) / DAMPER_TIME_S + 1e-9
+    assert limiting_joint(arm, u_prev + DU * res.x) == 0

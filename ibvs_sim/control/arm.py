@@ -7,6 +7,7 @@ realizes ``xi``; a tiny damping keeps ``K`` finite at a singularity), holding ``
 the horizon turns the joint limits into linear bounds on the twist:
 
     -qd_max * margin <= K u(k+j) <= qd_max * margin          (joint speed, every block)
+    (q_min + d - q) / T_d <= K u(k) <= (q_max - d - q) / T_d  (joint position damper)
     |K u(k) - qd(k-1)| <= qdd_max Ts                         (joint acceleration, block 0)
     |K (u(k+j) - u(k+j-1))| <= qdd_max Ts                    (joint acceleration, j >= 1)
 
@@ -44,8 +45,10 @@ INVERSE_DAMPING = 1.0e-6
 #: Fraction of the joint speed limits the controllers plan with, so that the IK's own
 #: corrections (position limits, singularity terms) stay within the servo's limits.
 SPEED_MARGIN = 0.95
-#: Time constant of the manipulability damper (s).
+#: Time constant of the manipulability and joint-position dampers (s).
 DAMPER_TIME_S = 0.5
+#: How far short of a joint position limit the position damper stops (rad).
+POSITION_MARGIN = 0.05
 _INF = 1.0e30
 
 
@@ -62,6 +65,9 @@ class ArmState:
         manipulability: ``m = sqrt(det(J J^T))`` now (nan: no damper).
         manipulability_gradient: ``dm/dq`` (n,) per rad, or None (no damper).
         manipulability_min: The damper's floor ``m_min`` (0: no damper).
+        joint_positions: Joint angles (n,) rad, or None (no position limits).
+        position_limits: ``[lower, upper]`` per joint (n, 2) rad (``-inf, inf`` for a
+            joint without limits), or None.
     """
 
     jacobian: NDArray[np.float64]
@@ -71,6 +77,8 @@ class ArmState:
     manipulability: float = float("nan")
     manipulability_gradient: NDArray[np.float64] | None = None
     manipulability_min: float = 0.0
+    joint_positions: NDArray[np.float64] | None = None
+    position_limits: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         J = np.asarray(self.jacobian, dtype=float)
@@ -92,6 +100,17 @@ class ArmState:
             if g.shape != (n,) or not np.isfinite(g).all():
                 raise ConfigError(f"manipulability_gradient must be {n} finite numbers")
             object.__setattr__(self, "manipulability_gradient", g)
+        if (self.joint_positions is None) != (self.position_limits is None):
+            raise ConfigError("joint_positions and position_limits come together")
+        if self.joint_positions is not None:
+            q = np.asarray(self.joint_positions, dtype=float).reshape(-1)
+            lim = np.asarray(self.position_limits, dtype=float)
+            if q.shape != (n,) or not np.isfinite(q).all():
+                raise ConfigError(f"joint_positions must be {n} finite numbers")
+            if lim.shape != (n, 2) or np.any(np.isnan(lim)) or np.any(lim[:, 0] > lim[:, 1]):
+                raise ConfigError(f"position_limits must be (n, 2) [lower, upper], got {lim}")
+            object.__setattr__(self, "joint_positions", q)
+            object.__setattr__(self, "position_limits", lim)
 
     @property
     def has_damper(self) -> bool:
@@ -161,6 +180,15 @@ def joint_rows(
     A[:n, :6] = KD
     lo[:n] = np.maximum(-vmax, qd0 - amax) - qu
     hi[:n] = np.minimum(vmax, qd0 + amax) - qu
+    if arm.joint_positions is not None:
+        # position limits as velocity dampers: a joint nears its limit no faster than
+        # exponentially (time constant DAMPER_TIME_S), stopping POSITION_MARGIN short
+        q, lim = arm.joint_positions, arm.position_limits
+        with np.errstate(invalid="ignore"):
+            up = (lim[:, 1] - POSITION_MARGIN - q) / DAMPER_TIME_S
+            down = (lim[:, 0] + POSITION_MARGIN - q) / DAMPER_TIME_S
+        np.minimum(hi[:n], np.maximum(up, 0.0) - qu, out=hi[:n])
+        np.maximum(lo[:n], np.minimum(down, 0.0) - qu, out=lo[:n])
     for j in range(1, Nc):
         A[n * j : n * (j + 1), : 6 * (j + 1)] = np.tile(KD, j + 1)
         lo[n * j : n * (j + 1)] = -vmax - qu
@@ -224,6 +252,12 @@ def limiting_joint(
     K = arm.inverse()
     qd = K @ np.asarray(twist, dtype=float)
     use = np.abs(qd) / (SPEED_MARGIN * arm.speed_limits)
+    if arm.joint_positions is not None:
+        q, lim = arm.joint_positions, arm.position_limits
+        with np.errstate(invalid="ignore", divide="ignore"):
+            up = np.maximum((lim[:, 1] - POSITION_MARGIN - q) / DAMPER_TIME_S, 1e-9)
+            down = np.minimum((lim[:, 0] + POSITION_MARGIN - q) / DAMPER_TIME_S, -1e-9)
+            use = np.maximum(use, np.where(qd > 0, qd / up, qd / down))
     i = int(np.argmax(use))
     if use[i] >= tol:
         return i
