@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 
 from ibvs_sim import cli_args
 from ibvs_sim.control import Controller, NonlinearMPC, make_controller
-from ibvs_sim.control.arm import ArmState
+from ibvs_sim.control.arm import ArmState, accepts_arm
 from ibvs_sim.errors import ConfigError
 from ibvs_sim.paper import SOLVE_TIME_MS
 from ibvs_sim.scenario import Scenario, load_scenario
@@ -239,8 +239,11 @@ def solve_sequence(
             # the warm start and the fuzzy memory, which must follow the sequence)
             ctrl._u_prev = states.u_prev[j].copy()
             t0 = time.perf_counter()
-            arm = states.arms[j] if with_arm and states.arms is not None else None
-            out = ctrl.step(states.features[j], states.depths[j], states.desired, arm=arm)
+            args = (states.features[j], states.depths[j], states.desired)
+            if with_arm and states.arms is not None and accepts_arm(ctrl.step):
+                out = ctrl.step(*args, arm=states.arms[j])
+            else:
+                out = ctrl.step(*args)
             times[i] = time.perf_counter() - t0
             twists[i] = out.twist
             alphas[i] = out.alpha

@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ibvs_sim.control import make_controller
-from ibvs_sim.control.arm import ArmState, limiting_joint
+from ibvs_sim.control.arm import ArmState, accepts_arm, limiting_joint
 from ibvs_sim.errors import ConfigError
 from ibvs_sim.frames import T_world_cv_from_mjcam, body_twist_between
 from ibvs_sim.ik import CameraTwistIK, site_body_jacobian
@@ -118,6 +118,7 @@ class ServoLoop:
         self._site_id = self.model.site(CAMERA_SITE).id
         self._dof = np.array([self.model.joint(j).dofadr[0] for j in JOINT_NAMES])
         self.stall = StallDetector(scenario.stall)
+        self._takes_arm = accepts_arm(self.controller.step)
         s = scenario.sensor
         noise = NoiseConfig(s.pixel_noise_px, s.depth_noise_k_per_m, s.drop_probability)
         self.renderer: RgbdRenderer | None = None
@@ -260,7 +261,10 @@ class ServoLoop:
             else:
                 feats, deps = np.full((4, 2), np.nan), np.full(4, np.nan)
             arm = self.last_arm = self.arm_state()
-            out = self.controller.step(feats, deps, desired, arm=arm)
+            if self._takes_arm:
+                out = self.controller.step(feats, deps, desired, arm=arm)
+            else:
+                out = self.controller.step(feats, deps, desired)
             self.last_output = out
             q = self.servo.q.copy()
             T0 = self.camera_pose()

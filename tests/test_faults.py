@@ -125,14 +125,17 @@ def test_arm_driven_into_a_wrist_singularity_and_a_joint_limit() -> None:
         for _ in range(50):
             qd, _ = loop.act(np.array([0.0, 0.0, 0.0, 0.0, 0.3, 0.0]))
             assert np.all(np.isfinite(qd)) and np.all(np.abs(qd) <= vmax + 1e-9)
-        # near a joint limit: wrist_3 0.02 rad from its upper limit, pushed toward it
+        # near a joint limit: wrist_1 0.02 rad from its upper limit, pushed toward it by
+        # the camera twist that turns wrist_1 alone (the tool joint, wrist_3, has no limit)
         q = loop.q0.copy()
-        q[5] = hi[5] - 0.02
+        q[3] = hi[3] - 0.02
         loop.reset(q0=q)
+        e = np.zeros(6)
+        e[3] = 0.5
         for _ in range(50):
-            qd, _ = loop.act(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.3]))
+            qd, _ = loop.act(loop.arm_state().jacobian @ e)
             assert np.all(np.abs(qd) <= vmax + 1e-9)
-        assert loop.servo.q[5] <= hi[5] + 1e-6 and np.all(loop.servo.q >= lo - 1e-6)
+        assert loop.servo.q[3] <= hi[3] + 1e-6 and np.all(loop.servo.q[:5] >= lo[:5] - 1e-6)
 
 
 def test_fault_events_and_statuses_reach_the_recording(tmp_path: Path) -> None:

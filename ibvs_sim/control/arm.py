@@ -32,6 +32,7 @@ is a plain array.
 from __future__ import annotations
 
 import functools
+import inspect
 import math
 from dataclasses import dataclass
 
@@ -270,3 +271,13 @@ def limiting_joint(
         if rate - damper_rate(arm) <= (1 - tol) * float(np.abs(gK * du_max).sum()):
             return arm.n_joints
     return -1
+
+
+def accepts_arm(step: object) -> bool:
+    """Whether a controller's ``step`` takes the ``arm`` keyword (controllers written
+    before it was added, or outside the package, may not; they get no arm then)."""
+    try:
+        params = inspect.signature(step).parameters  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return False
+    return "arm" in params or any(p.kind is p.VAR_KEYWORD for p in params.values())

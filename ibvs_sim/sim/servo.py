@@ -23,8 +23,10 @@ class VelocityServo:
         model: Compiled scene containing the UR3 (``assets/ur3.xml``).
         data: The simulation's state; the servo steps it in place.
         ramp_s: Time (s) over which each new command is ramped in from the previous one.
-        feedforward: Add the ramp's inertial torque ``M(q) qdd`` (computed-torque
-            feed-forward) while it lasts.
+        feedforward: Feed forward the ramp's inertial torque ``M(q) qdd`` while it
+            lasts and the Coriolis and centrifugal torques throughout (computed-torque
+            feed-forward: the joints then follow the set-point closely, and the camera's
+            measured twist its command).
 
     Attributes:
         speed_limits: Joint speed limits (6,) rad/s; commands are clipped to them.
@@ -91,18 +93,31 @@ class VelocityServo:
         qdd = np.zeros(self.model.nv)
         qdd[self._dof] = (applied - start) / (n_ramp * self.dt)
         ff = np.zeros(self.model.nv)
+        d = self.data
+        gravity = self._gravity() if self.feedforward else None
         for i in range(n):
             if i < n_ramp:
-                self.data.ctrl[self._act] = start + (i + 1) / n_ramp * (applied - start)
-                if self.feedforward:
-                    mujoco.mj_mulM(self.model, self.data, ff, qdd)
-                    self.data.qfrc_applied[:] = ff
-            elif i == n_ramp:
-                self.data.qfrc_applied[:] = 0.0
-            mujoco.mj_step(self.model, self.data)
+                d.ctrl[self._act] = start + (i + 1) / n_ramp * (applied - start)
+            if gravity is not None:
+                # Coriolis and centrifugal torques: the bias (of the last step) less gravity
+                np.subtract(d.qfrc_bias, gravity, out=d.qfrc_applied)
+                if i < n_ramp:
+                    mujoco.mj_mulM(self.model, d, ff, qdd)
+                    d.qfrc_applied[:] += ff
+            mujoco.mj_step(self.model, d)
         self.data.qfrc_applied[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
         return applied
+
+    def _gravity(self) -> NDArray[np.float64]:
+        """Gravity torques at the current q (the bias at zero joint velocity)."""
+        d = self.data
+        qvel = d.qvel.copy()
+        d.qvel[:] = 0.0
+        gravity = np.empty(self.model.nv)
+        mujoco.mj_rne(self.model, d, 0, gravity)
+        d.qvel[:] = qvel
+        return gravity
 
     def hold(self, duration: float) -> None:
         """Command zero joint velocity for ``duration`` s."""
