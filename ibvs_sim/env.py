@@ -11,9 +11,11 @@ limits. Actions outside the space are clipped into it.
 
 **Observation** (dict, float32): ``features`` (8,) the measured corners
 ``[u1 v1 .. u4 v4]`` (px) the controller may use now (taken ``latency_steps`` periods
-earlier, as in the runner), ``desired`` (8,) px, ``depths`` (4,) m; with ``image_obs=True``
-also ``image`` (H, W, 3) uint8, the wrist image of this step. While the tag is not
-measured ("ok"), features and depths hold their last valid values.
+earlier, as in the runner), ``desired`` (8,) px, ``depths`` (4,) m, ``held`` (1,) int8
+(``MultiBinary(1)``): 1 when this step's measurement was not "ok" (lost, dropped, partial
+or invalid), so ``features`` and ``depths`` hold their last valid values (stale), 0 when
+they are this step's; with ``image_obs=True`` also ``image`` (H, W, 3) uint8, the wrist
+image of this step. ``info["detection_status"]`` says why a measurement was held.
 
 **Reward**: the sum of the terms reported in ``info["reward_terms"]`` (weights
 :class:`RewardWeights`), with ``e`` the mean pixel distance of the exact corners to the
@@ -27,8 +29,11 @@ desired ones after the step, ``a`` the twist divided by the velocity limits:
   target is declared lost.
 
 **Termination**: success when ``e < success_px``; target loss when the measurement is
-not "ok" for ``lost_steps`` consecutive steps. **Truncation** after ``max_steps`` steps
-(the scenario's duration by default).
+not "ok" for ``lost_steps`` consecutive steps. **Truncation**: ``gym.make`` wraps the
+environment in ``TimeLimit`` with the registered
+:data:`~ibvs_sim.registration.MAX_EPISODE_STEPS` (300 steps, 12 s; ``gym.make(...,
+max_episode_steps=N)`` to change it); the environment itself truncates only with an
+explicit ``max_steps``.
 
 **Initial pose**: with ``random_start`` (default), the scenario's initial camera pose moved
 by :func:`ibvs_sim.perturb.sample_initial_features` (body-frame displacement, each
@@ -104,7 +109,8 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
         pose_noise: Distribution of the initial pose (default :class:`PoseNoise`).
         success_px: Mean pixel error below which the episode succeeds.
         lost_steps: Consecutive steps without an "ok" measurement that end the episode.
-        max_steps: Steps before truncation (default: the scenario's duration / Ts).
+        max_steps: Steps before the environment truncates by itself (default: never; the
+            ``TimeLimit`` that ``gym.make`` adds truncates at the registered length).
         reward_weights: Reward weights (default :class:`RewardWeights`).
     """
 
@@ -148,10 +154,10 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
         self.lost_steps = int(lost_steps)
         self.weights = reward_weights or RewardWeights()
         cfg = sc.controller
-        n = round(sc.duration_s / cfg.Ts) if max_steps is None else int(max_steps)
-        if n < 1:
+        if max_steps is not None and (int(max_steps) != max_steps or max_steps < 1):
             raise ConfigError(f"max_steps={max_steps!r} must be a positive integer")
-        self.max_steps = n
+        #: Steps after which the environment truncates by itself (None: never).
+        self.max_steps = None if max_steps is None else int(max_steps)
         #: Velocity limits (6,) that scale a normalized action (m/s, rad/s).
         self.twist_scale = np.asarray(cfg.twist_max, dtype=np.float64).copy()
         # the classic law is the cheapest controller to build; the environment never calls it
@@ -168,6 +174,7 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
             "features": spaces.Box(lo, hi, dtype=np.float32),
             "desired": spaces.Box(lo, hi, dtype=np.float32),
             "depths": spaces.Box(0.0, 10.0, shape=(4,), dtype=np.float32),
+            "held": spaces.MultiBinary(1),
         }
         if self.image_obs:
             obs["image"] = spaces.Box(0, 255, shape=(H, W, 3), dtype=np.uint8)
@@ -182,6 +189,7 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
         self._depths = np.zeros(4)
         self._a_prev = np.zeros(6)
         self._n_lost = 0
+        self._held = False
         self._initial_px = np.asarray(sc.initial_px, dtype=np.float64)
 
     # ------------------------------------------------------------------ gymnasium API
@@ -264,7 +272,9 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
         reward = float(sum(terms.values()))
         self._a_prev = a_n
         k = self.loop.k
-        truncated = bool(k >= self.max_steps and not (success or lost))
+        truncated = bool(
+            self.max_steps is not None and k >= self.max_steps and not (success or lost)
+        )
         info = {
             "step": k,
             "t": k * self.loop.Ts,
@@ -296,7 +306,8 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
     # ------------------------------------------------------------------ helpers
 
     def _take(self, det: Any) -> None:
-        """Hold the latest valid measurement."""
+        """Hold the latest valid measurement (and say whether this step's was held)."""
+        self._held = det.status != "ok"
         if det.status == "ok":
             self._features = np.asarray(det.corners_px, dtype=np.float64).reshape(8).copy()
             self._depths = np.asarray(det.depths, dtype=np.float64).copy()
@@ -335,6 +346,7 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
                 np.float32
             ),
             "depths": np.clip(self._depths, 0.0, 10.0).astype(np.float32),
+            "held": np.array([self._held], dtype=np.int8),
         }
         if self.image_obs:
             obs["image"] = self._rgb(CAMERA)

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
+import json
 import subprocess
 import sys
 import warnings
-from functools import partial
 from pathlib import Path
 
 import gymnasium as gym
@@ -201,23 +202,169 @@ def test_fampc_drives_the_env_to_convergence_on_test1(random_start: bool, seed: 
     assert res["t_s"] < load_scenario("test1").duration_s
 
 
-def test_async_vector_env_with_two_rendering_workers() -> None:
-    actions = np.random.default_rng(2).uniform(-0.3, 0.3, (4, 2, 6)).astype(np.float32)
-    fns = [partial(gym.make, gym.spec(ENV_ID), oracle=False) for _ in range(2)]
-    venv = gym.vector.AsyncVectorEnv(fns, context="forkserver")
+# ------------------------------------------------------------------ vector envs, spec, held flag
+
+_ASYNC_SCRIPT = """
+import json, sys
+import gymnasium as gym
+import numpy as np
+import ibvs_sim
+from ibvs_sim.env import UR3ServoEnv
+from ibvs_sim.registration import ENV_ID
+
+def main(method):
+    actions = np.random.default_rng(2).uniform(-0.3, 0.3, (3, 2, 6)).astype(np.float32)
+    venv = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="async",
+                        vector_kwargs={"context": method}, oracle=False)
     try:
         obs, _ = venv.reset(seed=[11, 12])
         vec = [obs["features"].copy()]
         for a in actions:
             obs, *_ = venv.step(a)
             vec.append(obs["features"].copy())
+        held = obs["held"].tolist()
     finally:
         venv.close()
-    vec = np.array(vec)  # (steps, 2, 8)
-    for i, seed in enumerate((11, 12)):  # each worker ran what a single env runs
+    # the parent renders only now, after its workers are gone
+    single = []
+    for i, seed in enumerate((11, 12)):
         env = UR3ServoEnv(oracle=False)
         try:
-            single = [o[0]["features"] for o in _rollout(env, seed, actions[:, i])]
+            o, _ = env.reset(seed=seed)
+            rows = [o["features"]]
+            for a in actions[:, i]:
+                rows.append(env.step(a)[0]["features"])
         finally:
             env.close()
-        np.testing.assert_allclose(vec[:, i], np.array(single), atol=1e-4)
+        single.append(rows)
+    diff = float(np.abs(np.array(vec) - np.array(single).transpose(1, 0, 2)).max())
+    print(json.dumps({"diff": diff, "held": held}))
+
+if __name__ == "__main__":
+    main(sys.argv[1])
+"""
+
+
+@pytest.mark.parametrize("method", ["fork", "forkserver", "spawn"])
+def test_async_vector_env_renders_under_every_start_method(method: str, tmp_path: Path) -> None:
+    # A fresh interpreter per start method (this test process has rendered already, and a
+    # fork of it could not render); the timeout turns a hang into a failure.
+    script = tmp_path / "async_env.py"
+    script.write_text(_ASYNC_SCRIPT)
+    try:
+        r = subprocess.run(
+            [sys.executable, str(script), method],
+            capture_output=True,
+            text=True,
+            timeout=180,
+            cwd=ROOT,
+        )
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"AsyncVectorEnv with rendered features hangs under {method!r}")
+    assert r.returncode == 0, r.stderr[-3000:]
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["diff"] < 1e-4  # each worker ran what a single env runs
+    assert out["held"] == [[0], [0]]
+
+
+_FORK_AFTER_RENDER = """
+import multiprocessing as mp
+import sys
+import ibvs_sim
+import mujoco
+from ibvs_sim.errors import RenderBackendError
+from ibvs_sim.sim.render import RgbdRenderer
+from ibvs_sim.sim.scene import CAMERA, build_scene
+
+def child(model):
+    try:
+        RgbdRenderer(model, CAMERA).render(mujoco.MjData(model))
+    except RenderBackendError as exc:
+        print("child:", exc, flush=True)
+        sys.exit(3)
+    sys.exit(0)
+
+if __name__ == "__main__":
+    model = build_scene()
+    r = RgbdRenderer(model, CAMERA)
+    assert not r.has_context  # building a renderer creates no GL context
+    r.render(mujoco.MjData(model))
+    assert r.has_context
+    p = mp.get_context("fork").Process(target=child, args=(model,))
+    p.start()
+    p.join(60)
+    sys.exit(p.exitcode if p.exitcode is not None else 99)
+"""
+
+
+def test_a_fork_of_a_process_that_rendered_gets_an_error_instead_of_hanging(
+    tmp_path: Path,
+) -> None:
+    script = tmp_path / "fork_after_render.py"
+    script.write_text(_FORK_AFTER_RENDER)
+    r = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=120, cwd=ROOT
+    )
+    assert r.returncode == 3, r.stdout + r.stderr[-2000:]
+    assert "forkserver" in r.stdout and "spawn" in r.stdout
+
+
+def test_the_spec_holds_the_episode_length_and_spec_tools_accept_it() -> None:
+    from gymnasium.wrappers import TimeAwareObservation
+
+    from ibvs_sim.registration import MAX_EPISODE_STEPS
+
+    sc = load_scenario("test1")
+    assert gym.spec(ENV_ID).max_episode_steps == MAX_EPISODE_STEPS
+    assert round(sc.duration_s / sc.controller.Ts) == MAX_EPISODE_STEPS  # the default's 12 s
+    env = TimeAwareObservation(gym.make(ENV_ID, random_start=False))
+    try:
+        assert env.spec.max_episode_steps == MAX_EPISODE_STEPS
+        assert env.observation_space.high[-1] == MAX_EPISODE_STEPS  # read from the spec
+        obs, _ = env.reset(seed=0)
+        assert obs[-1] == 0  # the flattened observation ends with the step count
+        obs, *_ = env.step(np.zeros(6, np.float32))
+        assert obs[-1] == 1 and obs in env.observation_space
+    finally:
+        env.close()
+    # a made env truncates at the spec's length (shortened here), the bare env never does
+    short = gym.make(ENV_ID, random_start=False, max_episode_steps=5)
+    bare = UR3ServoEnv(random_start=False)
+    try:
+        for e in (short, bare):
+            e.reset(seed=0)
+        flags = [short.step(np.zeros(6, np.float32))[3] for _ in range(5)]
+        assert flags == [False] * 4 + [True]
+        assert not any(bare.step(np.zeros(6, np.float32))[3] for _ in range(8))
+    finally:
+        short.close()
+        bare.close()
+
+
+def test_held_flag_marks_exactly_the_steps_whose_measurement_was_not_ok() -> None:
+    sc = load_scenario("test1")
+    sc = sc.replace(sensor=dataclasses.replace(sc.sensor, drop_probability=0.4))
+    env = UR3ServoEnv(sc, random_start=False)
+    try:
+        assert env.observation_space["held"] == gym.spaces.MultiBinary(1)
+        obs, info = env.reset(seed=5)
+        seen = set()
+        prev = obs
+        for _ in range(40):
+            obs, _, term, trunc, info = env.step(np.full(6, 0.05, np.float32))
+            assert obs in env.observation_space
+            held = bool(obs["held"][0])
+            assert held == (info["detection_status"] != "ok")
+            if held:  # the features and depths are the previous step's, unchanged
+                np.testing.assert_array_equal(obs["features"], prev["features"])
+                np.testing.assert_array_equal(obs["depths"], prev["depths"])
+            else:  # a fresh measurement: close to the exact projection
+                f_true = info["features_true"]
+                assert np.abs(obs["features"] - f_true).max() < 5.0
+            seen.add(held)
+            prev = obs
+            if term or trunc:
+                break
+        assert seen == {True, False}  # both cases happened
+    finally:
+        env.close()

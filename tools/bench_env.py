@@ -29,6 +29,7 @@ import ibvs_sim  # noqa: F401  (selects the EGL backend before mujoco is importe
 import numpy as np
 
 from ibvs_sim.env import UR3ServoEnv
+from ibvs_sim.registration import MAX_EPISODE_STEPS
 
 CONFIGS = {
     "oracle": {"oracle": True},
@@ -39,7 +40,7 @@ CONFIGS = {
 
 def bench_env(steps: int, seed: int = 0, **kwargs: object) -> dict[str, float]:
     """Run ``steps`` environment steps; returns steps/s and median step / reset times."""
-    env = UR3ServoEnv("test1", **kwargs)
+    env = UR3ServoEnv("test1", max_steps=MAX_EPISODE_STEPS, **kwargs)
     rng = np.random.default_rng(seed)
     t_step, t_reset = [], []
     try:

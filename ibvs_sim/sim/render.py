@@ -7,7 +7,6 @@ reflections are off (they cost 5x and add nothing to the corner features).
 
 from __future__ import annotations
 
-import contextlib
 import os
 
 import mujoco
@@ -18,6 +17,17 @@ from ibvs_sim.camera import Intrinsics
 from ibvs_sim.errors import ConfigError, RenderBackendError
 from ibvs_sim.frames import T_world_cv_from_mjcam
 from ibvs_sim.sim.backend import GL_HELP
+
+#: Id of the process that created this process's first GL context (inherited by a fork).
+_GL_PID: int | None = None
+#: GL objects a forked child inherited: kept alive, never freed (their owner is the parent).
+_INHERITED: list[object] = []
+
+FORK_HELP = (
+    "this process was forked from one that had already rendered, and EGL cannot create a "
+    "context in such a child (it hangs); start worker processes with the 'forkserver' or "
+    "'spawn' method, or fork before the first frame is rendered"
+)
 
 
 def intrinsics_from_model(model: mujoco.MjModel, camera: str) -> Intrinsics:
@@ -47,6 +57,9 @@ def intrinsics_from_model(model: mujoco.MjModel, camera: str) -> Intrinsics:
 class RgbdRenderer:
     """Renders one MuJoCo camera to RGB and metric depth in a single GL pass.
 
+    The GL context is created at the first :meth:`render`, in the process that renders
+    (so objects that own a renderer can be built in a parent that forks workers).
+
     Args:
         model: Compiled model; its offscreen buffer must be at least the camera's resolution.
         camera: Name of the camera to render.
@@ -66,32 +79,12 @@ class RgbdRenderer:
         self.width, self.height = self.intrinsics.width, self.intrinsics.height
         self._gl = None
         self._ctx = None
-        try:
-            from mujoco import gl_context
+        self._pid = os.getpid()
+        self._closed = False
+        from mujoco import gl_context
 
-            if getattr(gl_context, "GLContext", None) is None:
-                raise RenderBackendError(f"MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}: {GL_HELP}")
-            self._gl = gl_context.GLContext(self.width, self.height)
-            self._gl.make_current()
-            self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
-        except RenderBackendError:
-            raise
-        except Exception as exc:  # any GL/EGL failure becomes one actionable message
-            self.close()
-            raise RenderBackendError(
-                f"MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} failed ({exc}); {GL_HELP}"
-            ) from exc
-        RgbdRenderer.live_contexts += 1
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
-        self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
-        self._scene = mujoco.MjvScene(model, maxgeom=2000)
-        self._scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
-        self._scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
-        self._opt = mujoco.MjvOption()
-        self._cam = mujoco.MjvCamera()
-        self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
-        self._cam.fixedcamid = self.cam_id
-        self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
+        if getattr(gl_context, "GLContext", None) is None:
+            raise RenderBackendError(f"MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}: {GL_HELP}")
         self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
         self._zbuf = np.empty((self.height, self.width), dtype=np.float32)
         extent = model.stat.extent
@@ -103,14 +96,60 @@ class RgbdRenderer:
         self._c = float(np.float32(-0.5) * c - np.float32(0.5))
         self._d = float(np.float32(-0.5) * d)
 
+    @property
+    def has_context(self) -> bool:
+        """Whether the GL context exists (it is created by the first :meth:`render`)."""
+        return self._ctx is not None
+
+    def _open_context(self) -> None:
+        """Create the GL context, in the process that renders.
+
+        Deferred to the first frame so that building a renderer (or a loop, or an
+        environment that owns one) touches no GL state: a process may build one and then
+        fork workers that each render with their own context.
+        """
+        global _GL_PID
+        if _GL_PID is not None and os.getpid() != _GL_PID:
+            self.close()
+            raise RenderBackendError(FORK_HELP)
+        model = self.model
+        try:
+            from mujoco import gl_context
+
+            self._gl = gl_context.GLContext(self.width, self.height)
+            self._gl.make_current()
+            self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
+        except Exception as exc:  # any GL/EGL failure becomes one actionable message
+            self.close()
+            raise RenderBackendError(
+                f"MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} failed ({exc}); {GL_HELP}"
+            ) from exc
+        RgbdRenderer.live_contexts += 1
+        self._pid = os.getpid()
+        _GL_PID = self._pid if _GL_PID is None else _GL_PID
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
+        self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+        self._scene = mujoco.MjvScene(model, maxgeom=2000)
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+        self._opt = mujoco.MjvOption()
+        self._cam = mujoco.MjvCamera()
+        self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._cam.fixedcamid = self.cam_id
+        self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
+
     def render(self, data: mujoco.MjData) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
         """Render the camera for the (forwarded) state in ``data``.
 
         Returns:
             ``(rgb, depth)``: uint8 (H, W, 3) and float32 (H, W) metres, top row first.
         """
-        if self._ctx is None:
+        if self._closed:
             raise RuntimeError("renderer is closed")
+        if self._ctx is None:
+            self._open_context()
+        elif self._pid != os.getpid():  # a context inherited through fork is unusable
+            raise RenderBackendError(FORK_HELP)
         self._gl.make_current()
         mujoco.mjv_updateScene(
             self.model, data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene
@@ -129,7 +168,15 @@ class RgbdRenderer:
         return T_world_cv_from_mjcam(data.cam_xpos[self.cam_id], data.cam_xmat[self.cam_id])
 
     def close(self) -> None:
-        """Free the GL resources (idempotent)."""
+        """Free the GL resources (idempotent); a closed renderer renders no more."""
+        self._closed = True
+        if self._pid != os.getpid() and (self._ctx is not None or self._gl is not None):
+            # inherited through fork: the parent owns it, and freeing it here could hang
+            _INHERITED.append((self._gl, self._ctx))
+            if self._ctx is not None:
+                RgbdRenderer.live_contexts -= 1
+            self._gl = self._ctx = None
+            return
         if self._ctx is not None:
             if self._gl is not None:
                 self._gl.make_current()
@@ -147,6 +194,9 @@ class RgbdRenderer:
         self.close()
 
     def __del__(self) -> None:
-        # At interpreter shutdown the GL library may already be gone; nothing to report then.
-        with contextlib.suppress(Exception):
+        # At interpreter shutdown the GL library (and module globals) may already be gone;
+        # nothing to report then.
+        try:  # noqa: SIM105 (contextlib may be gone too)
             self.close()
+        except Exception:
+            pass
