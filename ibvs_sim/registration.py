@@ -26,9 +26,7 @@ def register_envs() -> None:
     except ImportError:  # gymnasium is optional for everything but the environment
         return
     if ENV_ID not in gymnasium.registry:
-        gymnasium.register(
-            id=ENV_ID, entry_point=ENTRY_POINT, max_episode_steps=MAX_EPISODE_STEPS
-        )
+        gymnasium.register(id=ENV_ID, entry_point=ENTRY_POINT, max_episode_steps=MAX_EPISODE_STEPS)
 
 
 __all__ = ["ENTRY_POINT", "ENV_ID", "MAX_EPISODE_STEPS", "register_envs"]
