@@ -333,7 +333,7 @@ def run_sweep(
     done = finished_ids(out)
     pending = [e for e in episodes if e.episode_id not in done]
     skipped = len(episodes) - len(pending)
-    bar = ProgressBar(f"sweep {spec.name}", enabled=progress)
+    bar = ProgressBar(f"sweep {spec.name}", enabled=progress, unit="episode")
     bar(skipped, len(episodes))
     ran, failures = 0, {}
     if pending:
