@@ -42,12 +42,19 @@ class _Parser(argparse.ArgumentParser):
 def _cmd_render(args: argparse.Namespace) -> int:
     from ibvs_sim.snapshot import render_snapshot
 
-    info = render_snapshot(Path(args.out))
+    scenario = None
+    if args.scenario is not None:
+        from ibvs_sim.scenario import load_scenario
+
+        scenario = load_scenario(args.scenario)
+    info = render_snapshot(Path(args.out), scenario=scenario, camera=args.camera)
     if args.json:
         print(json.dumps(info))
     else:
         k = info["intrinsics"]
         print(f"wrote {info['rgb_png']} and {info['depth_png']}")
+        lo, hi = info["depth_range_m"]
+        print(f"depth colour bar: {lo:.3f} to {hi:.3f} m")
         print(
             f"camera '{info['camera']}': {k['width']}x{k['height']} px, "
             f"fx={k['fx']:.2f} fy={k['fy']:.2f} cx={k['cx']:.2f} cy={k['cy']:.2f}"
@@ -101,6 +108,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario)
     results = {}
+    trajectories = {}
     with _recording(args.record, COMPARE_CONTROLLERS) as rec:
         for name in COMPARE_CONTROLLERS:
             plots = Path(args.plots) / name if args.plots else None
@@ -114,6 +122,11 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                 recording=rec,
             )
             results[name] = compare_summary(tr)
+            trajectories[name] = tr
+    if args.plots:
+        from ibvs_sim.compare_plots import save_compare_plots
+
+        save_compare_plots(trajectories, results, scenario.name, args.plots)
     if args.json:
         print(json.dumps(results))
     else:
@@ -186,8 +199,20 @@ def build_parser() -> argparse.ArgumentParser:
     for name in EXTRA_COMMANDS:
         importlib.import_module(name).register(sub)
 
-    p = sub.add_parser("render", help="render the default scene from the wrist camera")
+    p = sub.add_parser("render", help="render a scene from the wrist or overview camera")
     p.add_argument("--out", default="ibvs_render", help="output folder (default: ibvs_render)")
+    p.add_argument(
+        "--scenario",
+        default=None,
+        help="render this scenario's start (built-in name or TOML path; default: the "
+        "default scene)",
+    )
+    p.add_argument(
+        "--camera",
+        choices=("wrist", "overview"),
+        default="wrist",
+        help="view to render (default: wrist)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_render)
     return parser

@@ -65,12 +65,12 @@ from ibvs_sim.runner import ServoLoop
 from ibvs_sim.scenario import Scenario, load_scenario
 from ibvs_sim.setup_pose import initial_state
 from ibvs_sim.sim.render import RgbdRenderer
-from ibvs_sim.sim.scene import CAMERA, OVERVIEW_CAMERA
+from ibvs_sim.sim.scene import CAMERA, VIEW_CAMERAS
 
 #: Id under which :func:`ibvs_sim.registration.register_envs` registers the environment.
 ENV_ID = "ibvs_sim/UR3Servo-v0"
 #: Cameras ``render()`` can show.
-RENDER_CAMERAS = {"wrist": CAMERA, "overview": OVERVIEW_CAMERA}
+RENDER_CAMERAS = VIEW_CAMERAS
 
 
 @dataclass(frozen=True)

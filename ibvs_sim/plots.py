@@ -3,9 +3,9 @@
 * ``image_plane.png``: feature trajectories in the image with the output bounds, start
   (x) and goal (o) markers (cf. the paper's Figs. 5 and 9);
 * ``feature_errors.png``: per-coordinate errors over time (Figs. 6 and 10);
-* ``velocities.png``: commanded and measured linear and angular camera velocities, with
-  their bounds (Figs. 7-8 and 11-12);
-* ``alpha.png``: the adaptive weight, S and M over time;
+* ``velocities.png``: commanded (thin) and measured (wide, translucent) linear and angular
+  camera velocities, with their bounds (Figs. 7-8 and 11-12);
+* ``alpha.png``: the input weight, S and M over time (only for controllers with one);
 * ``alpha_surface.png``: the fuzzy weight alpha(S, M) as a surface (Fig. 3d).
 """
 
@@ -80,21 +80,57 @@ def plot_errors(tr: Trajectory) -> plt.Figure:
     return fig
 
 
+def has_alpha(tr: Trajectory) -> bool:
+    """Whether the run's controller has an input weight (alpha is finite somewhere)."""
+    return bool(np.any(np.isfinite(np.asarray(tr.alpha, dtype=float))))
+
+
+#: Line styles of :func:`plot_velocities` (the legend names them).
+COMMANDED_STYLE = {"lw": 1.0, "ls": "-", "alpha": 1.0, "zorder": 3}
+MEASURED_STYLE = {"lw": 3.5, "ls": "-", "alpha": 0.35, "zorder": 2}
+
+
 def plot_velocities(tr: Trajectory) -> plt.Figure:
-    """Commanded (solid) and measured (dotted) camera velocities with their bounds."""
-    fig, axs = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    """Commanded and measured camera velocities with their bounds.
+
+    The commanded twist is a thin line on top, the measured one (from the simulated camera
+    poses) a wide translucent band under it, so both stay visible where they coincide;
+    the legend names the components (colours) and the two kinds (line styles).
+    """
+    from matplotlib.lines import Line2D
+
+    fig, axs = plt.subplots(2, 1, figsize=(7, 5.2), sharex=True)
     names = (("vx", "vy", "vz"), ("wx", "wy", "wz"))
     bounds = (tr.meta["v_max"], tr.meta["w_max"])
-    units = ("m/s", "rad/s")
+    units = ("linear (m/s)", "angular (rad/s)")
     for r in range(2):
         for c in range(3):
             j = 3 * r + c
-            axs[r].plot(tr.t, tr.twist_cmd[:, j], color=_COLORS[c], lw=1.2, label=names[r][c])
-            axs[r].plot(tr.t, tr.twist_measured[:, j], color=_COLORS[c], lw=0.8, ls=":")
+            axs[r].plot(
+                tr.t,
+                tr.twist_measured[:, j],
+                color=_COLORS[c],
+                **MEASURED_STYLE,
+                label=f"{names[r][c]} measured",
+            )
+            axs[r].plot(
+                tr.t,
+                tr.twist_cmd[:, j],
+                color=_COLORS[c],
+                **COMMANDED_STYLE,
+                label=f"{names[r][c]} commanded",
+            )
         for b in (-bounds[r], bounds[r]):
             axs[r].axhline(b, color="k", ls="--", lw=0.7)
         axs[r].set_ylabel(units[r])
-        axs[r].legend(ncol=3, fontsize=7, loc="upper right")
+        handles = [Line2D([], [], color=_COLORS[c], lw=2) for c in range(3)]
+        handles += [
+            Line2D([], [], color="0.2", **COMMANDED_STYLE),
+            Line2D([], [], color="0.2", **MEASURED_STYLE),
+            Line2D([], [], color="k", ls="--", lw=0.7),
+        ]
+        labels = [*names[r], "commanded", "measured (camera poses)", "bound"]
+        axs[r].legend(handles, labels, ncol=3, fontsize=7, loc="upper right")
     axs[0].set_title(f"{tr.meta['scenario']} / {tr.meta['controller']}: camera velocity")
     axs[1].set_xlabel("t (s)")
     fig.tight_layout()
@@ -137,8 +173,9 @@ def save_run_plots(tr: Trajectory, out_dir: str | Path, alpha_fn=None) -> list[P
         "image_plane.png": plot_image_plane(tr),
         "feature_errors.png": plot_errors(tr),
         "velocities.png": plot_velocities(tr),
-        "alpha.png": plot_alpha(tr),
     }
+    if has_alpha(tr):  # the classic law has no input weight: no empty figure
+        figs["alpha.png"] = plot_alpha(tr)
     if alpha_fn is not None:
         figs["alpha_surface.png"] = plot_alpha_surface(alpha_fn)
     paths = []

@@ -42,6 +42,7 @@ __all__ = [
     "FLANGE_SITE",
     "JOINT_NAMES",
     "OVERVIEW_CAMERA",
+    "VIEW_CAMERAS",
     "base_pose",
     "build_scene",
     "build_scene_spec",
@@ -56,6 +57,8 @@ __all__ = [
 CAMERA = "wrist_cam"
 #: A fixed camera in the world looking at the robot and the table (same intrinsics).
 OVERVIEW_CAMERA = "overview"
+#: The views a user can ask for by name (``render --camera``, the env's ``render_camera``).
+VIEW_CAMERAS = {"wrist": CAMERA, "overview": OVERVIEW_CAMERA}
 
 #: Default base pose: DH frame 0 at the world origin, on the table top.
 DEFAULT_T_WORLD_BASE: NDArray[np.float64] = np.eye(4)

@@ -1,0 +1,65 @@
+"""``ibvs-sim render``: a scenario's start from either camera, depth with a metric colour bar."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+
+from ibvs_sim.camera import Intrinsics
+from ibvs_sim.cli import main
+from ibvs_sim.scenario import load_scenario
+from ibvs_sim.snapshot import depth_figure, depth_range_m
+from ibvs_sim.vision import detect_tag
+
+
+def _render(tmp_path: Path, capsys, *args: str) -> dict:
+    assert main(["render", "--out", str(tmp_path), "--json", *args]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_render_scenario_shows_its_initial_features(tmp_path: Path, capsys) -> None:
+    sc = load_scenario("test2")
+    info = _render(tmp_path, capsys, "--scenario", "test2")
+    assert info["scenario"] == "test2" and info["view"] == "wrist"
+    # the scenario's integer pixels are not exactly a square's projection: PnP leaves ~1 px
+    np.testing.assert_allclose(info["tag_corners_px"], sc.initial_px, atol=1.5)
+    rgb = cv2.cvtColor(cv2.imread(info["rgb_png"]), cv2.COLOR_BGR2RGB)
+    det = detect_tag(rgb, None, Intrinsics(**info["intrinsics"]))
+    assert det.corners_px is not None
+    np.testing.assert_allclose(det.corners_px, info["tag_corners_px"], atol=1.0)
+
+
+def test_render_overview_camera_and_bad_camera(tmp_path: Path, capsys) -> None:
+    info = _render(tmp_path, capsys, "--camera", "overview")
+    assert info["camera"] == "overview" and Path(info["rgb_png"]).name == "overview_rgb.png"
+    assert Path(info["depth_png"]).name == "overview_depth.png"
+    with pytest.raises(SystemExit) as exc:
+        main(["render", "--camera", "nope"])
+    assert exc.value.code == 2
+    assert "invalid choice" in capsys.readouterr().err
+
+
+def test_depth_figure_has_a_colour_bar_in_metres() -> None:
+    rng = np.random.default_rng(0)
+    depth = rng.uniform(0.3, 0.9, (48, 64)).astype(np.float32)
+    depth[:5] = np.inf  # no surface
+    lo, hi = depth_range_m(depth)
+    finite = depth[np.isfinite(depth)]
+    assert lo == pytest.approx(np.percentile(finite, 1)) and hi == pytest.approx(
+        np.percentile(finite, 99)
+    )
+    fig = depth_figure(depth)
+    try:
+        (bar_ax,) = [ax for ax in fig.axes if ax.get_label() == "<colorbar>"]
+        assert bar_ax.get_ylabel() == "depth (m)"
+        assert bar_ax.get_ylim() == pytest.approx((lo, hi))
+        img = fig.axes[0].get_images()[0]
+        assert img.get_clim() == pytest.approx((lo, hi))
+        assert np.ma.is_masked(img.get_array()[:5])  # drawn in the "bad" colour
+    finally:
+        plt.close(fig)
