@@ -37,6 +37,19 @@ controller; ``run`` one root), with the timelines ``step`` (control step k) and
 
 The file is written as the run goes; a run that ends, is interrupted (Ctrl-C) or fails
 leaves every completed step in it and says which in ``/{c}/meta``'s ``status``.
+
+**Recording name and properties** (rerun's recording properties, under ``/__properties``;
+the viewer lists them with the recording, so a folder of files is browsable):
+
+* the name, e.g. ``test1 fampc seed 0 rendered`` (scenario, controllers, seed, features);
+* ``run``: ``scenario``, ``scenario_path``, ``controllers``, ``seed``, ``feature_source``
+  ("oracle" or "rendered"), ``duration_s``, ``package`` and ``package_version``,
+  ``format_version``;
+* ``episode_{c}`` per controller: ``status``, ``steps`` and, once the episode has
+  completed, the ``compare --json`` metrics (``rt_s``, ``settle_s``, ``itae``, ``mse``,
+  ``final_error_px``, ``converged``, ...; an index that is undefined is left out).
+
+:func:`ibvs_sim.replay.read_recording` reads them back (``.name``, ``.properties``).
 """
 
 from __future__ import annotations
@@ -286,7 +299,35 @@ class Recording:
             rr.AnyValues(format_version=FORMAT_VERSION, controllers=_json(self.controllers)),
             static=True,
         )
+        self._named = False
         self._closed = False
+
+    def describe(self, loop: ServoLoop, duration_s: float | None) -> None:
+        """Name the recording and send its ``run`` property (once, from the first episode)."""
+        if self._named:
+            return
+        self._named = True
+        from ibvs_sim import __version__
+
+        sc = loop.scenario
+        features = "oracle" if loop.oracle else "rendered"
+        self.stream.send_recording_name(
+            f"{sc.name} {'+'.join(self.controllers)} seed {loop.seed} {features}"
+        )
+        run = {
+            "scenario": sc.name,
+            "scenario_path": str(sc.path) if sc.path else "",
+            "controllers": list(self.controllers),
+            "seed": int(loop.seed),
+            "feature_source": features,
+            "duration_s": float(sc.duration_s if duration_s is None else duration_s),
+            "package": "ibvs_sim",
+            "package_version": __version__,
+            "format_version": FORMAT_VERSION,
+        }
+        # (rerun types AnyValues components by name, process-wide: these names differ from
+        # those of /{c}/data and /{c}/meta, or one of them would be refused)
+        self.stream.send_property("run", rr.AnyValues(**run))
 
     def record(
         self,
@@ -301,6 +342,7 @@ class Recording:
         """
         ep = EpisodeRecorder(self, loop)
         try:
+            self.describe(loop, duration_s)
             ep.attach()
             tr = loop.run(duration_s, progress, on_step=ep.on_step)
         except KeyboardInterrupt:
@@ -311,7 +353,7 @@ class Recording:
             raise
         finally:
             ep.detach()
-        ep.end("completed", meta=tr.meta)
+        ep.end("completed", meta=tr.meta, trajectory=tr)
         return tr
 
     def close(self) -> None:
@@ -385,6 +427,7 @@ class EpisodeRecorder:
         loop.source.measure = wrapped_measure  # type: ignore[method-assign]
         self._wall0 = time.perf_counter()
         self._log_static()
+        self._send_episode_property("running", None)
 
     def detach(self) -> None:
         """Restore the loop's own ``act`` and ``measure``."""
@@ -603,8 +646,15 @@ class EpisodeRecorder:
 
     # ------------------------------------------------------------------ end
 
-    def end(self, status: str, detail: str = "", meta: dict[str, Any] | None = None) -> None:
-        """Write the episode's end status (and the runner's meta when it completed)."""
+    def end(
+        self,
+        status: str,
+        detail: str = "",
+        meta: dict[str, Any] | None = None,
+        trajectory: Trajectory | None = None,
+    ) -> None:
+        """Write the episode's end status (and the runner's meta when it completed); with
+        the ``trajectory``, its metrics go into the ``episode_{c}`` property."""
         if status not in END_STATUSES:
             raise ConfigError(f"status={status!r} must be one of {END_STATUSES}")
         if meta is None:
@@ -613,7 +663,23 @@ class EpisodeRecorder:
             meta["wall_time_s"] = time.perf_counter() - self._wall0
         self.buffer.flush()
         self._log_meta(status, detail, dict(meta))
+        self._send_episode_property(status, trajectory)
         self.stream.flush()
+
+    def _send_episode_property(self, status: str, trajectory: Trajectory | None) -> None:
+        """The ``episode_{c}`` recording property: status, steps and final metrics."""
+        values: dict[str, Any] = {"status": status, "steps": int(self.n_steps)}
+        if trajectory is not None:
+            from ibvs_sim.jobs import compare_summary
+
+            for k, v in compare_summary(trajectory).items():
+                if k in ("scenario", "controller") or v is None:
+                    continue
+                if isinstance(v, float) and not np.isfinite(v):
+                    continue
+                values[k] = v
+        name = f"episode_{self.loop.controller_name}"
+        self.stream.send_property(name, rr.AnyValues(**values))
 
 
 __all__ = [

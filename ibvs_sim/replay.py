@@ -34,6 +34,8 @@ if TYPE_CHECKING:
 # subcommand (every ``ibvs-sim`` start) stays cheap.
 
 _ROW_ID = "rerun.controls.RowId"
+#: Where rerun keeps a recording's name and properties (``rr.RECORDING_PROPERTIES_PATH``).
+PROPERTIES_PATH = "/__properties"
 #: Shape of one step of each numeric field (Np is filled in from the setup).
 _SHAPES: dict[str, tuple[int, ...]] = {
     "t": (),
@@ -90,12 +92,17 @@ class RecordingContents:
         controllers: Controllers declared when the file was opened, in order.
         episodes: Episodes that have at least their start in the file, by controller.
         truncated: The file ended in the middle of a message (the writer was killed).
+        name: The recording's name ("" when it has none).
+        properties: The recording properties by name (``run``, ``episode_{c}``; see
+            :mod:`ibvs_sim.recording`), each a dict of plain values.
     """
 
     path: Path
     controllers: tuple[str, ...]
     episodes: dict[str, RecordedEpisode] = field(default_factory=dict)
     truncated: bool = False
+    name: str = ""
+    properties: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 def _column(rb: Any, name: str) -> list[Any]:
@@ -110,6 +117,43 @@ def _last_static(rows: list[dict[str, Any]], key: str, default: Any = None) -> A
             if v and rid >= best_id:
                 best, best_id = v[0], rid
     return best
+
+
+#: Recording properties whose value is always a list.
+_LIST_PROPERTIES = frozenset({"controllers"})
+
+
+def _last_batch(rows: list[dict[str, Any]], key: str) -> list[Any] | None:
+    """The latest value (a whole batch) of a static component, by rerun row id."""
+    best, best_id = None, b""
+    for row in rows:
+        for rid, v in zip(row.get(_ROW_ID, []), row.get(key, []), strict=False):
+            if v is not None and rid >= best_id:
+                best, best_id = v, rid
+    return best
+
+
+def _plain(key: str, batch: list[Any] | None) -> Any:
+    """A property component's value: a one-element batch becomes its element."""
+    if batch is None or key in _LIST_PROPERTIES:
+        return batch
+    return batch[0] if len(batch) == 1 else batch
+
+
+def _properties(rows: dict[str, list[dict[str, Any]]]) -> tuple[str, dict[str, dict[str, Any]]]:
+    """The recording name and the named properties from the static ``/__properties`` rows."""
+    name = ""
+    props: dict[str, dict[str, Any]] = {}
+    prefix = PROPERTIES_PATH + "/"
+    for ent, batches in rows.items():
+        keys = {k for b in batches for k in b if k != _ROW_ID}
+        if ent == PROPERTIES_PATH:
+            name = str(_last_static(batches, "RecordingInfo:name", "") or "")
+        elif ent.startswith(prefix):
+            props[ent[len(prefix) :]] = {
+                k: _plain(k, _last_batch(batches, k)) for k in sorted(keys)
+            }
+    return name, props
 
 
 def read_recording(path: str | Path) -> RecordingContents:
@@ -133,6 +177,7 @@ def read_recording(path: str | Path) -> RecordingContents:
     if not stores:
         raise ConfigError(f"{str(path)!r} holds no {APP_ID} recording")
     static: dict[str, list[dict[str, Any]]] = {}
+    props: dict[str, list[dict[str, Any]]] = {}
     data: dict[str, list[Any]] = {}
     truncated = False
     try:
@@ -140,6 +185,10 @@ def read_recording(path: str | Path) -> RecordingContents:
             ent = ch.entity_path
             if ch.is_static and (ent == "/recording" or ent.endswith("/meta")):
                 static.setdefault(ent, []).append(ch.to_record_batch().to_pydict())
+            elif ch.is_static and ent.startswith(PROPERTIES_PATH):
+                rb = ch.to_record_batch()
+                keep = [n for n in rb.schema.names if n != "RecordingInfo:start_time"]
+                props.setdefault(ent, []).append(rb.select(keep).to_pydict())
             elif not ch.is_static and ent.endswith("/data"):
                 data.setdefault(ent[: -len("/data")], []).append(ch.to_record_batch())
     except Exception:  # a file cut short by a killed writer: keep what was read
@@ -148,7 +197,14 @@ def read_recording(path: str | Path) -> RecordingContents:
     if not head:
         raise ConfigError(f"{str(path)!r} is not an ibvs_sim run recording (no /recording)")
     controllers = tuple(json.loads(_last_static(head, "controllers", "[]")))
-    out = RecordingContents(path=path, controllers=controllers, truncated=truncated)
+    name, properties = _properties(props)
+    out = RecordingContents(
+        path=path,
+        controllers=controllers,
+        truncated=truncated,
+        name=name,
+        properties=properties,
+    )
     for c in controllers:
         root = "/" + rr.escape_entity_path_part(c)
         rows = static.get(f"{root}/meta")
@@ -263,6 +319,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
         if args.json:
             print(json.dumps(summaries if len(summaries) != 1 else next(iter(summaries.values()))))
         else:
+            if contents.name:
+                print(f"recording: {contents.name}")
             for c, ep in contents.episodes.items():
                 why = f" ({ep.detail})" if ep.detail else ""
                 print(f"{c}: {ep.status}, {ep.n_steps} steps{why}")

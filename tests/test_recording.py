@@ -195,9 +195,12 @@ def test_exception_in_a_step_leaves_every_step_before_it(tmp_path: Path) -> None
         loop.controller.step = failing
         with Recording(path, ["mpc-l"]) as rec, pytest.raises(RuntimeError, match="injected"):
             rec.record(loop, 0.6)
-    ep = read_recording(path).episodes["mpc-l"]
+    contents = read_recording(path)
+    ep = contents.episodes["mpc-l"]
     assert ep.status == "failed" and "injected fault" in ep.detail
     assert ep.n_steps == 7
+    # the episode property says how it ended and holds no metrics of a partial run
+    assert contents.properties["episode_mpc-l"] == {"status": "failed", "steps": 7}
     for name in ("features_true", "twist_cmd", "q", "T_world_cam"):
         assert _same(getattr(ep.trajectory, name), getattr(ref, name)[:7]), name
 
@@ -215,6 +218,40 @@ def test_compare_records_one_root_per_controller(tmp_path: Path, capsys) -> None
         from ibvs_sim.jobs import compare_summary
 
         assert compare_summary(ep.trajectory) == summary
+        prop = contents.properties[f"episode_{name}"]
+        assert prop["status"] == "completed" and prop["steps"] == 10
+        assert prop["itae"] == summary["itae"] and prop["converged"] == summary["converged"]
+    assert contents.name == "test2 mpc-l+mpc-h+fampc+ibvs seed 0 oracle"
+    assert contents.properties["run"]["controllers"] == ["mpc-l", "mpc-h", "fampc", "ibvs"]
+
+
+def test_recording_name_and_properties_read_back(tmp_path: Path, capsys) -> None:
+    import ibvs_sim
+
+    path = tmp_path / "named.rrd"
+    argv = ["run", "test1", "--controller", "mpc-h", "--oracle", "--seed", "3"]
+    assert main([*argv, "--duration", "3.0", "--json", "--record", str(path)]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    contents = read_recording(path)
+    assert contents.name == "test1 mpc-h seed 3 oracle"
+    run = contents.properties["run"]
+    assert run["scenario"] == "test1" and run["controllers"] == ["mpc-h"] and run["seed"] == 3
+    assert run["feature_source"] == "oracle" and run["duration_s"] == 3.0
+    assert run["package"] == "ibvs_sim" and run["package_version"] == ibvs_sim.__version__
+    ep = contents.properties["episode_mpc-h"]
+    assert ep["status"] == "completed" and ep["steps"] == 75
+    for key in ("rt_s", "itae", "mse", "final_error_px", "converged", "max_linear_speed"):
+        assert ep[key] == summary[key], key  # the metrics printed at the end of the run
+    # the same name, read with rerun's own reader (what the viewer lists)
+    names = []
+    for ch in rr.chunk.RrdReader(str(path)).stream():
+        if ch.entity_path == rr.RECORDING_PROPERTIES_PATH:
+            rb = ch.to_record_batch()
+            if "RecordingInfo:name" in rb.schema.names:
+                names += rb.column("RecordingInfo:name").to_pylist()
+    assert names == [["test1 mpc-h seed 3 oracle"]]
+    assert main(["replay", str(path), "--summary"]) == 0
+    assert "recording: test1 mpc-h seed 3 oracle" in capsys.readouterr().out
 
 
 def test_replay_plots_redraw_the_runs_figures(tmp_path: Path, capsys) -> None:
