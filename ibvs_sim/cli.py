@@ -67,9 +67,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from ibvs_sim.jobs import run_job
     from ibvs_sim.scenario import load_scenario
 
+    _check_video(args.video)
     scenario = load_scenario(args.scenario)
     plots = Path(args.plots) if args.plots else None
-    with _recording(args.record, [args.controller]) as rec:
+    with (
+        _recording(args.record, [args.controller]) as rec,
+        _video(args.video, [args.controller], scenario) as video,
+    ):
         tr, summary = run_job(
             scenario,
             args.controller,
@@ -78,6 +82,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             duration_s=args.duration,
             plots=plots,
             recording=rec,
+            video=video,
         )
     if args.save:
         tr.save(args.save)
@@ -90,6 +95,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print(f"{'plots':>24}: {plots}")
         if args.record:
             print(f"{'recording':>24}: {args.record}")
+        if args.video:
+            print(f"{'video':>24}: {args.video}")
     return 0
 
 
@@ -102,14 +109,37 @@ def _recording(path: str | None, controllers: Sequence[str]) -> AbstractContextM
     return Recording(path, controllers)
 
 
+def _check_video(path: str | None) -> None:
+    """Refuse a ``--video`` file that cannot be written, before anything runs."""
+    if path:
+        from ibvs_sim.video import check_video_path
+
+        check_video_path(path)
+
+
+def _video(
+    path: str | None, controllers: Sequence[str], scenario: Any
+) -> AbstractContextManager[Any]:
+    """The ``--video`` file for these controllers' episodes (a no-op context without one)."""
+    if not path:
+        return nullcontext()
+    from ibvs_sim.video import VideoComposer
+
+    return VideoComposer(path, controllers, fps=1.0 / scenario.controller.Ts)
+
+
 def _cmd_compare(args: argparse.Namespace) -> int:
     from ibvs_sim.jobs import COMPARE_CONTROLLERS, compare_summary, compare_table, run_job
     from ibvs_sim.scenario import load_scenario
 
+    _check_video(args.video)
     scenario = load_scenario(args.scenario)
     results = {}
     trajectories = {}
-    with _recording(args.record, COMPARE_CONTROLLERS) as rec:
+    with (
+        _recording(args.record, COMPARE_CONTROLLERS) as rec,
+        _video(args.video, COMPARE_CONTROLLERS, scenario) as video,
+    ):
         for name in COMPARE_CONTROLLERS:
             plots = Path(args.plots) / name if args.plots else None
             tr, _ = run_job(
@@ -120,6 +150,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                 duration_s=args.duration,
                 plots=plots,
                 recording=rec,
+                video=video,
             )
             results[name] = compare_summary(tr)
             trajectories[name] = tr
@@ -133,6 +164,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         print(compare_table(scenario.name, results))
         if args.record:
             print(f"recording: {args.record}")
+        if args.video:
+            print(f"video: {args.video}")
     return 0
 
 
@@ -167,6 +200,12 @@ def _add_episode_args(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="FILE.rrd",
         help="record every step for the rerun viewer (see 'ibvs-sim replay')",
+    )
+    p.add_argument(
+        "--video",
+        default=None,
+        metavar="FILE.mp4",
+        help="write a video: the wrist image with the features beside the overview camera",
     )
 
 

@@ -12,6 +12,7 @@ from ibvs_sim.trajectory import Trajectory
 
 if TYPE_CHECKING:
     from ibvs_sim.recording import Recording
+    from ibvs_sim.video import VideoComposer
 
 #: Keys of ``ibvs-sim run --json``, in order.
 RUN_KEYS = (
@@ -58,21 +59,26 @@ def run_job(
     plots: Path | None = None,
     progress: bool | None = None,
     recording: Recording | None = None,
+    video: VideoComposer | None = None,
 ) -> tuple[Trajectory, dict[str, Any]]:
     """Run one episode (with a progress bar on a terminal) and optionally write figures.
 
-    With a ``recording`` (:class:`ibvs_sim.recording.Recording`) every step goes into it.
+    With a ``recording`` (:class:`ibvs_sim.recording.Recording`) every step goes into it;
+    with a ``video`` (:class:`ibvs_sim.video.VideoComposer`) every step becomes a frame.
     """
     from ibvs_sim.runner import ServoLoop, run_scenario
 
     bar = ProgressBar(f"{scenario.name}/{controller}", enabled=progress)
-    if recording is None:
-        tr = run_scenario(
-            scenario, controller, oracle=oracle, seed=seed, duration_s=duration_s, progress=bar
-        )
-    else:
-        with ServoLoop(scenario, controller, oracle=oracle, seed=seed) as loop:
-            tr = recording.record(loop, duration_s, progress=bar)
+    try:
+        if recording is None and video is None:
+            tr = run_scenario(
+                scenario, controller, oracle=oracle, seed=seed, duration_s=duration_s, progress=bar
+            )
+        else:
+            with ServoLoop(scenario, controller, oracle=oracle, seed=seed) as loop:
+                tr = _run_loop(loop, duration_s, bar, recording, video)
+    finally:
+        bar.close()
     if plots is not None:
         from ibvs_sim.control.fuzzy import FuzzyAlphaTable
         from ibvs_sim.plots import save_run_plots
@@ -80,6 +86,25 @@ def run_job(
         table = FuzzyAlphaTable.from_config(scenario.controller)
         save_run_plots(tr, plots, alpha_fn=table if controller == "fampc" else None)
     return tr, run_summary(tr)
+
+
+def _run_loop(
+    loop: Any,
+    duration_s: float | None,
+    bar: ProgressBar,
+    recording: Recording | None,
+    video: VideoComposer | None,
+) -> Trajectory:
+    """Run a built loop, recorded and/or filmed (the video wraps the source first)."""
+    from contextlib import nullcontext
+
+    from ibvs_sim.video import EpisodeVideo
+
+    filming = nullcontext() if video is None else EpisodeVideo(video, loop)
+    with filming:
+        if recording is not None:
+            return recording.record(loop, duration_s, progress=bar)
+        return loop.run(duration_s, bar)
 
 
 def _fmt(v: Any, nd: int = 3) -> str:

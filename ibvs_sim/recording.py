@@ -459,6 +459,7 @@ class EpisodeRecorder:
             "controller": loop.controller_name,
             "seed": loop.seed,
             "oracle": loop.oracle,
+            "tag_side_m": loop.tag.side_m,
             "Ts": loop.Ts,
             "Np": sc.controller.Np,
             "desired": np.asarray(sc.desired_px, dtype=float).tolist(),

@@ -10,7 +10,8 @@ run can be recomputed from the file alone and equal the runner's.
 ``--summary`` prints the metrics computed from the recording (``--json``: the object of
 ``run --json`` plus ``status`` and ``steps``, or one such object per controller for a
 ``compare`` recording), ``--plots DIR`` redraws the run's figures from it
-(``DIR/{controller}`` when the file holds several controllers).
+(``DIR/{controller}`` when the file holds several controllers), ``--video FILE.mp4``
+writes the run's video from it (:mod:`ibvs_sim.video_replay`).
 """
 
 from __future__ import annotations
@@ -312,7 +313,11 @@ def _alpha_fn(ep: RecordedEpisode) -> Any:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    """``ibvs-sim replay``: viewer, summary or figures of a recording."""
+    """``ibvs-sim replay``: viewer, summary, figures or video of a recording."""
+    if args.video:
+        from ibvs_sim.video import check_video_path
+
+        check_video_path(args.video)
     contents = read_recording(args.file)
     if args.summary or args.json:
         summaries = _summaries(contents)
@@ -338,7 +343,13 @@ def cmd_replay(args: argparse.Namespace) -> int:
             save_run_plots(ep.trajectory, out, alpha_fn=_alpha_fn(ep))
         if not args.json:
             print(f"{'plots':>24}: {args.plots}")
-    if args.summary or args.json or args.plots:
+    if args.video:
+        from ibvs_sim.video_replay import write_replay_video
+
+        n = write_replay_video(contents, args.video)
+        if not args.json:
+            print(f"{'video':>24}: {args.video} ({n} frames)")
+    if args.summary or args.json or args.plots or args.video:
         return 0
     if not _display_available():
         sys.stderr.write(
@@ -360,6 +371,12 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--plots", default=None, metavar="DIR", help="redraw the run's figures")
+    p.add_argument(
+        "--video",
+        default=None,
+        metavar="FILE.mp4",
+        help="write the run's video from the recording (wrist images, features, overview)",
+    )
     p.set_defaults(func=cmd_replay)
 
 

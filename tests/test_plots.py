@@ -104,3 +104,18 @@ def test_comparison_figures_overlay_every_controller(runs, tmp_path: Path) -> No
         assert len(fig.axes) == 4
     finally:
         plt.close(fig)
+
+
+def test_compare_plots_flag_writes_the_comparison_figures(tmp_path: Path, monkeypatch, capsys):
+    import ibvs_sim.plots
+    from ibvs_sim.cli import main
+
+    monkeypatch.setattr(ibvs_sim.plots, "save_run_plots", lambda *a, **k: [])  # only these
+    argv = ["compare", "test2", "--oracle", "--duration", "0.2", "--json"]
+    assert main([*argv, "--plots", str(tmp_path)]) == 0
+    capsys.readouterr()
+    assert {p.name for p in tmp_path.glob("*.png")} == {
+        "compare_errors.png",
+        "compare_velocities.png",
+        "compare_indices.png",
+    }
