@@ -78,6 +78,8 @@ class FrameInfo:
         predicted: Predicted features over the horizon (Np, 4, 2), px, or None.
         bounds: Output bounds ``(u_min, u_max, v_min, v_max)``, px.
         status: Detection status of this frame.
+        image_size: ``(W, H)`` of the wrist camera (px), the frame of the features; the
+            images may be smaller (rendered at the video's scale).
     """
 
     label: str
@@ -91,6 +93,7 @@ class FrameInfo:
     predicted: NDArray[np.float64] | None
     bounds: tuple[float, float, float, float]
     status: str = "ok"
+    image_size: tuple[int, int] = (640, 480)
 
 
 def _pt(p: NDArray[np.float64], s: float) -> tuple[int, int]:
@@ -109,11 +112,12 @@ def _text(img: NDArray[np.uint8], text: str, org: tuple[int, int], scale: float)
 
 
 def draw_wrist(fi: FrameInfo, scale: float = 1.0) -> NDArray[np.uint8]:
-    """The wrist image scaled by ``scale`` with bounds, desired, predicted and detected drawn."""
+    """The wrist image at ``scale`` times the camera's size, with bounds, desired,
+    predicted and detected features drawn."""
     img = fi.wrist
-    if scale != 1.0:
-        h, w = img.shape[:2]
-        img = cv2.resize(img, (round(w * scale), round(h * scale)), interpolation=cv2.INTER_AREA)
+    size = (round(fi.image_size[0] * scale), round(fi.image_size[1] * scale))
+    if img.shape[1::-1] != size:
+        img = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
     img = np.ascontiguousarray(img).copy()
     u0, u1, v0, v1 = fi.bounds
     cv2.rectangle(img, _pt((u0, v0), scale), _pt((u1, v1), scale), _BOUNDS_COLOR, 1)
@@ -169,7 +173,11 @@ def compose_row(fi: FrameInfo) -> NDArray[np.uint8]:
     return np.hstack([wrist, over])
 
 
-def compose_column(fi: FrameInfo, scale: float = 0.5) -> NDArray[np.uint8]:
+#: Size of each view relative to the camera's, for one controller and for several.
+ROW_SCALE, COLUMN_SCALE = 1.0, 0.5
+
+
+def compose_column(fi: FrameInfo, scale: float = COLUMN_SCALE) -> NDArray[np.uint8]:
     """One controller of several: wrist view above the overview, scaled."""
     wrist = draw_wrist(fi, scale)
     h, w = wrist.shape[:2]
@@ -199,6 +207,8 @@ class VideoComposer:
             raise ConfigError(f"fps={fps!r} must be a positive number")
         self.controllers = tuple(controllers)
         self.fps = float(fps)
+        #: Size of the views in the video relative to the cameras' (render at this size).
+        self.scale = ROW_SCALE if len(self.controllers) == 1 else COLUMN_SCALE
         self.n_frames = 0
         self._writer: Any = None
         self._tiles: dict[str, list[bytes]] = {c: [] for c in self.controllers}
@@ -300,6 +310,8 @@ class EpisodeVideo:
         cfg = loop.scenario.controller
         self._bounds = (cfg.u_min_px, cfg.u_max_px, cfg.v_min_px, cfg.v_max_px)
         self._desired = np.asarray(loop.scenario.desired_px, dtype=float).reshape(4, 2)
+        K = loop.scenario.intrinsics
+        self._size = (int(K.width), int(K.height))
 
     def __enter__(self) -> EpisodeVideo:
         source = self.loop.source
@@ -327,13 +339,14 @@ class EpisodeVideo:
 
     def _capture(self, data: Any, det: Any) -> None:
         frame = getattr(self.loop.source, "last_frame", None)
-        wrist = frame[0] if frame is not None else self._wrist.render(data)[0]
+        scale = self.composer.scale
+        wrist = frame[0] if frame is not None else self._wrist.render_rgb(data, scale)
         corners = np.asarray(det.corners_px, dtype=float).reshape(-1, 2)
         detected = corners[np.all(np.isfinite(corners), axis=1)]
         self._pending = {
             "t": self.loop.t,
             "wrist": wrist,
-            "overview": self._overview.render(data)[0],
+            "overview": self._overview.render_rgb(data, scale),
             "detected": detected if len(detected) else np.zeros((0, 2)),
             "status": str(det.status),
         }
@@ -357,6 +370,7 @@ class EpisodeVideo:
             predicted=pred.reshape(-1, 4, 2) if np.all(np.isfinite(pred)) else None,
             bounds=self._bounds,
             status=p["status"],
+            image_size=self._size,
         )
         self.composer.add(self.controller, fi)
 

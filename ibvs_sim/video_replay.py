@@ -100,7 +100,7 @@ class _StateRenderer:
         self.overview.close()
 
 
-def _episode_frames(path: Path, ep: RecordedEpisode) -> Any:
+def _episode_frames(path: Path, ep: RecordedEpisode, scale: float) -> Any:
     """Yield the :class:`FrameInfo` of every recorded step of one episode."""
     import cv2
 
@@ -112,6 +112,7 @@ def _episode_frames(path: Path, ep: RecordedEpisode) -> Any:
     jpegs, detected = recorded_frames(path, ep.controller)
     scene = _StateRenderer(ep)
     label = f"{setup.get('scenario', '')} / {ep.controller}"
+    size = (int(setup["intrinsics"]["width"]), int(setup["intrinsics"]["height"]))
     try:
         for k in range(len(tr.t)):
             scene.set_state(tr.q[k], tr.T_world_tag[k])
@@ -119,7 +120,7 @@ def _episode_frames(path: Path, ep: RecordedEpisode) -> Any:
                 bgr = cv2.imdecode(np.frombuffer(jpegs[k], np.uint8), cv2.IMREAD_COLOR)
                 wrist = np.ascontiguousarray(bgr[..., ::-1])
             else:
-                wrist = scene.wrist.render(scene.data)[0]
+                wrist = scene.wrist.render_rgb(scene.data, scale)
             det = detected.get(k, np.zeros((0, 2)))
             pred = tr.predicted[k]
             yield FrameInfo(
@@ -127,13 +128,14 @@ def _episode_frames(path: Path, ep: RecordedEpisode) -> Any:
                 t=float(tr.t[k]),
                 error_px=float(np.linalg.norm(tr.features_true[k] - desired, axis=1).mean()),
                 wrist=wrist,
-                overview=scene.overview.render(scene.data)[0],
+                overview=scene.overview.render_rgb(scene.data, scale),
                 desired=desired,
                 detected=det,
                 used=np.asarray(tr.features[k], dtype=float),
                 predicted=pred.reshape(-1, 4, 2) if np.all(np.isfinite(pred)) else None,
                 bounds=bounds,  # type: ignore[arg-type]
                 status="ok" if len(det) == 4 else "no detection",
+                image_size=size,
             )
     finally:
         scene.close()
@@ -157,7 +159,7 @@ def write_replay_video(contents: RecordingContents, out: str | Path) -> int:
     fps = 1.0 / float(eps[0].setup["Ts"])
     with VideoComposer(out, [ep.controller for ep in eps], fps) as video:
         for ep in eps:
-            for fi in _episode_frames(contents.path, ep):
+            for fi in _episode_frames(contents.path, ep, video.scale):
                 video.add(ep.controller, fi)
     return video.n_frames
 

@@ -63,3 +63,26 @@ def test_depth_figure_has_a_colour_bar_in_metres() -> None:
         assert np.ma.is_masked(img.get_array()[:5])  # drawn in the "bad" colour
     finally:
         plt.close(fig)
+
+
+def test_render_rgb_is_the_rgb_of_render_and_scales_the_same_view() -> None:
+    import cv2
+    import mujoco
+
+    from ibvs_sim.sim.render import RgbdRenderer
+    from ibvs_sim.sim.scene import OVERVIEW_CAMERA, build_scene, reset_scene
+
+    model = build_scene()
+    data = mujoco.MjData(model)
+    reset_scene(model, data)
+    with RgbdRenderer(model, OVERVIEW_CAMERA) as r:
+        assert not r.has_context  # created by the first frame
+        full = r.render(data)[0]
+        assert r.has_context
+        np.testing.assert_array_equal(r.render_rgb(data), full)
+        half = r.render_rgb(data, 0.5)
+        with pytest.raises(Exception, match="scale"):
+            r.render_rgb(data, 0.0)
+    assert half.shape == (240, 320, 3)
+    down = cv2.resize(full, (320, 240), interpolation=cv2.INTER_AREA)
+    assert np.abs(down.astype(int) - half.astype(int)).mean() < 2.0  # the same view

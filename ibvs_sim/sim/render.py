@@ -85,6 +85,7 @@ class RgbdRenderer:
 
         if getattr(gl_context, "GLContext", None) is None:
             raise RenderBackendError(f"MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}: {GL_HELP}")
+        self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
         self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
         self._zbuf = np.empty((self.height, self.width), dtype=np.float32)
         extent = model.stat.extent
@@ -136,7 +137,6 @@ class RgbdRenderer:
         self._cam = mujoco.MjvCamera()
         self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._cam.fixedcamid = self.cam_id
-        self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
 
     def render(self, data: mujoco.MjData) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
         """Render the camera for the (forwarded) state in ``data``.
@@ -144,6 +144,37 @@ class RgbdRenderer:
         Returns:
             ``(rgb, depth)``: uint8 (H, W, 3) and float32 (H, W) metres, top row first.
         """
+        self._draw(data, self._rect)
+        mujoco.mjr_readPixels(self._rgb, self._zbuf, self._rect, self._ctx)
+        rgb = np.flipud(self._rgb).copy()
+        z = np.flipud(self._zbuf).astype(np.float64)
+        with np.errstate(divide="ignore"):
+            depth = (self._d / (z + self._c)).astype(np.float32)
+        depth[z <= 0.0] = np.inf
+        return rgb, depth
+
+    def render_rgb(self, data: mujoco.MjData, scale: float = 1.0) -> NDArray[np.uint8]:
+        """The RGB image alone (no depth read back), optionally at a smaller size.
+
+        Args:
+            data: Forwarded simulator state.
+            scale: Image size relative to the camera's resolution, in (0, 1] (the same
+                view: the viewport keeps the aspect ratio).
+
+        Returns:
+            uint8 (round(H scale), round(W scale), 3), top row first.
+        """
+        if not 0.0 < scale <= 1.0:
+            raise ConfigError(f"scale={scale!r} must be in (0, 1]")
+        w, h = round(self.width * scale), round(self.height * scale)
+        rect = mujoco.MjrRect(0, 0, w, h)
+        self._draw(data, rect)
+        rgb = np.empty((h, w, 3), dtype=np.uint8)
+        mujoco.mjr_readPixels(rgb, None, rect, self._ctx)
+        return np.flipud(rgb).copy()
+
+    def _draw(self, data: mujoco.MjData, rect: mujoco.MjrRect) -> None:
+        """Render the scene of ``data`` into ``rect`` of the offscreen buffer."""
         if self._closed:
             raise RuntimeError("renderer is closed")
         if self._ctx is None:
@@ -154,14 +185,7 @@ class RgbdRenderer:
         mujoco.mjv_updateScene(
             self.model, data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene
         )
-        mujoco.mjr_render(self._rect, self._scene, self._ctx)
-        mujoco.mjr_readPixels(self._rgb, self._zbuf, self._rect, self._ctx)
-        rgb = np.flipud(self._rgb).copy()
-        z = np.flipud(self._zbuf).astype(np.float64)
-        with np.errstate(divide="ignore"):
-            depth = (self._d / (z + self._c)).astype(np.float32)
-        depth[z <= 0.0] = np.inf
-        return rgb, depth
+        mujoco.mjr_render(rect, self._scene, self._ctx)
 
     def T_world_cam(self, data: mujoco.MjData) -> NDArray[np.float64]:
         """Pose (4, 4) of the OpenCV camera frame in the world for the state in ``data``."""
