@@ -219,7 +219,9 @@ _BACKEND_SCRIPT = textwrap.dedent(
     try:
         from ibvs_sim.sim.render import RgbdRenderer
         from ibvs_sim.sim.scene import CAMERA, build_scene
-        RgbdRenderer(build_scene(), CAMERA)
+        import mujoco  # (after the package's guarded import of it)
+        model = build_scene()
+        RgbdRenderer(model, CAMERA).render(mujoco.MjData(model))  # the context: 1st frame
     except RenderBackendError as exc:
         print("RenderBackendError:", exc)
         sys.exit(3)

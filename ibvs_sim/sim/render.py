@@ -7,7 +7,10 @@ reflections are off (they cost 5x and add nothing to the corner features).
 
 from __future__ import annotations
 
+import gc
 import os
+import sys
+import traceback
 
 import mujoco
 import numpy as np
@@ -28,6 +31,19 @@ FORK_HELP = (
     "context in such a child (it hangs); start worker processes with the 'forkserver' or "
     "'spawn' method, or fork before the first frame is rendered"
 )
+
+
+def _drop_quietly(exc: BaseException) -> None:
+    """Free what a failed GL context construction left in ``exc``'s frames, now and
+    silently (a half-built backend context may fail in its ``__del__``, which would
+    print a traceback at some later garbage collection)."""
+    hook = sys.unraisablehook
+    sys.unraisablehook = lambda _unraisable: None
+    try:
+        traceback.clear_frames(exc.__traceback__)
+        gc.collect()
+    finally:
+        sys.unraisablehook = hook
 
 
 def intrinsics_from_model(model: mujoco.MjModel, camera: str) -> Intrinsics:
@@ -122,9 +138,9 @@ class RgbdRenderer:
             self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
         except Exception as exc:  # any GL/EGL failure becomes one actionable message
             self.close()
-            raise RenderBackendError(
-                f"MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} failed ({exc}); {GL_HELP}"
-            ) from exc
+            message = f"MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} failed ({exc}); {GL_HELP}"
+            _drop_quietly(exc)
+            raise RenderBackendError(message) from None
         RgbdRenderer.live_contexts += 1
         self._pid = os.getpid()
         _GL_PID = self._pid if _GL_PID is None else _GL_PID
