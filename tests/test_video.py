@@ -105,16 +105,19 @@ def test_compare_video_puts_the_controllers_side_by_side(tmp_path: Path, capsys)
     assert _corr(last[0][60:240], last[3][60:240]) < 0.99  # MPC-L vs the classic law
 
 
-def test_replay_video_matches_the_runs_video(tmp_path: Path, capsys) -> None:
+@pytest.mark.parametrize("oracle", [False, True], ids=["rendered", "oracle"])
+def test_replay_video_matches_the_runs_video(oracle: bool, tmp_path: Path, capsys) -> None:
     rrd, run_mp4, replay_mp4 = tmp_path / "r.rrd", tmp_path / "run.mp4", tmp_path / "replay.mp4"
     argv = ["run", "test2", "--duration", "0.4", "--record", str(rrd), "--video", str(run_mp4)]
-    assert main(argv) == 0  # rendered features: the recording holds the wrist images
+    # rendered: the wrist images come from the recording's JPEG frames; oracle: the
+    # recording has none, so the wrist view is rendered from the recorded state
+    assert main([*argv, *(["--oracle"] if oracle else [])]) == 0
     assert main(["replay", str(rrd), "--video", str(replay_mp4)]) == 0
     assert "(10 frames)" in capsys.readouterr().out
     a, b = _frames(run_mp4), _frames(replay_mp4)
     assert a.shape == b.shape == (10, 480, 1280, 3)
     diff = np.abs(a.astype(int) - b.astype(int))
-    assert diff[..., :640, :].mean() < 4.0  # the recording's JPEG frames vs the raw ones
+    assert diff[..., :640, :].mean() < (1.0 if oracle else 4.0)  # JPEG vs raw when rendered
     assert diff[..., 640:, :].mean() < 1.0  # the overview re-rendered from the recorded state
 
 
