@@ -45,12 +45,19 @@ class _Parser(argparse.ArgumentParser):
 def _cmd_render(args: argparse.Namespace) -> int:
     from ibvs_sim.snapshot import render_snapshot
 
-    info = render_snapshot(Path(args.out))
+    scenario = None
+    if args.scenario is not None:
+        from ibvs_sim.scenario import load_scenario
+
+        scenario = load_scenario(args.scenario)
+    info = render_snapshot(Path(args.out), scenario=scenario, camera=args.camera)
     if args.json:
         print(json.dumps(info))
     else:
         k = info["intrinsics"]
         print(f"wrote {info['rgb_png']} and {info['depth_png']}")
+        lo, hi = info["depth_range_m"]
+        print(f"depth colour bar: {lo:.3f} to {hi:.3f} m")
         print(
             f"camera '{info['camera']}': {k['width']}x{k['height']} px, "
             f"fx={k['fx']:.2f} fy={k['fy']:.2f} cx={k['cx']:.2f} cy={k['cy']:.2f}"
@@ -63,9 +70,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from ibvs_sim.jobs import run_job
     from ibvs_sim.scenario import load_scenario
 
+    _check_video(args.video)
     scenario = load_scenario(args.scenario)
     plots = Path(args.plots) if args.plots else None
-    with _recording(args.record, [args.controller]) as rec:
+    with (
+        _recording(args.record, [args.controller]) as rec,
+        _video(args.video, [args.controller], scenario) as video,
+    ):
         tr, summary = run_job(
             scenario,
             args.controller,
@@ -74,6 +85,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             duration_s=args.duration,
             plots=plots,
             recording=rec,
+            video=video,
         )
     if args.save:
         tr.save(args.save)
@@ -86,6 +98,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print(f"{'plots':>24}: {plots}")
         if args.record:
             print(f"{'recording':>24}: {args.record}")
+        if args.video:
+            print(f"{'video':>24}: {args.video}")
     return 0
 
 
@@ -98,13 +112,37 @@ def _recording(path: str | None, controllers: Sequence[str]) -> AbstractContextM
     return Recording(path, controllers)
 
 
+def _check_video(path: str | None) -> None:
+    """Refuse a ``--video`` file that cannot be written, before anything runs."""
+    if path:
+        from ibvs_sim.video import check_video_path
+
+        check_video_path(path)
+
+
+def _video(
+    path: str | None, controllers: Sequence[str], scenario: Any
+) -> AbstractContextManager[Any]:
+    """The ``--video`` file for these controllers' episodes (a no-op context without one)."""
+    if not path:
+        return nullcontext()
+    from ibvs_sim.video import VideoComposer
+
+    return VideoComposer(path, controllers, fps=1.0 / scenario.controller.Ts)
+
+
 def _cmd_compare(args: argparse.Namespace) -> int:
     from ibvs_sim.jobs import COMPARE_CONTROLLERS, compare_summary, compare_table, run_job
     from ibvs_sim.scenario import load_scenario
 
+    _check_video(args.video)
     scenario = load_scenario(args.scenario)
     results = {}
-    with _recording(args.record, COMPARE_CONTROLLERS) as rec:
+    trajectories = {}
+    with (
+        _recording(args.record, COMPARE_CONTROLLERS) as rec,
+        _video(args.video, COMPARE_CONTROLLERS, scenario) as video,
+    ):
         for name in COMPARE_CONTROLLERS:
             plots = Path(args.plots) / name if args.plots else None
             tr, _ = run_job(
@@ -115,14 +153,22 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                 duration_s=args.duration,
                 plots=plots,
                 recording=rec,
+                video=video,
             )
             results[name] = compare_summary(tr)
+            trajectories[name] = tr
+    if args.plots:
+        from ibvs_sim.compare_plots import save_compare_plots
+
+        save_compare_plots(trajectories, results, scenario.name, args.plots)
     if args.json:
         print(json.dumps(results))
     else:
         print(compare_table(scenario.name, results))
         if args.record:
             print(f"recording: {args.record}")
+        if args.video:
+            print(f"video: {args.video}")
     return 0
 
 
@@ -165,6 +211,12 @@ def _add_episode_args(p: argparse.ArgumentParser) -> None:
         metavar="FILE.rrd",
         help="record every step for the rerun viewer (see 'ibvs-sim replay')",
     )
+    p.add_argument(
+        "--video",
+        default=None,
+        metavar="FILE.mp4",
+        help="write a video: the wrist image with the features beside the overview camera",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -203,12 +255,24 @@ def build_parser() -> argparse.ArgumentParser:
     for name in EXTRA_COMMANDS:
         importlib.import_module(name).register(sub)
 
-    p = sub.add_parser("render", help="render the default scene from the wrist camera")
+    p = sub.add_parser("render", help="render a scene from the wrist or overview camera")
     p.add_argument(
         "--out",
         type=cli_args.output_dir,
         default="ibvs_render",
         help="output folder (default: ibvs_render)",
+    )
+    p.add_argument(
+        "--scenario",
+        default=None,
+        help="render this scenario's start (built-in name or TOML path; default: the "
+        "default scene)",
+    )
+    p.add_argument(
+        "--camera",
+        choices=("wrist", "overview"),
+        default="wrist",
+        help="view to render (default: wrist)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_render)

@@ -10,7 +10,8 @@ run can be recomputed from the file alone and equal the runner's.
 ``--summary`` prints the metrics computed from the recording (``--json``: the object of
 ``run --json`` plus ``status`` and ``steps``, or one such object per controller for a
 ``compare`` recording), ``--plots DIR`` redraws the run's figures from it
-(``DIR/{controller}`` when the file holds several controllers). A recording without a
+(``DIR/{controller}`` when the file holds several controllers), ``--video FILE.mp4``
+writes the run's video from it (:mod:`ibvs_sim.video_replay`). A recording without a
 single step is an error.
 """
 
@@ -36,6 +37,8 @@ if TYPE_CHECKING:
 # subcommand (every ``ibvs-sim`` start) stays cheap.
 
 _ROW_ID = "rerun.controls.RowId"
+#: Where rerun keeps a recording's name and properties (``rr.RECORDING_PROPERTIES_PATH``).
+PROPERTIES_PATH = "/__properties"
 #: Shape of one step of each numeric field (Np is filled in from the setup).
 _SHAPES: dict[str, tuple[int, ...]] = {
     "t": (),
@@ -95,12 +98,17 @@ class RecordingContents:
         controllers: Controllers declared when the file was opened, in order.
         episodes: Episodes that have at least their start in the file, by controller.
         truncated: The file ended in the middle of a message (the writer was killed).
+        name: The recording's name ("" when it has none).
+        properties: The recording properties by name (``run``, ``episode_{c}``; see
+            :mod:`ibvs_sim.recording`), each a dict of plain values.
     """
 
     path: Path
     controllers: tuple[str, ...]
     episodes: dict[str, RecordedEpisode] = field(default_factory=dict)
     truncated: bool = False
+    name: str = ""
+    properties: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 def _column(rb: Any, name: str) -> list[Any]:
@@ -115,6 +123,43 @@ def _last_static(rows: list[dict[str, Any]], key: str, default: Any = None) -> A
             if v and rid >= best_id:
                 best, best_id = v[0], rid
     return best
+
+
+#: Recording properties whose value is always a list.
+_LIST_PROPERTIES = frozenset({"controllers"})
+
+
+def _last_batch(rows: list[dict[str, Any]], key: str) -> list[Any] | None:
+    """The latest value (a whole batch) of a static component, by rerun row id."""
+    best, best_id = None, b""
+    for row in rows:
+        for rid, v in zip(row.get(_ROW_ID, []), row.get(key, []), strict=False):
+            if v is not None and rid >= best_id:
+                best, best_id = v, rid
+    return best
+
+
+def _plain(key: str, batch: list[Any] | None) -> Any:
+    """A property component's value: a one-element batch becomes its element."""
+    if batch is None or key in _LIST_PROPERTIES:
+        return batch
+    return batch[0] if len(batch) == 1 else batch
+
+
+def _properties(rows: dict[str, list[dict[str, Any]]]) -> tuple[str, dict[str, dict[str, Any]]]:
+    """The recording name and the named properties from the static ``/__properties`` rows."""
+    name = ""
+    props: dict[str, dict[str, Any]] = {}
+    prefix = PROPERTIES_PATH + "/"
+    for ent, batches in rows.items():
+        keys = {k for b in batches for k in b if k != _ROW_ID}
+        if ent == PROPERTIES_PATH:
+            name = str(_last_static(batches, "RecordingInfo:name", "") or "")
+        elif ent.startswith(prefix):
+            props[ent[len(prefix) :]] = {
+                k: _plain(k, _last_batch(batches, k)) for k in sorted(keys)
+            }
+    return name, props
 
 
 def read_recording(path: str | Path) -> RecordingContents:
@@ -138,6 +183,7 @@ def read_recording(path: str | Path) -> RecordingContents:
     if not stores:
         raise ConfigError(f"{str(path)!r} holds no {APP_ID} recording")
     static: dict[str, list[dict[str, Any]]] = {}
+    props: dict[str, list[dict[str, Any]]] = {}
     data: dict[str, list[Any]] = {}
     truncated = False
     try:
@@ -145,6 +191,10 @@ def read_recording(path: str | Path) -> RecordingContents:
             ent = ch.entity_path
             if ch.is_static and (ent == "/recording" or ent.endswith("/meta")):
                 static.setdefault(ent, []).append(ch.to_record_batch().to_pydict())
+            elif ch.is_static and ent.startswith(PROPERTIES_PATH):
+                rb = ch.to_record_batch()
+                keep = [n for n in rb.schema.names if n != "RecordingInfo:start_time"]
+                props.setdefault(ent, []).append(rb.select(keep).to_pydict())
             elif not ch.is_static and ent.endswith("/data"):
                 data.setdefault(ent[: -len("/data")], []).append(ch.to_record_batch())
     except Exception:  # a file cut short by a killed writer: keep what was read
@@ -153,7 +203,14 @@ def read_recording(path: str | Path) -> RecordingContents:
     if not head:
         raise ConfigError(f"{str(path)!r} is not an ibvs_sim run recording (no /recording)")
     controllers = tuple(json.loads(_last_static(head, "controllers", "[]")))
-    out = RecordingContents(path=path, controllers=controllers, truncated=truncated)
+    name, properties = _properties(props)
+    out = RecordingContents(
+        path=path,
+        controllers=controllers,
+        truncated=truncated,
+        name=name,
+        properties=properties,
+    )
     for c in controllers:
         root = "/" + rr.escape_entity_path_part(c)
         rows = static.get(f"{root}/meta")
@@ -261,7 +318,11 @@ def _alpha_fn(ep: RecordedEpisode) -> Any:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    """``ibvs-sim replay``: viewer, summary or figures of a recording."""
+    """``ibvs-sim replay``: viewer, summary, figures or video of a recording."""
+    if args.video:
+        from ibvs_sim.video import check_video_path
+
+        check_video_path(args.video)
     contents = read_recording(args.file)
     if not any(ep.trajectory is not None for ep in contents.episodes.values()):
         ended = ", ".join(f"{c}: {ep.status}" for c, ep in contents.episodes.items())
@@ -274,6 +335,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
         if args.json:
             print(json.dumps(summaries if len(summaries) != 1 else next(iter(summaries.values()))))
         else:
+            if contents.name:
+                print(f"recording: {contents.name}")
             for c, ep in contents.episodes.items():
                 why = f" ({ep.detail})" if ep.detail else ""
                 print(f"{c}: {ep.status}, {ep.n_steps} steps{why}")
@@ -291,7 +354,13 @@ def cmd_replay(args: argparse.Namespace) -> int:
             save_run_plots(ep.trajectory, out, alpha_fn=_alpha_fn(ep))
         if not args.json:
             print(f"{'plots':>24}: {args.plots}")
-    if args.summary or args.json or args.plots:
+    if args.video:
+        from ibvs_sim.video_replay import write_replay_video
+
+        n = write_replay_video(contents, args.video)
+        if not args.json:
+            print(f"{'video':>24}: {args.video} ({n} frames)")
+    if args.summary or args.json or args.plots or args.video:
         return 0
     if not _display_available():
         sys.stderr.write(
@@ -318,6 +387,12 @@ def register(subparsers: Any) -> None:
         default=None,
         metavar="DIR",
         help="redraw the run's figures",
+    )
+    p.add_argument(
+        "--video",
+        default=None,
+        metavar="FILE.mp4",
+        help="write the run's video from the recording (wrist images, features, overview)",
     )
     p.set_defaults(func=cmd_replay)
 

@@ -55,7 +55,8 @@ def test_failed_renderer_leaves_nothing_for_the_finalizer(tmp_path: Path) -> Non
         "    import mujoco\n"
         "    m = mujoco.MjModel.from_xml_string(\"<mujoco><worldbody><camera name='c' "
         "resolution='8 8' sensorsize='1 1' focalpixel='8 8'/></worldbody></mujoco>\")\n"
-        "    RgbdRenderer(m, 'c')\n"
+        "    r = RgbdRenderer(m, 'c')\n"
+        "    r.render(mujoco.MjData(m))  # the context is made at the first frame\n"
         "except RenderBackendError as e:\n"
         "    print('refused:', 'MUJOCO_GL=egl' in str(e))\n"
     )

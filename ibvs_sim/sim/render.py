@@ -7,7 +7,6 @@ reflections are off (they cost 5x and add nothing to the corner features).
 
 from __future__ import annotations
 
-import contextlib
 import os
 
 import mujoco
@@ -18,6 +17,17 @@ from ibvs_sim.camera import Intrinsics
 from ibvs_sim.errors import ConfigError, RenderBackendError
 from ibvs_sim.frames import T_world_cv_from_mjcam
 from ibvs_sim.sim.backend import GL_HELP, create_gl_context
+
+#: Id of the process that created this process's first GL context (inherited by a fork).
+_GL_PID: int | None = None
+#: GL objects a forked child inherited: kept alive, never freed (their owner is the parent).
+_INHERITED: list[object] = []
+
+FORK_HELP = (
+    "this process was forked from one that had already rendered, and EGL cannot create a "
+    "context in such a child (it hangs); start worker processes with the 'forkserver' or "
+    "'spawn' method, or fork before the first frame is rendered"
+)
 
 
 def intrinsics_from_model(model: mujoco.MjModel, camera: str) -> Intrinsics:
@@ -47,6 +57,9 @@ def intrinsics_from_model(model: mujoco.MjModel, camera: str) -> Intrinsics:
 class RgbdRenderer:
     """Renders one MuJoCo camera to RGB and metric depth in a single GL pass.
 
+    The GL context is created at the first :meth:`render`, in the process that renders
+    (so objects that own a renderer can be built in a parent that forks workers).
+
     Args:
         model: Compiled model; its offscreen buffer must be at least the camera's resolution.
         camera: Name of the camera to render.
@@ -66,24 +79,12 @@ class RgbdRenderer:
         self.width, self.height = self.intrinsics.width, self.intrinsics.height
         self._gl = None
         self._ctx = None
-        self._gl = create_gl_context(self.width, self.height)
-        try:
-            self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
-        except Exception as exc:  # a context without GL functions fails here
-            self.close()
-            raise RenderBackendError(
-                f"MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} failed ({exc}); {GL_HELP}"
-            ) from None
-        RgbdRenderer.live_contexts += 1
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
-        self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
-        self._scene = mujoco.MjvScene(model, maxgeom=2000)
-        self._scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
-        self._scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
-        self._opt = mujoco.MjvOption()
-        self._cam = mujoco.MjvCamera()
-        self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
-        self._cam.fixedcamid = self.cam_id
+        self._pid = os.getpid()
+        self._closed = False
+        from mujoco import gl_context
+
+        if getattr(gl_context, "GLContext", None) is None:
+            raise RenderBackendError(f"MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}: {GL_HELP}")
         self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
         self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
         self._zbuf = np.empty((self.height, self.width), dtype=np.float32)
@@ -96,19 +97,52 @@ class RgbdRenderer:
         self._c = float(np.float32(-0.5) * c - np.float32(0.5))
         self._d = float(np.float32(-0.5) * d)
 
+    @property
+    def has_context(self) -> bool:
+        """Whether the GL context exists (it is created by the first :meth:`render`)."""
+        return self._ctx is not None
+
+    def _open_context(self) -> None:
+        """Create the GL context, in the process that renders.
+
+        Deferred to the first frame so that building a renderer (or a loop, or an
+        environment that owns one) touches no GL state: a process may build one and then
+        fork workers that each render with their own context.
+        """
+        global _GL_PID
+        if _GL_PID is not None and os.getpid() != _GL_PID:
+            self.close()
+            raise RenderBackendError(FORK_HELP)
+        model = self.model
+        # a failed context is never left to MuJoCo's noisy finalizer (sim.backend)
+        self._gl = create_gl_context(self.width, self.height)
+        try:
+            self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
+        except Exception as exc:  # a context without GL functions fails here
+            self.close()
+            raise RenderBackendError(
+                f"MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} failed ({exc}); {GL_HELP}"
+            ) from None
+        RgbdRenderer.live_contexts += 1
+        self._pid = os.getpid()
+        _GL_PID = self._pid if _GL_PID is None else _GL_PID
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
+        self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+        self._scene = mujoco.MjvScene(model, maxgeom=2000)
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+        self._opt = mujoco.MjvOption()
+        self._cam = mujoco.MjvCamera()
+        self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._cam.fixedcamid = self.cam_id
+
     def render(self, data: mujoco.MjData) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
         """Render the camera for the (forwarded) state in ``data``.
 
         Returns:
             ``(rgb, depth)``: uint8 (H, W, 3) and float32 (H, W) metres, top row first.
         """
-        if self._ctx is None:
-            raise RuntimeError("renderer is closed")
-        self._gl.make_current()
-        mujoco.mjv_updateScene(
-            self.model, data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene
-        )
-        mujoco.mjr_render(self._rect, self._scene, self._ctx)
+        self._draw(data, self._rect)
         mujoco.mjr_readPixels(self._rgb, self._zbuf, self._rect, self._ctx)
         rgb = np.flipud(self._rgb).copy()
         z = np.flipud(self._zbuf).astype(np.float64)
@@ -117,12 +151,54 @@ class RgbdRenderer:
         depth[z <= 0.0] = np.inf
         return rgb, depth
 
+    def render_rgb(self, data: mujoco.MjData, scale: float = 1.0) -> NDArray[np.uint8]:
+        """The RGB image alone (no depth read back), optionally at a smaller size.
+
+        Args:
+            data: Forwarded simulator state.
+            scale: Image size relative to the camera's resolution, in (0, 1] (the same
+                view: the viewport keeps the aspect ratio).
+
+        Returns:
+            uint8 (round(H scale), round(W scale), 3), top row first.
+        """
+        if not 0.0 < scale <= 1.0:
+            raise ConfigError(f"scale={scale!r} must be in (0, 1]")
+        w, h = round(self.width * scale), round(self.height * scale)
+        rect = mujoco.MjrRect(0, 0, w, h)
+        self._draw(data, rect)
+        rgb = np.empty((h, w, 3), dtype=np.uint8)
+        mujoco.mjr_readPixels(rgb, None, rect, self._ctx)
+        return np.flipud(rgb).copy()
+
+    def _draw(self, data: mujoco.MjData, rect: mujoco.MjrRect) -> None:
+        """Render the scene of ``data`` into ``rect`` of the offscreen buffer."""
+        if self._closed:
+            raise RuntimeError("renderer is closed")
+        if self._ctx is None:
+            self._open_context()
+        elif self._pid != os.getpid():  # a context inherited through fork is unusable
+            raise RenderBackendError(FORK_HELP)
+        self._gl.make_current()
+        mujoco.mjv_updateScene(
+            self.model, data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene
+        )
+        mujoco.mjr_render(rect, self._scene, self._ctx)
+
     def T_world_cam(self, data: mujoco.MjData) -> NDArray[np.float64]:
         """Pose (4, 4) of the OpenCV camera frame in the world for the state in ``data``."""
         return T_world_cv_from_mjcam(data.cam_xpos[self.cam_id], data.cam_xmat[self.cam_id])
 
     def close(self) -> None:
-        """Free the GL resources (idempotent)."""
+        """Free the GL resources (idempotent); a closed renderer renders no more."""
+        self._closed = True
+        if self._pid != os.getpid() and (self._ctx is not None or self._gl is not None):
+            # inherited through fork: the parent owns it, and freeing it here could hang
+            _INHERITED.append((self._gl, self._ctx))
+            if self._ctx is not None:
+                RgbdRenderer.live_contexts -= 1
+            self._gl = self._ctx = None
+            return
         if self._ctx is not None:
             if self._gl is not None:
                 self._gl.make_current()
@@ -140,6 +216,9 @@ class RgbdRenderer:
         self.close()
 
     def __del__(self) -> None:
-        # At interpreter shutdown the GL library may already be gone; nothing to report then.
-        with contextlib.suppress(Exception):
+        # At interpreter shutdown the GL library (and module globals) may already be gone;
+        # nothing to report then.
+        try:  # noqa: SIM105 (contextlib may be gone too)
             self.close()
+        except Exception:
+            pass
