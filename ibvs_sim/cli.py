@@ -28,6 +28,8 @@ EXTRA_COMMANDS: tuple[str, ...] = (
     "ibvs_sim.replay",
     "ibvs_sim.bench",
     "ibvs_sim.tracking",
+    "ibvs_sim.commands.workspace",
+    "ibvs_sim.commands.suite",
 )
 
 

@@ -1,0 +1,176 @@
+"""The generality suite: its tasks are real squares inside the bounds; the table's pass rule.
+
+Oracles: hand-computed rows for the pass rule; PnP on the task pixels (a real square seen
+from some pose reprojects exactly); the trajectory's own measured twist for the ratios.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ibvs_sim.freeflyer import pose_from_features
+from ibvs_sim.runner import run_scenario
+from ibvs_sim.scenario import load_scenario
+from ibvs_sim.suite import (
+    ACCEL_TOLERANCE,
+    SPEED_TOLERANCE,
+    builtin_suite_dir,
+    format_suite_table,
+    row_from_metrics,
+    suite_files,
+    task_row,
+)
+from ibvs_sim.tag_geometry import corners_in_tag
+
+ROOT = Path(__file__).resolve().parents[1]
+BOUNDS = (0.3, 0.3, 0.6, 0.6)
+
+
+def _row(**kw):
+    base = dict(
+        task="t",
+        controller="fampc",
+        final_error_px=0.5,
+        settle_s=2.0,
+        violation_px=0.0,
+        speeds=(0.3, 0.3),
+        accels=(0.6, 0.6),
+        bounds=BOUNDS,
+        stall=None,
+    )
+    return row_from_metrics(**{**base, **kw})
+
+
+@pytest.mark.parametrize(
+    ("change", "passed"),
+    [
+        ({}, True),  # exactly at the bounds
+        ({"final_error_px": 1.0}, False),  # converged means < 1 px
+        ({"final_error_px": float("nan")}, False),
+        ({"violation_px": 0.1}, False),
+        ({"speeds": (0.306, 0.3)}, True),  # 1.02 x 0.3
+        ({"speeds": (0.3, 0.307)}, False),  # 1.023
+        ({"accels": (0.69, 0.6)}, True),  # 1.15 x 0.6
+        ({"accels": (0.6, 0.70)}, False),  # 1.167
+        ({"stall": True}, True),  # stalling alone is reported, the rule does not use it
+    ],
+)
+def test_pass_rule_on_hand_computed_rows(change, passed) -> None:
+    r = _row(**change)
+    assert r["passed"] is passed
+    assert SPEED_TOLERANCE == 1.02 and ACCEL_TOLERANCE == 1.15
+
+
+def test_ratios_are_per_kind_of_bound() -> None:
+    r = _row(speeds=(0.15, 0.6), accels=(1.2, 0.3), bounds=(0.3, 0.2, 0.6, 0.6))
+    assert r["speed_ratio_linear"] == pytest.approx(0.5)
+    assert r["speed_ratio_angular"] == pytest.approx(3.0)
+    assert r["accel_ratio_linear"] == pytest.approx(2.0)
+    assert r["accel_ratio_angular"] == pytest.approx(0.5)
+
+
+def test_table_prints_one_line_per_run_and_the_pass_count() -> None:
+    rows = [_row(task="a"), _row(task="b", violation_px=3.0), _row(task="c", stall=False)]
+    text = format_suite_table(rows).splitlines()
+    assert text[-1] == "2 of 3 runs pass"
+    assert len(text) == 2 + 3 + 1
+    assert text[2].split()[-2] == "-" and text[4].split()[-2] == "no"
+    assert text[3].split()[-1] == "no"
+
+
+def test_suite_has_the_tasks_and_every_task_is_a_square_inside_the_bounds() -> None:
+    files = suite_files()
+    names = {f.stem for f in files}
+    assert len(names) >= 19 and {"test1", "test2", "visibility"} <= names
+    for name in ("test1", "test2", "visibility"):
+        a, b = load_scenario(name), load_scenario(builtin_suite_dir() / f"{name}.toml")
+        assert np.array_equal(a.initial_px, b.initial_px), name
+        assert np.array_equal(a.desired_px, b.desired_px), name
+    for f in files:
+        sc = load_scenario(f)
+        c, K = sc.controller, sc.intrinsics
+        obj = corners_in_tag(sc.target.side_m)
+        for px in (sc.initial_px, sc.desired_px):
+            assert np.all((px[:, 0] >= c.u_min_px) & (px[:, 0] <= c.u_max_px)), f.stem
+            assert np.all((px[:, 1] >= c.v_min_px) & (px[:, 1] <= c.v_max_px)), f.stem
+            T_cam_tag = pose_from_features(px, obj, K)
+            reproj = K.project((T_cam_tag[:3, :3] @ obj.T).T + T_cam_tag[:3, 3])
+            # generated tasks are written to 0.01 px, the paper's to 1 px
+            tol = 1.5 if f.stem in ("test1", "test2", "visibility", "noise_test1") else 0.02
+            assert np.abs(reproj - px).max() < tol, f.stem
+
+
+def test_generated_task_files_are_up_to_date() -> None:
+    r = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "tools" / "make_suite_task.py"),
+            "--check",
+            "--out",
+            str(builtin_suite_dir()),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert r.returncode == 0, r.stderr
+
+
+def test_a_suite_row_matches_the_trajectory() -> None:
+    path = builtin_suite_dir() / "rot_p090.toml"
+    sc = load_scenario(path)
+    tr = run_scenario(sc, "fampc", oracle=True, duration_s=6.0)
+    row = task_row(tr, sc, "rot_p090")
+    tw = tr.twist_measured
+    acc = np.diff(tw, axis=0) / np.diff(tr.t)[:, None]
+    c = sc.controller
+    assert row["speed_ratio_linear"] == pytest.approx(np.abs(tw[:, :3]).max() / c.v_max)
+    assert row["speed_ratio_angular"] == pytest.approx(np.abs(tw[:, 3:]).max() / c.w_max)
+    assert row["accel_ratio_linear"] == pytest.approx(np.abs(acc[:, :3]).max() / c.a_lin_max)
+    assert row["accel_ratio_angular"] == pytest.approx(np.abs(acc[:, 3:]).max() / c.a_ang_max)
+    e = np.linalg.norm(tr.features_true - tr.desired, axis=2).mean(axis=1)
+    assert row["converged"] == (e[tr.t >= tr.t[-1] - 0.5].mean() < 1.0)
+
+
+def test_cli_suite_on_a_subset(tmp_path) -> None:
+    args = [
+        "suite",
+        "--tasks",
+        "test2",
+        "rot_m090",
+        "--controllers",
+        "fampc",
+        "mpc-h",
+        "--oracle",
+        "--json",
+        "--workers",
+        "2",
+    ]
+    r = subprocess.run(
+        [sys.executable, "-m", "ibvs_sim.cli", *args], capture_output=True, text=True, timeout=600
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = json.loads(r.stdout)
+    assert out["runs"] == 4 and len(out["rows"]) == 4
+    assert [(x["task"], x["controller"]) for x in out["rows"]] == [
+        ("test2", "fampc"),
+        ("test2", "mpc-h"),
+        ("rot_m090", "fampc"),
+        ("rot_m090", "mpc-h"),
+    ]
+    assert out["passed"] == sum(x["passed"] for x in out["rows"])
+    # test2 is the paper's small start: every MPC passes it
+    assert all(x["passed"] for x in out["rows"] if x["task"] == "test2")
+    text = subprocess.run(
+        [sys.executable, "-m", "ibvs_sim.cli", "suite", "--tasks", "nope"],
+        capture_output=True,
+        text=True,
+    )
+    assert text.returncode == 2 and "unknown suite task" in text.stderr
+    assert len(text.stderr.strip().splitlines()) == 1

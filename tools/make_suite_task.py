@@ -1,0 +1,292 @@
+"""Write the generality suite's tasks: pixel coordinates projected from real camera poses.
+
+Every task's ``initial_px`` (and, when the goal is not Table 3's, ``desired_px``) is the
+exact pinhole projection of the four corners of a square tag of the scenario's side
+(:func:`ibvs_sim.tag_geometry.corners_in_tag`) seen from a camera pose chosen relative to
+the tag, so each task is consistent with a real square. A pose is given, in the tag frame,
+as in :func:`ibvs_sim.workspace.viewing_pose` (the optical axis through the tag centre):
+
+* ``scale``: the tag's size in the image relative to Table 3's goal (the camera sits at
+  depth ``Z* / scale``, ``Z* = fx side / 120 px``), or ``depth_m`` directly;
+* ``roll_deg``: rotation of the camera about its optical axis (0: the goal's orientation;
+  the tag appears turned by ``-roll`` in the image);
+* ``tilt_deg``, ``direction_deg``: the optical axis tilted from the tag normal, the camera
+  displaced toward that side of the tag (a perspective, trapezoid view);
+* ``center_px``: where the tag centre appears (the camera is translated in its own x-y
+  plane), or ``near = (bound, px)``: the tag pushed until its outermost corner is ``px``
+  inside that output bound (``left``, ``right``, ``top``, ``bottom``).
+
+Every corner must lie inside the output bounds (``[controller]`` defaults); the tool
+refuses a task otherwise. Run from the repository root:
+
+    python tools/make_suite_task.py [--out scenarios/suite] [--only NAME ...] [--check]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ibvs_sim.camera import PAPER_INTRINSICS
+from ibvs_sim.control.config import ControllerConfig
+from ibvs_sim.frames import inv_T, make_T, transform_points
+from ibvs_sim.scenario import load_scenario
+from ibvs_sim.tag_geometry import corners_in_tag
+from ibvs_sim.workspace import viewing_pose
+
+SIDE_M = 0.065
+#: Table 3's goal: a 120 px square centred on the principal point, seen upright.
+GOAL_PX = [[380.0, 300.0], [380.0, 180.0], [260.0, 180.0], [260.0, 300.0]]
+GOAL_DEPTH_M = PAPER_INTRINSICS.fx * SIDE_M / 120.0
+
+
+@dataclass(frozen=True)
+class View:
+    """A camera pose relative to the tag (see the module docstring)."""
+
+    scale: float = 1.0
+    depth_m: float | None = None
+    roll_deg: float = 0.0
+    tilt_deg: float = 0.0
+    direction_deg: float = 0.0
+    center_px: tuple[float, float] = (320.0, 240.0)
+    near: tuple[str, float] | None = None
+
+
+@dataclass(frozen=True)
+class Task:
+    """One suite task: a start view, a goal view (None: Table 3's goal) and sensor changes."""
+
+    name: str
+    description: str
+    start: View
+    goal: View | None = None
+    sensor: dict[str, float | int] = field(default_factory=dict)
+    duration_s: float = 12.0
+    features_from: str | None = None
+
+
+def project_view(view: View, side_m: float = SIDE_M) -> np.ndarray:
+    """Pixels (4, 2) of the tag corners p1..p4 seen from ``view``."""
+    K = PAPER_INTRINSICS
+    depth = view.depth_m if view.depth_m is not None else GOAL_DEPTH_M / view.scale
+    T_tag_cam0 = viewing_pose(depth, view.roll_deg, view.tilt_deg, view.direction_deg)
+    corners = corners_in_tag(side_m)
+
+    def pixels(center: tuple[float, float]) -> np.ndarray:
+        x = (center[0] - K.cx) * depth / K.fx
+        y = (center[1] - K.cy) * depth / K.fy
+        T_tag_cam = T_tag_cam0 @ make_T(np.eye(3), [-x, -y, 0.0])
+        return K.project(transform_points(inv_T(T_tag_cam), corners))
+
+    if view.near is None:
+        return pixels(view.center_px)
+    bound, inside = view.near
+    c = ControllerConfig()
+
+    def gap(p: np.ndarray) -> float:
+        """Signed px to move the tag so its outermost corner is ``inside`` from the bound."""
+        return {
+            "left": c.u_min_px + inside - p[:, 0].min(),
+            "right": c.u_max_px - inside - p[:, 0].max(),
+            "top": c.v_min_px + inside - p[:, 1].min(),
+            "bottom": c.v_max_px - inside - p[:, 1].max(),
+        }[bound]
+
+    if bound not in ("left", "right", "top", "bottom"):
+        raise SystemExit(f"make_suite_task: near bound {bound!r} is not left/right/top/bottom")
+    axis = 0 if bound in ("left", "right") else 1
+    center = np.array([K.cx, K.cy])
+    p = pixels(tuple(center))
+    for _ in range(6):  # the shift changes the perspective slightly: a few fixed-point passes
+        center[axis] += gap(p)
+        p = pixels(tuple(center))
+    return p
+
+
+def check_inside(name: str, px: np.ndarray) -> None:
+    """Refuse pixels outside the default output bounds."""
+    c = ControllerConfig()
+    ok = (
+        (px[:, 0] >= c.u_min_px)
+        & (px[:, 0] <= c.u_max_px)
+        & (px[:, 1] >= c.v_min_px)
+        & (px[:, 1] <= c.v_max_px)
+    )
+    if not ok.all():
+        raise SystemExit(
+            f"make_suite_task: task {name}: corners {np.round(px, 1).tolist()} "
+            "leave the output bounds; choose another view"
+        )
+
+
+def _px(a: np.ndarray) -> str:
+    return "[" + ", ".join(f"[{u:.2f}, {v:.2f}]" for u, v in a) + "]"
+
+
+def task_toml(task: Task) -> str:
+    """The scenario file text of a task (set-up, controller and IK: the defaults)."""
+    if task.features_from:
+        sc = load_scenario(task.features_from)
+        start, goal = sc.initial_px, sc.desired_px
+    else:
+        start = project_view(task.start)
+        goal = np.array(GOAL_PX) if task.goal is None else project_view(task.goal)
+    check_inside(task.name, start)
+    check_inside(task.name, goal)
+    lines = [
+        "# Generated by tools/make_suite_task.py from camera poses relative to a square tag;",
+        "# edit the task there and regenerate. Set-up, controller and IK: the defaults.",
+        f"# start: {task.features_from or task.start}",
+        f"# goal: {task.features_from or task.goal or 'Table 3'}",
+        f'name = "{task.name}"',
+        f'description = "{task.description}"',
+        f"duration_s = {task.duration_s}",
+        "",
+        "[features]",
+        "# p1..p4 = the tag's bottom-right, top-right, top-left, bottom-left corners (px)",
+        f"initial_px = {_px(start)}",
+        f"desired_px = {_px(goal)}",
+        "",
+        "[target]",
+        f"side_m = {SIDE_M}",
+    ]
+    if task.sensor:
+        lines += ["", "[sensor]"] + [f"{k} = {v}" for k, v in task.sensor.items()]
+    return "\n".join(lines) + "\n"
+
+
+def builtin_task_toml(name: str) -> str:
+    """A suite entry with a built-in scenario's features (set-up etc.: the defaults)."""
+    sc = load_scenario(name)
+    return (
+        "\n".join(
+            [
+                f"# Features of the built-in scenario {name} (tools/make_suite_task.py).",
+                f'name = "{name}"',
+                f'description = "{sc.description}"',
+                f"duration_s = {sc.duration_s}",
+                "",
+                "[features]",
+                f"initial_px = {_px(sc.initial_px)}",
+                f"desired_px = {_px(sc.desired_px)}",
+                "",
+                "[target]",
+                f"side_m = {sc.target.side_m}",
+            ]
+        )
+        + "\n"
+    )
+
+
+HEAVY = {"pixel_noise_px": 1.0, "drop_probability": 0.2, "latency_steps": 3}
+
+TASKS: tuple[Task, ...] = (
+    Task("rot_p045", "45 deg about the optical axis", View(roll_deg=45.0)),
+    Task("rot_p090", "90 deg about the optical axis", View(roll_deg=90.0)),
+    Task("rot_p135", "135 deg about the optical axis", View(roll_deg=135.0)),
+    Task("rot_p170", "170 deg about the optical axis", View(roll_deg=170.0)),
+    Task("rot_p180", "180 deg about the optical axis", View(roll_deg=180.0)),
+    Task("rot_m090", "-90 deg about the optical axis", View(roll_deg=-90.0)),
+    Task("rot_m170", "-170 deg about the optical axis", View(roll_deg=-170.0)),
+    Task("scale_050", "the tag at half the goal size", View(scale=0.5, roll_deg=10.0)),
+    Task("scale_160", "the tag at 1.6 times the goal size", View(scale=1.6, roll_deg=-10.0)),
+    Task(
+        "near_left",
+        "start 15 px inside the left bound",
+        View(scale=0.8, roll_deg=20.0, near=("left", 15.0)),
+    ),
+    Task(
+        "near_right",
+        "start 15 px inside the right bound",
+        View(scale=0.8, roll_deg=-30.0, near=("right", 15.0)),
+    ),
+    Task(
+        "near_top",
+        "start 15 px inside the top bound",
+        View(scale=0.9, roll_deg=40.0, near=("top", 15.0)),
+    ),
+    Task(
+        "near_bottom",
+        "start 15 px inside the bottom bound",
+        View(scale=0.9, roll_deg=-60.0, near=("bottom", 15.0)),
+    ),
+    Task(
+        "goal_offcentre",
+        "goal square shifted 100 px right",
+        View(scale=0.9, roll_deg=30.0),
+        goal=View(center_px=(420.0, 240.0)),
+    ),
+    Task(
+        "goal_perspective",
+        "perspective (trapezoid) goal, 25 deg tilt",
+        View(scale=0.9, roll_deg=-40.0),
+        goal=View(depth_m=0.25, tilt_deg=25.0, direction_deg=90.0),
+    ),
+    Task(
+        "tilt_060_30",
+        "60 deg about the optical axis with a 30 deg tilt",
+        View(roll_deg=60.0, tilt_deg=30.0, direction_deg=90.0),
+    ),
+    Task(
+        "tilt_m120_25",
+        "-120 deg with a 25 deg tilt, smaller and off-centre",
+        View(
+            scale=0.75,
+            roll_deg=-120.0,
+            tilt_deg=25.0,
+            direction_deg=225.0,
+            center_px=(250.0, 290.0),
+        ),
+    ),
+    Task(
+        "noise_rot090",
+        "90 deg with 1 px noise, 20 % dropped frames, 3 periods latency",
+        View(roll_deg=90.0),
+        sensor=HEAVY,
+    ),
+    Task(
+        "noise_test1",
+        "Test 1's features with 1 px noise, 20 % drops, 3 periods latency",
+        View(),
+        sensor=HEAVY,
+        features_from="test1",
+    ),
+)
+BUILTIN = ("test1", "test2", "visibility")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="scenarios/suite", help="folder of the task files")
+    ap.add_argument("--only", nargs="+", default=None, metavar="NAME", help="only these tasks")
+    ap.add_argument("--check", action="store_true", help="verify the files instead of writing")
+    a = ap.parse_args(argv)
+    texts = {t.name: task_toml(t) for t in TASKS}
+    texts |= {n: builtin_task_toml(n) for n in BUILTIN}
+    names = a.only or list(texts)
+    out = Path(a.out)
+    bad = []
+    for n in names:
+        if n not in texts:
+            raise SystemExit(f"make_suite_task: unknown task {n!r}; known: {', '.join(texts)}")
+        p = out / f"{n}.toml"
+        if a.check:
+            if not p.exists() or p.read_text() != texts[n]:
+                bad.append(n)
+        else:
+            out.mkdir(parents=True, exist_ok=True)
+            p.write_text(texts[n])
+    if bad:
+        print(f"out of date: {', '.join(bad)}", file=sys.stderr)
+        return 1
+    print(f"{'checked' if a.check else 'wrote'} {len(names)} tasks in {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
