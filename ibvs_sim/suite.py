@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from ibvs_sim.errors import ScenarioError
+from ibvs_sim.errors import IbvsSimError, ScenarioError
 from ibvs_sim.scenario import Scenario, load_scenario
 from ibvs_sim.trajectory import Trajectory
 
@@ -126,6 +126,24 @@ def row_from_metrics(
     return row
 
 
+def error_row(task: str, controller: str, message: str) -> dict[str, Any]:
+    """The row of a task that could not run (``error`` holds why); it does not pass."""
+    nan = float("nan")
+    row = row_from_metrics(
+        task=task,
+        controller=controller,
+        final_error_px=nan,
+        settle_s=nan,
+        violation_px=nan,
+        speeds=(nan, nan),
+        accels=(nan, nan),
+        bounds=(1.0, 1.0, 1.0, 1.0),
+        stall=None,
+    )
+    row["error"] = message
+    return row
+
+
 def passes(row: dict[str, Any]) -> bool:
     """The pass rule of the module docstring on one row."""
     return bool(
@@ -150,8 +168,11 @@ def run_task(
     from ibvs_sim.runner import run_scenario
 
     sc = load_scenario(path)
-    tr = run_scenario(sc, controller, oracle=True if oracle else None, duration_s=duration_s)
     name = Path(path).stem
+    try:
+        tr = run_scenario(sc, controller, oracle=True if oracle else None, duration_s=duration_s)
+    except IbvsSimError as exc:  # e.g. the start is out of the arm's reach: a failed row
+        return error_row(name, controller, str(exc))
     if plots:
         from ibvs_sim.plots import save_run_plots
 
@@ -227,6 +248,10 @@ def format_suite_table(rows: Sequence[dict[str, Any]]) -> str:
     )
     lines = [head, "-" * len(head)]
     for r in rows:
+        if r.get("error"):
+            msg = r["error"] if len(r["error"]) <= 90 else r["error"][:87] + "..."
+            lines.append(f"{r['task']:<24} {r['controller']:<10} not run: {msg}")
+            continue
         lines.append(
             f"{r['task']:<24} {r['controller']:<10} {_yn(r['converged']):>4} "
             f"{_f(r['final_error_px'], '8.2f')} {_f(r['settle_s'], '8.2f')} "

@@ -210,14 +210,16 @@ def solve_batch(
     q = np.array(q0, dtype=float)
     err = np.full(q.shape[0], np.inf)
     active = np.ones(q.shape[0], dtype=bool)
-    for _ in range(iterations):
+    for it in range(iterations):
         idx = np.flatnonzero(active)
         if idx.size == 0:
             break
         fr = fk_chain(q[idx])
         e = _pose_error(fr, T_base_cam[idx])
+        prev = err[idx]
         err[idx] = np.linalg.norm(e, axis=1)
-        done = err[idx] < 1e-10
+        # converged, or (after a few steps) stuck far from the pose: out of reach from here
+        done = (err[idx] < 1e-10) | ((it >= 8) & (err[idx] > 1e-4) & (err[idx] > 0.5 * prev))
         active[idx[done]] = False
         idx, e, fr = idx[~done], e[~done], fr[~done]
         if idx.size == 0:
@@ -292,22 +294,31 @@ def find_branches(
     q_range: NDArray[np.float64],
     n_seeds: int = 48,
     rng_seed: int = 0,
+    fast: bool = False,
 ) -> list[NDArray[np.float64]]:
     """The distinct IK solutions of one camera pose, each with joints wrapped to (-pi, pi].
 
     The solution from ``q_seed`` (unwrapped) comes first when it exists; the others come
-    from ``n_seeds`` random seeds, deduplicated modulo 2 pi.
+    from ``n_seeds`` random seeds, deduplicated modulo 2 pi. ``fast`` solves them with
+    :func:`solve_batch` instead of ``solve_joint_angles``.
     """
     out: list[NDArray[np.float64]] = []
     seeds = [] if q_seed is None else [np.asarray(q_seed, dtype=float)]
     rng = np.random.default_rng(rng_seed)
     seeds += list(rng.uniform(-np.pi, np.pi, size=(n_seeds, 6)))
     bounds = (float(q_range[:, 0].max()), float(q_range[:, 1].min()))
+    if fast:
+        qs, errs = solve_batch(np.repeat(T_base_cam[None], len(seeds), 0), np.array(seeds), q_range)
     for k, s in enumerate(seeds):
-        try:
-            q = solve_joint_angles(T_base_cam, s, q_bounds=bounds)
-        except ScenarioError:
-            continue
+        if fast:
+            if errs[k] > REACH_TOL:
+                continue
+            q = qs[k]
+        else:
+            try:
+                q = solve_joint_angles(T_base_cam, s, q_bounds=bounds)
+            except ScenarioError:
+                continue
         if k > 0 or q_seed is None:
             q = _wrap(q)
         if all(np.abs(_wrap(q - o)).max() > 1e-3 for o in out):
@@ -359,7 +370,7 @@ def analyse_workspace(
     r0 = grid.rolls_deg.index(0.0)
     root_T = targets[0, 0, c0, r0]
     if branches is None:
-        branches = find_branches(root_T, q_seed, q_range)
+        branches = find_branches(root_T, q_seed, q_range, fast=not exact)
     res = WorkspaceResult(grid, np.asarray(T_world_tag, dtype=float), float(depths[c0]), threshold)
     _, nT, nC, nR = grid.shape
     steps = nT + nC - 1 + nR - 1
@@ -529,14 +540,22 @@ def measured_envelope(
 
     Good means reachable with manipulability >= ``factor`` x threshold, in every direction.
     Searches boxes whose depth range contains the reference depth; returns the one with the
-    most grid points (``max_tilt_deg`` is NaN when not even the reference depth is good).
+    most grid points (``max_tilt_deg`` is NaN when not even the reference depth is good)
+    and, in ``by_tilt``, ``[max tilt, min depth, max depth]`` of the box for each tilt.
     """
     g = res.grid
     good = bm.reachable & (np.nan_to_num(bm.manipulability) >= factor * res.threshold)
     col = good.all(axis=(0, 3))  # (tilts, depths): good for every direction and roll
     d = np.asarray(g.depths_m)
     c0 = int(np.argmin(np.abs(d - res.ref_depth_m)))
-    best = {"min_depth_m": np.nan, "max_depth_m": np.nan, "max_tilt_deg": np.nan, "points": 0}
+    best: dict = {
+        "min_depth_m": np.nan,
+        "max_depth_m": np.nan,
+        "max_tilt_deg": np.nan,
+        "points": 0,
+        "by_tilt": [],
+    }
+    by_tilt = []
     for b in range(len(g.tilts_deg)):
         ok_d = col[: b + 1].all(axis=0)
         if not ok_d[c0]:
@@ -547,6 +566,8 @@ def measured_envelope(
         hi = c0
         while hi < len(d) - 1 and ok_d[hi + 1]:
             hi += 1
+        by_tilt.append([float(g.tilts_deg[b]), float(d[lo]), float(d[hi])])
+        best["by_tilt"] = list(by_tilt)
         pts = (b + 1) * (hi - lo + 1)
         if pts >= best["points"]:
             best = {
@@ -554,5 +575,6 @@ def measured_envelope(
                 "max_depth_m": float(d[hi]),
                 "max_tilt_deg": float(g.tilts_deg[b]),
                 "points": pts,
+                "by_tilt": list(by_tilt),
             }
     return best

@@ -21,6 +21,7 @@ from ibvs_sim.suite import (
     ACCEL_TOLERANCE,
     SPEED_TOLERANCE,
     builtin_suite_dir,
+    error_row,
     format_suite_table,
     row_from_metrics,
     suite_files,
@@ -65,6 +66,13 @@ def test_pass_rule_on_hand_computed_rows(change, passed) -> None:
     r = _row(**change)
     assert r["passed"] is passed
     assert SPEED_TOLERANCE == 1.02 and ACCEL_TOLERANCE == 1.15
+
+
+def test_a_task_that_cannot_run_is_a_failed_row_with_its_reason() -> None:
+    r = error_row("far", "fampc", "the camera pose at [1, 0, 0] m is out of the UR3's reach")
+    assert not r["passed"] and not r["converged"] and "reach" in r["error"]
+    lines = format_suite_table([r, _row()]).splitlines()
+    assert "not run: the camera pose" in lines[2] and lines[-1] == "1 of 2 runs pass"
 
 
 def test_ratios_are_per_kind_of_bound() -> None:

@@ -1,36 +1,39 @@
 """Search the tag placement whose viewing poses the UR3 reaches best.
 
-The robot base stays at the world origin. The tag sits on a stand facing the robot: its
-centre at horizontal distance ``r`` (m) from the base axis along the azimuth of the
-current default set-up, at height ``h`` (m) above the table top, its face tilted by
-``beta`` (deg) toward the base about the tag's own x axis (``beta = 0``: flat on the
-table, in the default in-plane orientation). Each placement is scored on the envelope
-"depth 0.15-0.45 m, every rotation about the optical axis, tilt <= 30 deg in eight
-directions" (:mod:`ibvs_sim.workspace`) over every IK branch: first the fraction of the
-envelope reachable with manipulability >= 2x the IK's threshold, then the smallest
-manipulability there. A coarse grid is searched first, then a finer grid around the best.
+The robot base stays at the world origin. By the base joint's symmetry (its range is
++-2 pi) only the tag's distance ``x`` (m, along the world x axis), height ``z`` (m above
+the table top) and the direction of its face matter: the face normal is tilted by
+``elev`` (deg) from the vertical toward the azimuth ``az`` (deg; 180: facing the base).
+The tag frame is ``Rz(az) Ry(elev) Rz(-90 deg)`` (flat and upright seen from a camera
+above it at ``elev = 0``). Each placement is scored on the envelope "depth 0.15-0.45 m,
+every rotation about the optical axis, tilt <= 30 deg in eight directions"
+(:mod:`ibvs_sim.workspace`, continuation only) over every IK branch, where a pose is
+*good* when it is reachable with manipulability >= 2x the IK's threshold: first the size
+(grid points of depth x tilt) of the largest fully good box "depth range around the goal's
+depth, every roll, every direction, tilt <= t" (:func:`ibvs_sim.workspace.measured_envelope`),
+then the good fraction of the whole envelope. The search is SciPy's
+differential evolution (seeded, so the result is reproducible).
 
-    python tools/choose_setup.py [--workers 2] [--json]
+The optimum is rounded (1 mm, 0.1 deg) and the tag's in-plane turn chosen by
+:func:`choose_in_plane_yaw`; the IK seed is the branch's solution of the reference pose.
+
+    python tools/choose_setup.py [--workers 2] [--maxiter 12] [--json]
+    python tools/choose_setup.py --only 0.543 0.042 36.2 209.6   # skip the search
 """
 
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
-import math
 import sys
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import differential_evolution
 from scipy.spatial.transform import Rotation
 
 from ibvs_sim import workspace as ws
 from ibvs_sim.frames import make_T
 from ibvs_sim.ik import IkConfig
-from ibvs_sim.progress import ProgressBar
-from ibvs_sim.scenario import TargetConfig
 
 #: The scoring envelope (coarser in roll than the analysis' default, eight directions).
 SEARCH_GRID = ws.WorkspaceGrid(
@@ -39,87 +42,132 @@ SEARCH_GRID = ws.WorkspaceGrid(
     tilts_deg=(0.0, 15.0, 30.0),
     directions_deg=tuple(np.arange(0.0, 359.0, 45.0)),
 )
-FLAT = TargetConfig()
-AZIMUTH = math.atan2(FLAT.position_m[1], FLAT.position_m[0])
+#: Search bounds: x (m), z (m), elev (deg), az (deg).
+BOUNDS = [(0.15, 0.65), (0.0, 0.45), (0.0, 90.0), (0.0, 360.0)]
+THRESHOLD = IkConfig().manipulability_threshold
 
 
-@dataclass(frozen=True)
-class Placement:
-    """A tag placement: distance ``r`` (m), height ``h`` (m), stand tilt ``beta`` (deg)."""
-
-    r: float
-    h: float
-    beta: float
-
-    def T_world_tag(self) -> np.ndarray:
-        R_flat = Rotation.from_euler("xyz", FLAT.rpy_deg, degrees=True).as_matrix()
-        R = R_flat @ Rotation.from_euler("x", self.beta, degrees=True).as_matrix()
-        p = [self.r * math.cos(AZIMUTH), self.r * math.sin(AZIMUTH), self.h]
-        return make_T(R, p)
-
-    def rpy_deg(self) -> list[float]:
-        return Rotation.from_matrix(self.T_world_tag()[:3, :3]).as_euler("xyz", degrees=True)
+def tag_pose(x: float, z: float, elev: float, az: float, psi: float = -90.0) -> np.ndarray:
+    """``T_world_tag`` (4, 4) of a placement; ``psi`` (deg) turns the tag in its plane."""
+    R = Rotation.from_euler("ZYZ", [az, elev, psi], degrees=True).as_matrix()
+    return make_T(R, [x, 0.0, z])
 
 
-def score(pl: Placement) -> dict:
-    """Best branch's envelope coverage for one placement."""
-    thr = IkConfig().manipulability_threshold
+def choose_in_plane_yaw(p: np.ndarray, q_root: np.ndarray) -> dict:
+    """The tag's in-plane turn ``psi`` (deg) for a placement ``(x, z, elev, az)``.
+
+    It does not change the envelope (every roll is in it). It is chosen so that Test 2's
+    initial camera yaw (world, fixed-axis x-y-z) equals Table 4's -1.648 rad: the roots
+    of that equation on a 1 deg scan, refined by Brent's method; among them the one whose
+    Test 1, Test 2 and visibility starts have the largest smallest manipulability.
+    """
+    from scipy.optimize import brentq
+
+    from ibvs_sim.scenario import load_scenario
+    from ibvs_sim.setup_pose import camera_pose_for_features, solve_joint_angles
+
+    t2 = load_scenario("test2")
+    T_tag_cam2 = camera_pose_for_features(t2, t2.initial_px)
+
+    def yaw_err(psi: float) -> float:
+        R = (tag_pose(*p, psi=psi) @ T_tag_cam2)[:3, :3]
+        e = Rotation.from_matrix(R).as_euler("xyz")[2] + 1.648
+        return (e + np.pi) % (2 * np.pi) - np.pi
+
+    grid = np.arange(-180.0, 180.0, 1.0)
+    vals = np.array([yaw_err(g) for g in grid])
+    roots = [
+        brentq(yaw_err, a, b)
+        for a, b, va, vb in zip(grid[:-1], grid[1:], vals[:-1], vals[1:], strict=True)
+        if va * vb < 0 and abs(va - vb) < 1.0
+    ]
+    q_range = ws.model_joint_ranges()
+    best: dict = {"psi": None, "min_start_manipulability": -1.0}
+    for psi in roots:
+        T = tag_pose(*p, psi=psi)
+        seeds = ws.find_branches(T @ ws.viewing_pose(0.2, 0, 0, 0), q_root, q_range, n_seeds=0)
+        if not seeds:
+            continue
+        ms = []
+        for name in ("test1", "test2", "visibility"):
+            sc = load_scenario(name)
+            try:
+                q = solve_joint_angles(T @ camera_pose_for_features(sc, sc.initial_px), seeds[0])
+            except Exception:
+                ms.append(0.0)
+                continue
+            ms.append(float(ws.manipulability_batch(ws.camera_body_jacobian(ws.fk_chain(q)))[0]))
+        if min(ms) > best["min_start_manipulability"]:
+            best = {
+                "psi": float(psi),
+                "min_start_manipulability": min(ms),
+                "q_seed": seeds[0].round(2).tolist(),
+            }
+    return best
+
+
+def score(p: np.ndarray) -> dict:
+    """Best branch's envelope coverage for one placement ``(x, z, elev, az)``."""
     res = ws.analyse_workspace(
-        pl.T_world_tag(), None, grid=SEARCH_GRID, threshold=thr, ref_depth_m=0.25, exact=False
+        tag_pose(*p), None, grid=SEARCH_GRID, threshold=THRESHOLD, ref_depth_m=0.2, exact=False
     )
     env = ws.envelope_mask(res.grid, 0.45, 30.0, 0.15)
-    best = {"good": -1.0, "min_manipulability": -1.0}
+    best = {"box_points": 0, "good": 0.0, "q_root": None}
     for bm in res.branches:
         s = ws.branch_summary(res, bm, env)
-        m = -1.0 if math.isnan(s["min_manipulability"]) else s["min_manipulability"]
-        if (s["good"], m) > (best["good"], best["min_manipulability"]):
-            best = {**s, "min_manipulability": m, "q_root": bm.q_root.round(4).tolist()}
-    return {"r": pl.r, "h": pl.h, "beta": pl.beta, **best}
+        box = ws.measured_envelope(res, bm)
+        if (box["points"], s["good"]) > (best["box_points"], best["good"]):
+            best = {
+                **s,
+                "box_points": int(box["points"]),
+                "box": box,
+                "q_root": bm.q_root.round(4).tolist(),
+            }
+    return {"x": float(p[0]), "z": float(p[1]), "elev": float(p[2]), "az": float(p[3]), **best}
 
 
-def search(placements: list[Placement], workers: int, label: str) -> list[dict]:
-    bar = ProgressBar(label)
-    out = []
-    with ProcessPoolExecutor(workers) as ex:
-        for i, row in enumerate(ex.map(score, placements), 1):
-            out.append(row)
-            bar(i, len(placements))
-    return out
+def objective(p: np.ndarray) -> float:
+    s = score(p)
+    return -(s["box_points"] + s["good"])
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--maxiter", type=int, default=12)
+    ap.add_argument("--popsize", type=int, default=8)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--only", nargs=4, type=float, default=None, metavar=("X", "Z", "ELEV", "AZ"))
     a = ap.parse_args(argv)
-    coarse = [
-        Placement(r, h, b)
-        for r, h, b in itertools.product(
-            np.arange(0.15, 0.451, 0.05), np.arange(0.0, 0.351, 0.05), np.arange(0, 91, 15)
-        )
-    ]
-    rows = search(coarse, a.workers, "coarse")
-    key = lambda d: (round(d["good"], 6), d["min_manipulability"])  # noqa: E731
-    top = max(rows, key=key)
-    fine = [
-        Placement(round(top["r"] + dr, 4), round(max(top["h"] + dh, 0.0), 4), top["beta"] + db)
-        for dr, dh, db in itertools.product(
-            (-0.025, 0.0, 0.025), (-0.025, 0.0, 0.025), (-7.5, 0.0, 7.5)
-        )
-    ]
-    rows_f = search(fine, a.workers, "fine")
-    best = max([*rows_f, top], key=key)
-    pl = Placement(best["r"], best["h"], best["beta"])
-    T = pl.T_world_tag()
-    best["position_m"] = T[:3, 3].round(4).tolist()
-    best["rpy_deg"] = np.round(pl.rpy_deg(), 3).tolist()
-    ranked = sorted(rows + rows_f, key=key, reverse=True)[:10]
-    if a.json:
-        print(json.dumps({"best": best, "top10": ranked}))
+    if a.only is not None:
+        from types import SimpleNamespace
+
+        sol = SimpleNamespace(x=np.array(a.only), nfev=0)
     else:
-        for row in ranked:
-            print(row)
-        print("best:", best)
+        sol = differential_evolution(
+            objective,
+            BOUNDS,
+            seed=0,
+            maxiter=a.maxiter,
+            popsize=a.popsize,
+            tol=1e-4,
+            polish=False,
+            workers=a.workers,
+            updating="deferred",
+            disp=not a.json,
+        )
+    x = np.array([round(float(v), n) for v, n in zip(sol.x, (3, 3, 1, 1), strict=True)])
+    best = score(x)
+    yaw = choose_in_plane_yaw(x, np.array(best["q_root"]))
+    best |= yaw
+    T = tag_pose(*x, psi=yaw["psi"])
+    best["position_m"] = T[:3, 3].round(4).tolist()
+    best["rpy_deg"] = (
+        Rotation.from_matrix(T[:3, :3]).as_euler("xyz", degrees=True).round(3).tolist()
+    )
+    best["evaluations"] = int(sol.nfev)
+    best["optimum"] = sol.x.tolist()
+    print(json.dumps(best) if a.json else best)
     return 0
 
 

@@ -150,6 +150,10 @@ def format_report(info: dict[str, Any]) -> str:
             f"{f(r['envelope_min_margin_rad'], '14.2f')}  {box}"
         )
     lines.append("* the scenario's branch (from robot.q_seed); q_root per branch in --json")
+    if info["branches"]:
+        spans = info["branches"][0]["good_box"]["by_tilt"]
+        text = "; ".join(f"tilt <= {t:g} deg: depth {a:.2f}-{b:.2f} m" for t, a, b in spans)
+        lines.append("scenario's branch, good at every roll and direction: " + (text or "nowhere"))
     return "\n".join(lines)
 
 
