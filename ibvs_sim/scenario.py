@@ -46,8 +46,8 @@ class TargetConfig:
     """
 
     side_m: float = 0.065
-    position_m: tuple[float, float, float] = (0.425, 0.075, 0.004)
-    rpy_deg: tuple[float, float, float] = (0.0, 0.0, -87.534)
+    position_m: tuple[float, float, float] = (0.543, 0.0, 0.042)
+    rpy_deg: tuple[float, float, float] = (31.576, 18.702, -87.951)
     motion: TargetMotionConfig = field(default_factory=TargetMotionConfig)
 
 
@@ -79,7 +79,7 @@ class RobotConfig:
             pick the arm's branch (elbow up, wrist down).
     """
 
-    q_seed: tuple[float, ...] = (3.0, -1.2, 1.3, -1.7, -1.57, -0.1)
+    q_seed: tuple[float, ...] = (0.05, -1.93, -1.86, -0.34, 1.84, 0.19)
 
 
 @dataclass(frozen=True)
