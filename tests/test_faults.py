@@ -11,6 +11,7 @@ from ibvs_sim.errors import ConfigError
 from ibvs_sim.faults import Fault, inject_faults
 from ibvs_sim.runner import ServoLoop
 from ibvs_sim.scenario import load_scenario
+from ibvs_sim.setup_pose import target_pose
 from ibvs_sim.sim.ur3 import joint_ranges, joint_speed_limits
 
 TS = 0.04
@@ -72,7 +73,9 @@ def test_invalid_depth_is_reported_and_recovered(kind: str, oracle: bool) -> Non
 
 
 def test_tag_leaving_the_image_and_coming_back() -> None:
-    f = Fault("tag_shift", 1.0, 1.6, shift_m=(0.25, 0.0, 0.0))
+    # 0.25 m along the tag's own x axis, in its plane: ~480 px at the goal's 0.2 m depth
+    shift = target_pose(load_scenario("test2").target)[:3, :3] @ np.array([0.25, 0.0, 0.0])
+    f = Fault("tag_shift", 1.0, 1.6, shift_m=tuple(shift))
     tr = _run([f], dur=6.0)
     w = _window(tr, f)
     assert np.all(tr.detection_status[w] != "ok")

@@ -106,13 +106,15 @@ def test_fampc_keeps_the_moving_tag_in_view_and_tracks_it(tracked) -> None:
     assert m.in_view and m.visibility_violation_px == 0.0 and m.min_image_margin_px > 50
     assert m.samples == round((15.0 - start) / 0.04)
     assert m.mean_error_px < 8.0 and m.p95_error_px < 12.0
-    # the camera followed: seeing the centred goal square, its optical centre stands
-    # straight above the tag's centre, before the motion and after it
+    # the camera followed: seeing the centred goal square, its optical centre stands on
+    # the tag's normal through the tag's centre, before the motion and after it
     assert mean_pixel_error(tr.features_true[-1:], tr.desired)[0] < 3.0
     cam = tr.T_world_cam[:, :3, 3]
     k = int(np.searchsorted(tr.t, start))
     for i in (k, -1):
-        assert np.linalg.norm(cam[i, :2] - tag[i, :2]) < 0.01
+        R, p = tr.T_world_tag[i, :3, :3], tr.T_world_tag[i, :3, 3]
+        cam_in_tag = R.T @ (cam[i] - p)
+        assert np.linalg.norm(cam_in_tag[:2]) < 0.01 and cam_in_tag[2] > 0.1
     assert np.linalg.norm(tag[-1, :2] - tag[k, :2]) > 0.08
 
 

@@ -40,6 +40,8 @@ def test_wheel_ships_assets_and_scenarios(wheel: Path) -> None:
     assert "ibvs_sim/assets/tag36h11_id0.png" in names
     assert any(n.startswith("ibvs_sim/assets/") and n.endswith(".xml") for n in names)
     assert any(n.startswith("ibvs_sim/scenarios/") and n.endswith(".toml") for n in names)
+    suite = [n for n in names if n.startswith("ibvs_sim/scenarios/suite/") and n.endswith(".toml")]
+    assert len(suite) == len(list((REPO / "scenarios" / "suite").glob("*.toml"))) >= 19
     assert not any(n.startswith(("tests/", "tools/")) for n in names)
 
 

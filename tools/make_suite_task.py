@@ -230,7 +230,7 @@ TASKS: tuple[Task, ...] = (
     Task(
         "tilt_060_30",
         "60 deg about the optical axis with a 30 deg tilt",
-        View(roll_deg=60.0, tilt_deg=30.0, direction_deg=90.0),
+        View(roll_deg=60.0, tilt_deg=30.0, direction_deg=180.0),
     ),
     Task(
         "tilt_m120_25",
