@@ -68,7 +68,7 @@ class IkConfig:
     position_limit_gain: float = 0.95
     solver: str = "daqp"
     fd_step: float = 1e-6
-    manipulability_floor: float = 0.0075
+    manipulability_floor: float = 0.0125
 
     def __post_init__(self) -> None:
         for name in ("tracking_gain", "manipulability_threshold", "fd_step"):

@@ -16,11 +16,8 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import fields
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from ibvs_sim.errors import IbvsSimError, ScenarioError
 from ibvs_sim.scenario import Scenario, load_scenario
@@ -58,15 +55,9 @@ def suite_files(folder: str | Path | None = None) -> list[Path]:
     return out
 
 
-def stalled(tr: Trajectory) -> bool | None:
-    """Whether a run stalled, or None when the trajectory has no stall field."""
-    names = [f.name for f in fields(tr) if "stall" in f.name]
-    if not names:
-        return None
-    v = np.asarray(getattr(tr, names[0]))
-    if v.dtype.kind in "US":
-        return bool(np.any((v != "") & (v != "no") & (v != "ok")))
-    return bool(np.any(v.astype(bool)))
+def stalled(tr: Trajectory) -> bool:
+    """Whether a run stalled (:mod:`ibvs_sim.stall`)."""
+    return tr.stalled
 
 
 def task_row(tr: Trajectory, scenario: Scenario, task: str) -> dict[str, Any]:
