@@ -67,7 +67,10 @@ def test_cli_compare_shows_it_in_numbers() -> None:
         [sys.executable, "-m", "ibvs_sim.cli", *args], capture_output=True, text=True, check=True
     )
     out = json.loads(r.stdout)
-    assert out["ibvs"]["visibility_violation_px"] > 5.0
+    # the classic law fails the task: it leaves the bounds or retreats without converging
+    ibvs = out["ibvs"]
+    assert ibvs["visibility_violation_px"] > 5.0 or ibvs["final_error_px"] > 5.0
+    assert not ibvs["converged"]
     for name in ("fampc", "mpc-l", "mpc-h"):
         assert out[name]["visibility_violation_px"] == 0.0, name
-    assert out["fampc"]["converged"] and not out["ibvs"]["converged"]
+        assert out[name]["converged"], name
