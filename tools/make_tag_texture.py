@@ -1,9 +1,12 @@
 """Generate the AprilTag 36h11 texture used by the target (``assets/tag36h11_id0.png``).
 
-The PNG holds the 8x8-cell marker (6x6 data cells inside a one-cell black border) with a
-one-cell white margin around it: 10x10 cells in all. The tag's *side length* in this
-project is the side of the black square (8 cells), which is what the detector's corners
-span; the textured face is therefore ``10/8`` of the side.
+The marker comes from AprilTag's own tag36h11 code word and bit layout
+(:mod:`ibvs_sim.vision.tag36h11`), upright, so the simulated tag equals an officially
+printed one. The PNG holds the 8x8-cell marker (6x6 data cells inside a one-cell black
+border) with a one-cell white margin around it: 10x10 cells in all. The tag's *side
+length* in this project is the side of the black square (8 cells), which is what the
+detector's corners span; the textured face is therefore ``10/8`` of the side. Row 0 of
+the PNG is the top of the upright tag, which the target maps to the tag frame's +y.
 
 Usage:
     python tools/make_tag_texture.py [--id 0] [--cell-px 80] [--out assets/tag36h11_id0.png]
@@ -18,14 +21,15 @@ import cv2
 import numpy as np
 
 from ibvs_sim.tag_geometry import MARKER_CELLS, TEXTURE_CELLS
+from ibvs_sim.vision.tag36h11 import canonical_marker
 
 
 def make_texture(tag_id: int = 0, cell_px: int = 80) -> np.ndarray:
     """Return the texture as a grayscale uint8 image (TEXTURE_CELLS * cell_px square)."""
-    dic = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
-    marker = cv2.aruco.generateImageMarker(dic, tag_id, MARKER_CELLS * cell_px, borderBits=1)
-    pad = (TEXTURE_CELLS - MARKER_CELLS) // 2 * cell_px
-    return cv2.copyMakeBorder(marker, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=255)
+    cells = np.ones((TEXTURE_CELLS, TEXTURE_CELLS), dtype=np.uint8) * 255
+    pad = (TEXTURE_CELLS - MARKER_CELLS) // 2
+    cells[pad : pad + MARKER_CELLS, pad : pad + MARKER_CELLS] = 255 * canonical_marker(tag_id)
+    return np.kron(cells, np.ones((cell_px, cell_px), dtype=np.uint8))
 
 
 def main() -> None:

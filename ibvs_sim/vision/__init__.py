@@ -2,8 +2,10 @@
 
 Public API:
     * :func:`detect_tag`, :class:`TagDetector`, :class:`DetectorOptions`: detection.
+    * :data:`BACKENDS`: the tag decoders ("opencv", "apriltag3").
+    * :class:`TagTracker`: detection in a window around the predicted corners.
     * :class:`TagDetection`, :data:`STATUSES`: the result value (corners p1..p4 = the
-      marker's bottom-right, top-right, top-left, bottom-left corner).
+      upright canonical marker's bottom-right, top-right, top-left, bottom-left corner).
     * :class:`DepthOptions`: the corner-depth plane fit.
     * :class:`NoiseConfig`, :func:`apply_noise`, :func:`add_depth_image_noise`: sensor noise.
     * :class:`FeatureSource`, :class:`RenderedFeatureSource`, :class:`OracleFeatureSource`:
@@ -14,14 +16,17 @@ from __future__ import annotations
 
 from typing import Any
 
+from ibvs_sim.vision.backends import BACKENDS
 from ibvs_sim.vision.depth import DepthOptions
 from ibvs_sim.vision.detector import DetectorOptions, TagDetector, detect_tag
 from ibvs_sim.vision.noise import NoiseConfig, add_depth_image_noise, apply_noise
 from ibvs_sim.vision.result import FEATURE_NAMES, STATUSES, Status, TagDetection
+from ibvs_sim.vision.tracking import TagTracker
 
 _SOURCES = ("FeatureSource", "OracleFeatureSource", "RenderedFeatureSource")
 
 __all__ = [
+    "BACKENDS",
     "FEATURE_NAMES",
     "STATUSES",
     "DepthOptions",
@@ -33,6 +38,7 @@ __all__ = [
     "Status",
     "TagDetection",
     "TagDetector",
+    "TagTracker",
     "add_depth_image_noise",
     "apply_noise",
     "detect_tag",

@@ -15,6 +15,7 @@ is nearer.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,6 +23,23 @@ from numpy.typing import NDArray
 from ibvs_sim.camera import Intrinsics
 from ibvs_sim.errors import ConfigError
 from ibvs_sim.vision.robust import NEXT, PREV, median
+
+
+class DepthImage(Protocol):
+    """A planar depth image (H, W), m, read only where indexed.
+
+    A numpy array is one; so is a renderer's lazily converted depth buffer. The depth
+    stage reads it only as ``depth.shape`` and ``depth[v, u]`` with integer index arrays.
+    """
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """``(H, W)``."""
+        ...
+
+    def __getitem__(self, index: Any) -> Any:
+        """Depths (m) at integer pixel index arrays ``(v, u)``."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -196,7 +214,7 @@ def _lmeds_plane(A: NDArray, z: NDArray, n_candidates: int) -> NDArray[np.float6
 
 
 def fit_tag_plane(
-    depth: NDArray, corners_px: NDArray, intrinsics: Intrinsics, options: DepthOptions
+    depth: DepthImage, corners_px: NDArray, intrinsics: Intrinsics, options: DepthOptions
 ) -> PlaneFit:
     """Fit the tag plane to the valid depth pixels inside the tag, trimming outliers.
 
@@ -275,7 +293,7 @@ class Occlusion:
 
 
 def _near_fraction(
-    depth: NDArray,
+    depth: DepthImage,
     uu: NDArray,
     vv: NDArray,
     intrinsics: Intrinsics,
@@ -304,7 +322,7 @@ def _near_fraction(
 
 
 def check_occlusion(
-    depth: NDArray,
+    depth: DepthImage,
     corners_px: NDArray,
     intrinsics: Intrinsics,
     plane: PlaneFit,

@@ -2,23 +2,28 @@
 
 Pipeline of :meth:`TagDetector.detect`:
 
-1. OpenCV's ArUco detector (AprilTag 36h11 dictionary) decodes the tag and gives its
-   corners in the canonical TL, TR, BR, BL order, refined by ``cornerSubPix`` (or the
-   method named by ``DetectorOptions.refinement``).
-2. With ``refinement="edges"`` (the default) the corners are re-located as intersections of
+1. A backend (:mod:`ibvs_sim.vision.backends`: OpenCV's ArUco detector, or the AprilTag 3
+   reference detector) decodes the tag and gives its four corners. With a window hint
+   (``near``: the predicted corners, see :class:`ibvs_sim.vision.tracking.TagTracker`) it
+   searches only a window around them and falls back to the full frame when the tag is
+   not found well inside that window.
+2. The tag's rotation is read from its data cells against AprilTag's canonical bitmap
+   (:mod:`ibvs_sim.vision.orientation`), so the corner order does not depend on how a
+   backend's dictionary stores the code.
+3. With ``refinement="edges"`` (the default) the corners are re-located as intersections of
    lines fitted to the four edges (:mod:`ibvs_sim.vision.edges`): about 0.01 px error on
-   clean renders, against about 0.2 px for ``cornerSubPix`` alone. The edge fit runs for
-   every method, as a check.
-3. A plane fitted to the depth pixels inside the tag gives each corner's depth on its ray
-   (:mod:`ibvs_sim.vision.depth`).
-4. Each corner is trusted only if it is at least ``border_margin_px`` inside the image,
-   both its edges are straight and well supported, the refined and the detector's corner
+   clean renders. The edge fit runs for every method, as a check.
+4. A plane fitted to the depth pixels inside the tag gives each corner's depth on its ray
+   (:mod:`ibvs_sim.vision.depth`); only the depth pixels the fit and the occlusion test
+   sample are read.
+5. Each corner is trusted only if it is at least ``border_margin_px`` inside the image,
+   both its edges are straight and well supported, the refined and the backend's corner
    agree, no occluder is in front of it in the depth image and, when the tag side is
    known, the 3D side lengths match it.
 
 Corners come back in the feature order p1..p4 (bottom-right, top-right, top-left,
-bottom-left of the marker, see :mod:`ibvs_sim.vision.result`), whatever the tag's in-plane
-rotation in the image.
+bottom-left of the upright canonical marker, see :mod:`ibvs_sim.vision.result`), whatever
+the tag's in-plane rotation in the image.
 """
 
 from __future__ import annotations
@@ -34,25 +39,24 @@ from numpy.typing import NDArray
 
 from ibvs_sim.camera import Intrinsics
 from ibvs_sim.errors import ConfigError
-from ibvs_sim.vision.depth import DepthOptions, check_occlusion, fit_tag_plane
+from ibvs_sim.tag_geometry import MARKER_CELLS
+from ibvs_sim.vision.backends import (
+    APRILTAG3_REFINEMENTS,
+    BACKENDS,
+    N_IDS,
+    OPENCV_REFINEMENTS,
+    AprilTag3Finder,
+    OpenCvFinder,
+    QuadFinder,
+)
+from ibvs_sim.vision.depth import DepthImage, DepthOptions, check_occlusion, fit_tag_plane
 from ibvs_sim.vision.edges import EdgeFit, refine_corners_by_edges
-from ibvs_sim.vision.result import OPENCV_TO_FEATURE, TagDetection
+from ibvs_sim.vision.orientation import orient_quad, reference_bits
+from ibvs_sim.vision.result import APRILTAG_TO_FEATURE, TagDetection
 from ibvs_sim.vision.robust import NEXT, PREV
 
-#: ``DetectorOptions.refinement`` choices and OpenCV's refinement method behind each.
-REFINEMENTS: dict[str, int] = {
-    "edges": cv2.aruco.CORNER_REFINE_SUBPIX,
-    "subpix": cv2.aruco.CORNER_REFINE_SUBPIX,
-    "contour": cv2.aruco.CORNER_REFINE_CONTOUR,
-    "apriltag": cv2.aruco.CORNER_REFINE_APRILTAG,
-    "none": cv2.aruco.CORNER_REFINE_NONE,
-}
-
-_DICTIONARY = cv2.aruco.DICT_APRILTAG_36h11
-
-
-def _dictionary_size() -> int:
-    return int(cv2.aruco.getPredefinedDictionary(_DICTIONARY).bytesList.shape[0])
+#: ``DetectorOptions.refinement`` choices (OpenCV's method behind each for "opencv").
+REFINEMENTS = OPENCV_REFINEMENTS
 
 
 @dataclass(frozen=True)
@@ -61,32 +65,43 @@ class DetectorOptions:
 
     Attributes:
         tag_id: AprilTag 36h11 id to look for.
-        refinement: Corner refinement: "edges" (``cornerSubPix``, then edge-line
-            intersection), or OpenCV's "subpix", "contour", "apriltag", "none".
-        subpix_win_size: ``cornerRefinementWinSize`` (px, half window).
+        backend: Tag decoder, a key of :data:`ibvs_sim.vision.backends.BACKENDS`:
+            "opencv" (OpenCV ArUco) or "apriltag3" (AprilTag 3 via pupil-apriltags).
+        refinement: Corner refinement: "edges" (the backend's corners, then edge-line
+            intersection), "none" (the backend's corners), or for "opencv" also OpenCV's
+            "subpix", "contour", "apriltag".
+        subpix_win_size: ``cornerRefinementWinSize`` (px, half window; "opencv").
         subpix_relative_win_size: ``relativeCornerRefinmentWinSize``: OpenCV caps the
             window at this fraction of a marker cell.
         subpix_max_iterations: ``cornerRefinementMaxIterations``.
         subpix_min_accuracy: ``cornerRefinementMinAccuracy`` (px).
+        apriltag_quad_decimate: AprilTag 3's ``quad_decimate`` ("apriltag3"; 1 = the
+            quad search runs at full resolution).
         edge_half_width_px: Longest half-length of an edge profile (px).
         border_margin_px: A corner closer than this to the image border is not trusted.
-        max_refine_shift_px: Largest allowed distance between OpenCV's corner and the
-            edge-line corner (px); larger means a cut or occluded corner.
+        max_refine_shift_px: Largest allowed distance between the backend's corner and
+            the edge-line corner (px); larger means a cut or occluded corner.
         max_edge_rms_px: Largest RMS distance of edge points from their fitted line (px).
         min_edge_inlier_fraction: Fewest edge inliers, as a fraction of the profiles a
             side should have had.
         tag_side_m: Side of the black square (m); when given, the 3D side lengths from
             corners and depths must match it.
         side_tolerance: Largest relative error of a 3D side length.
+        window_pad_sides: Half the extra size of the search window around the predicted
+            corners, in tag sides (the window is their bounding box grown by this much,
+            and by ``window_pad_px``, on every side).
+        window_pad_px: Extra growth of the window (px).
         depth: Plane-fit and occlusion settings.
     """
 
     tag_id: int = 0
+    backend: str = "opencv"
     refinement: str = "edges"
     subpix_win_size: int = 5
     subpix_relative_win_size: float = 0.3
     subpix_max_iterations: int = 30
     subpix_min_accuracy: float = 0.01
+    apriltag_quad_decimate: float = 1.0
     edge_half_width_px: int = 4
     border_margin_px: float = 3.0
     max_refine_shift_px: float = 1.5
@@ -94,14 +109,21 @@ class DetectorOptions:
     min_edge_inlier_fraction: float = 0.6
     tag_side_m: float | None = None
     side_tolerance: float = 0.05
+    window_pad_sides: float = 0.3
+    window_pad_px: float = 12.0
     depth: DepthOptions = field(default_factory=DepthOptions)
 
     def __post_init__(self) -> None:
-        n_ids = _dictionary_size()
-        if int(self.tag_id) != self.tag_id or not 0 <= self.tag_id < n_ids:
-            raise ConfigError(f"tag_id={self.tag_id!r} must be an integer in [0, {n_ids - 1}]")
-        if self.refinement not in REFINEMENTS:
-            raise ConfigError(f"refinement={self.refinement!r} is not one of {sorted(REFINEMENTS)}")
+        if int(self.tag_id) != self.tag_id or not 0 <= self.tag_id < N_IDS:
+            raise ConfigError(f"tag_id={self.tag_id!r} must be an integer in [0, {N_IDS - 1}]")
+        if self.backend not in BACKENDS:
+            raise ConfigError(f"backend={self.backend!r} is not one of {sorted(BACKENDS)}")
+        allowed = REFINEMENTS if self.backend == "opencv" else APRILTAG3_REFINEMENTS
+        if self.refinement not in allowed:
+            raise ConfigError(
+                f"refinement={self.refinement!r} is not one of {sorted(allowed)} "
+                f"for backend {self.backend!r}"
+            )
         for name in ("subpix_win_size", "subpix_max_iterations", "edge_half_width_px"):
             val = getattr(self, name)
             if int(val) != val or val < 1:
@@ -118,8 +140,14 @@ class DetectorOptions:
             val = getattr(self, name)
             if not np.isfinite(val) or val <= 0:
                 raise ConfigError(f"DetectorOptions.{name}={val!r} must be a positive number")
-        if not np.isfinite(self.border_margin_px) or self.border_margin_px < 0:
-            raise ConfigError(f"border_margin_px={self.border_margin_px!r} must be >= 0")
+        if not np.isfinite(self.apriltag_quad_decimate) or self.apriltag_quad_decimate < 1:
+            raise ConfigError(
+                f"apriltag_quad_decimate={self.apriltag_quad_decimate!r} must be a number >= 1"
+            )
+        for name in ("border_margin_px", "window_pad_sides", "window_pad_px"):
+            val = getattr(self, name)
+            if not np.isfinite(val) or val < 0:
+                raise ConfigError(f"DetectorOptions.{name}={val!r} must be a number >= 0")
         if not 0.0 <= self.min_edge_inlier_fraction <= 1.0:
             raise ConfigError(
                 f"min_edge_inlier_fraction={self.min_edge_inlier_fraction!r} must be in [0, 1]"
@@ -132,14 +160,25 @@ class DetectorOptions:
             raise ConfigError(f"depth={self.depth!r} must be a DepthOptions")
 
 
-def _feature(k_cv: int) -> str:
-    """Name ``p<i>`` of the feature at OpenCV corner index ``k_cv``."""
-    return f"p{OPENCV_TO_FEATURE.index(int(k_cv)) + 1}"
+def _feature(k: int) -> str:
+    """Name ``p<i>`` of feature index ``k``."""
+    return f"p{int(k) + 1}"
 
 
-def _edge(k_cv: int) -> str:
-    """Name ``p<i>-p<j>`` of the edge from OpenCV corner ``k_cv`` to the next one."""
-    return f"{_feature(k_cv)}-{_feature(NEXT[k_cv])}"
+def _edge(k: int) -> str:
+    """Name ``p<i>-p<j>`` of the edge from feature ``k`` to the next one."""
+    return f"{_feature(k)}-{_feature(NEXT[k])}"
+
+
+@dataclass(frozen=True)
+class _Found:
+    """A decoded tag: corners p1..p4 (4, 2) in full-image px, the gray crop they were
+    found in and the crop's top-left pixel ``(u0, v0)``."""
+
+    corners: NDArray[np.float64]
+    gray: NDArray[np.uint8]
+    offset: NDArray[np.float64]
+    windowed: bool
 
 
 class TagDetector:
@@ -147,50 +186,127 @@ class TagDetector:
 
     Args:
         options: Detector settings.
+
+    Raises:
+        ConfigError: The backend is not available (pupil-apriltags not installed).
+
+    Attributes:
+        last_windowed: Whether the latest :meth:`detect` found the tag inside its search
+            window (False: full frame, or not found).
     """
 
     def __init__(self, options: DetectorOptions | None = None) -> None:
         self.options = options if options is not None else DetectorOptions()
         o = self.options
-        params = cv2.aruco.DetectorParameters()
-        params.cornerRefinementMethod = REFINEMENTS[o.refinement]
-        params.cornerRefinementWinSize = int(o.subpix_win_size)
-        params.relativeCornerRefinmentWinSize = float(o.subpix_relative_win_size)
-        params.cornerRefinementMaxIterations = int(o.subpix_max_iterations)
-        params.cornerRefinementMinAccuracy = float(o.subpix_min_accuracy)
-        # Decode tags touching the border too; the border margin check flags them.
-        params.minDistanceToBorder = 0
-        self._aruco = cv2.aruco.ArucoDetector(
-            cv2.aruco.getPredefinedDictionary(_DICTIONARY), params
-        )
+        self._finder: QuadFinder
+        if o.backend == "apriltag3":
+            self._finder = AprilTag3Finder(o.tag_id, o.apriltag_quad_decimate)
+        else:
+            self._finder = OpenCvFinder(
+                o.tag_id,
+                o.refinement,
+                o.subpix_win_size,
+                o.subpix_relative_win_size,
+                o.subpix_max_iterations,
+                o.subpix_min_accuracy,
+            )
+        self._bits = reference_bits(o.tag_id)
+        self.last_windowed = False
 
     def find_corners(self, gray: NDArray[np.uint8]) -> NDArray[np.float64] | None:
-        """OpenCV's corners (4, 2) of the tag, TL, TR, BR, BL, px; None if not decoded.
+        """The backend's corners p1..p4 (4, 2) of the tag in ``gray``, px; None if not found.
 
-        When the id is decoded more than once, the largest instance is taken.
+        Ordered by the canonical bitmap (the backend's own order for ids whose code word
+        is not known here). When the id is decoded more than once, the largest instance
+        is taken.
         """
-        corners, ids, _ = self._aruco.detectMarkers(gray)
-        if ids is None:
+        found = self._find_in(gray, np.zeros(2))
+        return None if found is None else found.corners
+
+    def _find_in(self, gray: NDArray[np.uint8], offset: NDArray) -> _Found | None:
+        """Decode the tag in ``gray`` (a crop at ``offset``); corners in full-image px."""
+        hit = self._finder.find(gray)
+        if hit is None:
             return None
-        found = [
-            c.reshape(4, 2)
-            for c, i in zip(corners, ids.ravel(), strict=True)
-            if i == self.options.tag_id
-        ]
-        if not found:
+        quad, native = hit
+        order = native
+        if self._bits is not None:
+            orient = orient_quad(gray, quad, self._bits)
+            if not orient.ok:
+                return None
+            order = orient.order
+        corners = quad[np.asarray(order)[list(APRILTAG_TO_FEATURE)]] + offset
+        return _Found(corners, gray, np.asarray(offset, dtype=float), False)
+
+    def _window(self, near: NDArray, shape: tuple[int, int]) -> tuple[int, int, int, int] | None:
+        """Search window ``(u0, v0, u1, v1)`` (exclusive ends) around corners ``near``."""
+        q = np.asarray(near, dtype=float).reshape(-1, 2)
+        if not np.all(np.isfinite(q)):
             return None
-        return max(found, key=lambda q: cv2.contourArea(q.astype(np.float32))).astype(float)
+        o = self.options
+        side = float(np.max(np.linalg.norm(q[NEXT] - q, axis=1))) if len(q) == 4 else 0.0
+        pad = o.window_pad_sides * side + o.window_pad_px
+        h, w = shape
+        u0 = max(0, int(np.floor(q[:, 0].min() - pad)))
+        v0 = max(0, int(np.floor(q[:, 1].min() - pad)))
+        u1 = min(w, int(np.ceil(q[:, 0].max() + pad)) + 1)
+        v1 = min(h, int(np.ceil(q[:, 1].max() + pad)) + 1)
+        if u1 - u0 < 16 or v1 - v0 < 16:
+            return None
+        if (u1 - u0) * (v1 - v0) > 0.5 * h * w:
+            return None  # no cheaper than the full frame
+        return u0, v0, u1, v1
+
+    def _inside_window(
+        self, corners: NDArray, box: tuple[int, int, int, int], shape: tuple[int, int]
+    ) -> bool:
+        """Whether the tag, its white margin and its edge profiles lie inside the window.
+
+        Where the window ends at the image border the full frame has no more pixels, so
+        no margin is needed there.
+        """
+        u0, v0, u1, v1 = box
+        h, w = shape
+        side = float(np.min(np.linalg.norm(corners[NEXT] - corners, axis=1)))
+        need = side / MARKER_CELLS + self.options.edge_half_width_px + 2.0
+        lo = corners.min(axis=0)
+        hi = corners.max(axis=0)
+        return bool(
+            (u0 == 0 or lo[0] - u0 >= need)
+            and (v0 == 0 or lo[1] - v0 >= need)
+            and (u1 == w or u1 - 1 - hi[0] >= need)
+            and (v1 == h or v1 - 1 - hi[1] >= need)
+        )
+
+    def _locate(self, image: NDArray[np.uint8], near: NDArray | None) -> _Found | None:
+        """Decode the tag: in the window around ``near`` first, then in the full frame."""
+        shape = image.shape[:2]
+        box = None if near is None else self._window(near, shape)
+        if box is not None:
+            u0, v0, u1, v1 = box
+            gray = _gray(image[v0:v1, u0:u1])
+            found = self._find_in(gray, np.array([u0, v0], dtype=float))
+            if found is not None and self._inside_window(found.corners, box, shape):
+                return dataclasses.replace(found, windowed=True)
+        return self._find_in(_gray(image), np.zeros(2))
 
     def detect(
-        self, image: NDArray[np.uint8], depth: NDArray | None, intrinsics: Intrinsics
+        self,
+        image: NDArray[np.uint8],
+        depth: DepthImage | None,
+        intrinsics: Intrinsics,
+        near: NDArray | None = None,
     ) -> TagDetection:
         """Detect the tag and measure its four corner features.
 
         Args:
             image: RGB (H, W, 3) or grayscale (H, W) uint8 image, top row first.
             depth: Planar depth image (H, W), m (NaN/inf/0 where unknown), registered to
-                ``image``; None gives status "depth_invalid" for an otherwise good tag.
+                ``image``: an array or any :class:`~ibvs_sim.vision.depth.DepthImage`;
+                None gives status "depth_invalid" for an otherwise good tag.
             intrinsics: Camera intrinsics of ``image``.
+            near: Where the corners are expected (N, 2) px, e.g. the previous frame's:
+                the tag is searched in a window around them first. None: full frame.
 
         Returns:
             The measurement; see :data:`ibvs_sim.vision.result.STATUSES`.
@@ -199,18 +315,27 @@ class TagDetector:
             ConfigError: Image or depth shape does not match the intrinsics.
         """
         o = self.options
-        gray = _to_gray(image, intrinsics)
-        if depth is not None and np.shape(depth) != gray.shape:
+        image = np.asarray(image)
+        _check_image(image, intrinsics)
+        shape = image.shape[:2]
+        if depth is not None and not hasattr(depth, "shape"):
+            depth = np.asarray(depth)
+        if depth is not None and tuple(getattr(depth, "shape", ())) != shape:
             raise ConfigError(
-                f"depth image shape {np.shape(depth)} differs from the image {gray.shape}"
+                f"depth image shape {getattr(depth, 'shape', None)} differs from the image {shape}"
             )
-        cv_corners = self.find_corners(gray)
-        if cv_corners is None:
+        found = self._locate(image, near)
+        self.last_windowed = found is not None and found.windowed
+        if found is None:
             return TagDetection.empty("not_found", o.tag_id, f"tag id {o.tag_id} not decoded")
-        fit = refine_corners_by_edges(gray, cv_corners, max_half_width=o.edge_half_width_px)
-        corners = fit.corners if o.refinement == "edges" else cv_corners
+        raw = found.corners
+        fit = refine_corners_by_edges(
+            found.gray, raw - found.offset, max_half_width=o.edge_half_width_px
+        )
+        fit = dataclasses.replace(fit, corners=fit.corners + found.offset)
+        corners = fit.corners if o.refinement == "edges" else raw
 
-        bad_image, reasons = self._check_image_evidence(fit, cv_corners, corners, intrinsics)
+        bad_image, reasons = self._check_image_evidence(fit, raw, corners, intrinsics)
         depths, bad_depth, depth_reasons, depth_detail = self._measure_depth(
             depth, corners, intrinsics
         )
@@ -222,12 +347,11 @@ class TagDetector:
         else:
             status = "ok"
         notes = [*dict.fromkeys(reasons + depth_reasons), *([depth_detail] if depth_detail else [])]
-        order = list(OPENCV_TO_FEATURE)
         return TagDetection(
             status=status,
-            corners_px=corners[order],
-            depths=depths[order],
-            corner_ok=ok[order],
+            corners_px=corners,
+            depths=depths,
+            corner_ok=ok,
             tag_id=o.tag_id,
             detail="; ".join(notes),
         )
@@ -262,7 +386,7 @@ class TagDetector:
         return bad, reasons
 
     def _measure_depth(
-        self, depth: NDArray | None, corners: NDArray, intrinsics: Intrinsics
+        self, depth: DepthImage | None, corners: NDArray, intrinsics: Intrinsics
     ) -> tuple[NDArray[np.float64], NDArray[np.bool_], list[str], str]:
         """Corner depths (4,), untrusted corners (4,) with reasons, and why depth failed.
 
@@ -303,8 +427,9 @@ class TagDetector:
         return depths, bad, reasons, ""
 
 
-def _to_gray(image: NDArray, intrinsics: Intrinsics) -> NDArray[np.uint8]:
-    img = np.asarray(image)
+def _check_image(image: NDArray, intrinsics: Intrinsics) -> None:
+    """Raise ConfigError unless ``image`` is a uint8 (H, W) or (H, W, 3) of the intrinsics' size."""
+    img = image
     if img.shape[:2] != (intrinsics.height, intrinsics.width):
         raise ConfigError(
             f"image shape {img.shape} does not match the intrinsics "
@@ -312,11 +437,15 @@ def _to_gray(image: NDArray, intrinsics: Intrinsics) -> NDArray[np.uint8]:
         )
     if img.dtype != np.uint8:
         raise ConfigError(f"image dtype {img.dtype} must be uint8")
-    if img.ndim == 2:
-        return img
-    if img.ndim == 3 and img.shape[2] == 3:
-        return cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
-    raise ConfigError(f"image shape {img.shape} must be (H, W) or (H, W, 3)")
+    if not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] == 3)):
+        raise ConfigError(f"image shape {img.shape} must be (H, W) or (H, W, 3)")
+
+
+def _gray(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    """Grayscale of an RGB (H, W, 3) or gray (H, W) uint8 image or crop (contiguous)."""
+    if image.ndim == 2:
+        return np.ascontiguousarray(image)
+    return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
 
 
 @functools.lru_cache(maxsize=16)
@@ -324,14 +453,18 @@ def _cached_detector(options: DetectorOptions) -> TagDetector:
     return TagDetector(options)
 
 
-_OPTION_NAMES = frozenset(f.name for f in dataclasses.fields(DetectorOptions)) - {"tag_id"}
+_OPTION_NAMES = frozenset(f.name for f in dataclasses.fields(DetectorOptions)) - {
+    "tag_id",
+    "backend",
+}
 
 
 def detect_tag(
     rgb: NDArray[np.uint8],
-    depth: NDArray | None,
+    depth: DepthImage | None,
     intrinsics: Intrinsics,
     tag_id: int = 0,
+    backend: str = "opencv",
     **options: Any,
 ) -> TagDetection:
     """Detect AprilTag 36h11 ``tag_id`` and measure its corners p1..p4 and their depths.
@@ -344,6 +477,8 @@ def detect_tag(
         depth: Registered planar depth image (H, W), m.
         intrinsics: Camera intrinsics.
         tag_id: Tag id to look for.
+        backend: "opencv" (OpenCV ArUco) or "apriltag3" (AprilTag 3 through
+            pupil-apriltags, the optional extra ``ibvs_sim[apriltag]``).
         **options: Any :class:`DetectorOptions` field except ``tag_id``.
 
     Returns:
@@ -351,13 +486,14 @@ def detect_tag(
         ``.corners_px`` (4, 2) and ``.depths`` (4,), in the order p1..p4.
 
     Raises:
-        ConfigError: Unknown or invalid option, or image shapes not matching.
+        ConfigError: Unknown or invalid option, image shapes not matching, or the
+            "apriltag3" backend asked for without pupil-apriltags installed.
     """
     unknown = set(options) - _OPTION_NAMES
     if unknown:
         raise ConfigError(
             f"unknown detector option(s) {sorted(unknown)}; valid: {sorted(_OPTION_NAMES)}"
         )
-    return _cached_detector(DetectorOptions(tag_id=tag_id, **options)).detect(
+    return _cached_detector(DetectorOptions(tag_id=tag_id, backend=backend, **options)).detect(
         rgb, depth, intrinsics
     )

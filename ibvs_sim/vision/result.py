@@ -1,9 +1,10 @@
 """The value every feature measurement returns: corners, depths and a status.
 
-Feature order p1..p4 is the marker's canonical bottom-right, top-right, top-left and
-bottom-left corner (indices 2, 1, 0, 3 of OpenCV's TL, TR, BR, BL order). Seen upright,
-p1 is at the bottom right of the image, so the paper's desired features (380, 300),
-(380, 180), (260, 180), (260, 300) are p1..p4 in this order.
+Feature order p1..p4 is the bottom-right, top-right, top-left and bottom-left corner of
+the upright canonical tag36h11 marker (AprilTag's corner indices 1, 2, 3, 0; AprilTag
+lists bottom-left, bottom-right, top-right, top-left). Seen upright, p1 is at the bottom
+right of the image, so the paper's desired features (380, 300), (380, 180), (260, 180),
+(260, 300) are p1..p4 in this order.
 """
 
 from __future__ import annotations
@@ -29,8 +30,8 @@ STATUSES: dict[str, str] = {
     "dropped": "the sensor delivered no frame",
 }
 
-#: Position in OpenCV's corner order (TL, TR, BR, BL) of each feature p1..p4.
-OPENCV_TO_FEATURE: tuple[int, int, int, int] = (2, 1, 0, 3)
+#: Position in AprilTag's corner order (BL, BR, TR, TL) of each feature p1..p4.
+APRILTAG_TO_FEATURE: tuple[int, int, int, int] = (1, 2, 3, 0)
 #: Names of p1..p4 on the canonical marker.
 FEATURE_NAMES = CORNER_NAMES
 

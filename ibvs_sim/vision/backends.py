@@ -1,0 +1,154 @@
+"""Tag finders: decode one AprilTag 36h11 id in a grayscale image and return its quad.
+
+Two backends, one interface (:class:`QuadFinder`):
+
+* ``"opencv"``: OpenCV's ArUco detector with its ``DICT_APRILTAG_36h11`` dictionary,
+  corners refined by OpenCV's ``cornerSubPix`` (or the method ``refinement`` names).
+* ``"apriltag3"``: the AprilTag 3 reference detector through ``pupil-apriltags`` (the
+  optional extra ``ibvs_sim[apriltag]``). AprilTag puts the centre of the top-left pixel
+  at (0.5, 0.5); its corners are shifted by -0.5 px into the OpenCV convention used
+  everywhere here (centre of the top-left pixel at (0, 0)).
+
+Each finder returns the corners in the OpenCV pixel convention together with the order
+the backend believes is the marker's bottom-left, bottom-right, top-right, top-left
+(AprilTag's order); the detector checks that order against the canonical bitmap.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from ibvs_sim.errors import ConfigError
+
+#: Detector backends (``DetectorOptions.backend``), with what each is.
+BACKENDS: dict[str, str] = {
+    "opencv": "OpenCV ArUco, DICT_APRILTAG_36h11",
+    "apriltag3": "AprilTag 3 reference detector (pupil-apriltags)",
+}
+
+#: ``DetectorOptions.refinement`` choices and OpenCV's refinement method behind each.
+OPENCV_REFINEMENTS: dict[str, int] = {
+    "edges": cv2.aruco.CORNER_REFINE_SUBPIX,
+    "subpix": cv2.aruco.CORNER_REFINE_SUBPIX,
+    "contour": cv2.aruco.CORNER_REFINE_CONTOUR,
+    "apriltag": cv2.aruco.CORNER_REFINE_APRILTAG,
+    "none": cv2.aruco.CORNER_REFINE_NONE,
+}
+#: Refinements the AprilTag 3 backend offers: its own corners, or the edge-line refinement.
+APRILTAG3_REFINEMENTS = ("edges", "none")
+
+#: Number of ids in tag36h11.
+N_IDS = 587
+
+# OpenCV lists a marker's corners TL, TR, BR, BL of its stored bitmap; as AprilTag's
+# BL, BR, TR, TL these are indices 3, 2, 1, 0.
+_OPENCV_NATIVE_ORDER = np.array([3, 2, 1, 0])
+_APRILTAG_NATIVE_ORDER = np.array([0, 1, 2, 3])
+#: AprilTag's pixel centres are at +0.5 px against OpenCV's.
+APRILTAG_PIXEL_OFFSET = 0.5
+
+INSTALL_HINT = "pip install 'ibvs_sim[apriltag]'"
+
+
+class QuadFinder(Protocol):
+    """Finds a tag's four corners in a grayscale image."""
+
+    def find(self, gray: NDArray[np.uint8]) -> tuple[NDArray[np.float64], NDArray] | None:
+        """``(corners (4, 2) px, native_order (4,))`` of the largest instance, or None."""
+        ...
+
+
+def _largest(quads: list[NDArray]) -> NDArray[np.float64]:
+    return max(quads, key=lambda q: abs(cv2.contourArea(q.astype(np.float32)))).astype(float)
+
+
+class OpenCvFinder:
+    """OpenCV's ArUco detector for one tag36h11 id.
+
+    Args:
+        tag_id: Id to look for.
+        refinement: A key of :data:`OPENCV_REFINEMENTS`.
+        win_size, relative_win_size, max_iterations, min_accuracy: OpenCV's
+            ``cornerRefinement*`` parameters.
+    """
+
+    def __init__(
+        self,
+        tag_id: int,
+        refinement: str,
+        win_size: int,
+        relative_win_size: float,
+        max_iterations: int,
+        min_accuracy: float,
+    ) -> None:
+        self.tag_id = int(tag_id)
+        params = cv2.aruco.DetectorParameters()
+        params.cornerRefinementMethod = OPENCV_REFINEMENTS[refinement]
+        params.cornerRefinementWinSize = int(win_size)
+        params.relativeCornerRefinmentWinSize = float(relative_win_size)
+        params.cornerRefinementMaxIterations = int(max_iterations)
+        params.cornerRefinementMinAccuracy = float(min_accuracy)
+        # Decode tags touching the border too; the border margin check flags them.
+        params.minDistanceToBorder = 0
+        dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
+        self._aruco = cv2.aruco.ArucoDetector(dictionary, params)
+
+    def find(self, gray: NDArray[np.uint8]) -> tuple[NDArray[np.float64], NDArray] | None:
+        """Corners (4, 2) in OpenCV's stored order and that order as AprilTag indices."""
+        corners, ids, _ = self._aruco.detectMarkers(gray)
+        if ids is None:
+            return None
+        found = [
+            c.reshape(4, 2) for c, i in zip(corners, ids.ravel(), strict=True) if i == self.tag_id
+        ]
+        if not found:
+            return None
+        return _largest(found), _OPENCV_NATIVE_ORDER
+
+
+def _import_pupil_apriltags() -> Any:
+    try:
+        import pupil_apriltags
+    except ImportError as exc:
+        raise ConfigError(
+            f"detector backend 'apriltag3' needs the pupil-apriltags package ({INSTALL_HINT})"
+        ) from exc
+    return pupil_apriltags
+
+
+class AprilTag3Finder:
+    """The AprilTag 3 reference detector (``pupil_apriltags``) for one tag36h11 id.
+
+    Args:
+        tag_id: Id to look for.
+        quad_decimate: AprilTag's ``quad_decimate`` (1 = full resolution quad search).
+
+    Raises:
+        ConfigError: ``pupil-apriltags`` is not installed.
+    """
+
+    def __init__(self, tag_id: int, quad_decimate: float = 1.0) -> None:
+        self.tag_id = int(tag_id)
+        self._detector = _import_pupil_apriltags().Detector(
+            families="tag36h11",
+            nthreads=1,
+            quad_decimate=float(quad_decimate),
+            quad_sigma=0.0,
+            refine_edges=1,
+            decode_sharpening=0.25,
+        )
+
+    def find(self, gray: NDArray[np.uint8]) -> tuple[NDArray[np.float64], NDArray] | None:
+        """Corners (4, 2) in AprilTag's order (BL, BR, TR, TL), OpenCV pixel convention."""
+        found = [
+            np.asarray(d.corners, dtype=float) - APRILTAG_PIXEL_OFFSET
+            for d in self._detector.detect(np.ascontiguousarray(gray))
+            if d.tag_id == self.tag_id
+        ]
+        if not found:
+            return None
+        return _largest(found), _APRILTAG_NATIVE_ORDER

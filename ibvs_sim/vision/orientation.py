@@ -1,0 +1,129 @@
+"""Which corner of a detected quadrilateral is which corner of the canonical marker.
+
+A detector gives the tag's four corners in some cyclic order; the order it uses depends
+on how its dictionary stores the code (OpenCV's ``DICT_APRILTAG_36h11`` stores id 0 turned
+by 180 degrees). Here the 6x6 data cells are read back from the image through the
+homography of the quadrilateral and compared with the canonical bitmap at all four
+rotations: the rotation with the fewest differing cells says where the upright marker's
+bottom-left, bottom-right, top-right and top-left corners (AprilTag's order) are.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from ibvs_sim.tag_geometry import MARKER_CELLS
+from ibvs_sim.vision.tag36h11 import DATA_CELLS, canonical_marker, has_code_word
+
+#: Most differing data cells accepted for the best rotation (tag36h11 codes, rotations
+#: included, differ in at least 11 cells, so up to 5 errors still name one rotation).
+MAX_BIT_ERRORS = 5
+
+# Corner labels of the 2x2 corner grid [[TL, TR], [BL, BR]] as AprilTag indices
+# (0 bottom-left, 1 bottom-right, 2 top-right, 3 top-left).
+_CORNER_GRID = np.array([[3, 2], [0, 1]])
+# Grid positions (row, col) of a clockwise (on screen) quad's corners TL, TR, BR, BL.
+_GRID_POS = ((0, 0), (0, 1), (1, 1), (1, 0))
+# Marker-cell coordinates (x right, y down) of those corners and of the data-cell centres.
+_QUAD_CELLS = np.array(
+    [[0.0, 0.0], [MARKER_CELLS, 0.0], [MARKER_CELLS, MARKER_CELLS], [0.0, MARKER_CELLS]],
+    dtype=np.float32,
+)
+_centres = np.arange(1, 1 + DATA_CELLS) + 0.5
+_DATA_XY = np.stack(np.meshgrid(_centres, _centres), axis=-1).reshape(-1, 2)  # row-major
+
+
+@functools.lru_cache(maxsize=64)
+def reference_bits(tag_id: int) -> NDArray[np.bool_] | None:
+    """The 6x6 data cells (True = white) of the upright marker, or None when unknown.
+
+    From AprilTag's code word where it is known (:mod:`ibvs_sim.vision.tag36h11`).
+    """
+    if not has_code_word(tag_id):
+        return None
+    bits = canonical_marker(tag_id)[1:-1, 1:-1].copy()
+    bits.setflags(write=False)
+    return bits
+
+
+@dataclass(frozen=True)
+class Orientation:
+    """Result of :func:`orient_quad`.
+
+    Attributes:
+        order: Indices (4,) into the input quadrilateral of the marker's bottom-left,
+            bottom-right, top-right and top-left corner (AprilTag's order).
+        bit_errors: Data cells (of 36) that differ from the canonical bitmap at the best
+            rotation.
+        margin: Differing cells of the second-best rotation minus ``bit_errors``.
+    """
+
+    order: NDArray[np.int64]
+    bit_errors: int
+    margin: int
+
+    @property
+    def ok(self) -> bool:
+        """Whether the best rotation matches closely and unambiguously."""
+        return self.bit_errors <= MAX_BIT_ERRORS and self.margin > 0
+
+
+def clockwise_order(quad: NDArray) -> NDArray[np.int64]:
+    """Indices that list a convex quadrilateral (4, 2) clockwise on screen (v down)."""
+    q = np.asarray(quad, dtype=float)
+    x, y = q[:, 0], q[:, 1]
+    area2 = float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    return np.arange(4) if area2 >= 0 else np.array([0, 3, 2, 1])
+
+
+def sample_data_cells(gray: NDArray, quad_cw: NDArray) -> NDArray[np.float64]:
+    """Gray levels (6, 6) at the data-cell centres of a quad given clockwise from its TL.
+
+    The quad's first corner is taken as the marker's top-left cell corner; values are
+    bilinear samples (px outside the image read the nearest edge pixel).
+    """
+    H = cv2.getPerspectiveTransform(_QUAD_CELLS, np.asarray(quad_cw, dtype=np.float32))
+    p = np.c_[_DATA_XY, np.ones(len(_DATA_XY))] @ H.T
+    uv = p[:, :2] / p[:, 2:3]
+    h, w = gray.shape
+    u = np.clip(uv[:, 0], 0.0, w - 1.0)
+    v = np.clip(uv[:, 1], 0.0, h - 1.0)
+    u0 = np.minimum(np.floor(u).astype(np.int64), w - 2)
+    v0 = np.minimum(np.floor(v).astype(np.int64), h - 2)
+    fu, fv = u - u0, v - v0
+    g = np.asarray(gray, dtype=np.float64)
+    top = g[v0, u0] * (1 - fu) + g[v0, u0 + 1] * fu
+    bot = g[v0 + 1, u0] * (1 - fu) + g[v0 + 1, u0 + 1] * fu
+    return (top * (1 - fv) + bot * fv).reshape(DATA_CELLS, DATA_CELLS)
+
+
+def orient_quad(gray: NDArray, quad: NDArray, bits: NDArray[np.bool_]) -> Orientation:
+    """Find the marker's canonical corners in a detected quadrilateral.
+
+    Args:
+        gray: Grayscale image (H, W).
+        quad: The tag's corners (4, 2), px, in any cyclic order.
+        bits: Canonical 6x6 data cells (True = white), row 0 at the top of the upright
+            marker (:func:`reference_bits`).
+
+    Returns:
+        Where each canonical corner is in ``quad`` and how well the bits match.
+    """
+    cw = clockwise_order(quad)
+    q = np.asarray(quad, dtype=float)[cw]
+    levels = sample_data_cells(gray, q)
+    lo, hi = float(levels.min()), float(levels.max())
+    seen = levels > 0.5 * (lo + hi)
+    errors = np.array([int(np.count_nonzero(seen != np.rot90(bits, k))) for k in range(4)])
+    k = int(np.argmin(errors))
+    labels = np.rot90(_CORNER_GRID, k)
+    order = np.zeros(4, dtype=np.int64)
+    for i, (r, c) in enumerate(_GRID_POS):
+        order[labels[r, c]] = cw[i]
+    second = int(np.partition(errors, 1)[1])
+    return Orientation(order=order, bit_errors=int(errors[k]), margin=second - int(errors[k]))
