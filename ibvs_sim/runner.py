@@ -38,7 +38,13 @@ from ibvs_sim.sim.target import TagSpec
 from ibvs_sim.sim.ur3 import CAMERA_SITE, JOINT_NAMES, joint_speed_limits
 from ibvs_sim.target_motion import motion_function
 from ibvs_sim.trajectory import STEP_FIELDS, Trajectory
-from ibvs_sim.vision import NoiseConfig, OracleFeatureSource, RenderedFeatureSource, TagDetection
+from ibvs_sim.vision import (
+    DetectorOptions,
+    NoiseConfig,
+    OracleFeatureSource,
+    RenderedFeatureSource,
+    TagDetection,
+)
 
 #: Called after every step with (step index, number of steps).
 ProgressFn = Callable[[int, int], None]
@@ -98,7 +104,9 @@ class ServoLoop:
             )
         else:
             self.renderer = RgbdRenderer(self.model, CAMERA)
-            self.source = RenderedFeatureSource(self.renderer, self.tag.side_m, noise=noise)
+            self.source = RenderedFeatureSource(
+                self.renderer, self.tag.side_m, DetectorOptions(backend=s.detector), noise
+            )
         self._exact = OracleFeatureSource(self.model, CAMERA, self.tag.side_m, scenario.intrinsics)
         self._cam_id = self.model.camera(CAMERA).id
         self.last_measurement: TagDetection | None = None
@@ -123,6 +131,8 @@ class ServoLoop:
         if self.target_motion is not None:
             set_tag_pose(self.model, self.data, self.target_motion(0.0))
         self.controller.reset()
+        if isinstance(self.source, RenderedFeatureSource):
+            self.source.reset()
         self._queue.clear()
         self.k = 0
         self.last_measurement = None

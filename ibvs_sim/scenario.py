@@ -29,6 +29,7 @@ from ibvs_sim.ik import IkConfig
 from ibvs_sim.resources import scenarios_dir
 from ibvs_sim.target_motion import TargetMotionConfig
 from ibvs_sim.toml_files import builtin_tomls, parse_toml, read_text, resolve_toml
+from ibvs_sim.vision.backends import BACKENDS
 
 FEATURE_SOURCES = ("rendered", "oracle")
 
@@ -61,6 +62,9 @@ class SensorConfig:
         depth_noise_k_per_m: Depth noise coefficient k: sigma_Z = k Z^2 (m).
         drop_probability: Probability that a frame is lost.
         latency_steps: The image used at step k was taken this many control periods earlier.
+        detector: Tag decoder of the rendered source, a key of
+            :data:`ibvs_sim.vision.BACKENDS`: "opencv" or "apriltag3" (AprilTag 3, needs
+            the optional extra ``ibvs_sim[apriltag]``).
     """
 
     source: str = "rendered"
@@ -68,6 +72,7 @@ class SensorConfig:
     depth_noise_k_per_m: float = 0.002
     drop_probability: float = 0.0
     latency_steps: int = 1
+    detector: str = "opencv"
 
 
 @dataclass(frozen=True)
@@ -255,6 +260,8 @@ def _parse(raw: dict[str, Any], where: str, default_name: str) -> Scenario:
     _number(ctx, "sensor.depth_noise_k_per_m", sensor.depth_noise_k_per_m, lo=0.0)
     _number(ctx, "sensor.drop_probability", sensor.drop_probability, lo=0.0, hi=1.0)
     _number(ctx, "sensor.latency_steps", sensor.latency_steps, lo=0, hi=50, integer=True)
+    if sensor.detector not in BACKENDS:
+        raise ctx.fail("sensor.detector", sensor.detector, f"allowed: {', '.join(BACKENDS)}")
     robot = _dataclass_from(ctx, "robot", RobotConfig, _table(ctx, "robot", raw.get("robot", {})))
     controller = _dataclass_from(
         ctx, "controller", ControllerConfig, _table(ctx, "controller", raw.get("controller", {}))

@@ -44,6 +44,63 @@ def intrinsics_from_model(model: mujoco.MjModel, camera: str) -> Intrinsics:
     )
 
 
+class ZBufferDepth:
+    """Metric planar depth of one rendered frame, converted from the z-buffer where read.
+
+    Indexing with integer pixel arrays ``depth[v, u]`` (top row first) converts only those
+    pixels; :meth:`full` (or ``np.asarray(depth)``) converts the whole image once. Both
+    give exactly the values of :meth:`RgbdRenderer.render` (float32 m, ``inf`` where
+    nothing was hit).
+
+    Args:
+        zbuf: The window-depth buffer as read from GL (bottom row first), float32 (H, W);
+            kept, not copied.
+        c, d: The renderer's reverse-Z constants: depth = d / (z + c).
+    """
+
+    def __init__(self, zbuf: NDArray[np.float32], c: float, d: float) -> None:
+        self._zbuf = zbuf
+        self._c = c
+        self._d = d
+        self._full: NDArray[np.float32] | None = None
+        self.shape: tuple[int, int] = (int(zbuf.shape[0]), int(zbuf.shape[1]))
+        self.dtype = np.dtype(np.float32)
+
+    def _convert(self, z32: NDArray[np.float32]) -> NDArray[np.float32]:
+        z = z32.astype(np.float64)
+        with np.errstate(divide="ignore"):
+            depth = (self._d / (z + self._c)).astype(np.float32)
+        depth[z <= 0.0] = np.inf
+        return depth
+
+    def full(self) -> NDArray[np.float32]:
+        """The whole depth image (H, W), float32 m, top row first (converted once)."""
+        if self._full is None:
+            self._full = self._convert(np.flipud(self._zbuf))
+        return self._full
+
+    def __array__(self, dtype: object = None, copy: bool | None = None) -> NDArray:
+        out = self.full()
+        return out if dtype is None else out.astype(dtype)
+
+    def __getitem__(self, index: object) -> NDArray[np.float32]:
+        if self._full is None and isinstance(index, tuple) and len(index) == 2:
+            v, u = (np.asarray(i) for i in index)
+            h, w = self.shape
+            if (
+                v.dtype.kind in "iu"
+                and u.dtype.kind in "iu"
+                and v.size
+                and u.size
+                and v.min() >= 0
+                and v.max() < h
+                and u.min() >= 0
+                and u.max() < w
+            ):
+                return self._convert(self._zbuf[h - 1 - v, u])
+        return self.full()[index]
+
+
 class RgbdRenderer:
     """Renders one MuJoCo camera to RGB and metric depth in a single GL pass.
 
@@ -93,7 +150,6 @@ class RgbdRenderer:
         self._cam.fixedcamid = self.cam_id
         self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
         self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
-        self._zbuf = np.empty((self.height, self.width), dtype=np.float32)
         extent = model.stat.extent
         znear = np.float32(model.vis.map.znear * extent)
         zfar = np.float32(model.vis.map.zfar * extent)
@@ -109,6 +165,16 @@ class RgbdRenderer:
         Returns:
             ``(rgb, depth)``: uint8 (H, W, 3) and float32 (H, W) metres, top row first.
         """
+        rgb, depth = self.render_lazy(data)
+        return rgb, depth.full()
+
+    def render_lazy(self, data: mujoco.MjData) -> tuple[NDArray[np.uint8], ZBufferDepth]:
+        """Render like :meth:`render`, but convert depth only where it is read.
+
+        Returns:
+            ``(rgb, depth)``: uint8 (H, W, 3), and a :class:`ZBufferDepth` that gives the
+            same metric depths as :meth:`render` (``depth[v, u]``, ``depth.full()``).
+        """
         if self._ctx is None:
             raise RuntimeError("renderer is closed")
         self._gl.make_current()
@@ -116,13 +182,10 @@ class RgbdRenderer:
             self.model, data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene
         )
         mujoco.mjr_render(self._rect, self._scene, self._ctx)
-        mujoco.mjr_readPixels(self._rgb, self._zbuf, self._rect, self._ctx)
+        zbuf = np.empty((self.height, self.width), dtype=np.float32)  # owned by the frame
+        mujoco.mjr_readPixels(self._rgb, zbuf, self._rect, self._ctx)
         rgb = np.flipud(self._rgb).copy()
-        z = np.flipud(self._zbuf).astype(np.float64)
-        with np.errstate(divide="ignore"):
-            depth = (self._d / (z + self._c)).astype(np.float32)
-        depth[z <= 0.0] = np.inf
-        return rgb, depth
+        return rgb, ZBufferDepth(zbuf, self._c, self._d)
 
     def T_world_cam(self, data: mujoco.MjData) -> NDArray[np.float64]:
         """Pose (4, 4) of the OpenCV camera frame in the world for the state in ``data``."""

@@ -94,7 +94,7 @@ def refine_corners_by_edges(
     Returns:
         The refined corners and per-side fit statistics.
     """
-    g = np.asarray(gray, dtype=np.float32)
+    g = np.asarray(gray)  # only the profiles are converted to float
     h, w = g.shape
     c = np.asarray(corners, dtype=float).reshape(4, 2)
     lengths = np.linalg.norm(c[NEXT] - c, axis=1)
@@ -129,7 +129,7 @@ def refine_corners_by_edges(
             continue
         idx = base[:, None] + offsets[None, :]
         si = s.astype(np.int64)[:, None]
-        prof = g[si, idx] if ax == 1 else g[idx, si]
+        prof = (g[si, idx] if ax == 1 else g[idx, si]).astype(np.float32)
         # Outward normal (-d[1], d[0]) or its opposite; its sign along the scan axis.
         mid = 0.5 * (a_pt + b_pt) - centroid
         flip = -d[1] * mid[0] + d[0] * mid[1] < 0

@@ -96,7 +96,7 @@ def sample_data_cells(gray: NDArray, quad_cw: NDArray) -> NDArray[np.float64]:
     u0 = np.minimum(np.floor(u).astype(np.int64), w - 2)
     v0 = np.minimum(np.floor(v).astype(np.int64), h - 2)
     fu, fv = u - u0, v - v0
-    g = np.asarray(gray, dtype=np.float64)
+    g = np.asarray(gray)
     top = g[v0, u0] * (1 - fu) + g[v0, u0 + 1] * fu
     bot = g[v0 + 1, u0] * (1 - fu) + g[v0 + 1, u0 + 1] * fu
     return (top * (1 - fv) + bot * fv).reshape(DATA_CELLS, DATA_CELLS)

@@ -24,11 +24,12 @@ import numpy as np
 
 from ibvs_sim.camera import Intrinsics
 from ibvs_sim.frames import T_world_cv_from_mjcam, inv_T, transform_points
-from ibvs_sim.sim.render import RgbdRenderer, intrinsics_from_model
+from ibvs_sim.sim.render import RgbdRenderer, ZBufferDepth, intrinsics_from_model
 from ibvs_sim.sim.target import TAG_BODY, corners_world
 from ibvs_sim.vision.detector import DetectorOptions, TagDetector
 from ibvs_sim.vision.noise import NoiseConfig, apply_noise, draw_dropped
 from ibvs_sim.vision.result import TagDetection
+from ibvs_sim.vision.tracking import TagTracker
 
 
 @runtime_checkable
@@ -43,16 +44,21 @@ class FeatureSource(Protocol):
 class RenderedFeatureSource:
     """Renders the camera's RGB-D image and detects the tag in it.
 
+    With ``track=True`` (the default) the tag is searched in a window around its predicted
+    corners (:class:`~ibvs_sim.vision.tracking.TagTracker`), in the full frame on the
+    first frame, after a loss or when the window search fails. Depth is converted from
+    the z-buffer only at the pixels the depth stage reads.
+
     Args:
         renderer: Renderer of the camera that sees the tag.
         tag_side_m: Side of the tag's black square (m), used to check the 3D corner
             geometry; None keeps the one in ``options`` (which may be None: no check).
         options: Detector settings.
         noise: Sensor noise and drops.
+        track: Search near the previous corners first.
 
-    Attributes:
-        last_frame: ``(rgb, depth)`` of the latest rendered frame (None before the first
-            frame and after a dropped one).
+    Raises:
+        ConfigError: The detector backend is not available.
     """
 
     def __init__(
@@ -61,14 +67,31 @@ class RenderedFeatureSource:
         tag_side_m: float | None,
         options: DetectorOptions | None = None,
         noise: NoiseConfig | None = None,
+        track: bool = True,
     ) -> None:
         options = options if options is not None else DetectorOptions()
         self.renderer = renderer
         if tag_side_m is not None:
             options = dataclasses.replace(options, tag_side_m=float(tag_side_m))
         self.detector = TagDetector(options)
+        self.tracker = TagTracker(self.detector) if track else None
         self.noise = noise if noise is not None else NoiseConfig()
-        self.last_frame: tuple[np.ndarray, np.ndarray] | None = None
+        self._frame: tuple[np.ndarray, ZBufferDepth] | None = None
+
+    @property
+    def last_frame(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(rgb, depth)`` of the latest rendered frame (None before the first frame and
+        after a dropped one); the full depth image is converted on first access."""
+        if self._frame is None:
+            return None
+        rgb, depth = self._frame
+        return rgb, depth.full()
+
+    def reset(self) -> None:
+        """Forget the tracked tag and the last frame (a new episode)."""
+        self._frame = None
+        if self.tracker is not None:
+            self.tracker.reset()
 
     @property
     def intrinsics(self) -> Intrinsics:
@@ -84,11 +107,17 @@ class RenderedFeatureSource:
         """
         tag_id = self.detector.options.tag_id
         if draw_dropped(self.noise, rng):
-            self.last_frame = None
+            self._frame = None
+            if self.tracker is not None:
+                self.tracker.skip()
             return TagDetection.empty("dropped", tag_id, "frame dropped")
-        rgb, depth = self.renderer.render(data)
-        self.last_frame = (rgb, depth)
-        det = self.detector.detect(rgb, depth, self.renderer.intrinsics)
+        rgb, depth = self.renderer.render_lazy(data)
+        self._frame = (rgb, depth)
+        K = self.renderer.intrinsics
+        if self.tracker is not None:
+            det = self.tracker.detect(rgb, depth, K)
+        else:
+            det = self.detector.detect(rgb, depth, K)
         return apply_noise(det, self.noise, rng)
 
 
