@@ -86,9 +86,7 @@ def warped_tag(rng: np.random.Generator, quarter_turns: int) -> tuple[np.ndarray
     rot = np.array([[np.cos(ang), np.sin(ang)], [-np.sin(ang), np.cos(ang)]])
     dst = centre + side * (unit @ rot.T) + rng.uniform(-0.08, 0.08, size=(4, 2)) * side
     H = cv2.getPerspectiveTransform(src.astype(np.float32), dst.astype(np.float32))
-    img = cv2.warpPerspective(
-        face_image(c), H, (640, 480), flags=cv2.INTER_LINEAR, borderValue=128
-    )
+    img = cv2.warpPerspective(face_image(c), H, (640, 480), flags=cv2.INTER_LINEAR, borderValue=128)
     return img, dst
 
 

@@ -244,7 +244,8 @@ class TagDetector:
         if not np.all(np.isfinite(q)):
             return None
         o = self.options
-        side = float(np.max(np.linalg.norm(q[NEXT] - q, axis=1))) if len(q) == 4 else 0.0
+        quad = q[:4]  # the first four are a quad (the last corners, see TagTracker)
+        side = float(np.max(np.linalg.norm(quad[NEXT] - quad, axis=1))) if len(q) >= 4 else 0.0
         pad = o.window_pad_sides * side + o.window_pad_px
         h, w = shape
         u0 = max(0, int(np.floor(q[:, 0].min() - pad)))
@@ -305,8 +306,9 @@ class TagDetector:
                 ``image``: an array or any :class:`~ibvs_sim.vision.depth.DepthImage`;
                 None gives status "depth_invalid" for an otherwise good tag.
             intrinsics: Camera intrinsics of ``image``.
-            near: Where the corners are expected (N, 2) px, e.g. the previous frame's:
-                the tag is searched in a window around them first. None: full frame.
+            near: Where the corners are expected (N, 2) px, the first four a quad (e.g.
+                the previous frame's corners, then the predicted ones): the tag is
+                searched in a window around them first. None: full frame.
 
         Returns:
             The measurement; see :data:`ibvs_sim.vision.result.STATUSES`.

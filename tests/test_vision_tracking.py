@@ -1,0 +1,141 @@
+"""Tracking: the windowed search gives the full-frame result, and falls back when it must.
+
+Oracle: the same detector run on the full frame of the same rendered images (and the
+exact projection of the tag's corners).
+"""
+
+from __future__ import annotations
+
+import ibvs_sim  # noqa: F401  (selects the EGL backend before MuJoCo is imported)
+
+# isort: split
+import mujoco
+import numpy as np
+import pytest
+from vision_scenes import (
+    OCCLUDER_AWAY,
+    SIDE,
+    build_occluder_model,
+    place_occluder,
+    truth,
+    view_pose,
+)
+
+from ibvs_sim.sim.freecam_scene import CAMERA, set_camera_pose
+from ibvs_sim.sim.render import RgbdRenderer
+from ibvs_sim.vision import DetectorOptions, TagDetector, TagTracker
+
+
+@pytest.fixture(scope="module")
+def scene():
+    model = build_occluder_model()
+    data = mujoco.MjData(model)
+    renderer = RgbdRenderer(model, CAMERA)
+    yield model, data, renderer
+    renderer.close()
+
+
+@pytest.fixture
+def pair():
+    """A tracker and an independent full-frame detector with the same options."""
+    opts = DetectorOptions(tag_side_m=SIDE)
+    return TagTracker(TagDetector(opts)), TagDetector(opts)
+
+
+def run_path(scene, pair, poses, occluder=None):
+    """Detect along camera poses with both; return (tracked, full, truths) lists."""
+    model, data, renderer = scene
+    tracker, full = pair
+    K = renderer.intrinsics
+    out = []
+    for k, T in enumerate(poses):
+        place_occluder(model, data, OCCLUDER_AWAY if occluder is None else occluder(k))
+        set_camera_pose(model, data, T)
+        rgb, depth = renderer.render_lazy(data)
+        out.append(
+            (
+                tracker.detect(rgb, depth, K),
+                full.detect(rgb, depth.full(), K),
+                truth(model, data, renderer)[0],
+            )
+        )
+    place_occluder(model, data, OCCLUDER_AWAY)
+    return out
+
+
+def assert_same(tracked, full):
+    assert tracked.status == full.status, (tracked.detail, full.detail)
+    assert np.array_equal(tracked.corner_ok, full.corner_ok)
+    if np.isfinite(full.corners_px).all():
+        assert np.abs(tracked.corners_px - full.corners_px).max() < 0.02
+        assert np.allclose(tracked.depths, full.depths, rtol=1e-4, equal_nan=True)
+
+
+def test_smooth_path_is_tracked_in_the_window(scene, pair):
+    """A camera gliding and turning: every frame after the first is found in the window."""
+    poses = [
+        view_pose(
+            0.3 + 0.004 * k, tilt_deg=10 + 0.5 * k, roll_deg=3.0 * k, look_at=(0.002 * k, 0.0)
+        )
+        for k in range(20)
+    ]
+    for tracked, full, px in run_path(scene, pair, poses):
+        assert_same(tracked, full)
+        assert tracked.ok and np.abs(tracked.corners_px - px).max() < 0.3
+    tracker = pair[0]
+    assert (tracker.windowed, tracker.full_frame) == (19, 1)
+
+
+def test_jump_falls_back_to_the_full_frame(scene, pair):
+    """When the tag jumps far from the prediction the full frame finds it."""
+    poses = [view_pose(0.35, look_at=(0.0, 0.0))] * 3 + [view_pose(0.35, look_at=(0.09, 0.05))]
+    results = run_path(scene, pair, poses)
+    for tracked, full, px in results:
+        assert_same(tracked, full)
+        assert tracked.ok and np.abs(tracked.corners_px - px).max() < 0.3
+    assert pair[0].full_frame == 2  # the first frame and the jump
+
+
+def test_tag_leaving_the_image_matches_full_frame(scene, pair):
+    """Sliding out of the image: the same statuses and trusted corners as the full frame."""
+    R = view_pose(0.35, roll_deg=30.0)[:3, :3]
+    poses = []
+    for dx in np.arange(0.18, 0.275, 0.0025):  # the tag moves right, out of the image
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, [-dx, 0.0, 0.35]
+        poses.append(T)
+    statuses = set()
+    for tracked, full, _ in run_path(scene, pair, poses):
+        assert_same(tracked, full)
+        statuses.add(full.status)
+    assert {"ok", "partial", "not_found"} <= statuses
+    assert pair[0].windowed >= len(poses) // 2
+
+
+def test_occluder_crossing_a_corner_matches_full_frame(scene, pair):
+    """An occluder sweeping over p1: the tracker flags the same corners as the full frame."""
+    poses = [view_pose(0.35, tilt_deg=15.0)] * 24
+
+    def occluder(k):
+        return (0.02 + 0.004 * k, -0.04, 0.012)  # along the tag's -y side, through p1
+
+    statuses = set()
+    for tracked, full, _ in run_path(scene, pair, poses, occluder):
+        assert_same(tracked, full)
+        statuses.add(full.status)
+    assert {"ok", "partial"} <= statuses
+    assert pair[0].windowed >= len(poses) // 2
+
+
+def test_dropped_frames_and_loss_reset(scene, pair):
+    """After skipped frames the prediction goes further; after a loss the window is off."""
+    tracker, _ = pair
+    model, data, renderer = scene
+    K = renderer.intrinsics
+    set_camera_pose(model, data, view_pose(0.35))
+    rgb, depth = renderer.render(data)
+    assert tracker.detect(rgb, depth, K).ok and tracker.predict() is not None
+    tracker.skip()
+    assert tracker.detect(rgb, depth, K).ok
+    tracker.detect(np.full_like(rgb, 255), depth, K)  # nothing to see
+    assert tracker.predict() is None
