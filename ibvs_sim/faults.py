@@ -107,19 +107,22 @@ class FaultInjector:
         renderer = loop.renderer
 
         if renderer is not None:
-            render = renderer.render
 
-            def faulty_render(data):  # type: ignore[no-untyped-def]
-                rgb, depth = render(data)
+            def spoil(rgb, depth):  # type: ignore[no-untyped-def]
                 if self._active("occlusion"):
                     rgb = np.zeros_like(rgb)
                 if self._active("nan_depth"):
-                    depth = np.full_like(depth, np.nan)
+                    depth = np.full(depth.shape, np.nan, dtype=np.float32)
                 if self._active("zero_depth"):
-                    depth = np.zeros_like(depth)
+                    depth = np.zeros(depth.shape, dtype=np.float32)
                 return rgb, depth
 
-            renderer.render = faulty_render  # type: ignore[method-assign]
+            def faulty(render):  # type: ignore[no-untyped-def]
+                return lambda data: spoil(*render(data))
+
+            # Both the full and the lazily converted render (the rendered source's).
+            renderer.render = faulty(renderer.render)  # type: ignore[method-assign]
+            renderer.render_lazy = faulty(renderer.render_lazy)  # type: ignore[method-assign]
 
         def faulty_measure(data, rng=None):  # type: ignore[no-untyped-def]
             self._log_transitions()

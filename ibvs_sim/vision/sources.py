@@ -76,7 +76,7 @@ class RenderedFeatureSource:
         self.detector = TagDetector(options)
         self.tracker = TagTracker(self.detector) if track else None
         self.noise = noise if noise is not None else NoiseConfig()
-        self._frame: tuple[np.ndarray, ZBufferDepth] | None = None
+        self._frame: tuple[np.ndarray, ZBufferDepth | np.ndarray] | None = None
 
     @property
     def last_frame(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -85,7 +85,7 @@ class RenderedFeatureSource:
         if self._frame is None:
             return None
         rgb, depth = self._frame
-        return rgb, depth.full()
+        return rgb, np.asarray(depth)
 
     def reset(self) -> None:
         """Forget the tracked tag and the last frame (a new episode)."""
