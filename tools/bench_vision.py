@@ -1,12 +1,20 @@
 """Time ``detect_tag`` (detection + refinement + depth) on rendered 640x480 RGB-D frames.
 
 Frames come from seeded random views of the tag (0.25-0.6 m, tilts up to 45 degrees, any
-in-plane rotation), rendered once before timing; only ``detect_tag`` is timed. Stage
-medians (ArUco with cornerSubPix, edge refinement, plane fit, occlusion test) are timed
+in-plane rotation), rendered once before timing; only the detection is timed. Stage
+medians (gray + decoding, edge refinement, plane fit, occlusion test) are timed
 separately on the same frames.
 
+With ``--track`` the frames are short camera paths instead (each a random view followed
+by frames that move the camera a few millimetres and a fraction of a degree per frame, as
+in servoing): a :class:`~ibvs_sim.vision.TagTracker` detects along each path, and the
+medians of the windowed frames (found near the previous corners) and of the full-frame
+searches (the first frame of each path) are reported, with the same full-frame benchmark
+run on the same frames for comparison.
+
 Usage:
-    python tools/bench_vision.py [--n 300] [--seed 0] [--json]
+    python tools/bench_vision.py [--n 300] [--seed 0] [--backend opencv|apriltag3]
+                                 [--track] [--path-length 10] [--json]
 """
 
 from __future__ import annotations
@@ -29,9 +37,9 @@ from ibvs_sim.frames import inv_T, make_T, transform_points
 from ibvs_sim.sim.freecam_scene import CAMERA, build_freecam_model, set_camera_pose
 from ibvs_sim.sim.render import RgbdRenderer
 from ibvs_sim.sim.target import TagSpec, corners_world
-from ibvs_sim.vision import DetectorOptions, detect_tag
+from ibvs_sim.vision import BACKENDS, DetectorOptions, TagTracker, detect_tag
 from ibvs_sim.vision.depth import check_occlusion, fit_tag_plane
-from ibvs_sim.vision.detector import TagDetector
+from ibvs_sim.vision.detector import TagDetector, _gray
 from ibvs_sim.vision.edges import refine_corners_by_edges
 
 
@@ -48,8 +56,17 @@ def random_pose(rng: np.random.Generator) -> np.ndarray:
     return make_T(R, look - rng.uniform(0.25, 0.6) * R[:, 2])
 
 
-def render_frames(n: int, seed: int) -> tuple[list, list, object]:
-    """``n`` frames (rgb, depth) with the whole tag in view, their true corners, intrinsics."""
+def step_pose(T: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """``T`` moved by up to 3 mm and turned by up to 0.6 degrees (one servo period)."""
+    dR = Rotation.from_rotvec(rng.uniform(-1.0, 1.0, size=3) * np.radians(0.35)).as_matrix()
+    return make_T(T[:3, :3] @ dR, T[:3, 3] + rng.uniform(-1.0, 1.0, size=3) * 0.0017)
+
+
+def render_frames(n: int, seed: int, path_length: int = 1) -> tuple[list, list, object]:
+    """``n`` frames (rgb, depth) with the whole tag in view, their true corners, intrinsics.
+
+    With ``path_length`` > 1 the frames come in camera paths of that many frames.
+    """
     side = TagSpec().side_m
     model = build_freecam_model()
     data = mujoco.MjData(model)
@@ -57,11 +74,18 @@ def render_frames(n: int, seed: int) -> tuple[list, list, object]:
     frames, truths = [], []
     with RgbdRenderer(model, CAMERA) as renderer:
         K = renderer.intrinsics
+        T = random_pose(rng)
         while len(frames) < n:
-            set_camera_pose(model, data, random_pose(rng))
+            T = random_pose(rng) if len(frames) % path_length == 0 else step_pose(T, rng)
+            set_camera_pose(model, data, T)
             T_cv_world = inv_T(renderer.T_world_cam(data))
             px = K.project(transform_points(T_cv_world, corners_world(model, data, side)))
             if not K.in_image(px, margin=15.0).all():
+                if len(frames) % path_length:
+                    del (
+                        frames[-(len(frames) % path_length) :],
+                        truths[-(len(truths) % path_length) :],
+                    )
                 continue
             frames.append(renderer.render(data))
             truths.append(px)
@@ -79,18 +103,18 @@ def percentiles_ms(seconds: list[float]) -> dict[str, float]:
     }
 
 
-def time_stages(frames: list, K: object) -> dict[str, float]:
-    """Median time (ms) of each pipeline stage on the frames."""
-    det = TagDetector(DetectorOptions())
+def time_stages(frames: list, K: object, backend: str) -> dict[str, float]:
+    """Median time (ms) of each pipeline stage on the frames (full-frame search)."""
+    det = TagDetector(DetectorOptions(backend=backend))
     opt = det.options.depth
-    t = {"gray_and_aruco": [], "edge_refinement": [], "plane_fit": [], "occlusion_test": []}
+    t = {"gray_and_decode": [], "edge_refinement": [], "plane_fit": [], "occlusion_test": []}
     for rgb, depth in frames:
         t0 = time.perf_counter()
-        corners = det.find_corners(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
+        corners = det.find_corners(_gray(rgb))
         t1 = time.perf_counter()
         if corners is None:
             continue
-        gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+        gray = _gray(rgb)
         t1b = time.perf_counter()
         refined = refine_corners_by_edges(gray, corners).corners
         t2 = time.perf_counter()
@@ -99,57 +123,109 @@ def time_stages(frames: list, K: object) -> dict[str, float]:
         if plane.ok:
             check_occlusion(depth, refined, K, plane, opt)
         t4 = time.perf_counter()
-        t["gray_and_aruco"].append(t1 - t0)
+        t["gray_and_decode"].append(t1 - t0)
         t["edge_refinement"].append(t2 - t1b)
         t["plane_fit"].append(t3 - t2)
         t["occlusion_test"].append(t4 - t3)
     return {k: float(1e3 * np.median(v)) for k, v in t.items()}
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n", type=int, default=300, help="number of frames (default 300)")
-    ap.add_argument("--seed", type=int, default=0, help="seed of the random views")
-    ap.add_argument("--json", action="store_true", help="print one JSON object")
-    args = ap.parse_args(argv)
-    if args.n < 1:
-        print(f"error: --n must be >= 1, got {args.n}", file=sys.stderr)
-        return 2
-
-    frames, truths, K = render_frames(args.n, args.seed)
+def full_frame_run(frames: list, truths: list, K: object, backend: str) -> dict:
+    """``detect_tag`` on every frame, full frame: times, statuses, corner errors."""
     for rgb, depth in frames[:10]:  # warm up: build the cached detector, touch the code
-        detect_tag(rgb, depth, K)
+        detect_tag(rgb, depth, K, backend=backend)
     times, statuses, errors = [], Counter(), []
     for (rgb, depth), px in zip(frames, truths, strict=True):
         t0 = time.perf_counter()
-        det = detect_tag(rgb, depth, K)
+        det = detect_tag(rgb, depth, K, backend=backend)
         times.append(time.perf_counter() - t0)
         statuses[det.status] += 1
         errors.append(np.linalg.norm(det.corners_px - px, axis=1))
     err = np.asarray(errors)
+    return {
+        "detect_tag": percentiles_ms(times),
+        "statuses": dict(statuses),
+        "corner_error_px": {"mean": float(np.nanmean(err)), "max": float(np.nanmax(err))},
+    }
+
+
+def tracking_run(frames: list, truths: list, K: object, backend: str, path_length: int) -> dict:
+    """A tracker along each path: times of windowed and full-frame frames, errors."""
+    tracker = TagTracker(TagDetector(DetectorOptions(backend=backend)))
+    for rgb, depth in frames[:10]:  # warm up
+        tracker.detect(rgb, depth, K)
+    windowed, full, statuses, errors = [], [], Counter(), []
+    for i, ((rgb, depth), px) in enumerate(zip(frames, truths, strict=True)):
+        if i % path_length == 0:
+            tracker.reset()
+        t0 = time.perf_counter()
+        det = tracker.detect(rgb, depth, K)
+        dt = time.perf_counter() - t0
+        (windowed if tracker.detector.last_windowed else full).append(dt)
+        statuses[det.status] += 1
+        errors.append(np.linalg.norm(det.corners_px - px, axis=1))
+    err = np.asarray(errors)
+    return {
+        "windowed": {"frames": len(windowed), **(percentiles_ms(windowed) if windowed else {})},
+        "full_frame": {"frames": len(full), **(percentiles_ms(full) if full else {})},
+        "statuses": dict(statuses),
+        "corner_error_px": {"mean": float(np.nanmean(err)), "max": float(np.nanmax(err))},
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=300, help="number of frames (default 300)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the random views")
+    ap.add_argument("--backend", default="opencv", choices=sorted(BACKENDS))
+    ap.add_argument("--track", action="store_true", help="camera paths and a TagTracker")
+    ap.add_argument("--path-length", type=int, default=10, help="frames per path (--track)")
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    args = ap.parse_args(argv)
+    if args.n < 1 or args.path_length < 2:
+        print("error: --n must be >= 1 and --path-length >= 2", file=sys.stderr)
+        return 2
+
+    path_length = args.path_length if args.track else 1
+    frames, truths, K = render_frames(args.n, args.seed, path_length)
     result = {
         "frames": args.n,
         "image": f"{K.width}x{K.height}",
-        "detect_tag": percentiles_ms(times),
-        "stage_median_ms": time_stages(frames, K),
-        "statuses": dict(statuses),
-        "corner_error_px": {"mean": float(np.nanmean(err)), "max": float(np.nanmax(err))},
+        "backend": args.backend,
+        **full_frame_run(frames, truths, K, args.backend),
+        "stage_median_ms": time_stages(frames, K, args.backend),
         "opencv": cv2.__version__,
     }
+    if args.track:
+        result["tracking"] = tracking_run(frames, truths, K, args.backend, path_length)
     if args.json:
         print(json.dumps(result, indent=2))
-    else:
-        d = result["detect_tag"]
+        return 0
+    d = result["detect_tag"]
+    print(
+        f"detect_tag ({args.backend}) on {args.n} rendered {result['image']} frames, full "
+        f"frame: median {d['median_ms']:.2f} ms, p90 {d['p90_ms']:.2f} ms, "
+        f"p99 {d['p99_ms']:.2f} ms, max {d['max_ms']:.2f} ms"
+    )
+    stages = ", ".join(f"{k} {v:.2f}" for k, v in result["stage_median_ms"].items())
+    print(f"stage medians (ms): {stages}")
+    e = result["corner_error_px"]
+    print(
+        f"statuses {result['statuses']}; corner error mean {e['mean']:.3f} px, "
+        f"max {e['max']:.3f} px"
+    )
+    if args.track:
+        tr = result["tracking"]
+        for key in ("windowed", "full_frame"):
+            t = tr[key]
+            if t["frames"]:
+                print(
+                    f"tracking, {key}: {t['frames']} frames, median {t['median_ms']:.2f} ms, "
+                    f"p90 {t['p90_ms']:.2f} ms, p99 {t['p99_ms']:.2f} ms"
+                )
+        e = tr["corner_error_px"]
         print(
-            f"detect_tag on {args.n} rendered {result['image']} frames: median "
-            f"{d['median_ms']:.2f} ms, p90 {d['p90_ms']:.2f} ms, p99 {d['p99_ms']:.2f} ms, "
-            f"max {d['max_ms']:.2f} ms"
-        )
-        stages = ", ".join(f"{k} {v:.2f}" for k, v in result["stage_median_ms"].items())
-        print(f"stage medians (ms): {stages}")
-        e = result["corner_error_px"]
-        print(
-            f"statuses {dict(statuses)}; corner error mean {e['mean']:.3f} px, "
+            f"tracking statuses {tr['statuses']}; corner error mean {e['mean']:.3f} px, "
             f"max {e['max']:.3f} px"
         )
     return 0

@@ -61,6 +61,12 @@ class QuadFinder(Protocol):
         """``(corners (4, 2) px, native_order (4,))`` of the largest instance, or None."""
         ...
 
+    def find_window(
+        self, gray: NDArray[np.uint8], side_px: float
+    ) -> tuple[NDArray[np.float64], NDArray] | None:
+        """Like :meth:`find`, in a small window where the tag is about ``side_px`` wide."""
+        ...
+
 
 def _largest(quads: list[NDArray]) -> NDArray[np.float64]:
     return max(quads, key=lambda q: abs(cv2.contourArea(q.astype(np.float32)))).astype(float)
@@ -95,19 +101,63 @@ class OpenCvFinder:
         # Decode tags touching the border too; the border margin check flags them.
         params.minDistanceToBorder = 0
         dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
+        self._dictionary = dictionary
         self._aruco = cv2.aruco.ArucoDetector(dictionary, params)
+        self._refinement = refinement
+        self._win_size = int(win_size)
+        self._relative_win_size = float(relative_win_size)
+        self._criteria = (
+            cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER,
+            int(max_iterations),
+            float(min_accuracy),
+        )
+        self._window_arucos: dict[int, Any] = {}
 
-    def find(self, gray: NDArray[np.uint8]) -> tuple[NDArray[np.float64], NDArray] | None:
-        """Corners (4, 2) in OpenCV's stored order and that order as AprilTag indices."""
-        corners, ids, _ = self._aruco.detectMarkers(gray)
+    def _pick(self, corners: Any, ids: Any) -> NDArray[np.float64] | None:
         if ids is None:
             return None
         found = [
             c.reshape(4, 2) for c, i in zip(corners, ids.ravel(), strict=True) if i == self.tag_id
         ]
-        if not found:
+        return _largest(found) if found else None
+
+    def find(self, gray: NDArray[np.uint8]) -> tuple[NDArray[np.float64], NDArray] | None:
+        """Corners (4, 2) in OpenCV's stored order and that order as AprilTag indices."""
+        quad = self._pick(*self._aruco.detectMarkers(gray)[:2])
+        return None if quad is None else (quad, _OPENCV_NATIVE_ORDER)
+
+    def _window_aruco(self, thresh_win: int) -> Any:
+        if thresh_win not in self._window_arucos:
+            params = cv2.aruco.DetectorParameters()
+            params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_NONE
+            params.adaptiveThreshWinSizeMin = thresh_win
+            params.adaptiveThreshWinSizeMax = thresh_win
+            params.minDistanceToBorder = 0
+            self._window_arucos[thresh_win] = cv2.aruco.ArucoDetector(self._dictionary, params)
+        return self._window_arucos[thresh_win]
+
+    def find_window(
+        self, gray: NDArray[np.uint8], side_px: float
+    ) -> tuple[NDArray[np.float64], NDArray] | None:
+        """Decode on the window subsampled to a tag about 48 px wide, one threshold pass
+        of about two cells; then ``cornerSubPix`` at full resolution, with the window
+        OpenCV's own refinement would use (for "edges" and "subpix"; the other
+        refinements search the window at full resolution)."""
+        if self._refinement not in ("edges", "subpix"):
+            return self.find(gray)
+        step = max(1, int(side_px // 48.0))
+        small = gray[::step, ::step] if step > 1 else gray
+        cell = side_px / step / 8.0
+        thresh_win = int(np.clip(2 * round(cell) + 1, 5, 23))
+        quad = self._pick(*self._window_aruco(thresh_win).detectMarkers(small)[:2])
+        if quad is None:
             return None
-        return _largest(found), _OPENCV_NATIVE_ORDER
+        quad = quad * step
+        win = int(max(1, min(self._win_size, round(self._relative_win_size * side_px / 8.0))))
+        refined = cv2.cornerSubPix(
+            gray, quad.astype(np.float32).reshape(-1, 1, 2), (win, win), (-1, -1), self._criteria
+        )
+        return refined.reshape(4, 2).astype(float), _OPENCV_NATIVE_ORDER
 
 
 def _import_pupil_apriltags() -> Any:
@@ -152,3 +202,9 @@ class AprilTag3Finder:
         if not found:
             return None
         return _largest(found), _APRILTAG_NATIVE_ORDER
+
+    def find_window(
+        self, gray: NDArray[np.uint8], side_px: float
+    ) -> tuple[NDArray[np.float64], NDArray] | None:
+        """:meth:`find` on the window (AprilTag's quad search is cheap on small images)."""
+        return self.find(gray)

@@ -223,9 +223,15 @@ class TagDetector:
         found = self._find_in(gray, np.zeros(2))
         return None if found is None else found.corners
 
-    def _find_in(self, gray: NDArray[np.uint8], offset: NDArray) -> _Found | None:
-        """Decode the tag in ``gray`` (a crop at ``offset``); corners in full-image px."""
-        hit = self._finder.find(gray)
+    def _find_in(
+        self, gray: NDArray[np.uint8], offset: NDArray, side_px: float | None = None
+    ) -> _Found | None:
+        """Decode the tag in ``gray`` (a crop at ``offset``); corners in full-image px.
+
+        With ``side_px`` (the expected tag side) ``gray`` is a search window.
+        """
+        finder = self._finder
+        hit = finder.find(gray) if side_px is None else finder.find_window(gray, side_px)
         if hit is None:
             return None
         quad, native = hit
@@ -258,36 +264,35 @@ class TagDetector:
             return None  # no cheaper than the full frame
         return u0, v0, u1, v1
 
-    def _inside_window(
-        self, corners: NDArray, box: tuple[int, int, int, int], shape: tuple[int, int]
-    ) -> bool:
+    def _inside_window(self, corners: NDArray, box: tuple[int, int, int, int]) -> bool:
         """Whether the tag, its white margin and its edge profiles lie inside the window.
 
-        Where the window ends at the image border the full frame has no more pixels, so
-        no margin is needed there.
+        Also where the window ends at the image border: a tag near the border is left to
+        the full-frame search, so the window never decides a cut tag's status.
         """
         u0, v0, u1, v1 = box
-        h, w = shape
         side = float(np.min(np.linalg.norm(corners[NEXT] - corners, axis=1)))
         need = side / MARKER_CELLS + self.options.edge_half_width_px + 2.0
         lo = corners.min(axis=0)
         hi = corners.max(axis=0)
         return bool(
-            (u0 == 0 or lo[0] - u0 >= need)
-            and (v0 == 0 or lo[1] - v0 >= need)
-            and (u1 == w or u1 - 1 - hi[0] >= need)
-            and (v1 == h or v1 - 1 - hi[1] >= need)
+            lo[0] - u0 >= need
+            and lo[1] - v0 >= need
+            and u1 - 1 - hi[0] >= need
+            and v1 - 1 - hi[1] >= need
         )
 
     def _locate(self, image: NDArray[np.uint8], near: NDArray | None) -> _Found | None:
         """Decode the tag: in the window around ``near`` first, then in the full frame."""
         shape = image.shape[:2]
         box = None if near is None else self._window(near, shape)
-        if box is not None:
+        if box is not None and near is not None:
             u0, v0, u1, v1 = box
             gray = _gray(image[v0:v1, u0:u1])
-            found = self._find_in(gray, np.array([u0, v0], dtype=float))
-            if found is not None and self._inside_window(found.corners, box, shape):
+            quad = np.asarray(near, dtype=float)[:4]
+            side = float(np.linalg.norm(quad[NEXT] - quad, axis=1).min())
+            found = self._find_in(gray, np.array([u0, v0], dtype=float), side)
+            if found is not None and self._inside_window(found.corners, box):
                 return dataclasses.replace(found, windowed=True)
         return self._find_in(_gray(image), np.zeros(2))
 
