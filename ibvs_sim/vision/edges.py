@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ibvs_sim.tag_geometry import MARKER_CELLS
-from ibvs_sim.vision.robust import NEXT, median
+from ibvs_sim.vision.robust import NEXT, PREV
 
 
 @dataclass(frozen=True)
@@ -44,26 +44,60 @@ class EdgeFit:
     rms_px: NDArray[np.float64]
 
 
-def _fit_line(s: NDArray, pos: NDArray, iterations: int) -> tuple[float, float, NDArray, float]:
-    """Robust fit of ``pos = a*s + b``; returns ``a``, ``b``, inlier mask, inlier RMS (px)."""
-    keep = np.ones(s.shape, dtype=bool)
-    a = b = 0.0
+def _masked_median(a: NDArray, mask: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """Per-row median (upper for even counts) of ``a`` (S, L) over ``mask``; 0 if empty."""
+    vals = np.sort(np.where(mask, a, np.inf), axis=1)
+    count = mask.sum(axis=1)
+    med = vals[np.arange(a.shape[0]), np.minimum(count // 2, a.shape[1] - 1)]
+    return np.where(count > 0, med, 0.0)
+
+
+def _fit_lines(
+    s: NDArray, pos: NDArray, usable: NDArray[np.bool_], iterations: int
+) -> tuple[NDArray, NDArray, NDArray[np.bool_], NDArray]:
+    """Robust fits ``pos = a*s + b`` of each row (S, L) over its ``usable`` points.
+
+    Each row is refitted after dropping points further than the larger of 0.25 px and
+    4.5 median absolute residuals, until its inliers stop changing, would drop below half
+    of them (or two), or ``iterations`` fits were made.
+
+    Returns:
+        Slopes ``a`` (S,), intercepts ``b`` (S,), inlier masks (S, L), inlier RMS (S,) px.
+    """
+    n_rows = s.shape[0]
+    keep = usable.copy()
+    active = usable.any(axis=1)
+    a = np.zeros(n_rows)
+    b = np.zeros(n_rows)
     r = np.zeros_like(pos)
     for _ in range(iterations):
-        ss, pp = s[keep], pos[keep]
-        sm, pm = float(ss.mean()), float(pp.mean())
-        ds = ss - sm
-        var = float(ds @ ds)
-        a = float(ds @ (pp - pm)) / var if var > 0 else 0.0
-        b = pm - a * sm
-        r = pos - (a * s + b)
-        ar = np.abs(r)
-        new_keep = ar <= max(0.25, 4.5 * median(ar[keep]))
-        if new_keep.sum() < max(2, ss.size // 2) or np.array_equal(new_keep, keep):
+        if not active.any():
             break
-        keep = new_keep
-    rms = float(np.sqrt(np.mean(r[keep] ** 2))) if keep.any() else float("nan")
-    return a, b, keep, rms
+        wk = keep & active[:, None]
+        cnt = np.maximum(wk.sum(axis=1), 1)
+        sm = np.where(wk, s, 0.0).sum(axis=1) / cnt
+        pm = np.where(wk, pos, 0.0).sum(axis=1) / cnt
+        ds = np.where(wk, s - sm[:, None], 0.0)
+        var = (ds * ds).sum(axis=1)
+        cov = (ds * (pos - pm[:, None])).sum(axis=1)
+        a_new = cov / np.where(var > 0, var, np.inf)
+        b_new = pm - a_new * sm
+        a = np.where(active, a_new, a)
+        b = np.where(active, b_new, b)
+        r = np.where(active[:, None], pos - (a[:, None] * s + b[:, None]), r)
+        ar = np.abs(r)
+        thresh = np.maximum(0.25, 4.5 * _masked_median(ar, keep))
+        new_keep = usable & (ar <= thresh[:, None])
+        n_keep = keep.sum(axis=1)
+        stop = (new_keep.sum(axis=1) < np.maximum(2, n_keep // 2)) | np.all(
+            new_keep == keep, axis=1
+        )
+        update = active & ~stop
+        keep = np.where(update[:, None], new_keep, keep)
+        active = update
+    n_in = keep.sum(axis=1)
+    rms = np.sqrt(np.where(keep, r * r, 0.0).sum(axis=1) / np.maximum(n_in, 1))
+    return a, b, keep, np.where(n_in > 0, rms, np.nan)
 
 
 def refine_corners_by_edges(
@@ -77,6 +111,8 @@ def refine_corners_by_edges(
     iterations: int = 3,
 ) -> EdgeFit:
     """Refine the corners of a dark convex quadrilateral by intersecting fitted edge lines.
+
+    The four sides are processed together as the rows of padded arrays.
 
     Args:
         gray: Grayscale image (H, W), any real dtype.
@@ -97,74 +133,74 @@ def refine_corners_by_edges(
     g = np.asarray(gray)  # only the profiles are converted to float
     h, w = g.shape
     c = np.asarray(corners, dtype=float).reshape(4, 2)
-    lengths = np.linalg.norm(c[NEXT] - c, axis=1)
+    d = c[NEXT] - c
+    lengths = np.sqrt((d * d).sum(axis=1))
     half = int(np.clip(np.floor(0.5 * lengths.min() / MARKER_CELLS), 2, max_half_width))
     offsets = np.arange(-half, half + 1)
-    centroid = c.mean(axis=0)
-
-    lines: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * 4
-    side_ok = np.zeros(4, dtype=bool)
-    n_expected = np.zeros(4, dtype=np.int64)
-    n_inliers = np.zeros(4, dtype=np.int64)
-    rms = np.full(4, np.nan)
-    for k in range(4):
-        a_pt, b_pt = c[k], c[NEXT[k]]
-        d = b_pt - a_pt
-        # Scan rows (ax = 1, positions along u) for steep edges, columns otherwise.
-        ax = 1 if abs(d[0]) <= abs(d[1]) else 0
-        other = 1 - ax
-        lo, hi = sorted((a_pt[ax], b_pt[ax]))
-        trim = max(end_fraction * (hi - lo), half + 1.0)
-        s = np.arange(np.ceil(lo + trim), np.floor(hi - trim) + 1.0)
-        limit_s, limit_p = (h, w) if ax == 1 else (w, h)
-        s = s[(s >= 0) & (s < limit_s)]
-        if s.size == 0:
-            continue
-        p0 = a_pt[other] + (s - a_pt[ax]) / d[ax] * d[other]
-        base = np.round(p0).astype(np.int64)
-        n_expected[k] = s.size
-        inside = (base - half >= 0) & (base + half < limit_p)
-        s, base = s[inside], base[inside]
-        if s.size < min_points:
-            continue
-        idx = base[:, None] + offsets[None, :]
-        si = s.astype(np.int64)[:, None]
-        prof = (g[si, idx] if ax == 1 else g[idx, si]).astype(np.float32)
-        # Outward normal (-d[1], d[0]) or its opposite; its sign along the scan axis.
-        mid = 0.5 * (a_pt + b_pt) - centroid
-        flip = -d[1] * mid[0] + d[0] * mid[1] < 0
-        normal_other = (d[0] if ax == 0 else -d[1]) * (-1.0 if flip else 1.0)
-        outer_high = normal_other > 0
-        if outer_high:
-            prof = prof[:, ::-1]
-        white = median(prof[:, 0])
-        black = median(prof[:, -1])
-        contrast = white - black
-        if contrast < min_contrast:
-            continue
-        # Only clean steps count: white at the outer end, black at the inner end.
-        clean = (np.abs(prof[:, 0] - white) <= 0.25 * contrast) & (
-            np.abs(prof[:, -1] - black) <= 0.25 * contrast
-        )
-        if clean.sum() < min_points:
-            continue
-        prof, idx, s = prof[clean], idx[clean], s[clean]
-        white_len = ((prof - black) / contrast).sum(axis=1)
-        pos = idx[:, -1] + 0.5 - white_len if outer_high else idx[:, 0] - 0.5 + white_len
-        slope, icpt, keep, rms[k] = _fit_line(s, pos, iterations)
-        n_inliers[k] = int(keep.sum())
-        side_ok[k] = n_inliers[k] >= min_points
-        # Homogeneous line through (u, v): pos - slope*s - icpt = 0.
-        if ax == 1:
-            lines[k] = (1.0, -slope, -icpt)
-        else:
-            lines[k] = (-slope, 1.0, -icpt)
-
+    # Scan rows (ax = 1, positions along u) for steep edges, columns (ax = 0) otherwise.
+    rows = np.abs(d[:, 0]) <= np.abs(d[:, 1])
+    ax = rows.astype(np.int64)
+    k4 = np.arange(4)
+    a_ax, a_oth = c[k4, ax], c[k4, 1 - ax]
+    d_ax, d_oth = d[k4, ax], d[k4, 1 - ax]
+    b_ax = a_ax + d_ax
+    lo, hi = np.minimum(a_ax, b_ax), np.maximum(a_ax, b_ax)
+    trim = np.maximum(end_fraction * (hi - lo), half + 1.0)
+    s0, s1 = np.ceil(lo + trim), np.floor(hi - trim)
+    n_s = int(max(0.0, float((s1 - s0).max()) + 1.0))
+    limit_s = np.where(rows, h, w)
+    limit_p = np.where(rows, w, h)
+    s = s0[:, None] + np.arange(max(n_s, 1))[None, :]
+    valid = (s <= s1[:, None]) & (s >= 0) & (s < limit_s[:, None]) & (n_s > 0)
+    d_ax_safe = np.where(d_ax != 0, d_ax, np.inf)  # a degenerate side has no positions
+    p0 = a_oth[:, None] + (s - a_ax[:, None]) / d_ax_safe[:, None] * d_oth[:, None]
+    valid &= np.isfinite(p0)
+    base = np.round(np.where(valid, p0, 0.0)).astype(np.int64)
+    n_expected = valid.sum(axis=1).astype(np.int64)
+    inside = valid & (base - half >= 0) & (base + half < limit_p[:, None])
+    # Outward normal (-d[1], d[0]) or its opposite; its sign along the scan axis. Each
+    # profile runs from its outer (white) end to its inner (black) end.
+    mid = 0.5 * (c + c[NEXT]) - c.mean(axis=0)
+    flip = -d[:, 1] * mid[:, 0] + d[:, 0] * mid[:, 1] < 0
+    normal_other = np.where(rows, -d[:, 1], d[:, 0]) * np.where(flip, -1.0, 1.0)
+    outer_high = normal_other > 0
+    step = np.where(outer_high, -1, 1)
+    # Flat pixel index of each profile sample: row s, column base + t (scanning rows) or
+    # row base + t, column s (scanning columns).
+    along, across = np.where(rows, w, 1), np.where(rows, 1, w)
+    start = along[:, None] * s.astype(np.int64) + across[:, None] * base  # (4, L)
+    flat = start[:, :, None] + (across * step)[:, None, None] * offsets[None, None, :]
+    prof = g.ravel().take(np.clip(flat, 0, h * w - 1)).astype(np.float64)  # (4, L, W)
+    enough = inside.sum(axis=1) >= min_points
+    white = _masked_median(prof[:, :, 0], inside)
+    black = _masked_median(prof[:, :, -1], inside)
+    contrast = white - black
+    enough &= contrast >= min_contrast
+    clean = (
+        inside
+        & enough[:, None]
+        & (np.abs(prof[:, :, 0] - white[:, None]) <= 0.25 * contrast[:, None])
+        & (np.abs(prof[:, :, -1] - black[:, None]) <= 0.25 * contrast[:, None])
+    )
+    enough &= clean.sum(axis=1) >= min_points
+    clean &= enough[:, None]
+    c_safe = np.where(enough, contrast, 1.0)
+    white_len = (prof.sum(axis=2) - offsets.size * black[:, None]) / c_safe[:, None]
+    pos = base - step[:, None] * (half + 0.5 - white_len)
+    pos = np.where(clean, pos, 0.0)
+    slope, icpt, keep, rms = _fit_lines(np.where(clean, s, 0.0), pos, clean, iterations)
+    n_inliers = keep.sum(axis=1).astype(np.int64)
+    side_ok = enough & (n_inliers >= min_points)
+    rms = np.where(enough, rms, np.nan)
+    # Homogeneous lines through (u, v): pos - slope*s - icpt = 0.
+    la = np.where(rows, 1.0, -slope)
+    lb = np.where(rows, -slope, 1.0)
+    lc = -icpt
     refined = c.copy()
-    for k in range(4):
-        if side_ok[k - 1] and side_ok[k]:
-            (a1, b1, c1), (a2, b2, c2) = lines[k - 1], lines[k]
-            den = a1 * b2 - a2 * b1  # the intersection is the cross product of the lines
-            if abs(den) > 1e-12:
-                refined[k] = ((b1 * c2 - b2 * c1) / den, (a2 * c1 - a1 * c2) / den)
+    a1, b1, c1 = la[PREV], lb[PREV], lc[PREV]
+    den = a1 * lb - la * b1  # the intersection is the cross product of the lines
+    both = side_ok[PREV] & side_ok & (np.abs(den) > 1e-12)
+    den = np.where(both, den, 1.0)
+    refined[both, 0] = ((b1 * lc - lb * c1) / den)[both]
+    refined[both, 1] = ((la * c1 - a1 * lc) / den)[both]
     return EdgeFit(refined, side_ok, n_expected, n_inliers, rms)
