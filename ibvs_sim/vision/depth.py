@@ -14,6 +14,7 @@ is nearer.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -180,14 +181,22 @@ def sample_quad(
 def _residuals(A: NDArray, z: NDArray, coef: NDArray) -> NDArray[np.float64]:
     """Depth residuals (m) of points ``A = [x, y, 1]`` (N, 3), depths ``z`` (N,), plane ``coef``."""
     inv = A @ coef
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(inv > 0, z - 1.0 / inv, np.inf)
+    ahead = inv > 0
+    return np.where(ahead, z - 1.0 / np.where(ahead, inv, 1.0), np.inf)
 
 
 def _lmeds_sigma(resid: NDArray) -> float:
     """Robust standard deviation of least-median-of-squares residuals (Rousseeuw's scale)."""
     n = resid.size
     return 1.4826 * (1.0 + 5.0 / max(n - 3, 1)) * median(np.abs(resid))
+
+
+@functools.lru_cache(maxsize=8)
+def _triple_fractions(m: int) -> NDArray[np.float64]:
+    """Fixed-seed uniform fractions (m, 3) in [0, 1) that pick the random point triples."""
+    out = np.random.default_rng(0).random((m, 3))
+    out.setflags(write=False)
+    return out
 
 
 def _lmeds_plane(A: NDArray, z: NDArray, n_candidates: int) -> NDArray[np.float64]:
@@ -197,8 +206,7 @@ def _lmeds_plane(A: NDArray, z: NDArray, n_candidates: int) -> NDArray[np.float6
     from a fixed-seed generator, so the fit is deterministic.
     """
     n = z.size
-    gen = np.random.default_rng(0)
-    idx = gen.integers(0, n, size=(n_candidates, 3))
+    idx = (_triple_fractions(n_candidates) * n).astype(np.int64)  # (M, 3) in [0, n)
     Ab = A[idx]  # (M, 3, 3)
     good = np.abs(np.linalg.det(Ab)) > 1e-9
     if not good.any():
@@ -207,8 +215,8 @@ def _lmeds_plane(A: NDArray, z: NDArray, n_candidates: int) -> NDArray[np.float6
     step = max(1, n // 200)
     As, zs = A[::step], z[::step]
     inv = As @ coefs.T  # (S, G)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        resid = np.where(inv > 0, np.abs(zs[:, None] - 1.0 / inv), np.inf)
+    ahead = inv > 0
+    resid = np.where(ahead, np.abs(zs[:, None] - 1.0 / np.where(ahead, inv, 1.0)), np.inf)
     med = np.partition(resid, resid.shape[0] // 2, axis=0)[resid.shape[0] // 2]
     return coefs[int(np.argmin(med))]
 
@@ -242,8 +250,10 @@ def fit_tag_plane(
             f"only {n_valid} of {n_sampled} depth pixels inside the tag are valid (need {need})",
         )
     z = z[valid]
-    xy = intrinsics.pixel_to_normalized(np.column_stack([u[valid], v[valid]]))
-    A = np.column_stack([xy, np.ones(n_valid)])
+    A = np.empty((n_valid, 3))
+    A[:, 0] = (u[valid] - intrinsics.cx) / intrinsics.fx
+    A[:, 1] = (v[valid] - intrinsics.cy) / intrinsics.fy
+    A[:, 2] = 1.0
     coef = _lmeds_plane(A, z, options.candidates)
     resid = _residuals(A, z, coef)
     # Start from the points the least-median-of-squares plane explains, then refit.
@@ -251,9 +261,11 @@ def fit_tag_plane(
     for _ in range(options.iterations):
         if keep.sum() < 3:
             break
-        # Weighting the inverse-depth equations by Z^2 makes the residuals metres.
-        wgt = z[keep] ** 2
-        coef = np.linalg.lstsq(A[keep] * wgt[:, None], wgt / z[keep], rcond=None)[0]
+        # Weighting the inverse-depth equations A c = 1/Z by Z^2 makes the residuals
+        # metres; the weighted least squares is solved by its normal equations.
+        wgt = np.where(keep, z * z, 0.0)
+        Aw = A * wgt[:, None]
+        coef = np.linalg.solve(Aw.T @ Aw, Aw.T @ np.where(keep, z, 0.0))
         resid = _residuals(A, z, coef)
         sigma = 1.4826 * median(np.abs(resid[keep]))
         new_keep = np.abs(resid) <= max(options.inlier_floor_m, options.inlier_sigmas * sigma)
@@ -292,26 +304,33 @@ class Occlusion:
     corner_occluded: NDArray[np.bool_]
 
 
-def _near_fraction(
+def _nearer_than_plane(
     depth: DepthImage,
     uu: NDArray,
     vv: NDArray,
     intrinsics: Intrinsics,
     coef: NDArray,
     tol: float,
-) -> NDArray[np.float64]:
-    """Fraction of the in-image pixels of grids ``(uu, vv)`` (4, A, B) covered by an occluder.
-
-    A pixel counts when it is nearer than the plane by ``tol`` and so are at least four of
-    its eight grid neighbours: an occluder is a solid object, isolated spikes are noise.
-    """
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Which pixels ``(uu, vv)`` (any shape) are inside the image, and nearer than the
+    plane by ``tol`` (m)."""
     h, w = depth.shape
     in_img = (uu >= 0) & (uu < w) & (vv >= 0) & (vv < h)
     z = depth[np.clip(vv, 0, h - 1), np.clip(uu, 0, w - 1)].astype(np.float64)
     a, b, c = coef
     inv = a * (uu - intrinsics.cx) / intrinsics.fx + b * (vv - intrinsics.cy) / intrinsics.fy + c
-    with np.errstate(divide="ignore", invalid="ignore"):
-        near = in_img & np.isfinite(z) & (z > 0) & (inv > 0) & (z < 1.0 / inv - tol)
+    ahead = inv > 0
+    plane_z = 1.0 / np.where(ahead, inv, 1.0)
+    near = in_img & ahead & (z > 0) & (z < plane_z - tol)  # NaN compares False
+    return in_img, near
+
+
+def _solid_fraction(in_img: NDArray[np.bool_], near: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """Fraction of the in-image pixels of grids (4, A, B) covered by an occluder.
+
+    A pixel counts when it is near and so are at least four of its eight grid
+    neighbours: an occluder is a solid object, isolated spikes are noise.
+    """
     # 3x3 neighbourhood counts (the pixel included), as two separable 3-tap sums.
     padded = np.zeros((4, near.shape[1] + 2, near.shape[2] + 2), dtype=np.int8)
     padded[:, 1:-1, 1:-1] = near
@@ -355,7 +374,7 @@ def check_occlusion(
     shape = (4, offs.size, offs.size)
     uu = np.broadcast_to(centre[:, 0, None, None] + offs[None, None, :], shape)
     vv = np.broadcast_to(centre[:, 1, None, None] + offs[None, :, None], shape)
-    corner_frac = _near_fraction(depth, uu, vv, intrinsics, plane.coef, tol)
+
     # Side bands (4, n_t, n_o): points about every 2 px along each side and across it.
     t = np.linspace(0.0, 1.0, int(np.ceil(lengths.max() / 2.0)) + 1)
     across = np.arange(-r, r + 1, 2)
@@ -366,7 +385,19 @@ def check_occlusion(
         + across[None, None, :, None] * normal[:, None, None, :]
     )
     pts = np.round(pts).astype(np.int64)
-    side_frac = _near_fraction(depth, pts[..., 0], pts[..., 1], intrinsics, plane.coef, tol)
+    # One depth read for the corner windows and the side bands together.
+    n_win = uu.size
+    in_img, near = _nearer_than_plane(
+        depth,
+        np.concatenate([uu.ravel(), pts[..., 0].ravel()]),
+        np.concatenate([vv.ravel(), pts[..., 1].ravel()]),
+        intrinsics,
+        plane.coef,
+        tol,
+    )
+    corner_frac = _solid_fraction(in_img[:n_win].reshape(shape), near[:n_win].reshape(shape))
+    band = pts.shape[:3]
+    side_frac = _solid_fraction(in_img[n_win:].reshape(band), near[n_win:].reshape(band))
     over = options.occluded_fraction
     corner_occ = (corner_frac > over) | (side_frac > over) | (side_frac[PREV] > over)
     return Occlusion(corner_frac, side_frac, corner_occ)
