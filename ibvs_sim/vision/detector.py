@@ -293,7 +293,7 @@ class TagDetector:
             side = float(np.linalg.norm(quad[NEXT] - quad, axis=1).min())
             found = self._find_in(gray, np.array([u0, v0], dtype=float), side)
             if found is not None and self._inside_window(found.corners, box):
-                return dataclasses.replace(found, windowed=True)
+                return _Found(found.corners, found.gray, found.offset, True)
         return self._find_in(_gray(image), np.zeros(2))
 
     def detect(
@@ -339,7 +339,7 @@ class TagDetector:
         fit = refine_corners_by_edges(
             found.gray, raw - found.offset, max_half_width=o.edge_half_width_px
         )
-        fit = dataclasses.replace(fit, corners=fit.corners + found.offset)
+        fit.corners[:] += found.offset  # back to full-image pixels
         corners = fit.corners if o.refinement == "edges" else raw
 
         bad_image, reasons = self._check_image_evidence(fit, raw, corners, intrinsics)

@@ -36,6 +36,24 @@ _QUAD_CELLS = np.array(
 )
 _centres = np.arange(1, 1 + DATA_CELLS) + 0.5
 _DATA_XY = np.stack(np.meshgrid(_centres, _centres), axis=-1).reshape(-1, 2)  # row-major
+_DATA_H = np.column_stack([_DATA_XY, np.ones(len(_DATA_XY))])  # homogeneous
+_NEXT = np.array([1, 2, 3, 0])
+_CW = np.arange(4)
+_CCW = np.array([0, 3, 2, 1])
+
+
+def _order_from_rotation(k: int) -> NDArray[np.int64]:
+    """Positions in a clockwise quad (TL, TR, BR, BL of the sampled grid) of the
+    canonical BL, BR, TR, TL corners when the grid shows the marker turned by
+    ``np.rot90(., k)``."""
+    labels = np.rot90(_CORNER_GRID, k)
+    order = np.zeros(4, dtype=np.int64)
+    for i, (r, c) in enumerate(_GRID_POS):
+        order[labels[r, c]] = i
+    return order
+
+
+_ORDER_FROM_ROTATION = [_order_from_rotation(k) for k in range(4)]
 
 
 @functools.lru_cache(maxsize=64)
@@ -76,30 +94,31 @@ class Orientation:
 def clockwise_order(quad: NDArray) -> NDArray[np.int64]:
     """Indices that list a convex quadrilateral (4, 2) clockwise on screen (v down)."""
     q = np.asarray(quad, dtype=float)
-    x, y = q[:, 0], q[:, 1]
-    area2 = float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
-    return np.arange(4) if area2 >= 0 else np.array([0, 3, 2, 1])
+    qn = q[_NEXT]
+    area2 = float((q[:, 0] * qn[:, 1] - qn[:, 0] * q[:, 1]).sum())
+    return _CW if area2 >= 0 else _CCW
 
 
-def sample_data_cells(gray: NDArray, quad_cw: NDArray) -> NDArray[np.float64]:
-    """Gray levels (6, 6) at the data-cell centres of a quad given clockwise from its TL.
+def sample_data_cells(gray: NDArray, quad_cw: NDArray) -> NDArray:
+    """Gray levels (36,) at the data-cell centres (row-major) of a quad given clockwise
+    from its top-left corner.
 
-    The quad's first corner is taken as the marker's top-left cell corner; values are
-    bilinear samples (px outside the image read the nearest edge pixel).
+    The quad's first corner is taken as the marker's top-left cell corner; each value is
+    the pixel nearest the cell centre (px outside the image read the nearest edge pixel).
     """
     H = cv2.getPerspectiveTransform(_QUAD_CELLS, np.asarray(quad_cw, dtype=np.float32))
-    p = np.c_[_DATA_XY, np.ones(len(_DATA_XY))] @ H.T
-    uv = p[:, :2] / p[:, 2:3]
+    p = _DATA_H @ H.T
     h, w = gray.shape
-    u = np.clip(uv[:, 0], 0.0, w - 1.0)
-    v = np.clip(uv[:, 1], 0.0, h - 1.0)
-    u0 = np.minimum(np.floor(u).astype(np.int64), w - 2)
-    v0 = np.minimum(np.floor(v).astype(np.int64), h - 2)
-    fu, fv = u - u0, v - v0
-    g = np.asarray(gray)
-    top = g[v0, u0] * (1 - fu) + g[v0, u0 + 1] * fu
-    bot = g[v0 + 1, u0] * (1 - fu) + g[v0 + 1, u0 + 1] * fu
-    return (top * (1 - fv) + bot * fv).reshape(DATA_CELLS, DATA_CELLS)
+    u = np.clip(np.rint(p[:, 0] / p[:, 2]), 0, w - 1).astype(np.int64)
+    v = np.clip(np.rint(p[:, 1] / p[:, 2]), 0, h - 1).astype(np.int64)
+    return np.asarray(gray)[v, u]
+
+
+@functools.lru_cache(maxsize=64)
+def _rotations(bits_bytes: bytes) -> NDArray[np.bool_]:
+    """The canonical data cells turned by 0..3 quarter turns (np.rot90), (4, 36)."""
+    bits = np.frombuffer(bits_bytes, dtype=bool).reshape(DATA_CELLS, DATA_CELLS)
+    return np.stack([np.rot90(bits, k).ravel() for k in range(4)])
 
 
 def orient_quad(gray: NDArray, quad: NDArray, bits: NDArray[np.bool_]) -> Orientation:
@@ -115,15 +134,12 @@ def orient_quad(gray: NDArray, quad: NDArray, bits: NDArray[np.bool_]) -> Orient
         Where each canonical corner is in ``quad`` and how well the bits match.
     """
     cw = clockwise_order(quad)
-    q = np.asarray(quad, dtype=float)[cw]
-    levels = sample_data_cells(gray, q)
-    lo, hi = float(levels.min()), float(levels.max())
+    levels = sample_data_cells(gray, np.asarray(quad, dtype=float)[cw])
+    lo, hi = int(levels.min()), int(levels.max())
     seen = levels > 0.5 * (lo + hi)
-    errors = np.array([int(np.count_nonzero(seen != np.rot90(bits, k))) for k in range(4)])
-    k = int(np.argmin(errors))
-    labels = np.rot90(_CORNER_GRID, k)
-    order = np.zeros(4, dtype=np.int64)
-    for i, (r, c) in enumerate(_GRID_POS):
-        order[labels[r, c]] = cw[i]
+    rots = _rotations(np.ascontiguousarray(bits, dtype=bool).tobytes())
+    errors = (rots != seen).sum(axis=1)
+    k = int(errors.argmin())
+    order = cw[_ORDER_FROM_ROTATION[k]]
     second = int(np.partition(errors, 1)[1])
     return Orientation(order=order, bit_errors=int(errors[k]), margin=second - int(errors[k]))
