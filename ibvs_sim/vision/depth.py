@@ -15,6 +15,7 @@ is nearer.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -140,15 +141,6 @@ class PlaneFit:
         return np.where(inv > 0, z, np.nan)
 
 
-def _inside_convex(u: NDArray, v: NDArray, quad: NDArray) -> NDArray[np.bool_]:
-    """Whether points lie inside a convex quadrilateral (4, 2) given in either orientation."""
-    e = quad[NEXT] - quad
-    cross = e[:, 0, None] * (v[None, :] - quad[:, 1, None]) - e[:, 1, None] * (
-        u[None, :] - quad[:, 0, None]
-    )
-    return np.all(cross >= 0, axis=0) | np.all(cross <= 0, axis=0)
-
-
 def sample_quad(
     shape: tuple[int, int], corners_px: NDArray, shrink: float, max_samples: int
 ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -164,18 +156,23 @@ def sample_quad(
     cen = q.mean(axis=0)
     q = cen + (1.0 - shrink) * (q - cen)
     h, w = shape
-    u0, v0 = (max(0, int(np.floor(x))) for x in q.min(axis=0))
-    u1, v1 = int(np.ceil(q[:, 0].max())), int(np.ceil(q[:, 1].max()))
-    u1, v1 = min(w - 1, u1), min(h - 1, v1)
+    lo, hi = q.min(axis=0), q.max(axis=0)
+    u0, v0 = max(0, math.floor(lo[0])), max(0, math.floor(lo[1]))
+    u1, v1 = min(w - 1, math.ceil(hi[0])), min(h - 1, math.ceil(hi[1]))
     if u1 < u0 or v1 < v0:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    qn = q[NEXT]
-    area = 0.5 * abs(float(np.sum(q[:, 0] * qn[:, 1] - qn[:, 0] * q[:, 1])))  # shoelace
-    stride = max(1, int(np.ceil(np.sqrt(area / max_samples))))
-    uu, vv = np.meshgrid(np.arange(u0, u1 + 1, stride), np.arange(v0, v1 + 1, stride))
-    u, v = uu.ravel(), vv.ravel()
-    inside = _inside_convex(u.astype(float), v.astype(float), q)
-    return u[inside], v[inside]
+    e = q[NEXT] - q
+    area = 0.5 * abs(float((q[:, 0] * e[:, 1] - e[:, 0] * q[:, 1]).sum()))  # shoelace
+    stride = max(1, math.ceil(math.sqrt(area / max_samples)))
+    gu = np.arange(u0, u1 + 1, stride)
+    gv = np.arange(v0, v1 + 1, stride)
+    # Side k's cross product e_k x (p - q_k) over the grid, (4, n_v, n_u): one sign inside.
+    cross = (e[:, 0, None] * gv[None, :] - (e[:, 0] * q[:, 1] - e[:, 1] * q[:, 0])[:, None])[
+        :, :, None
+    ] - (e[:, 1, None] * gu[None, :])[:, None, :]
+    inside = np.all(cross >= 0, axis=0) | np.all(cross <= 0, axis=0)
+    vi, ui = np.nonzero(inside)
+    return gu[ui], gv[vi]
 
 
 def _residuals(A: NDArray, z: NDArray, coef: NDArray) -> NDArray[np.float64]:
@@ -207,11 +204,16 @@ def _lmeds_plane(A: NDArray, z: NDArray, n_candidates: int) -> NDArray[np.float6
     """
     n = z.size
     idx = (_triple_fractions(n_candidates) * n).astype(np.int64)  # (M, 3) in [0, n)
-    Ab = A[idx]  # (M, 3, 3)
-    good = np.abs(np.linalg.det(Ab)) > 1e-9
+    a, b, c = A[idx[:, 0]], A[idx[:, 1]], A[idx[:, 2]]  # (M, 3) rows of each system
+    r = 1.0 / z[idx]  # (M, 3) right-hand sides
+    # Cramer's rule: x = (r_a (b x c) + r_b (c x a) + r_c (a x b)) / (a . (b x c)).
+    bc, ca, ab = _cross(b, c), _cross(c, a), _cross(a, b)
+    det = (a * bc).sum(axis=1)
+    good = np.abs(det) > 1e-9
     if not good.any():
         return np.linalg.lstsq(A, 1.0 / z, rcond=None)[0]
-    coefs = np.linalg.solve(Ab[good], 1.0 / z[idx[good]][..., None])[..., 0]  # (G, 3)
+    coefs = r[good, 0, None] * bc[good] + r[good, 1, None] * ca[good] + r[good, 2, None] * ab[good]
+    coefs /= det[good, None]  # (G, 3)
     step = max(1, n // 200)
     As, zs = A[::step], z[::step]
     inv = As @ coefs.T  # (S, G)
@@ -219,6 +221,15 @@ def _lmeds_plane(A: NDArray, z: NDArray, n_candidates: int) -> NDArray[np.float6
     resid = np.where(ahead, np.abs(zs[:, None] - 1.0 / np.where(ahead, inv, 1.0)), np.inf)
     med = np.partition(resid, resid.shape[0] // 2, axis=0)[resid.shape[0] // 2]
     return coefs[int(np.argmin(med))]
+
+
+def _cross(a: NDArray, b: NDArray) -> NDArray[np.float64]:
+    """Row-wise cross products of (M, 3) arrays."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
 
 
 def fit_tag_plane(
