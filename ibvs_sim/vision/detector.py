@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -244,25 +245,24 @@ class TagDetector:
         corners = quad[np.asarray(order)[list(APRILTAG_TO_FEATURE)]] + offset
         return _Found(corners, gray, np.asarray(offset, dtype=float), False)
 
-    def _window(self, near: NDArray, shape: tuple[int, int]) -> tuple[int, int, int, int] | None:
-        """Search window ``(u0, v0, u1, v1)`` (exclusive ends) around corners ``near``."""
-        q = np.asarray(near, dtype=float).reshape(-1, 2)
-        if not np.all(np.isfinite(q)):
+    def _window(
+        self, near: NDArray, shape: tuple[int, int]
+    ) -> tuple[tuple[int, int, int, int], float] | None:
+        """Search window ``(u0, v0, u1, v1)`` (exclusive ends) around corners ``near``,
+        and the shortest side (px) of their first quad; None when no window helps."""
+        pts = np.asarray(near, dtype=float).reshape(-1, 2).tolist()
+        if len(pts) < 4 or not all(math.isfinite(x) and math.isfinite(y) for x, y in pts):
             return None
+        sides = [math.dist(pts[k], pts[(k + 1) % 4]) for k in range(4)]
         o = self.options
-        quad = q[:4]  # the first four are a quad (the last corners, see TagTracker)
-        side = float(np.max(np.linalg.norm(quad[NEXT] - quad, axis=1))) if len(q) >= 4 else 0.0
-        pad = o.window_pad_sides * side + o.window_pad_px
+        pad = o.window_pad_sides * max(sides) + o.window_pad_px
+        us, vs = [p[0] for p in pts], [p[1] for p in pts]
         h, w = shape
-        u0 = max(0, int(np.floor(q[:, 0].min() - pad)))
-        v0 = max(0, int(np.floor(q[:, 1].min() - pad)))
-        u1 = min(w, int(np.ceil(q[:, 0].max() + pad)) + 1)
-        v1 = min(h, int(np.ceil(q[:, 1].max() + pad)) + 1)
-        if u1 - u0 < 16 or v1 - v0 < 16:
-            return None
-        if (u1 - u0) * (v1 - v0) > 0.5 * h * w:
-            return None  # no cheaper than the full frame
-        return u0, v0, u1, v1
+        u0, v0 = max(0, math.floor(min(us) - pad)), max(0, math.floor(min(vs) - pad))
+        u1, v1 = min(w, math.ceil(max(us) + pad) + 1), min(h, math.ceil(max(vs) + pad) + 1)
+        if u1 - u0 < 16 or v1 - v0 < 16 or (u1 - u0) * (v1 - v0) > 0.5 * h * w:
+            return None  # too small to hold a tag, or no cheaper than the full frame
+        return (u0, v0, u1, v1), min(sides)
 
     def _inside_window(self, corners: NDArray, box: tuple[int, int, int, int]) -> bool:
         """Whether the tag, its white margin and its edge profiles lie inside the window.
@@ -271,26 +271,24 @@ class TagDetector:
         the full-frame search, so the window never decides a cut tag's status.
         """
         u0, v0, u1, v1 = box
-        side = float(np.min(np.linalg.norm(corners[NEXT] - corners, axis=1)))
+        pts = corners.tolist()
+        side = min(math.dist(pts[k], pts[(k + 1) % 4]) for k in range(4))
         need = side / MARKER_CELLS + self.options.edge_half_width_px + 2.0
-        lo = corners.min(axis=0)
-        hi = corners.max(axis=0)
-        return bool(
-            lo[0] - u0 >= need
-            and lo[1] - v0 >= need
-            and u1 - 1 - hi[0] >= need
-            and v1 - 1 - hi[1] >= need
+        us, vs = [p[0] for p in pts], [p[1] for p in pts]
+        return (
+            min(us) - u0 >= need
+            and min(vs) - v0 >= need
+            and u1 - 1 - max(us) >= need
+            and v1 - 1 - max(vs) >= need
         )
 
     def _locate(self, image: NDArray[np.uint8], near: NDArray | None) -> _Found | None:
         """Decode the tag: in the window around ``near`` first, then in the full frame."""
-        shape = image.shape[:2]
-        box = None if near is None else self._window(near, shape)
-        if box is not None and near is not None:
+        window = None if near is None else self._window(near, image.shape[:2])
+        if window is not None:
+            box, side = window
             u0, v0, u1, v1 = box
             gray = _gray(image[v0:v1, u0:u1])
-            quad = np.asarray(near, dtype=float)[:4]
-            side = float(np.linalg.norm(quad[NEXT] - quad, axis=1).min())
             found = self._find_in(gray, np.array([u0, v0], dtype=float), side)
             if found is not None and self._inside_window(found.corners, box):
                 return _Found(found.corners, found.gray, found.offset, True)
