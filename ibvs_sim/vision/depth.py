@@ -216,10 +216,11 @@ def _lmeds_plane(A: NDArray, z: NDArray, n_candidates: int) -> NDArray[np.float6
     coefs /= det[good, None]  # (G, 3)
     step = max(1, n // 200)
     As, zs = A[::step], z[::step]
-    inv = As @ coefs.T  # (S, G)
+    inv = coefs @ As.T  # (G, S): inverse depths of every candidate at the points
     ahead = inv > 0
-    resid = np.where(ahead, np.abs(zs[:, None] - 1.0 / np.where(ahead, inv, 1.0)), np.inf)
-    med = np.partition(resid, resid.shape[0] // 2, axis=0)[resid.shape[0] // 2]
+    resid = np.where(ahead, np.abs(zs - 1.0 / np.where(ahead, inv, 1.0)), np.inf)
+    k = resid.shape[1] // 2
+    med = np.partition(resid, k, axis=1)[:, k]
     return coefs[int(np.argmin(med))]
 
 
@@ -328,11 +329,11 @@ def _nearer_than_plane(
     h, w = depth.shape
     in_img = (uu >= 0) & (uu < w) & (vv >= 0) & (vv < h)
     z = depth[np.clip(vv, 0, h - 1), np.clip(uu, 0, w - 1)].astype(np.float64)
-    a, b, c = coef
-    inv = a * (uu - intrinsics.cx) / intrinsics.fx + b * (vv - intrinsics.cy) / intrinsics.fy + c
-    ahead = inv > 0
-    plane_z = 1.0 / np.where(ahead, inv, 1.0)
-    near = in_img & ahead & (z > 0) & (z < plane_z - tol)  # NaN compares False
+    a, b, c = (float(x) for x in coef)
+    au, bv = a / intrinsics.fx, b / intrinsics.fy
+    inv = au * uu + bv * vv + (c - au * intrinsics.cx - bv * intrinsics.cy)  # 1 / plane Z
+    # z < 1/inv - tol, for a plane ahead (inv > 0) and z > 0; NaN and inf compare False.
+    near = in_img & (inv > 0) & (z > 0) & (inv * (z + tol) < 1.0)
     return in_img, near
 
 

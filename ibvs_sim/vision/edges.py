@@ -59,37 +59,37 @@ def _fit_lines(
 
     Each row is refitted after dropping points further than the larger of 0.25 px and
     4.5 median absolute residuals, until its inliers stop changing, would drop below half
-    of them (or two), or ``iterations`` fits were made.
+    of them (or two), or ``iterations`` fits were made. The least-squares sums of all
+    rows come from one contraction of the moments ``[1, s, pos, s^2, s*pos]`` (``s``
+    centred per row).
 
     Returns:
         Slopes ``a`` (S,), intercepts ``b`` (S,), inlier masks (S, L), inlier RMS (S,) px.
     """
     n_rows = s.shape[0]
+    n_use = usable.sum(axis=1)
+    s_ref = np.where(usable, s, 0.0).sum(axis=1) / np.maximum(n_use, 1)
+    sc = np.where(usable, s - s_ref[:, None], 0.0)
+    moments = np.stack([np.ones_like(sc), sc, pos, sc * sc, sc * pos], axis=-1)  # (S, L, 5)
     keep = usable.copy()
-    active = usable.any(axis=1)
+    active = n_use > 0
     a = np.zeros(n_rows)
     b = np.zeros(n_rows)
     r = np.zeros_like(pos)
     for _ in range(iterations):
         if not active.any():
             break
-        wk = keep & active[:, None]
-        cnt = np.maximum(wk.sum(axis=1), 1)
-        sm = np.where(wk, s, 0.0).sum(axis=1) / cnt
-        pm = np.where(wk, pos, 0.0).sum(axis=1) / cnt
-        ds = np.where(wk, s - sm[:, None], 0.0)
-        var = (ds * ds).sum(axis=1)
-        cov = (ds * (pos - pm[:, None])).sum(axis=1)
-        a_new = cov / np.where(var > 0, var, np.inf)
-        b_new = pm - a_new * sm
+        n, s1, p1, s2, sp = np.einsum("kl,klm->mk", keep.astype(np.float64), moments)
+        var = n * s2 - s1 * s1
+        a_new = (n * sp - s1 * p1) / np.where(var > 0, var, np.inf)
+        b_new = (p1 - a_new * s1) / np.maximum(n, 1.0)
         a = np.where(active, a_new, a)
         b = np.where(active, b_new, b)
-        r = np.where(active[:, None], pos - (a[:, None] * s + b[:, None]), r)
+        r = np.where(active[:, None], pos - (a[:, None] * sc + b[:, None]), r)
         ar = np.abs(r)
         thresh = np.maximum(0.25, 4.5 * _masked_median(ar, keep))
         new_keep = usable & (ar <= thresh[:, None])
-        n_keep = keep.sum(axis=1)
-        stop = (new_keep.sum(axis=1) < np.maximum(2, n_keep // 2)) | np.all(
+        stop = (new_keep.sum(axis=1) < np.maximum(2, keep.sum(axis=1) // 2)) | np.all(
             new_keep == keep, axis=1
         )
         update = active & ~stop
@@ -97,7 +97,7 @@ def _fit_lines(
         active = update
     n_in = keep.sum(axis=1)
     rms = np.sqrt(np.where(keep, r * r, 0.0).sum(axis=1) / np.maximum(n_in, 1))
-    return a, b, keep, np.where(n_in > 0, rms, np.nan)
+    return a, b - a * s_ref, keep, np.where(n_in > 0, rms, np.nan)
 
 
 def refine_corners_by_edges(
@@ -185,10 +185,10 @@ def refine_corners_by_edges(
     enough &= clean.sum(axis=1) >= min_points
     clean &= enough[:, None]
     c_safe = np.where(enough, contrast, 1.0)
-    white_len = (prof.sum(axis=2) - offsets.size * black[:, None]) / c_safe[:, None]
+    white_len = (prof @ np.ones(offsets.size) - offsets.size * black[:, None]) / c_safe[:, None]
     pos = base - step[:, None] * (half + 0.5 - white_len)
     pos = np.where(clean, pos, 0.0)
-    slope, icpt, keep, rms = _fit_lines(np.where(clean, s, 0.0), pos, clean, iterations)
+    slope, icpt, keep, rms = _fit_lines(s, pos, clean, iterations)
     n_inliers = keep.sum(axis=1).astype(np.int64)
     side_ok = enough & (n_inliers >= min_points)
     rms = np.where(enough, rms, np.nan)
