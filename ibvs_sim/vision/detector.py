@@ -409,26 +409,35 @@ class TagDetector:
         occ = check_occlusion(depth, corners, intrinsics, plane, o.depth)
         limit = o.depth.occluded_fraction
         bad |= occ.corner_occluded
-        for k in range(4):
-            if occ.corner_fraction[k] > limit:
-                reasons.append(
-                    f"{_feature(k)} occluded ({100 * occ.corner_fraction[k]:.0f} % of its "
-                    "depth window is in front of the tag)"
-                )
-            if occ.side_fraction[k] > limit:
-                reasons.append(
-                    f"edge {_edge(k)} occluded ({100 * occ.side_fraction[k]:.0f} % of its "
-                    "depth band is in front of the tag)"
-                )
-        depths = plane.depth_at(intrinsics, corners)
-        if not np.all(np.isfinite(depths)):
+        if bad.any():
+            for k in range(4):
+                if occ.corner_fraction[k] > limit:
+                    reasons.append(
+                        f"{_feature(k)} occluded ({100 * occ.corner_fraction[k]:.0f} % of its "
+                        "depth window is in front of the tag)"
+                    )
+                if occ.side_fraction[k] > limit:
+                    reasons.append(
+                        f"edge {_edge(k)} occluded ({100 * occ.side_fraction[k]:.0f} % of its "
+                        "depth band is in front of the tag)"
+                    )
+        # Planar depth on each corner's ray, 1/Z = a x + b y + c (normalized x, y).
+        xy = (corners - (intrinsics.cx, intrinsics.cy)) / (intrinsics.fx, intrinsics.fy)
+        inv = xy @ plane.coef[:2] + plane.coef[2]
+        if not np.all(inv > 0):
             return np.full(4, np.nan), bad, reasons, "a corner ray misses the tag plane"
+        depths = 1.0 / inv
         if o.tag_side_m is not None:
-            pts = intrinsics.unproject(corners, depths)
-            side = np.linalg.norm(pts[NEXT] - pts, axis=1)
-            for k in np.flatnonzero(np.abs(side / o.tag_side_m - 1.0) > o.side_tolerance):
-                bad[[k, NEXT[k]]] = True
-                reasons.append(f"edge {_edge(k)} is {side[k]:.4f} m in 3D, not {o.tag_side_m:g} m")
+            pts = np.column_stack([xy * depths[:, None], depths])
+            gap = pts[NEXT] - pts
+            side = np.sqrt((gap * gap).sum(axis=1))
+            wrong = np.abs(side / o.tag_side_m - 1.0) > o.side_tolerance
+            if wrong.any():
+                for k in np.flatnonzero(wrong):
+                    bad[[k, NEXT[k]]] = True
+                    reasons.append(
+                        f"edge {_edge(k)} is {side[k]:.4f} m in 3D, not {o.tag_side_m:g} m"
+                    )
         return depths, bad, reasons, ""
 
 
