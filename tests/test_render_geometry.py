@@ -27,6 +27,7 @@ from ibvs_sim.frames import inv_T, make_T, transform_points
 from ibvs_sim.sim import scene, ur3_dh
 from ibvs_sim.sim.render import RgbdRenderer
 from ibvs_sim.sim.target import corners_in_tag
+from ibvs_sim.vision import DetectorOptions, TagDetector
 
 N_MARKERS = 12
 MARKER_R = 0.004
@@ -116,19 +117,16 @@ def test_tag_corners_detected_at_their_pinhole_projection(marker_scene) -> None:
     model, data, renderer = marker_scene
     intr = renderer.intrinsics
     _park_markers(model, data)
-    dic = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
-    params = cv2.aruco.DetectorParameters()
-    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
-    detector = cv2.aruco.ArucoDetector(dic, params)
+    # OpenCV's ArUco corners with cornerSubPix (no edge refinement), named p1..p4 from the
+    # tag's data cells (OpenCV's own order depends on how its dictionary stores the code).
+    detector = TagDetector(DetectorOptions(refinement="subpix"))
     side = 0.10
     errors = []
     for q in CONFIGS:
         scene.set_joint_positions(model, data, q)
         rgb, _ = renderer.render(data)
-        corners, ids, _ = detector.detectMarkers(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
-        assert ids is not None and ids.ravel().tolist() == [0]
-        # OpenCV order TL, TR, BR, BL -> project order BR, TR, TL, BL.
-        detected = corners[0].reshape(4, 2)[[2, 1, 0, 3]]
+        detected = detector.find_corners(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
+        assert detected is not None
         T_cam_tag = inv_T(renderer.T_world_cam(data)) @ scene.tag_pose(model, data)
         expected = intr.project(transform_points(T_cam_tag, corners_in_tag(side)))
         errors.extend(np.linalg.norm(detected - expected, axis=1))
