@@ -92,15 +92,37 @@ def render_frames(n: int, seed: int, path_length: int = 1) -> tuple[list, list, 
     return frames, truths, K
 
 
-def percentiles_ms(seconds: list[float]) -> dict[str, float]:
+def percentiles_ms(seconds: list[float], cpu_seconds: list[float] | None = None) -> dict:
+    """Wall-clock percentiles (ms) and, when given, the median process CPU time (ms).
+
+    On a shared machine the CPU time (all of the process's threads) is not inflated by
+    waiting for a core, so it is reported next to the wall-clock times.
+    """
     ms = 1e3 * np.asarray(seconds)
-    return {
+    out = {
         "median_ms": float(np.median(ms)),
         "p90_ms": float(np.percentile(ms, 90)),
         "p99_ms": float(np.percentile(ms, 99)),
         "mean_ms": float(ms.mean()),
         "max_ms": float(ms.max()),
     }
+    if cpu_seconds is not None:
+        out["cpu_median_ms"] = float(1e3 * np.median(cpu_seconds))
+    return out
+
+
+class Clock:
+    """Wall-clock and process CPU time of a block, appended to two lists (s)."""
+
+    def __init__(self, wall: list[float], cpu: list[float]) -> None:
+        self.wall, self.cpu = wall, cpu
+
+    def __enter__(self) -> None:
+        self._w, self._c = time.perf_counter(), time.process_time()
+
+    def __exit__(self, *exc: object) -> None:
+        self.wall.append(time.perf_counter() - self._w)
+        self.cpu.append(time.process_time() - self._c)
 
 
 def time_stages(frames: list, K: object, backend: str) -> dict[str, float]:
@@ -134,16 +156,15 @@ def full_frame_run(frames: list, truths: list, K: object, backend: str) -> dict:
     """``detect_tag`` on every frame, full frame: times, statuses, corner errors."""
     for rgb, depth in frames[:10]:  # warm up: build the cached detector, touch the code
         detect_tag(rgb, depth, K, backend=backend)
-    times, statuses, errors = [], Counter(), []
+    times, cpu, statuses, errors = [], [], Counter(), []
     for (rgb, depth), px in zip(frames, truths, strict=True):
-        t0 = time.perf_counter()
-        det = detect_tag(rgb, depth, K, backend=backend)
-        times.append(time.perf_counter() - t0)
+        with Clock(times, cpu):
+            det = detect_tag(rgb, depth, K, backend=backend)
         statuses[det.status] += 1
         errors.append(np.linalg.norm(det.corners_px - px, axis=1))
     err = np.asarray(errors)
     return {
-        "detect_tag": percentiles_ms(times),
+        "detect_tag": percentiles_ms(times, cpu),
         "statuses": dict(statuses),
         "corner_error_px": {"mean": float(np.nanmean(err)), "max": float(np.nanmax(err))},
     }
@@ -154,20 +175,28 @@ def tracking_run(frames: list, truths: list, K: object, backend: str, path_lengt
     tracker = TagTracker(TagDetector(DetectorOptions(backend=backend)))
     for rgb, depth in frames[:10]:  # warm up
         tracker.detect(rgb, depth, K)
-    windowed, full, statuses, errors = [], [], Counter(), []
+    times: dict[bool, tuple[list[float], list[float]]] = {True: ([], []), False: ([], [])}
+    statuses, errors = Counter(), []
     for i, ((rgb, depth), px) in enumerate(zip(frames, truths, strict=True)):
         if i % path_length == 0:
             tracker.reset()
-        t0 = time.perf_counter()
-        det = tracker.detect(rgb, depth, K)
-        dt = time.perf_counter() - t0
-        (windowed if tracker.detector.last_windowed else full).append(dt)
+        wall: list[float] = []
+        cpu: list[float] = []
+        with Clock(wall, cpu):
+            det = tracker.detect(rgb, depth, K)
+        kind = times[tracker.detector.last_windowed]
+        kind[0].extend(wall)
+        kind[1].extend(cpu)
         statuses[det.status] += 1
         errors.append(np.linalg.norm(det.corners_px - px, axis=1))
     err = np.asarray(errors)
+
+    def summary(wall: list[float], cpu: list[float]) -> dict:
+        return {"frames": len(wall), **(percentiles_ms(wall, cpu) if wall else {})}
+
     return {
-        "windowed": {"frames": len(windowed), **(percentiles_ms(windowed) if windowed else {})},
-        "full_frame": {"frames": len(full), **(percentiles_ms(full) if full else {})},
+        "windowed": summary(*times[True]),
+        "full_frame": summary(*times[False]),
         "statuses": dict(statuses),
         "corner_error_px": {"mean": float(np.nanmean(err)), "max": float(np.nanmax(err))},
     }
@@ -205,7 +234,8 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"detect_tag ({args.backend}) on {args.n} rendered {result['image']} frames, full "
         f"frame: median {d['median_ms']:.2f} ms, p90 {d['p90_ms']:.2f} ms, "
-        f"p99 {d['p99_ms']:.2f} ms, max {d['max_ms']:.2f} ms"
+        f"p99 {d['p99_ms']:.2f} ms, max {d['max_ms']:.2f} ms; CPU median "
+        f"{d['cpu_median_ms']:.2f} ms"
     )
     stages = ", ".join(f"{k} {v:.2f}" for k, v in result["stage_median_ms"].items())
     print(f"stage medians (ms): {stages}")
@@ -221,7 +251,8 @@ def main(argv: list[str] | None = None) -> int:
             if t["frames"]:
                 print(
                     f"tracking, {key}: {t['frames']} frames, median {t['median_ms']:.2f} ms, "
-                    f"p90 {t['p90_ms']:.2f} ms, p99 {t['p99_ms']:.2f} ms"
+                    f"p90 {t['p90_ms']:.2f} ms, p99 {t['p99_ms']:.2f} ms; CPU median "
+                    f"{t['cpu_median_ms']:.2f} ms"
                 )
         e = tr["corner_error_px"]
         print(
