@@ -22,7 +22,7 @@ from vision_scenes import (
 )
 
 from ibvs_sim.sim.freecam_scene import CAMERA, set_camera_pose
-from ibvs_sim.sim.render import RgbdRenderer
+from ibvs_sim.sim.render import RgbdRenderer, ZBufferDepth
 from ibvs_sim.vision import DetectorOptions, TagDetector, TagTracker
 
 
@@ -139,3 +139,26 @@ def test_dropped_frames_and_loss_reset(scene, pair):
     assert tracker.detect(rgb, depth, K).ok
     tracker.detect(np.full_like(rgb, 255), depth, K)  # nothing to see
     assert tracker.predict() is None
+
+
+def test_lazy_depth_reads_the_same_values(scene):
+    """Depth converted only where indexed equals the full conversion, bit for bit."""
+    model, data, renderer = scene
+    set_camera_pose(model, data, view_pose(0.5, tilt_deg=40.0))  # tag and floor
+    rgb_full, depth_full = renderer.render(data)
+    rgb, lazy = renderer.render_lazy(data)
+    assert np.array_equal(rgb, rgb_full)
+    rng = np.random.default_rng(0)
+    v = rng.integers(0, depth_full.shape[0], size=(7, 50))
+    u = rng.integers(0, depth_full.shape[1], size=(7, 50))
+    assert np.array_equal(lazy[v, u], depth_full[v, u])
+    assert np.array_equal(np.asarray(lazy), depth_full)
+    assert lazy.shape == depth_full.shape
+    # Nothing hit (z-buffer 0) reads inf either way; rows are flipped from GL's order.
+    zbuf = np.array([[0.0, 0.5], [0.25, 0.0]], dtype=np.float32)
+    z = ZBufferDepth(zbuf, c=0.1, d=0.2)
+    full = z.full()
+    assert np.isinf(full[1, 0]) and np.isinf(full[0, 1])
+    assert full[0, 0] == np.float32(0.2 / (0.25 + 0.1)) and full[1, 1] == np.float32(0.2 / 0.6)
+    fresh = ZBufferDepth(zbuf, 0.1, 0.2)  # nothing converted yet
+    assert np.array_equal(fresh[np.array([0, 1]), np.array([0, 0])], full[:, 0])
