@@ -4,7 +4,9 @@ A plane ``n . P = d`` in the OpenCV camera frame has an inverse depth that is af
 the normalized image coordinates: ``1/Z = a*x + b*y + c``. The fit uses the valid depth
 pixels inside the tag quadrilateral (shrunk toward its centroid so the edges' mixed pixels
 stay out): a least-median-of-squares start (robust to an occluder covering up to about half
-the tag), then a few rounds of least squares on the points within a robust threshold. Each
+the tag), then a few rounds of least squares on the points within a robust threshold; when
+the least-squares plane of all the pixels already explains each within the trimming floor
+(a clean view), that plane is the result and the robust rounds are skipped. Each
 corner's depth is the planar Z where the ray through the corner pixel meets the plane.
 Depth pixels that are NaN, inf, zero or negative are invalid. The same plane tells whether
 something in front of the tag covers a corner or an edge: there the depth pixels lie on
@@ -233,6 +235,20 @@ def _cross(a: NDArray, b: NDArray) -> NDArray[np.float64]:
     return out
 
 
+def _weighted_plane(A: NDArray, z: NDArray, keep: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """Least-squares plane ``A c = 1/Z`` over the ``keep`` points, weighted by ``Z^2``.
+
+    The weights make the residuals metres; solved by the normal equations.
+    """
+    wgt = np.where(keep, z * z, 0.0)
+    Aw = A * wgt[:, None]
+    rhs = np.where(keep, z, 0.0)
+    try:
+        return np.linalg.solve(Aw.T @ Aw, Aw.T @ rhs)
+    except np.linalg.LinAlgError:  # the points are collinear: the minimum-norm plane
+        return np.linalg.lstsq(Aw, rhs, rcond=None)[0]
+
+
 def fit_tag_plane(
     depth: DepthImage, corners_px: NDArray, intrinsics: Intrinsics, options: DepthOptions
 ) -> PlaneFit:
@@ -266,6 +282,14 @@ def fit_tag_plane(
     A[:, 0] = (u[valid] - intrinsics.cx) / intrinsics.fx
     A[:, 1] = (v[valid] - intrinsics.cy) / intrinsics.fy
     A[:, 2] = 1.0
+    # When the least-squares plane of all the pixels explains every one of them within
+    # the trimming floor, the robust start and the trimming would keep them all and end
+    # on this same plane: take it directly.
+    coef = _weighted_plane(A, z, np.ones(n_valid, dtype=bool))
+    resid = _residuals(A, z, coef)
+    if np.abs(resid).max() <= options.inlier_floor_m:
+        rms = float(np.sqrt(np.mean(resid**2)))
+        return PlaneFit(coef, n_sampled, n_valid, n_valid, rms)
     coef = _lmeds_plane(A, z, options.candidates)
     resid = _residuals(A, z, coef)
     # Start from the points the least-median-of-squares plane explains, then refit.
@@ -273,11 +297,7 @@ def fit_tag_plane(
     for _ in range(options.iterations):
         if keep.sum() < 3:
             break
-        # Weighting the inverse-depth equations A c = 1/Z by Z^2 makes the residuals
-        # metres; the weighted least squares is solved by its normal equations.
-        wgt = np.where(keep, z * z, 0.0)
-        Aw = A * wgt[:, None]
-        coef = np.linalg.solve(Aw.T @ Aw, Aw.T @ np.where(keep, z, 0.0))
+        coef = _weighted_plane(A, z, keep)
         resid = _residuals(A, z, coef)
         sigma = 1.4826 * median(np.abs(resid[keep]))
         new_keep = np.abs(resid) <= max(options.inlier_floor_m, options.inlier_sigmas * sigma)
