@@ -397,20 +397,22 @@ def check_occlusion(
         raise ConfigError("check_occlusion needs a successful plane fit")
     c = np.asarray(corners_px, dtype=float).reshape(4, 2)
     d = c[NEXT] - c
-    lengths = np.linalg.norm(d, axis=1)
-    r = int(np.clip(round(options.corner_window_cells * lengths.min() / 8.0), 2, 8))
+    lengths = np.sqrt((d * d).sum(axis=1))
+    short, long_ = float(lengths.min()), float(lengths.max())
+    r = min(8, max(2, round(options.corner_window_cells * short / 8.0)))
     tol = max(options.occlusion_m, 4.0 * plane.rms_m)
     offs = np.arange(-r, r + 1)
-    # Corner windows (4, 2r+1, 2r+1).
+    # Corner windows (4, 2r+1, 2r+1), as flat pixel lists.
     centre = np.round(c).astype(np.int64)
     shape = (4, offs.size, offs.size)
-    uu = np.broadcast_to(centre[:, 0, None, None] + offs[None, None, :], shape)
-    vv = np.broadcast_to(centre[:, 1, None, None] + offs[None, :, None], shape)
+    uu = (centre[:, 0, None, None] + np.zeros((1, offs.size, 1), dtype=np.int64) + offs).ravel()
+    vv = (centre[:, 1, None, None] + offs[:, None] + np.zeros(offs.size, dtype=np.int64)).ravel()
 
     # Side bands (4, n_t, n_o): points about every 2 px along each side and across it.
-    t = np.linspace(0.0, 1.0, int(np.ceil(lengths.max() / 2.0)) + 1)
+    n_t = math.ceil(long_ / 2.0)
+    t = np.arange(n_t + 1) / n_t
     across = np.arange(-r, r + 1, 2)
-    normal = np.column_stack([-d[:, 1], d[:, 0]]) / np.maximum(lengths, 1e-9)[:, None]
+    normal = d[:, ::-1] * (-1.0, 1.0) / np.maximum(lengths, 1e-9)[:, None]  # (-d_v, d_u)
     pts = (
         c[:, None, None, :]
         + t[None, :, None, None] * d[:, None, None, :]
@@ -421,8 +423,8 @@ def check_occlusion(
     n_win = uu.size
     in_img, near = _nearer_than_plane(
         depth,
-        np.concatenate([uu.ravel(), pts[..., 0].ravel()]),
-        np.concatenate([vv.ravel(), pts[..., 1].ravel()]),
+        np.concatenate([uu, pts[..., 0].ravel()]),
+        np.concatenate([vv, pts[..., 1].ravel()]),
         intrinsics,
         plane.coef,
         tol,
