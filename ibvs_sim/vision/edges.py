@@ -15,6 +15,7 @@ Pixel coordinates follow OpenCV: the centre of the top-left pixel is (0, 0).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -135,7 +136,7 @@ def refine_corners_by_edges(
     c = np.asarray(corners, dtype=float).reshape(4, 2)
     d = c[NEXT] - c
     lengths = np.sqrt((d * d).sum(axis=1))
-    half = int(np.clip(np.floor(0.5 * lengths.min() / MARKER_CELLS), 2, max_half_width))
+    half = min(max_half_width, max(2, math.floor(0.5 * float(lengths.min()) / MARKER_CELLS)))
     offsets = np.arange(-half, half + 1)
     # Scan rows (ax = 1, positions along u) for steep edges, columns (ax = 0) otherwise.
     rows = np.abs(d[:, 0]) <= np.abs(d[:, 1])
@@ -170,10 +171,10 @@ def refine_corners_by_edges(
     along, across = np.where(rows, w, 1), np.where(rows, 1, w)
     start = along[:, None] * s.astype(np.int64) + across[:, None] * base  # (4, L)
     flat = start[:, :, None] + (across * step)[:, None, None] * offsets[None, None, :]
-    prof = g.ravel().take(np.clip(flat, 0, h * w - 1)).astype(np.float64)  # (4, L, W)
+    prof = g.ravel().take(flat, mode="clip").astype(np.float64)  # (4, L, W)
     enough = inside.sum(axis=1) >= min_points
-    white = _masked_median(prof[:, :, 0], inside)
-    black = _masked_median(prof[:, :, -1], inside)
+    ends = _masked_median(np.vstack([prof[:, :, 0], prof[:, :, -1]]), np.vstack([inside, inside]))
+    white, black = ends[:4], ends[4:]
     contrast = white - black
     enough &= contrast >= min_contrast
     clean = (
