@@ -119,12 +119,13 @@ def test_occluder_crossing_a_corner_matches_full_frame(scene, pair):
     def occluder(k):
         return (0.02 + 0.004 * k, -0.04, 0.012)  # along the tag's -y side, through p1
 
-    statuses = set()
+    statuses = []
     for tracked, full, _ in run_path(scene, pair, poses, occluder):
         assert_same(tracked, full)
-        statuses.add(full.status)
-    assert {"ok", "partial"} <= statuses
-    assert pair[0].windowed >= len(poses) // 2
+        statuses.append(full.status)
+    assert {"ok", "partial"} <= set(statuses)
+    # Clean frames come from the window; flagged ones are judged on the full frame.
+    assert pair[0].windowed >= statuses.count("ok") - 2 >= 4
 
 
 def test_dropped_frames_and_loss_reset(scene, pair):

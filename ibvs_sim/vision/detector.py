@@ -6,7 +6,7 @@ Pipeline of :meth:`TagDetector.detect`:
    reference detector) decodes the tag and gives its four corners. With a window hint
    (``near``: the predicted corners, see :class:`ibvs_sim.vision.tracking.TagTracker`) it
    searches only a window around them and falls back to the full frame when the tag is
-   not found well inside that window.
+   not found well inside that window, or when the window's measurement is not "ok".
 2. The tag's rotation is read from its data cells against AprilTag's canonical bitmap
    (:mod:`ibvs_sim.vision.orientation`), so the corner order does not depend on how a
    backend's dictionary stores the code.
@@ -333,6 +333,22 @@ class TagDetector:
         self.last_windowed = found is not None and found.windowed
         if found is None:
             return TagDetection.empty("not_found", o.tag_id, f"tag id {o.tag_id} not decoded")
+        det = self._measure(found, depth, intrinsics)
+        if found.windowed and det.status != "ok":
+            # Only a clean measurement is taken from the window; anything the checks flag
+            # is judged on the full frame, as without tracking.
+            self.last_windowed = False
+            full = self._find_in(_gray(image), np.zeros(2))
+            if full is None:
+                return TagDetection.empty("not_found", o.tag_id, f"tag id {o.tag_id} not decoded")
+            det = self._measure(full, depth, intrinsics)
+        return det
+
+    def _measure(
+        self, found: _Found, depth: DepthImage | None, intrinsics: Intrinsics
+    ) -> TagDetection:
+        """Refine a decoded tag's corners, measure their depths and check them."""
+        o = self.options
         raw = found.corners
         fit = refine_corners_by_edges(
             found.gray, raw - found.offset, max_half_width=o.edge_half_width_px

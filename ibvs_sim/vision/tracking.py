@@ -4,8 +4,9 @@ Between two control periods the tag moves a few pixels in the image, so the deco
 need not search the whole frame. :class:`TagTracker` predicts this frame's corners from
 the last two measured ones (constant image velocity) and asks the detector to search a
 window around the prediction and the last corners; the detector falls back to the full
-frame when the tag is not found well inside the window. After a lost tag (or before the
-first frame) the full frame is searched.
+frame when the tag is not found well inside the window, and takes only a measurement
+whose every check passes (status "ok") from the window: anything flagged is judged on
+the full frame. After a lost tag (or before the first frame) the full frame is searched.
 """
 
 from __future__ import annotations
