@@ -53,7 +53,13 @@ from ibvs_sim.sim.ur3 import (
 from ibvs_sim.stall import StallDetector
 from ibvs_sim.target_motion import motion_function
 from ibvs_sim.trajectory import STEP_FIELDS, Trajectory
-from ibvs_sim.vision import NoiseConfig, OracleFeatureSource, RenderedFeatureSource, TagDetection
+from ibvs_sim.vision import (
+    DetectorOptions,
+    NoiseConfig,
+    OracleFeatureSource,
+    RenderedFeatureSource,
+    TagDetection,
+)
 
 #: Called after every step with (step index, number of steps).
 ProgressFn = Callable[[int, int], None]
@@ -128,7 +134,9 @@ class ServoLoop:
             )
         else:
             self.renderer = RgbdRenderer(self.model, CAMERA)
-            self.source = RenderedFeatureSource(self.renderer, self.tag.side_m, noise=noise)
+            self.source = RenderedFeatureSource(
+                self.renderer, self.tag.side_m, DetectorOptions(backend=s.detector), noise
+            )
         self._exact = OracleFeatureSource(self.model, CAMERA, self.tag.side_m, scenario.intrinsics)
         self._cam_id = self.model.camera(CAMERA).id
         self.last_measurement: TagDetection | None = None
@@ -157,6 +165,8 @@ class ServoLoop:
         self.controller.reset()
         self.ik.reset()
         self.stall.reset()
+        if isinstance(self.source, RenderedFeatureSource):
+            self.source.reset()
         self._queue.clear()
         self.k = 0
         self.last_measurement = None

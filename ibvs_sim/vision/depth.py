@@ -4,7 +4,9 @@ A plane ``n . P = d`` in the OpenCV camera frame has an inverse depth that is af
 the normalized image coordinates: ``1/Z = a*x + b*y + c``. The fit uses the valid depth
 pixels inside the tag quadrilateral (shrunk toward its centroid so the edges' mixed pixels
 stay out): a least-median-of-squares start (robust to an occluder covering up to about half
-the tag), then a few rounds of least squares on the points within a robust threshold. Each
+the tag), then a few rounds of least squares on the points within a robust threshold; when
+the least-squares plane of all the pixels already explains each within the trimming floor
+(a clean view), that plane is the result and the robust rounds are skipped. Each
 corner's depth is the planar Z where the ray through the corner pixel meets the plane.
 Depth pixels that are NaN, inf, zero or negative are invalid. The same plane tells whether
 something in front of the tag covers a corner or an edge: there the depth pixels lie on
@@ -14,7 +16,10 @@ is nearer.
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,6 +27,23 @@ from numpy.typing import NDArray
 from ibvs_sim.camera import Intrinsics
 from ibvs_sim.errors import ConfigError
 from ibvs_sim.vision.robust import NEXT, PREV, median
+
+
+class DepthImage(Protocol):
+    """A planar depth image (H, W), m, read only where indexed.
+
+    A numpy array is one; so is a renderer's lazily converted depth buffer. The depth
+    stage reads it only as ``depth.shape`` and ``depth[v, u]`` with integer index arrays.
+    """
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """``(H, W)``."""
+        ...
+
+    def __getitem__(self, index: Any) -> Any:
+        """Depths (m) at integer pixel index arrays ``(v, u)``."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -121,15 +143,6 @@ class PlaneFit:
         return np.where(inv > 0, z, np.nan)
 
 
-def _inside_convex(u: NDArray, v: NDArray, quad: NDArray) -> NDArray[np.bool_]:
-    """Whether points lie inside a convex quadrilateral (4, 2) given in either orientation."""
-    e = quad[NEXT] - quad
-    cross = e[:, 0, None] * (v[None, :] - quad[:, 1, None]) - e[:, 1, None] * (
-        u[None, :] - quad[:, 0, None]
-    )
-    return np.all(cross >= 0, axis=0) | np.all(cross <= 0, axis=0)
-
-
 def sample_quad(
     shape: tuple[int, int], corners_px: NDArray, shrink: float, max_samples: int
 ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -145,31 +158,44 @@ def sample_quad(
     cen = q.mean(axis=0)
     q = cen + (1.0 - shrink) * (q - cen)
     h, w = shape
-    u0, v0 = (max(0, int(np.floor(x))) for x in q.min(axis=0))
-    u1, v1 = int(np.ceil(q[:, 0].max())), int(np.ceil(q[:, 1].max()))
-    u1, v1 = min(w - 1, u1), min(h - 1, v1)
+    lo, hi = q.min(axis=0), q.max(axis=0)
+    u0, v0 = max(0, math.floor(lo[0])), max(0, math.floor(lo[1]))
+    u1, v1 = min(w - 1, math.ceil(hi[0])), min(h - 1, math.ceil(hi[1]))
     if u1 < u0 or v1 < v0:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    qn = q[NEXT]
-    area = 0.5 * abs(float(np.sum(q[:, 0] * qn[:, 1] - qn[:, 0] * q[:, 1])))  # shoelace
-    stride = max(1, int(np.ceil(np.sqrt(area / max_samples))))
-    uu, vv = np.meshgrid(np.arange(u0, u1 + 1, stride), np.arange(v0, v1 + 1, stride))
-    u, v = uu.ravel(), vv.ravel()
-    inside = _inside_convex(u.astype(float), v.astype(float), q)
-    return u[inside], v[inside]
+    e = q[NEXT] - q
+    area = 0.5 * abs(float((q[:, 0] * e[:, 1] - e[:, 0] * q[:, 1]).sum()))  # shoelace
+    stride = max(1, math.ceil(math.sqrt(area / max_samples)))
+    gu = np.arange(u0, u1 + 1, stride)
+    gv = np.arange(v0, v1 + 1, stride)
+    # Side k's cross product e_k x (p - q_k) over the grid, (4, n_v, n_u): one sign inside.
+    cross = (e[:, 0, None] * gv[None, :] - (e[:, 0] * q[:, 1] - e[:, 1] * q[:, 0])[:, None])[
+        :, :, None
+    ] - (e[:, 1, None] * gu[None, :])[:, None, :]
+    inside = np.all(cross >= 0, axis=0) | np.all(cross <= 0, axis=0)
+    vi, ui = np.nonzero(inside)
+    return gu[ui], gv[vi]
 
 
 def _residuals(A: NDArray, z: NDArray, coef: NDArray) -> NDArray[np.float64]:
     """Depth residuals (m) of points ``A = [x, y, 1]`` (N, 3), depths ``z`` (N,), plane ``coef``."""
     inv = A @ coef
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(inv > 0, z - 1.0 / inv, np.inf)
+    ahead = inv > 0
+    return np.where(ahead, z - 1.0 / np.where(ahead, inv, 1.0), np.inf)
 
 
 def _lmeds_sigma(resid: NDArray) -> float:
     """Robust standard deviation of least-median-of-squares residuals (Rousseeuw's scale)."""
     n = resid.size
     return 1.4826 * (1.0 + 5.0 / max(n - 3, 1)) * median(np.abs(resid))
+
+
+@functools.lru_cache(maxsize=8)
+def _triple_fractions(m: int) -> NDArray[np.float64]:
+    """Fixed-seed uniform fractions (m, 3) in [0, 1) that pick the random point triples."""
+    out = np.random.default_rng(0).random((m, 3))
+    out.setflags(write=False)
+    return out
 
 
 def _lmeds_plane(A: NDArray, z: NDArray, n_candidates: int) -> NDArray[np.float64]:
@@ -179,24 +205,52 @@ def _lmeds_plane(A: NDArray, z: NDArray, n_candidates: int) -> NDArray[np.float6
     from a fixed-seed generator, so the fit is deterministic.
     """
     n = z.size
-    gen = np.random.default_rng(0)
-    idx = gen.integers(0, n, size=(n_candidates, 3))
-    Ab = A[idx]  # (M, 3, 3)
-    good = np.abs(np.linalg.det(Ab)) > 1e-9
+    idx = (_triple_fractions(n_candidates) * n).astype(np.int64)  # (M, 3) in [0, n)
+    a, b, c = A[idx[:, 0]], A[idx[:, 1]], A[idx[:, 2]]  # (M, 3) rows of each system
+    r = 1.0 / z[idx]  # (M, 3) right-hand sides
+    # Cramer's rule: x = (r_a (b x c) + r_b (c x a) + r_c (a x b)) / (a . (b x c)).
+    bc, ca, ab = _cross(b, c), _cross(c, a), _cross(a, b)
+    det = (a * bc).sum(axis=1)
+    good = np.abs(det) > 1e-9
     if not good.any():
         return np.linalg.lstsq(A, 1.0 / z, rcond=None)[0]
-    coefs = np.linalg.solve(Ab[good], 1.0 / z[idx[good]][..., None])[..., 0]  # (G, 3)
+    coefs = r[good, 0, None] * bc[good] + r[good, 1, None] * ca[good] + r[good, 2, None] * ab[good]
+    coefs /= det[good, None]  # (G, 3)
     step = max(1, n // 200)
     As, zs = A[::step], z[::step]
-    inv = As @ coefs.T  # (S, G)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        resid = np.where(inv > 0, np.abs(zs[:, None] - 1.0 / inv), np.inf)
-    med = np.partition(resid, resid.shape[0] // 2, axis=0)[resid.shape[0] // 2]
+    inv = coefs @ As.T  # (G, S): inverse depths of every candidate at the points
+    ahead = inv > 0
+    resid = np.where(ahead, np.abs(zs - 1.0 / np.where(ahead, inv, 1.0)), np.inf)
+    k = resid.shape[1] // 2
+    med = np.partition(resid, k, axis=1)[:, k]
     return coefs[int(np.argmin(med))]
 
 
+def _cross(a: NDArray, b: NDArray) -> NDArray[np.float64]:
+    """Row-wise cross products of (M, 3) arrays."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+def _weighted_plane(A: NDArray, z: NDArray, keep: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """Least-squares plane ``A c = 1/Z`` over the ``keep`` points, weighted by ``Z^2``.
+
+    The weights make the residuals metres; solved by the normal equations.
+    """
+    wgt = np.where(keep, z * z, 0.0)
+    Aw = A * wgt[:, None]
+    rhs = np.where(keep, z, 0.0)
+    try:
+        return np.linalg.solve(Aw.T @ Aw, Aw.T @ rhs)
+    except np.linalg.LinAlgError:  # the points are collinear: the minimum-norm plane
+        return np.linalg.lstsq(Aw, rhs, rcond=None)[0]
+
+
 def fit_tag_plane(
-    depth: NDArray, corners_px: NDArray, intrinsics: Intrinsics, options: DepthOptions
+    depth: DepthImage, corners_px: NDArray, intrinsics: Intrinsics, options: DepthOptions
 ) -> PlaneFit:
     """Fit the tag plane to the valid depth pixels inside the tag, trimming outliers.
 
@@ -224,8 +278,18 @@ def fit_tag_plane(
             f"only {n_valid} of {n_sampled} depth pixels inside the tag are valid (need {need})",
         )
     z = z[valid]
-    xy = intrinsics.pixel_to_normalized(np.column_stack([u[valid], v[valid]]))
-    A = np.column_stack([xy, np.ones(n_valid)])
+    A = np.empty((n_valid, 3))
+    A[:, 0] = (u[valid] - intrinsics.cx) / intrinsics.fx
+    A[:, 1] = (v[valid] - intrinsics.cy) / intrinsics.fy
+    A[:, 2] = 1.0
+    # When the least-squares plane of all the pixels explains every one of them within
+    # the trimming floor, the robust start and the trimming would keep them all and end
+    # on this same plane: take it directly.
+    coef = _weighted_plane(A, z, np.ones(n_valid, dtype=bool))
+    resid = _residuals(A, z, coef)
+    if np.abs(resid).max() <= options.inlier_floor_m:
+        rms = float(np.sqrt(np.mean(resid**2)))
+        return PlaneFit(coef, n_sampled, n_valid, n_valid, rms)
     coef = _lmeds_plane(A, z, options.candidates)
     resid = _residuals(A, z, coef)
     # Start from the points the least-median-of-squares plane explains, then refit.
@@ -233,9 +297,7 @@ def fit_tag_plane(
     for _ in range(options.iterations):
         if keep.sum() < 3:
             break
-        # Weighting the inverse-depth equations by Z^2 makes the residuals metres.
-        wgt = z[keep] ** 2
-        coef = np.linalg.lstsq(A[keep] * wgt[:, None], wgt / z[keep], rcond=None)[0]
+        coef = _weighted_plane(A, z, keep)
         resid = _residuals(A, z, coef)
         sigma = 1.4826 * median(np.abs(resid[keep]))
         new_keep = np.abs(resid) <= max(options.inlier_floor_m, options.inlier_sigmas * sigma)
@@ -274,26 +336,33 @@ class Occlusion:
     corner_occluded: NDArray[np.bool_]
 
 
-def _near_fraction(
-    depth: NDArray,
+def _nearer_than_plane(
+    depth: DepthImage,
     uu: NDArray,
     vv: NDArray,
     intrinsics: Intrinsics,
     coef: NDArray,
     tol: float,
-) -> NDArray[np.float64]:
-    """Fraction of the in-image pixels of grids ``(uu, vv)`` (4, A, B) covered by an occluder.
-
-    A pixel counts when it is nearer than the plane by ``tol`` and so are at least four of
-    its eight grid neighbours: an occluder is a solid object, isolated spikes are noise.
-    """
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Which pixels ``(uu, vv)`` (any shape) are inside the image, and nearer than the
+    plane by ``tol`` (m)."""
     h, w = depth.shape
     in_img = (uu >= 0) & (uu < w) & (vv >= 0) & (vv < h)
     z = depth[np.clip(vv, 0, h - 1), np.clip(uu, 0, w - 1)].astype(np.float64)
-    a, b, c = coef
-    inv = a * (uu - intrinsics.cx) / intrinsics.fx + b * (vv - intrinsics.cy) / intrinsics.fy + c
-    with np.errstate(divide="ignore", invalid="ignore"):
-        near = in_img & np.isfinite(z) & (z > 0) & (inv > 0) & (z < 1.0 / inv - tol)
+    a, b, c = (float(x) for x in coef)
+    au, bv = a / intrinsics.fx, b / intrinsics.fy
+    inv = au * uu + bv * vv + (c - au * intrinsics.cx - bv * intrinsics.cy)  # 1 / plane Z
+    # z < 1/inv - tol, for a plane ahead (inv > 0) and z > 0; NaN and inf compare False.
+    near = in_img & (inv > 0) & (z > 0) & (inv * (z + tol) < 1.0)
+    return in_img, near
+
+
+def _solid_fraction(in_img: NDArray[np.bool_], near: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """Fraction of the in-image pixels of grids (4, A, B) covered by an occluder.
+
+    A pixel counts when it is near and so are at least four of its eight grid
+    neighbours: an occluder is a solid object, isolated spikes are noise.
+    """
     # 3x3 neighbourhood counts (the pixel included), as two separable 3-tap sums.
     padded = np.zeros((4, near.shape[1] + 2, near.shape[2] + 2), dtype=np.int8)
     padded[:, 1:-1, 1:-1] = near
@@ -304,7 +373,7 @@ def _near_fraction(
 
 
 def check_occlusion(
-    depth: NDArray,
+    depth: DepthImage,
     corners_px: NDArray,
     intrinsics: Intrinsics,
     plane: PlaneFit,
@@ -328,27 +397,41 @@ def check_occlusion(
         raise ConfigError("check_occlusion needs a successful plane fit")
     c = np.asarray(corners_px, dtype=float).reshape(4, 2)
     d = c[NEXT] - c
-    lengths = np.linalg.norm(d, axis=1)
-    r = int(np.clip(round(options.corner_window_cells * lengths.min() / 8.0), 2, 8))
+    lengths = np.sqrt((d * d).sum(axis=1))
+    short, long_ = float(lengths.min()), float(lengths.max())
+    r = min(8, max(2, round(options.corner_window_cells * short / 8.0)))
     tol = max(options.occlusion_m, 4.0 * plane.rms_m)
     offs = np.arange(-r, r + 1)
-    # Corner windows (4, 2r+1, 2r+1).
+    # Corner windows (4, 2r+1, 2r+1), as flat pixel lists.
     centre = np.round(c).astype(np.int64)
     shape = (4, offs.size, offs.size)
-    uu = np.broadcast_to(centre[:, 0, None, None] + offs[None, None, :], shape)
-    vv = np.broadcast_to(centre[:, 1, None, None] + offs[None, :, None], shape)
-    corner_frac = _near_fraction(depth, uu, vv, intrinsics, plane.coef, tol)
+    uu = (centre[:, 0, None, None] + np.zeros((1, offs.size, 1), dtype=np.int64) + offs).ravel()
+    vv = (centre[:, 1, None, None] + offs[:, None] + np.zeros(offs.size, dtype=np.int64)).ravel()
+
     # Side bands (4, n_t, n_o): points about every 2 px along each side and across it.
-    t = np.linspace(0.0, 1.0, int(np.ceil(lengths.max() / 2.0)) + 1)
+    n_t = math.ceil(long_ / 2.0)
+    t = np.arange(n_t + 1) / n_t
     across = np.arange(-r, r + 1, 2)
-    normal = np.column_stack([-d[:, 1], d[:, 0]]) / np.maximum(lengths, 1e-9)[:, None]
+    normal = d[:, ::-1] * (-1.0, 1.0) / np.maximum(lengths, 1e-9)[:, None]  # (-d_v, d_u)
     pts = (
         c[:, None, None, :]
         + t[None, :, None, None] * d[:, None, None, :]
         + across[None, None, :, None] * normal[:, None, None, :]
     )
     pts = np.round(pts).astype(np.int64)
-    side_frac = _near_fraction(depth, pts[..., 0], pts[..., 1], intrinsics, plane.coef, tol)
+    # One depth read for the corner windows and the side bands together.
+    n_win = uu.size
+    in_img, near = _nearer_than_plane(
+        depth,
+        np.concatenate([uu, pts[..., 0].ravel()]),
+        np.concatenate([vv, pts[..., 1].ravel()]),
+        intrinsics,
+        plane.coef,
+        tol,
+    )
+    corner_frac = _solid_fraction(in_img[:n_win].reshape(shape), near[:n_win].reshape(shape))
+    band = pts.shape[:3]
+    side_frac = _solid_fraction(in_img[n_win:].reshape(band), near[n_win:].reshape(band))
     over = options.occluded_fraction
     corner_occ = (corner_frac > over) | (side_frac > over) | (side_frac[PREV] > over)
     return Occlusion(corner_frac, side_frac, corner_occ)
