@@ -154,14 +154,19 @@ def run_task(
     plots: str | None = None,
     save: str | None = None,
     duration_s: float | None = None,
+    video: str | None = None,
 ) -> dict[str, Any]:
     """Run one task file with one controller and return its row (picklable arguments)."""
     from ibvs_sim.runner import run_scenario
 
     sc = load_scenario(path)
     name = Path(path).stem
+    orc = True if oracle else None
     try:
-        tr = run_scenario(sc, controller, oracle=True if oracle else None, duration_s=duration_s)
+        if video:
+            tr = _filmed(sc, controller, orc, duration_s, Path(video) / f"{name}__{controller}.mp4")
+        else:
+            tr = run_scenario(sc, controller, oracle=orc, duration_s=duration_s)
     except IbvsSimError as exc:  # e.g. the start is out of the arm's reach: a failed row
         return error_row(name, controller, str(exc))
     if plots:
@@ -174,6 +179,23 @@ def run_task(
     return task_row(tr, sc, name)
 
 
+def _filmed(
+    sc: Scenario, controller: str, oracle: bool | None, duration_s: float | None, path: Path
+) -> Trajectory:
+    """Run one task and write its video (the ``run --video`` layout)."""
+    from ibvs_sim.jobs import _run_loop
+    from ibvs_sim.progress import ProgressBar
+    from ibvs_sim.runner import ServoLoop
+    from ibvs_sim.video import VideoComposer
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with (
+        ServoLoop(sc, controller, oracle=oracle) as loop,
+        VideoComposer(path, [controller], fps=1.0 / sc.controller.Ts) as composer,
+    ):
+        return _run_loop(loop, duration_s, ProgressBar("", enabled=False), None, composer)
+
+
 def run_suite(
     files: Sequence[Path],
     controllers: Iterable[str] = SUITE_CONTROLLERS,
@@ -184,6 +206,7 @@ def run_suite(
     save: str | Path | None = None,
     duration_s: float | None = None,
     progress: Progress | None = None,
+    video: str | Path | None = None,
 ) -> list[dict[str, Any]]:
     """Every task with every controller: rows in task, then controller order.
 
@@ -200,6 +223,7 @@ def run_suite(
             None if plots is None else str(plots),
             None if save is None else str(save),
             duration_s,
+            None if video is None else str(video),
         )
         for f in files
         for c in controllers

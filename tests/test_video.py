@@ -108,6 +108,21 @@ def test_compare_video_puts_the_controllers_side_by_side(tmp_path: Path, capsys)
     assert _corr(last[0][60:240], last[3][60:240]) < 0.99  # MPC-L vs the classic law
 
 
+def test_suite_video_is_one_file_per_run(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "videos"
+    argv = ["suite", "--tasks", "test2", "--controllers", "fampc", "mpc-h", "--oracle"]
+    assert main([*argv, "--duration", "0.2", "--video", str(out)]) == 0
+    capsys.readouterr()
+    for c in ("fampc", "mpc-h"):
+        frames = _frames(out / f"test2__{c}.mp4")
+        assert frames.shape == (5, 480, 1280, 3)  # 0.2 s at Ts = 0.04 s, wrist | overview
+    bad = tmp_path / "file.txt"
+    bad.write_text("x")
+    with pytest.raises(SystemExit) as e:
+        main([*argv, "--video", str(bad)])
+    assert e.value.code == 2
+
+
 @pytest.mark.parametrize("oracle", [False, True], ids=["rendered", "oracle"])
 def test_replay_video_matches_the_runs_video(oracle: bool, tmp_path: Path, capsys) -> None:
     rrd, run_mp4, replay_mp4 = tmp_path / "r.rrd", tmp_path / "run.mp4", tmp_path / "replay.mp4"

@@ -53,8 +53,27 @@ def register(subparsers: Any) -> None:
         help="run tasks in a pool of N processes (default: one after another here)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    p.add_argument("--plots", default=None, metavar="DIR", help="run figures into DIR/TASK/C/")
-    p.add_argument("--save", default=None, metavar="DIR", help="trajectories into DIR/TASK__C.npz")
+    p.add_argument(
+        "--plots",
+        type=cli_args.output_dir,
+        default=None,
+        metavar="DIR",
+        help="run figures into DIR/TASK/C/",
+    )
+    p.add_argument(
+        "--save",
+        type=cli_args.output_dir,
+        default=None,
+        metavar="DIR",
+        help="trajectories into DIR/TASK__C.npz",
+    )
+    p.add_argument(
+        "--video",
+        type=cli_args.output_dir,
+        default=None,
+        metavar="DIR",
+        help="one video per run into DIR/TASK__C.mp4 (wrist and overview views)",
+    )
     p.set_defaults(func=_cmd_suite)
 
 
@@ -85,6 +104,7 @@ def _cmd_suite(args: argparse.Namespace) -> int:
         workers=args.workers,
         plots=Path(args.plots) if args.plots else None,
         save=Path(args.save) if args.save else None,
+        video=Path(args.video) if args.video else None,
         duration_s=args.duration,
         progress=ProgressBar("suite"),
     )
