@@ -228,6 +228,7 @@ def solve_sequence(
     if "fampc" in controllers and states.arms is not None:
         runs.append((FREE, controllers["fampc"], False))
     for name, ctrl, with_arm in runs:
+        give_arm = with_arm and states.arms is not None and accepts_arm(ctrl.step)
         times = np.empty(n)
         twists = np.empty((n, 6))
         statuses = []
@@ -238,11 +239,12 @@ def solve_sequence(
             # the same previous command for every controller (reset() would also clear
             # the warm start and the fuzzy memory, which must follow the sequence)
             ctrl._u_prev = states.u_prev[j].copy()
-            t0 = time.perf_counter()
             args = (states.features[j], states.depths[j], states.desired)
-            if with_arm and states.arms is not None and accepts_arm(ctrl.step):
+            if give_arm:
+                t0 = time.perf_counter()
                 out = ctrl.step(*args, arm=states.arms[j])
             else:
+                t0 = time.perf_counter()
                 out = ctrl.step(*args)
             times[i] = time.perf_counter() - t0
             twists[i] = out.twist

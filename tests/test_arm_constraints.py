@@ -178,3 +178,30 @@ def test_position_damper_stops_short_of_the_limit() -> None:
     qd0 = np.linalg.solve(J, u_prev + DU * res.x)[0]
     assert qd0 <= (0.3 - POSITION_MARGIN) / DAMPER_TIME_S + 1e-9
     assert limiting_joint(arm, u_prev + DU * res.x) == 0
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_one_block_rows_equal_the_general_rows(seed: int) -> None:
+    """The fast path for Nc = 1 builds the same constraint set as the general one."""
+    from ibvs_sim.control.arm import _rows_general, _rows_one_block
+
+    rng = np.random.default_rng(seed)
+    J = rng.normal(size=(6, 6)) * 0.1 + np.eye(6) * 0.1
+    lim = np.tile([-2 * np.pi, 2 * np.pi], (6, 1))
+    lim[5] = [-np.inf, np.inf]
+    arm = ArmState(
+        J,
+        rng.uniform(-1, 1, 6),
+        VMAX,
+        AMAX,
+        0.01,
+        manipulability_gradient=rng.normal(size=6),
+        manipulability_min=0.0125,
+        joint_positions=rng.uniform(-6.2, 6.2, 6),
+        position_limits=lim,
+    )
+    u_prev = rng.uniform(-0.3, 0.3, 6)
+    for a, b in zip(
+        _rows_one_block(arm, u_prev, DU, TS), _rows_general(arm, u_prev, DU, TS, 1), strict=True
+    ):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)

@@ -113,7 +113,24 @@ class ArmState:
             object.__setattr__(self, "joint_positions", q)
             object.__setattr__(self, "position_limits", lim)
 
-    @property
+    @functools.cached_property
+    def _planned_speed(self) -> NDArray[np.float64]:
+        return SPEED_MARGIN * self.speed_limits
+
+    @functools.cached_property
+    def _position_rates(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Joint velocity bounds (n,) x 2 of the position dampers (rad/s)."""
+        q, lim = self.joint_positions, self.position_limits
+        up = np.maximum((lim[:, 1] - POSITION_MARGIN - q) / DAMPER_TIME_S, 0.0)
+        down = np.minimum((lim[:, 0] + POSITION_MARGIN - q) / DAMPER_TIME_S, 0.0)
+        return up, down
+
+    @functools.cached_property
+    def _gK(self) -> NDArray[np.float64]:
+        """``g K`` (6,): the manipulability rate per unit camera twist (1/s per m/s)."""
+        return self.manipulability_gradient @ self._inverse
+
+    @functools.cached_property
     def has_damper(self) -> bool:
         """Whether the manipulability damper applies."""
         return (
@@ -166,6 +183,19 @@ def joint_rows(
     Returns:
         ``(A, lo, hi)``: (n (2 Nc - 1) + 1, 6 Nc) rows and their bounds.
     """
+    if Nc == 1:
+        return _rows_one_block(arm, u_prev, du_max, Ts)
+    return _rows_general(arm, u_prev, du_max, Ts, Nc)
+
+
+def _rows_general(
+    arm: ArmState,
+    u_prev: NDArray[np.float64],
+    du_max: NDArray[np.float64],
+    Ts: float,
+    Nc: int,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`joint_rows` for any control horizon."""
     n = arm.n_joints
     K = arm._inverse
     KD = K * du_max  # (n, 6): joint velocity per unit z of one block
@@ -184,12 +214,9 @@ def joint_rows(
     if arm.joint_positions is not None:
         # position limits as velocity dampers: a joint nears its limit no faster than
         # exponentially (time constant DAMPER_TIME_S), stopping POSITION_MARGIN short
-        q, lim = arm.joint_positions, arm.position_limits
-        with np.errstate(invalid="ignore"):
-            up = (lim[:, 1] - POSITION_MARGIN - q) / DAMPER_TIME_S
-            down = (lim[:, 0] + POSITION_MARGIN - q) / DAMPER_TIME_S
-        np.minimum(hi[:n], np.maximum(up, 0.0) - qu, out=hi[:n])
-        np.maximum(lo[:n], np.minimum(down, 0.0) - qu, out=lo[:n])
+        up, down = arm._position_rates
+        np.minimum(hi[:n], up - qu, out=hi[:n])
+        np.maximum(lo[:n], down - qu, out=lo[:n])
     for j in range(1, Nc):
         A[n * j : n * (j + 1), : 6 * (j + 1)] = np.tile(KD, j + 1)
         lo[n * j : n * (j + 1)] = -vmax - qu
@@ -216,6 +243,48 @@ def joint_rows(
     np.maximum(hi[:-1], at_dec, out=hi[:-1])
     lo[-1] = min(lo[-1], 0.9 * float(np.abs(A[-1]).sum()))
     # unit rows: the QP solver sees every constraint on the same scale
+    norm = np.sqrt(np.einsum("ij,ij->i", A, A))
+    norm[norm == 0.0] = 1.0
+    A /= norm[:, None]
+    lo /= norm
+    hi /= norm
+    return A, lo, hi
+
+
+def _rows_one_block(
+    arm: ArmState, u_prev: NDArray[np.float64], du_max: NDArray[np.float64], Ts: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`joint_rows` for ``Nc = 1`` (the default), with the fewest array operations."""
+    n = arm.n_joints
+    K = arm._inverse
+    qu = K @ u_prev  # joint velocities of the held command
+    qd0 = arm.joint_velocity
+    amax = arm.accel_limits * Ts
+    vplan = arm._planned_speed
+    hi_q = np.minimum(vplan, qd0 + amax)  # absolute joint velocities
+    lo_q = np.maximum(-vplan, qd0 - amax)
+    if arm.joint_positions is not None:
+        up, down = arm._position_rates
+        np.minimum(hi_q, up, out=hi_q)
+        np.maximum(lo_q, down, out=lo_q)
+    peak = float((np.abs(u_prev) / du_max).max())
+    dec = (1.0 - min(1.0, 1.0 / peak)) * qu if peak > 0 else qu * 0.0
+    np.maximum(hi_q, dec, out=hi_q)
+    np.minimum(lo_q, dec, out=lo_q)
+    A = np.empty((n + 1, 6))
+    A[:n] = K * du_max
+    lo = np.empty(n + 1)
+    hi = np.empty(n + 1)
+    np.subtract(lo_q, qu, out=lo[:n])
+    np.subtract(hi_q, qu, out=hi[:n])
+    hi[n] = _INF
+    if arm.has_damper:
+        gK = arm._gK
+        A[n] = gK * du_max
+        lo[n] = min(damper_rate(arm) - gK @ u_prev, 0.9 * float(np.abs(A[n]).sum()))
+    else:
+        A[n] = 0.0
+        lo[n] = -_INF
     norm = np.sqrt(np.einsum("ij,ij->i", A, A))
     norm[norm == 0.0] = 1.0
     A /= norm[:, None]

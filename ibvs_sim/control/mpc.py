@@ -55,6 +55,33 @@ _INF = 1.0e30
 _OUTPUT_MARGIN_PX = 0.1
 _RHO0 = 0.1  # OSQP's default initial ADMM step size
 _SLACK_CAP_PX = 0.03  # room above the least violation when the slack is capped
+#: What _build_qp sets: one QP's layout, data arrays and solver.
+_LAYOUT_ATTRS = (
+    "_nu",
+    "_nz",
+    "_nyp",
+    "_r3",
+    "_r4",
+    "_r5",
+    "_rs",
+    "_m",
+    "_n_arm",
+    "_A",
+    "_a_rows",
+    "_a_cols",
+    "_a_ind",
+    "_p_rows",
+    "_p_cols",
+    "_p_ind",
+    "_P",
+    "_q",
+    "_l",
+    "_u",
+    "_zlo",
+    "_zhi",
+    "_reach_margin",
+    "_solver",
+)
 
 
 class AlphaPolicy(abc.ABC):
@@ -136,12 +163,25 @@ class LinearMPC(Controller):
         self._y_hi = np.tile(hi - _OUTPUT_MARGIN_PX, self.Np)
         self._w = float(c.output_weight)
         self._D = np.tile(self._du_max, self.Nc)  # (6 Nc,) scale of z
-        self._build_qp()
+        # Two QPs of the same variables: with the arm's joint rows (used while one of them
+        # can bind) and without (the free-flying camera, and the arm far from its limits),
+        # so that loose joint rows cost the solver nothing.
+        self._layouts: dict[bool, dict[str, object]] = {}
+        for with_arm in (False, True):
+            self._build_qp(6 * (2 * self.Nc - 1) + 1 if with_arm else 0)
+            self._layouts[with_arm] = {k: getattr(self, k) for k in _LAYOUT_ATTRS}
+        self._with_arm = True
         self.reset()
 
     # QP layout ---------------------------------------------------------------------
 
-    def _build_qp(self) -> None:
+    def _use_layout(self, with_arm: bool) -> None:
+        """Make the QP with (or without) the arm's joint rows the current one."""
+        if with_arm != self._with_arm:
+            self.__dict__.update(self._layouts[with_arm])
+            self._with_arm = with_arm
+
+    def _build_qp(self, n_arm: int) -> None:
         c = self.config
         ny, Np, Nc = self._ny, self.Np, self.Nc
         nu = 6 * Nc
@@ -151,8 +191,8 @@ class LinearMPC(Controller):
         r3 = nyp
         r4 = r3 + nu
         r5 = r4 + 6 * (Nc - 1)
-        # joint-limit rows of a 6-joint arm (zero and loose without one), then the slack's
-        self._n_arm = 6 * (2 * Nc - 1) + 1
+        # joint-limit rows of a 6-joint arm (if any), then the slack's
+        self._n_arm = n_arm
         rs = r5 + self._n_arm
         m = rs + 1
         self._r3, self._r4, self._r5, self._rs, self._m = r3, r4, r5, rs, m
@@ -246,7 +286,7 @@ class LinearMPC(Controller):
         Y0: NDArray[np.float64],
         ref: NDArray[np.float64],
         alpha: float,
-        arm: ArmState | None = None,
+        arm_rows: tuple[NDArray[np.float64], ...] | None = None,
     ) -> NDArray[np.float64]:
         """Write this step's QP data into the dense work arrays; returns ``Phi D`` (ny Np, nu)."""
         nu, nyp = self._nu, self._nyp
@@ -284,7 +324,11 @@ class LinearMPC(Controller):
         hi = self._y_hi - y0
         need_lo = reach_lo <= lo + self._reach_margin
         need_hi = reach_hi >= hi - self._reach_margin
-        self._fill_arm(arm)
+        if arm_rows is not None:
+            A_arm, lo_arm, hi_arm = arm_rows
+            self._A[self._r5 : self._rs, :nu] = A_arm
+            self._l[self._r5 : self._rs] = lo_arm
+            self._u[self._r5 : self._rs] = hi_arm
         self._u[self._rs] = _INF  # slack uncapped unless a step needs it
         self._l[:nyp] = np.where(need_lo, lo, -_INF)
         self._u[:nyp] = np.where(need_hi, hi, _INF)
@@ -292,24 +336,31 @@ class LinearMPC(Controller):
         self._A[:nyp, nu] = np.where(need_hi & ~need_lo, -1.0, 1.0)
         return Phis
 
-    def _fill_arm(self, arm: ArmState | None) -> None:
-        """The joint-limit rows: the arm's bounds, or loose zero rows without an arm."""
-        r5, rs, nu = self._r5, self._rs, self._nu
+    def _arm_rows(
+        self, arm: ArmState | None
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None:
+        """The joint-limit rows with the bounds the z box can reach, or None if none can."""
         if arm is None:
-            self._A[r5:rs, :nu] = 0.0
-            self._l[r5:rs] = -_INF
-            self._u[r5:rs] = _INF
-            return
+            return None
         if arm.n_joints != 6:
             raise ConfigError(f"the MPC's joint rows are for a 6-joint arm, got {arm.n_joints}")
-        A, lo, hi = joint_rows(arm, self._u_prev, self._du_max, self.config.Ts, self.Nc)
-        # as for the output rows: a bound the z box cannot reach is dropped
-        a, b = A * self._zlo, A * self._zhi
-        reach_lo = np.minimum(a, b).sum(axis=1)
-        reach_hi = np.maximum(a, b).sum(axis=1)
-        self._A[r5:rs, :nu] = A
-        self._l[r5:rs] = np.where(reach_lo <= lo + self._reach_margin, lo, -_INF)
-        self._u[r5:rs] = np.where(reach_hi >= hi - self._reach_margin, hi, _INF)
+        up = self._u_prev
+        A, lo, hi = joint_rows(arm, up, self._du_max, self.config.Ts, self.Nc)
+        # the z box of this step (as in _fill): a bound it cannot reach is dropped; over a
+        # box of centre c and half-widths r a row reaches A c -/+ |A| r
+        zlo = np.maximum(-1.0, (-self._twist_max - up) / self._du_max)
+        zhi = np.minimum(1.0, (self._twist_max - up) / self._du_max)
+        centre = np.zeros(self._nu)
+        half = np.ones(self._nu)
+        centre[:6] = 0.5 * (zlo + zhi)
+        half[:6] = 0.5 * (zhi - zlo)
+        mid = A @ centre
+        rad = np.abs(A) @ half
+        need_lo = mid - rad <= lo + 1e-6
+        need_hi = mid + rad >= hi - 1e-6
+        if not (need_lo.any() or need_hi.any()):
+            return None
+        return A, np.where(need_lo, lo, -_INF), np.where(need_hi, hi, _INF)
 
     # Controller API ----------------------------------------------------------------
 
@@ -321,8 +372,10 @@ class LinearMPC(Controller):
 
     def _restart_solver(self) -> None:
         """Initial step size and a zero warm start, so a run does not depend on the last one."""
-        self._solver.update_settings(rho=_RHO0)
-        self._solver.warm_start(x=np.zeros(self._nz), y=np.zeros(self._m))
+        for layout in self._layouts.values():
+            solver = layout["_solver"]
+            solver.update_settings(rho=_RHO0)  # type: ignore[attr-defined]
+            solver.warm_start(x=np.zeros(self._nz), y=np.zeros(int(layout["_m"])))  # type: ignore[attr-defined]
 
     def step(
         self,
@@ -345,7 +398,9 @@ class LinearMPC(Controller):
         if self._solver_fault_active():
             self._restart_solver()
             return self._fallback(t0, INJECTED_FAILURE, G, Y0, alpha, S, M)
-        Phis = self._fill(G, Y0, ref, alpha, arm)
+        arm_rows = self._arm_rows(arm)
+        self._use_layout(arm_rows is not None)
+        Phis = self._fill(G, Y0, ref, alpha, arm_rows)
         solver = self._solver
         solver.update(
             q=self._q,
