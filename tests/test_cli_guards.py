@@ -78,6 +78,10 @@ def a_file(tmp_path: Path) -> Path:
         (["bench", "--plots", "{file}"], "--plots"),
         (["bench", "--save", "{tmp}/missing/b.npz"], "--save"),
         (["sweep", "example", "--out", "{file}"], "--out"),
+        (["suite", "--oracle", "--plots", "{file}"], "--plots"),
+        (["suite", "--oracle", "--save", "{file}"], "--save"),
+        (["suite", "--oracle", "--video", "{file}"], "--video"),
+        (["workspace", "--plots", "{file}"], "--plots"),
     ],
 )
 def test_bad_output_paths_are_refused_before_any_work(

@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from ibvs_sim import cli_args
+
 HELP = """\
 For the scenario's set-up (tag pose, robot base, IK seed), solve every camera pose that
 looks at the tag centre over depth 0.15-0.6 m x rotation about the optical axis
@@ -38,7 +40,13 @@ def register(subparsers: Any) -> None:
         "scenario", nargs="?", default="test1", help="built-in name or TOML path (default: test1)"
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    p.add_argument("--plots", default=None, metavar="DIR", help="write PNG maps into DIR")
+    p.add_argument(
+        "--plots",
+        type=cli_args.output_dir,
+        default=None,
+        metavar="DIR",
+        help="write PNG maps into DIR",
+    )
     p.set_defaults(func=_cmd_workspace)
 
 
