@@ -211,6 +211,11 @@ class CameraTwistIK:
         self.last_twist_realized = np.zeros(6)
 
     @property
+    def scaled(self) -> bool:
+        """Whether the last solve had to scale the twist down (:attr:`last_scale` < 1)."""
+        return self.last_scale < 1.0 - 1e-9
+
+    @property
     def last_joint_velocity(self) -> NDArray[np.float64]:
         """The joint velocities (nv,) of the last solve (rad/s), zero after :meth:`reset`."""
         return self._qd_prev.copy()

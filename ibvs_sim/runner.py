@@ -37,6 +37,7 @@ from ibvs_sim.control.arm import ArmState, accepts_arm, limiting_joint
 from ibvs_sim.errors import ConfigError
 from ibvs_sim.frames import T_world_cv_from_mjcam, body_twist_between
 from ibvs_sim.ik import CameraTwistIK, site_body_jacobian
+from ibvs_sim.metrics import mean_pixel_error
 from ibvs_sim.scenario import Scenario
 from ibvs_sim.setup_pose import initial_state
 from ibvs_sim.sim.render import RgbdRenderer
@@ -215,7 +216,7 @@ class ServoLoop:
         """
         T0 = self.camera_pose()
         qdot = self.ik.solve(self.servo.q, twist_cv, self.Ts)
-        if self.ik.last_scale < 1.0 - 1e-9:
+        if self.ik.scaled:
             # the arm moves slower than commanded: the next step starts from what it does
             self.controller.set_applied(self.ik.last_twist_realized)
         applied = self.servo.step(qdot, self.Ts)
@@ -284,8 +285,8 @@ class ServoLoop:
             joint = self.ik.last_limiting_joint
             if joint < 0:
                 joint = limiting_joint(arm, out.twist, du_max=sc.controller.du_max)
-            limited = self.ik.last_scale < 1.0 - 1e-6 or joint >= 0
-            err = float(np.linalg.norm(feats - desired, axis=1).mean())
+            limited = self.ik.scaled or joint >= 0
+            err = float(mean_pixel_error(feats[None], desired)[0])
             arm_status = "limited" if limited else "ok"
             if self.stall.update(t, err, limited):
                 arm_status = "stalled"

@@ -70,38 +70,23 @@ def solve_joint_angles(
 
 
 def centre_revolutions(
-    q_start: NDArray[np.float64],
-    q_goal: NDArray[np.float64] | None = None,
-    q_bounds: tuple[float, float] = (-2 * np.pi, 2 * np.pi),
+    q: NDArray[np.float64], q_bounds: tuple[float, float] = (-2 * np.pi, 2 * np.pi)
 ) -> NDArray[np.float64]:
-    """``q_start`` with each joint turned by whole revolutions (the same arm pose) so that
-    the way from ``q_start`` to ``q_goal`` (rad; the start alone when None) sits as close
-    to the middle of the joint range as it can: a task about the optical axis turns the
-    last wrist joint by up to half a revolution, in the task's own direction."""
-    q0 = np.asarray(q_start, dtype=float)
-    q1 = q0 if q_goal is None else np.asarray(q_goal, dtype=float)
+    """``q`` (rad) with each joint turned by whole revolutions (the same arm pose) toward
+    the middle of its range, so that it can turn as far one way as the other."""
+    q = np.asarray(q, dtype=float)
     lo, hi = q_bounds
-    centre = 0.5 * (q0 + q1)
-    turns = np.round((centre - 0.5 * (lo + hi)) / (2 * np.pi))
-    out = q0 - 2 * np.pi * turns
-    inside = (np.minimum(out, out + q1 - q0) >= lo) & (np.maximum(out, out + q1 - q0) <= hi)
-    return np.where(inside, out, q0)
+    out = q - 2 * np.pi * np.round((q - 0.5 * (lo + hi)) / (2 * np.pi))
+    return np.where((out >= lo) & (out <= hi), out, q)
 
 
 def initial_state(scenario: Scenario) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``(T_world_tag, q0)`` that make the wrist camera see the scenario's initial features.
 
-    Of the equivalent joint angles (whole revolutions apart), ``q0`` is the one that
-    leaves the most room toward the goal: the goal pose (PnP on the desired features) is
-    reached by the same least squares from ``q0``, and each joint's way there is centred
-    in its range (:func:`centre_revolutions`).
+    Of the equivalent joint angles (whole revolutions apart), ``q0`` is the one nearest
+    the middle of the joint ranges (:func:`centre_revolutions`).
     """
     T_world_tag = target_pose(scenario.target)
     T_world_cam = T_world_tag @ camera_pose_for_features(scenario, scenario.initial_px)
     q0 = solve_joint_angles(T_world_cam, np.asarray(scenario.robot.q_seed))
-    T_world_goal = T_world_tag @ camera_pose_for_features(scenario, scenario.desired_px)
-    try:
-        q_goal = solve_joint_angles(T_world_goal, q0)
-    except ScenarioError:  # the goal is out of reach: the run will say so (a stall)
-        q_goal = None
-    return T_world_tag, centre_revolutions(q0, q_goal)
+    return T_world_tag, centre_revolutions(q0)

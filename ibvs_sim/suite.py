@@ -55,11 +55,6 @@ def suite_files(folder: str | Path | None = None) -> list[Path]:
     return out
 
 
-def stalled(tr: Trajectory) -> bool:
-    """Whether a run stalled (:mod:`ibvs_sim.stall`)."""
-    return tr.stalled
-
-
 def task_row(tr: Trajectory, scenario: Scenario, task: str) -> dict[str, Any]:
     """One suite row of a finished run (see the module docstring)."""
     m = tr.metrics()
@@ -73,7 +68,7 @@ def task_row(tr: Trajectory, scenario: Scenario, task: str) -> dict[str, Any]:
         speeds=(m.max_linear_speed, m.max_angular_speed),
         accels=(m.max_linear_accel, m.max_angular_accel),
         bounds=(c.v_max, c.w_max, c.a_lin_max, c.a_ang_max),
-        stall=stalled(tr),
+        stall=tr.stalled,
         converged_px=1.0,
     )
 

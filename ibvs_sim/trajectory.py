@@ -11,8 +11,9 @@ from numpy.typing import NDArray
 
 from ibvs_sim.metrics import MetricSettings, RunMetrics, compute_metrics
 
-#: Names of the values of :attr:`Trajectory.limiting_joint` (the UR3's joints, then the
-#: controllers' manipulability damper).
+#: Names of the values of :attr:`Trajectory.limiting_joint`: the UR3's joints (as
+#: :data:`ibvs_sim.sim.ur3.JOINT_NAMES`, spelled out so this module needs no MuJoCo), then
+#: the controllers' manipulability damper.
 LIMIT_NAMES: tuple[str, ...] = (
     "shoulder_pan",
     "shoulder_lift",

@@ -180,28 +180,27 @@ def test_position_damper_stops_short_of_the_limit() -> None:
     assert limiting_joint(arm, u_prev + DU * res.x) == 0
 
 
-@pytest.mark.parametrize("seed", range(4))
-def test_one_block_rows_equal_the_general_rows(seed: int) -> None:
-    """The fast path for Nc = 1 builds the same constraint set as the general one."""
-    from ibvs_sim.control.arm import _rows_general, _rows_one_block
-
-    rng = np.random.default_rng(seed)
-    J = rng.normal(size=(6, 6)) * 0.1 + np.eye(6) * 0.1
-    lim = np.tile([-2 * np.pi, 2 * np.pi], (6, 1))
-    lim[5] = [-np.inf, np.inf]
-    arm = ArmState(
-        J,
-        rng.uniform(-1, 1, 6),
-        VMAX,
-        AMAX,
-        0.01,
-        manipulability_gradient=rng.normal(size=6),
-        manipulability_min=0.0125,
-        joint_positions=rng.uniform(-6.2, 6.2, 6),
-        position_limits=lim,
-    )
-    u_prev = rng.uniform(-0.3, 0.3, 6)
-    for a, b in zip(
-        _rows_one_block(arm, u_prev, DU, TS), _rows_general(arm, u_prev, DU, TS, 1), strict=True
-    ):
-        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+def test_later_blocks_bound_their_joint_speeds_and_changes() -> None:
+    """Nc = 2: the rows of block 1 are its joint speeds and its change from block 0."""
+    rng = np.random.default_rng(5)
+    arm = _random_arm(rng, scale=0.05)
+    u_prev = arm.jacobian @ arm.joint_velocity
+    A, lo, hi = joint_rows(arm, u_prev, DU, TS, 2)
+    assert A.shape == (6 * 3 + 1, 12)
+    agree = inside = 0
+    for _ in range(400):
+        z = rng.uniform(-1, 1, 12)
+        u0 = u_prev + DU * z[:6]
+        u1 = u0 + DU * z[6:]
+        q0, q1 = np.linalg.solve(arm.jacobian, u0), np.linalg.solve(arm.jacobian, u1)
+        ok = (
+            _joint_ok(arm, u_prev, u0)
+            and np.all(np.abs(q1) <= SPEED_MARGIN * VMAX + 1e-9)
+            and np.all(np.abs(q1 - q0) <= AMAX * TS + 1e-9)
+        )
+        rows = A[np.r_[0:6, 7:19]] @ z  # every row but the (absent) damper's
+        in_rows = bool(np.all(rows >= lo[np.r_[0:6, 7:19]] - 1e-9))
+        in_rows = in_rows and bool(np.all(rows <= hi[np.r_[0:6, 7:19]] + 1e-9))
+        agree += in_rows == ok
+        inside += in_rows
+    assert agree == 400 and 0 < inside < 400

@@ -101,3 +101,11 @@ def test_out_of_reach_goal_stalls_at_the_manipulability_floor(tmp_path: Path) ->
     )
     out = json.loads(r.stdout)
     assert out["stalled"] is True and out["stall_limit"] == "manipulability"
+
+
+def test_limit_names_are_the_robots_joints_then_the_damper() -> None:
+    """The trajectory names its limits without importing MuJoCo; they must stay the arm's."""
+    from ibvs_sim.sim.ur3 import JOINT_NAMES
+    from ibvs_sim.trajectory import LIMIT_NAMES
+
+    assert (*JOINT_NAMES, "manipulability") == LIMIT_NAMES

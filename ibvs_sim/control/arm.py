@@ -163,13 +163,16 @@ def joint_rows(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Joint-limit rows on the scaled velocity changes ``z`` (``du = du_max * z``).
 
-    Rows ``0 .. n Nc - 1`` bound the joint speeds of the blocks ``u(k) .. u(k+Nc-1)``
-    (block 0 also by the acceleration from ``qd(k-1)``); rows ``n Nc ..`` bound the
-    joint accelerations between later blocks. The bounds always admit the command that
-    decelerates ``u_prev`` uniformly within the velocity-change bounds, so the rows never
+    Rows ``0 .. n - 1`` bound the joint velocities of ``u(k)`` (speed, acceleration from
+    ``qd(k-1)``, position dampers), row ``n`` is the manipulability damper on ``u(k)``
+    (zero and loose without one); with ``Nc > 1`` the next ``n (Nc - 1)`` rows bound the
+    joint speeds of ``u(k+1) .. u(k+Nc-1)`` and the last ``n (Nc - 1)`` their joint
+    accelerations. The bounds always admit the command that decelerates ``u_prev``
+    uniformly within the velocity-change bounds (and then holds it), so the rows never
     make the problem infeasible on their own: when the arm is already past a limit they
     ask only for that deceleration. The damper row asks for at most 90 % of the change of
-    the manipulability rate that one period's velocity changes can make.
+    the manipulability rate that one period's velocity changes can make. Every row has
+    unit norm (the QP solver sees every constraint on the same scale).
 
     Args:
         arm: The arm's state.
@@ -178,113 +181,48 @@ def joint_rows(
         Ts: Control period (s).
         Nc: Control horizon (blocks of 6 in ``z``).
 
-    The last row is the manipulability damper on block 0 (zero and loose without one).
-
     Returns:
         ``(A, lo, hi)``: (n (2 Nc - 1) + 1, 6 Nc) rows and their bounds.
     """
-    if Nc == 1:
-        return _rows_one_block(arm, u_prev, du_max, Ts)
-    return _rows_general(arm, u_prev, du_max, Ts, Nc)
-
-
-def _rows_general(
-    arm: ArmState,
-    u_prev: NDArray[np.float64],
-    du_max: NDArray[np.float64],
-    Ts: float,
-    Nc: int,
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """:func:`joint_rows` for any control horizon."""
     n = arm.n_joints
     K = arm._inverse
-    KD = K * du_max  # (n, 6): joint velocity per unit z of one block
-    vmax = SPEED_MARGIN * arm.speed_limits
-    amax = arm.accel_limits * Ts
     qu = K @ u_prev  # joint velocities of the held command
-    rows = n * (2 * Nc - 1) + 1
-    A = np.zeros((rows, 6 * Nc))
-    lo = np.empty(rows)
-    hi = np.empty(rows)
-    # block 0: speed, and the acceleration from the joint velocity of the last period
-    qd0 = arm.joint_velocity
-    A[:n, :6] = KD
-    lo[:n] = np.maximum(-vmax, qd0 - amax) - qu
-    hi[:n] = np.minimum(vmax, qd0 + amax) - qu
-    if arm.joint_positions is not None:
-        # position limits as velocity dampers: a joint nears its limit no faster than
-        # exponentially (time constant DAMPER_TIME_S), stopping POSITION_MARGIN short
-        up, down = arm._position_rates
-        np.minimum(hi[:n], up - qu, out=hi[:n])
-        np.maximum(lo[:n], down - qu, out=lo[:n])
-    for j in range(1, Nc):
-        A[n * j : n * (j + 1), : 6 * (j + 1)] = np.tile(KD, j + 1)
-        lo[n * j : n * (j + 1)] = -vmax - qu
-        hi[n * j : n * (j + 1)] = vmax - qu
-        r = n * (Nc + j - 1)
-        A[r : r + n, 6 * j : 6 * (j + 1)] = KD
-        lo[r : r + n] = -amax
-        hi[r : r + n] = amax
-    # the manipulability damper on the held command
-    lo[-1], hi[-1] = -_INF, _INF
-    if arm.has_damper:
-        gK = arm.manipulability_gradient @ K  # (6,): dm/dt per unit twist
-        A[-1, :6] = gK * du_max
-        lo[-1] = damper_rate(arm) - gK @ u_prev
-    # the uniform deceleration of u_prev (held afterwards) is always admitted by the
-    # joint rows (its joint velocities: (1 - s) K u_prev in every speed row, no change in
-    # the later acceleration rows); the damper asks at most 90 % of the rate change one
-    # period can make
     peak = float((np.abs(u_prev) / du_max).max())
-    s = min(1.0, 1.0 / peak) if peak > 0 else 0.0
-    at_dec = np.zeros(rows - 1)
-    at_dec[: n * Nc] = np.tile(-s * qu, Nc)
-    np.minimum(lo[:-1], at_dec, out=lo[:-1])
-    np.maximum(hi[:-1], at_dec, out=hi[:-1])
-    lo[-1] = min(lo[-1], 0.9 * float(np.abs(A[-1]).sum()))
-    # unit rows: the QP solver sees every constraint on the same scale
-    norm = np.sqrt(np.einsum("ij,ij->i", A, A))
-    norm[norm == 0.0] = 1.0
-    A /= norm[:, None]
-    lo /= norm
-    hi /= norm
-    return A, lo, hi
-
-
-def _rows_one_block(
-    arm: ArmState, u_prev: NDArray[np.float64], du_max: NDArray[np.float64], Ts: float
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """:func:`joint_rows` for ``Nc = 1`` (the default), with the fewest array operations."""
-    n = arm.n_joints
-    K = arm._inverse
-    qu = K @ u_prev  # joint velocities of the held command
-    qd0 = arm.joint_velocity
+    dec = (1.0 - min(1.0, 1.0 / peak)) * qu if peak > 0 else qu * 0.0  # after deceleration
     amax = arm.accel_limits * Ts
     vplan = arm._planned_speed
-    hi_q = np.minimum(vplan, qd0 + amax)  # absolute joint velocities
-    lo_q = np.maximum(-vplan, qd0 - amax)
+    # block 0, in absolute joint velocities first
+    hi_q = np.minimum(vplan, arm.joint_velocity + amax)
+    lo_q = np.maximum(-vplan, arm.joint_velocity - amax)
     if arm.joint_positions is not None:
         up, down = arm._position_rates
         np.minimum(hi_q, up, out=hi_q)
         np.maximum(lo_q, down, out=lo_q)
-    peak = float((np.abs(u_prev) / du_max).max())
-    dec = (1.0 - min(1.0, 1.0 / peak)) * qu if peak > 0 else qu * 0.0
     np.maximum(hi_q, dec, out=hi_q)
     np.minimum(lo_q, dec, out=lo_q)
-    A = np.empty((n + 1, 6))
-    A[:n] = K * du_max
-    lo = np.empty(n + 1)
-    hi = np.empty(n + 1)
+    rows = n * (2 * Nc - 1) + 1
+    A = np.zeros((rows, 6 * Nc))
+    lo = np.empty(rows)
+    hi = np.empty(rows)
+    KD = K * du_max  # joint velocity per unit z of one block
+    A[:n, :6] = KD
     np.subtract(lo_q, qu, out=lo[:n])
     np.subtract(hi_q, qu, out=hi[:n])
     hi[n] = _INF
+    lo[n] = -_INF
     if arm.has_damper:
-        gK = arm._gK
-        A[n] = gK * du_max
-        lo[n] = min(damper_rate(arm) - gK @ u_prev, 0.9 * float(np.abs(A[n]).sum()))
-    else:
-        A[n] = 0.0
-        lo[n] = -_INF
+        A[n, :6] = arm._gK * du_max
+        lo[n] = min(damper_rate(arm) - arm._gK @ u_prev, 0.9 * float(np.abs(A[n, :6]).sum()))
+    # later blocks (u held after the deceleration admits them: speed rows at dec, change 0)
+    for j in range(1, Nc):
+        r = n + 1 + n * (j - 1)
+        A[r : r + n, : 6 * (j + 1)] = np.tile(KD, j + 1)
+        lo[r : r + n] = np.minimum(-vplan, dec) - qu
+        hi[r : r + n] = np.maximum(vplan, dec) - qu
+        r += n * (Nc - 1)
+        A[r : r + n, 6 * j : 6 * (j + 1)] = KD
+        lo[r : r + n] = -amax
+        hi[r : r + n] = amax
     norm = np.sqrt(np.einsum("ij,ij->i", A, A))
     norm[norm == 0.0] = 1.0
     A /= norm[:, None]
