@@ -37,7 +37,12 @@ joint speed limits (180 deg/s base, shoulder, elbow; 360 deg/s wrists), force li
 the joint efforts (56, 56, 28, 12, 12, 12 N m). Gravity compensation is on for every
 link and is routed through the actuators (actuatorgravcomp), so the effort limits bound
 servo plus gravity torque. Joint damping and armature (reflected rotor inertia) are
-small. The implicitfast integrator keeps the stiff velocity loop stable at 2 ms.
+small. The implicitfast integrator keeps the stiff velocity loop stable at 2 ms while
+the force is inside its limit; a clipped force is integrated explicitly, which is stable
+only while kv dt / I < 2 (I: the joint's smallest inertia about its axis, about 0.14 kg m^2
+for the base, shoulder and elbow, 0.020-0.030 for the wrists). So the wrists' gain is
+kv = 18 (kv dt / I <= 1.8; their velocity loop's time constant is still 1-2 ms), the
+others' kv = 100 (at most 1.4): a clipped wrist no longer chatters between its limits.
 
 World: the table top is the plane z = 0; the floor is 0.75 m below it. The scene
 statistics are fixed, so the renderer's near clipping plane stays at 18 mm.
@@ -89,7 +94,7 @@ statistics are fixed, so the renderer's near clipping plane stays at 18 mm.
       </default>
       <default class="size1">
         <joint actuatorfrcrange="-12 12" armature="0.02"/>
-        <velocity ctrlrange="-6.283185307179586 6.283185307179586" forcerange="-12 12"/>
+        <velocity kv="18" ctrlrange="-6.283185307179586 6.283185307179586" forcerange="-12 12"/>
       </default>
       <default class="blue">
         <geom material="ur_blue"/>

@@ -175,11 +175,15 @@ class CameraTwistIK:
         self.reset()
 
     def _manipulability_at(self, q: NDArray[np.float64]) -> float:
+        return manipulability(self.jacobian_at(q))
+
+    def jacobian_at(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Camera body Jacobian (6, nv) at joint angles ``q`` (nq,) rad, OpenCV frame."""
         d = self._fd_data
         d.qpos[:] = q
         mujoco.mj_kinematics(self.model, d)
         mujoco.mj_comPos(self.model, d)
-        return manipulability(site_body_jacobian(self.model, d, self.site_id))
+        return site_body_jacobian(self.model, d, self.site_id)
 
     def manipulability_gradient(self, q: ArrayLike, m0: float | None = None) -> NDArray[np.float64]:
         """Gradient (nv,) of ``M`` at ``q`` by forward finite differences (``m0 = M(q)``)."""

@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ibvs_sim.control import make_controller
-from ibvs_sim.control.arm import ArmState, accepts_arm, limiting_joint
+from ibvs_sim.control.arm import ArmState, accepts_arm, limiting_joint, lookahead_time
 from ibvs_sim.errors import ConfigError
 from ibvs_sim.frames import T_world_cv_from_mjcam, body_twist_between
 from ibvs_sim.ik import CameraTwistIK, site_body_jacobian
@@ -122,6 +122,8 @@ class ServoLoop:
             scenario.ik,
             accel_limits=dict(zip(JOINT_NAMES, self.accel_limits, strict=True)),
         )
+        c = scenario.controller
+        self._lookahead_s = lookahead_time(c.v_max, c.w_max, c.a_lin_max, c.a_ang_max)
         self._site_id = self.model.site(CAMERA_SITE).id
         self._dof = np.array([self.model.joint(j).dofadr[0] for j in JOINT_NAMES])
         self.stall = StallDetector(scenario.stall)
@@ -188,9 +190,12 @@ class ServoLoop:
         return self._queue[0]
 
     def arm_state(self) -> ArmState:
-        """The arm now: camera Jacobian (OpenCV frame), last joint velocities, limits."""
+        """The arm now: camera Jacobian (OpenCV frame) here and one look-ahead time on
+        at the last joint velocities, those velocities, limits, manipulability."""
         J = site_body_jacobian(self.model, self.data, self._site_id)[:, self._dof]
-        m, grad = self.ik.manipulability_and_gradient(self.servo.q)
+        q = self.servo.q
+        m, grad = self.ik.manipulability_and_gradient(q)
+        q_ahead = q + self.ik.last_joint_velocity * self._lookahead_s
         return ArmState(
             J,
             self.ik.last_joint_velocity,
@@ -201,6 +206,8 @@ class ServoLoop:
             manipulability_min=self.ik.config.manipulability_floor,
             joint_positions=self.servo.q,
             position_limits=self.position_limits,
+            jacobian_ahead=self.ik.jacobian_at(q_ahead)[:, self._dof],
+            lookahead_s=self._lookahead_s,
         )
 
     def exact_corners(self) -> NDArray[np.float64]:

@@ -9,11 +9,14 @@ from ibvs_sim.camera import PAPER_INTRINSICS
 from ibvs_sim.control import ControllerConfig, make_controller
 from ibvs_sim.control.arm import (
     DAMPER_TIME_S,
+    DRIFT_FRACTION,
     SPEED_MARGIN,
     ArmState,
     damper_rate,
     joint_rows,
     limiting_joint,
+    lookahead_time,
+    n_joint_rows,
 )
 from ibvs_sim.errors import ConfigError
 
@@ -186,7 +189,7 @@ def test_later_blocks_bound_their_joint_speeds_and_changes() -> None:
     arm = _random_arm(rng, scale=0.05)
     u_prev = arm.jacobian @ arm.joint_velocity
     A, lo, hi = joint_rows(arm, u_prev, DU, TS, 2)
-    assert A.shape == (6 * 3 + 1, 12)
+    assert A.shape == (n_joint_rows(6, 2), 12)
     agree = inside = 0
     for _ in range(400):
         z = rng.uniform(-1, 1, 12)
@@ -198,9 +201,67 @@ def test_later_blocks_bound_their_joint_speeds_and_changes() -> None:
             and np.all(np.abs(q1) <= SPEED_MARGIN * VMAX + 1e-9)
             and np.all(np.abs(q1 - q0) <= AMAX * TS + 1e-9)
         )
-        rows = A[np.r_[0:6, 7:19]] @ z  # every row but the (absent) damper's
-        in_rows = bool(np.all(rows >= lo[np.r_[0:6, 7:19]] - 1e-9))
-        in_rows = in_rows and bool(np.all(rows <= hi[np.r_[0:6, 7:19]] + 1e-9))
+        used = np.r_[0:6, 13:25]  # every row but the (absent) damper's and drift rows
+        rows = A[used] @ z
+        in_rows = bool(np.all(rows >= lo[used] - 1e-9))
+        in_rows = in_rows and bool(np.all(rows <= hi[used] + 1e-9))
         agree += in_rows == ok
         inside += in_rows
     assert agree == 400 and 0 < inside < 400
+
+
+def _drifting_arm(rng: np.random.Generator, change: float) -> ArmState:
+    """A random arm whose Jacobian one look-ahead on differs by ``change`` (relative)."""
+    arm = _random_arm(rng, scale=0.3)
+    J_ahead = arm.jacobian + change * rng.normal(size=(6, 6)) * 0.3
+    return ArmState(
+        arm.jacobian, arm.joint_velocity, VMAX, AMAX, jacobian_ahead=J_ahead, lookahead_s=0.25
+    )
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_drift_rows_bound_how_a_held_twist_changes_its_joint_velocities(seed: int) -> None:
+    """Inside the drift rows <=> |J_a^-1 u - J^-1 u| <= f qdd_max T_a (solved independently)."""
+    rng = np.random.default_rng(10 + seed)
+    arm = _drifting_arm(rng, change=0.3)
+    u_prev = np.zeros(6)  # at rest: the deceleration admits nothing extra
+    A, lo, hi = joint_rows(arm, u_prev, DU, TS, 1)
+    rows = slice(7, 13)
+    cap = DRIFT_FRACTION * AMAX * 0.25
+    agree = inside = 0
+    for _ in range(400):
+        z = rng.uniform(-1, 1, 6) * rng.uniform(0, 12)  # beyond one period: both sides
+        u = u_prev + DU * z
+        drift = np.linalg.solve(arm.jacobian_ahead, u) - np.linalg.solve(arm.jacobian, u)
+        ok = bool(np.all(np.abs(drift) <= cap + 1e-9))
+        r = A[rows] @ z
+        in_rows = bool(np.all(r >= lo[rows] - 1e-9) and np.all(r <= hi[rows] + 1e-9))
+        agree += in_rows == ok
+        inside += in_rows
+    assert agree == 400
+    assert 0 < inside < 400
+
+
+def test_drift_rows_admit_the_deceleration_of_a_command_they_forbid() -> None:
+    rng = np.random.default_rng(7)
+    arm = _drifting_arm(rng, change=2.0)  # the held command drifts far beyond the bound
+    u_prev = np.full(6, 0.3)
+    drift = np.linalg.solve(arm.jacobian_ahead, u_prev) - np.linalg.solve(arm.jacobian, u_prev)
+    assert np.abs(drift).max() > DRIFT_FRACTION * 15.0 * 0.25  # the held command breaks it
+    A, lo, hi = joint_rows(arm, u_prev, DU, TS, 1)
+    z_dec = -(min(1.0, 1.0 / (np.abs(u_prev) / DU).max()) * u_prev) / DU
+    assert np.all(A @ z_dec >= lo - 1e-12) and np.all(A @ z_dec <= hi + 1e-12)
+    assert not np.all(A @ np.zeros(6) >= lo - 1e-12)  # holding it is not admitted
+
+
+def test_lookahead_time_is_half_the_time_to_reach_the_speed_bound() -> None:
+    # paper bounds: 0.3 m/s and 0.3 rad/s at 0.6 m/s^2 and 0.6 rad/s^2: 0.5 s to full speed
+    assert lookahead_time(CFG.v_max, CFG.w_max, CFG.a_lin_max, CFG.a_ang_max) == pytest.approx(0.25)
+    assert lookahead_time(0.3, 0.6, 0.6, 0.6) == pytest.approx(0.5)  # the slower one counts
+
+
+def test_arm_state_checks_the_look_ahead() -> None:
+    with pytest.raises(ConfigError, match="jacobian_ahead"):
+        ArmState(np.eye(6), np.zeros(6), VMAX, AMAX, jacobian_ahead=np.eye(5), lookahead_s=0.2)
+    with pytest.raises(ConfigError, match="lookahead_s"):
+        ArmState(np.eye(6), np.zeros(6), VMAX, AMAX, jacobian_ahead=np.eye(6), lookahead_s=0.0)

@@ -118,3 +118,29 @@ def test_bad_commands_and_durations_are_rejected(servo: VelocityServo) -> None:
     with pytest.raises(ConfigError, match="multiple of the timestep"):
         servo.step(np.zeros(6), 0.0)
     assert servo.n_steps(0.04) == 20
+
+
+@pytest.mark.parametrize("joint", range(6))
+def test_a_force_limited_joint_rises_without_chattering(model: mujoco.MjModel, joint: int) -> None:
+    """A set-point step far beyond what the effort limit can follow in one physics step:
+    the velocity rises monotonically at the limit and settles, instead of jumping between
+    the force limits every step (a clipped force is integrated explicitly, and a servo
+    with kv dt / I > 2 then diverges into a limit cycle)."""
+    data = mujoco.MjData(model)
+    scene.reset_scene(model, data)
+    act = ur3.actuator_indices(model)[joint]
+    dof = ur3.dof_indices(model)[joint]
+    target = 0.5 * ur3.joint_speed_limits(model)[joint]
+    data.ctrl[act] = target
+    qd = []
+    for _ in range(100):  # 0.2 s
+        mujoco.mj_step(model, data)
+        qd.append(data.qvel[dof])
+    qd = np.array(qd)
+    assert np.abs(data.actuator_force[act]) < model.actuator_forcerange[act, 1]  # settled
+    assert abs(qd[-1] - target) <= 0.02 * target
+    reached = int(np.argmax(qd >= 0.98 * target))
+    assert reached > 1  # the limit was hit: it took more than one step
+    assert np.all(np.diff(qd[:reached]) > 0)  # no chatter on the way up
+    # any overshoot dies out within 20 ms (a clipped stiff servo keeps jumping instead)
+    assert np.all(np.abs(qd[reached + 10 :] - target) <= 0.02 * target)

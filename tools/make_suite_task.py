@@ -17,7 +17,8 @@ as in :func:`ibvs_sim.workspace.viewing_pose` (the optical axis through the tag 
   inside that output bound (``left``, ``right``, ``top``, ``bottom``).
 
 Every corner must lie inside the output bounds (``[controller]`` defaults); the tool
-refuses a task otherwise. Run from the repository root:
+refuses a task otherwise. A task runs for 12 s, or longer when it turns far about the
+optical axis (:func:`time_for_rotation`: 15 s for 180 deg). Run from the repository root:
 
     python tools/make_suite_task.py [--out scenarios/suite] [--only NAME ...] [--check]
 """
@@ -66,8 +67,35 @@ class Task:
     start: View
     goal: View | None = None
     sensor: dict[str, float | int] = field(default_factory=dict)
-    duration_s: float = 12.0
+    duration_s: float | None = None
     features_from: str | None = None
+
+    @property
+    def duration(self) -> float:
+        """Simulated time (s): ``duration_s``, or :func:`time_for_rotation` of the turn."""
+        if self.duration_s is not None:
+            return self.duration_s
+        goal_roll = 0.0 if self.goal is None else self.goal.roll_deg
+        return time_for_rotation(abs(self.start.roll_deg - goal_roll))
+
+
+#: Simulated time of a task that turns little (s), and what a large turn gets on top of
+#: the turn at the angular speed bound (s).
+BASE_DURATION_S = 12.0
+SETTLE_ALLOWANCE_S = 4.0
+
+
+def time_for_rotation(angle_deg: float) -> float:
+    """A task's simulated time for a turn of ``angle_deg`` about the optical axis (s).
+
+    The turn alone takes ``angle / w_max + w_max / a_ang`` at the angular bounds (10.97 s
+    for 180 deg with the paper's), so a large turn gets that plus a settling allowance
+    (:data:`SETTLE_ALLOWANCE_S`), rounded up to 0.5 s; never less than
+    :data:`BASE_DURATION_S`.
+    """
+    c = ControllerConfig()
+    turn = np.radians(angle_deg) / c.w_max + c.w_max / c.a_ang_max
+    return max(BASE_DURATION_S, float(np.ceil(2.0 * (turn + SETTLE_ALLOWANCE_S)) / 2.0))
 
 
 def project_view(view: View, side_m: float = SIDE_M) -> np.ndarray:
@@ -145,7 +173,7 @@ def task_toml(task: Task) -> str:
         f"# goal: {task.features_from or task.goal or 'Table 3'}",
         f'name = "{task.name}"',
         f'description = "{task.description}"',
-        f"duration_s = {task.duration_s}",
+        f"duration_s = {task.duration}",
         "",
         "[features]",
         "# p1..p4 = the tag's bottom-right, top-right, top-left, bottom-left corners (px)",

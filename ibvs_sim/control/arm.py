@@ -11,7 +11,19 @@ the horizon turns the joint limits into linear bounds on the twist:
     |K u(k) - qd(k-1)| <= qdd_max Ts                         (joint acceleration, block 0)
     |K (u(k+j) - u(k+j-1))| <= qdd_max Ts                    (joint acceleration, j >= 1)
 
-where ``qd(k-1)`` is the joint velocity applied over the last period. With the
+where ``qd(k-1)`` is the joint velocity applied over the last period. Holding ``J``
+misses how fast the joint motion of a held twist changes near a singularity, where
+``K`` grows like ``1/m``: the IK then needs joint accelerations beyond the limits and has
+to slow the camera abruptly. With ``K_a``, the inverse of the Jacobian at the angles the
+joints reach when they keep their velocity for the look-ahead time ``T_a``
+(:func:`lookahead_time`), a drift row per joint bounds that change:
+
+    |(K_a - K) u(k)| <= f qdd_max T_a                        (joint velocity drift)
+
+so that holding the command for ``T_a`` needs at most the fraction ``f``
+(:data:`DRIFT_FRACTION`) of the acceleration limits, the rest being left for the
+command's own changes. Near a singularity the row slows the camera in the directions
+that are badly conditioned before the joints have to. With the
 manipulability ``m(q)`` and its gradient ``g``, a velocity damper keeps the arm out of
 its singularities (the camera motion stays exact there, instead of being bent by the
 IK's singularity terms):
@@ -50,6 +62,9 @@ SPEED_MARGIN = 0.95
 DAMPER_TIME_S = 0.5
 #: How far short of a joint position limit the position damper stops (rad).
 POSITION_MARGIN = 0.05
+#: Share of the joint acceleration limits a held twist may use for the joint velocity
+#: drift over the look-ahead time (the rest is left for the command's own changes).
+DRIFT_FRACTION = 0.5
 _INF = 1.0e30
 
 
@@ -69,6 +84,9 @@ class ArmState:
         joint_positions: Joint angles (n,) rad, or None (no position limits).
         position_limits: ``[lower, upper]`` per joint (n, 2) rad (``-inf, inf`` for a
             joint without limits), or None.
+        jacobian_ahead: Camera body Jacobian (6, n) at ``q + joint_velocity *
+            lookahead_s``, or None (no drift rows).
+        lookahead_s: The look-ahead time ``T_a`` of ``jacobian_ahead`` (s).
     """
 
     jacobian: NDArray[np.float64]
@@ -80,6 +98,8 @@ class ArmState:
     manipulability_min: float = 0.0
     joint_positions: NDArray[np.float64] | None = None
     position_limits: NDArray[np.float64] | None = None
+    jacobian_ahead: NDArray[np.float64] | None = None
+    lookahead_s: float = 0.0
 
     def __post_init__(self) -> None:
         J = np.asarray(self.jacobian, dtype=float)
@@ -96,6 +116,13 @@ class ArmState:
         if not np.isfinite(J).all():
             raise ConfigError("jacobian must be finite")
         object.__setattr__(self, "jacobian", J)
+        if self.jacobian_ahead is not None:
+            Ja = np.asarray(self.jacobian_ahead, dtype=float)
+            if Ja.shape != J.shape or not np.isfinite(Ja).all():
+                raise ConfigError(f"jacobian_ahead must be finite with shape {J.shape}")
+            if not (math.isfinite(self.lookahead_s) and self.lookahead_s > 0):
+                raise ConfigError(f"lookahead_s={self.lookahead_s!r} must be a positive time")
+            object.__setattr__(self, "jacobian_ahead", Ja)
         if self.manipulability_gradient is not None:
             g = np.asarray(self.manipulability_gradient, dtype=float).reshape(-1)
             if g.shape != (n,) or not np.isfinite(g).all():
@@ -146,12 +173,41 @@ class ArmState:
 
     @functools.cached_property
     def _inverse(self) -> NDArray[np.float64]:
-        J = self.jacobian
-        return J.T @ np.linalg.inv(J @ J.T + INVERSE_DAMPING**2 * np.eye(6))
+        return _damped_inverse(self.jacobian)
+
+    @functools.cached_property
+    def _drift(self) -> NDArray[np.float64] | None:
+        """``K_a - K`` (n, 6): the change of a held twist's joint velocities over the
+        look-ahead (rad/s per m/s), or None without ``jacobian_ahead``."""
+        if self.jacobian_ahead is None:
+            return None
+        return _damped_inverse(self.jacobian_ahead) - self._inverse
+
+    @functools.cached_property
+    def _drift_bound(self) -> NDArray[np.float64]:
+        """Largest drift (n,) the rows admit: ``f qdd_max T_a`` (rad/s)."""
+        return DRIFT_FRACTION * self.accel_limits * self.lookahead_s
 
     def inverse(self) -> NDArray[np.float64]:
         """``K`` (n, 6): joint velocities per unit camera twist (damped least squares)."""
         return self._inverse.copy()
+
+
+def _damped_inverse(J: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``J^T (J J^T + d^2 I)^-1`` (n, 6), finite at a singularity."""
+    return J.T @ np.linalg.inv(J @ J.T + INVERSE_DAMPING**2 * np.eye(6))
+
+
+def lookahead_time(v_max: float, w_max: float, a_lin_max: float, a_ang_max: float) -> float:
+    """The drift rows' look-ahead ``T_a`` (s): half the time the camera needs to reach
+    its speed bound from rest (or to stop from it) at its acceleration bound, the slower
+    of the linear and the angular one (0.25 s with the paper's bounds)."""
+    return 0.5 * max(v_max / a_lin_max, w_max / a_ang_max)
+
+
+def n_joint_rows(n: int, Nc: int) -> int:
+    """Number of rows :func:`joint_rows` makes for ``n`` joints and ``Nc`` blocks."""
+    return 2 * n * Nc + 1
 
 
 def joint_rows(
@@ -165,14 +221,16 @@ def joint_rows(
 
     Rows ``0 .. n - 1`` bound the joint velocities of ``u(k)`` (speed, acceleration from
     ``qd(k-1)``, position dampers), row ``n`` is the manipulability damper on ``u(k)``
-    (zero and loose without one); with ``Nc > 1`` the next ``n (Nc - 1)`` rows bound the
-    joint speeds of ``u(k+1) .. u(k+Nc-1)`` and the last ``n (Nc - 1)`` their joint
-    accelerations. The bounds always admit the command that decelerates ``u_prev``
-    uniformly within the velocity-change bounds (and then holds it), so the rows never
-    make the problem infeasible on their own: when the arm is already past a limit they
-    ask only for that deceleration. The damper row asks for at most 90 % of the change of
-    the manipulability rate that one period's velocity changes can make. Every row has
-    unit norm (the QP solver sees every constraint on the same scale).
+    (zero and loose without one), rows ``n + 1 .. 2 n`` the joint velocity drift of
+    ``u(k)`` (zero and loose without ``jacobian_ahead``); with ``Nc > 1`` the next
+    ``n (Nc - 1)`` rows bound the joint speeds of ``u(k+1) .. u(k+Nc-1)`` and the last
+    ``n (Nc - 1)`` their joint accelerations. The bounds always admit the command that
+    decelerates ``u_prev`` uniformly within the velocity-change bounds (and then holds
+    it), so the rows never make the problem infeasible on their own: when the arm is
+    already past a limit they ask only for that deceleration. The damper row asks for at
+    most 90 % of the change of the manipulability rate that one period's velocity
+    changes can make. Every row has unit norm (the QP solver sees every constraint on the
+    same scale).
 
     Args:
         arm: The arm's state.
@@ -182,13 +240,14 @@ def joint_rows(
         Nc: Control horizon (blocks of 6 in ``z``).
 
     Returns:
-        ``(A, lo, hi)``: (n (2 Nc - 1) + 1, 6 Nc) rows and their bounds.
+        ``(A, lo, hi)``: (:func:`n_joint_rows`, 6 Nc) rows and their bounds.
     """
     n = arm.n_joints
     K = arm._inverse
     qu = K @ u_prev  # joint velocities of the held command
     peak = float((np.abs(u_prev) / du_max).max())
-    dec = (1.0 - min(1.0, 1.0 / peak)) * qu if peak > 0 else qu * 0.0  # after deceleration
+    u_dec = (1.0 - min(1.0, 1.0 / peak)) * u_prev if peak > 0 else u_prev * 0.0
+    dec = K @ u_dec  # joint velocities after one period of uniform deceleration
     amax = arm.accel_limits * Ts
     vplan = arm._planned_speed
     # block 0, in absolute joint velocities first
@@ -200,7 +259,7 @@ def joint_rows(
         np.maximum(lo_q, down, out=lo_q)
     np.maximum(hi_q, dec, out=hi_q)
     np.minimum(lo_q, dec, out=lo_q)
-    rows = n * (2 * Nc - 1) + 1
+    rows = n_joint_rows(n, Nc)
     A = np.zeros((rows, 6 * Nc))
     lo = np.empty(rows)
     hi = np.empty(rows)
@@ -213,9 +272,20 @@ def joint_rows(
     if arm.has_damper:
         A[n, :6] = arm._gK * du_max
         lo[n] = min(damper_rate(arm) - arm._gK @ u_prev, 0.9 * float(np.abs(A[n, :6]).sum()))
+    D = arm._drift
+    if D is None:
+        lo[n + 1 : 2 * n + 1] = -_INF
+        hi[n + 1 : 2 * n + 1] = _INF
+    else:
+        cap = arm._drift_bound
+        drift_dec = D @ u_dec
+        drift_prev = D @ u_prev
+        A[n + 1 : 2 * n + 1, :6] = D * du_max
+        lo[n + 1 : 2 * n + 1] = np.minimum(-cap, drift_dec) - drift_prev
+        hi[n + 1 : 2 * n + 1] = np.maximum(cap, drift_dec) - drift_prev
     # later blocks (u held after the deceleration admits them: speed rows at dec, change 0)
     for j in range(1, Nc):
-        r = n + 1 + n * (j - 1)
+        r = 2 * n + 1 + n * (j - 1)
         A[r : r + n, : 6 * (j + 1)] = np.tile(KD, j + 1)
         lo[r : r + n] = np.minimum(-vplan, dec) - qu
         hi[r : r + n] = np.maximum(vplan, dec) - qu
@@ -252,10 +322,11 @@ def limiting_joint(
     """What holds ``twist`` back: a joint index (its speed or acceleration limit), ``n``
     (:attr:`ArmState.n_joints`: the manipulability damper) or -1 (nothing).
 
-    A joint counts when ``twist`` uses at least ``tol`` of its planned speed or its
-    acceleration bound; the damper when the command's manipulability rate is within
-    ``1 - tol`` of the rate change one period's velocity changes ``du_max`` (6,) can make
-    (the command's own size when None) of the least it admits.
+    A joint counts when ``twist`` uses at least ``tol`` of its planned speed, its
+    position damper's rate or its drift bound; the damper when the command's
+    manipulability rate is within ``1 - tol`` of the rate change one period's velocity
+    changes ``du_max`` (6,) can make (the command's own size when None) of the least it
+    admits.
     """
     K = arm.inverse()
     qd = K @ np.asarray(twist, dtype=float)
@@ -266,6 +337,9 @@ def limiting_joint(
             up = np.maximum((lim[:, 1] - POSITION_MARGIN - q) / DAMPER_TIME_S, 1e-9)
             down = np.minimum((lim[:, 0] + POSITION_MARGIN - q) / DAMPER_TIME_S, -1e-9)
             use = np.maximum(use, np.where(qd > 0, qd / up, qd / down))
+    if arm._drift is not None:
+        drift = np.abs(arm._drift @ np.asarray(twist, dtype=float))
+        use = np.maximum(use, drift / arm._drift_bound)
     i = int(np.argmax(use))
     if use[i] >= tol:
         return i

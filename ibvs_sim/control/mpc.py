@@ -44,7 +44,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import linprog
 
 from ibvs_sim.camera import Intrinsics
-from ibvs_sim.control.arm import ArmState, joint_rows
+from ibvs_sim.control.arm import ArmState, joint_rows, n_joint_rows
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.prediction import HorizonPredictor, stack_phi
 from ibvs_sim.control.types import INJECTED_FAILURE, Controller, ControlOutput
@@ -168,7 +168,7 @@ class LinearMPC(Controller):
         # so that loose joint rows cost the solver nothing.
         self._layouts: dict[bool, dict[str, object]] = {}
         for with_arm in (False, True):
-            self._build_qp(6 * (2 * self.Nc - 1) + 1 if with_arm else 0)
+            self._build_qp(n_joint_rows(6, self.Nc) if with_arm else 0)
             self._layouts[with_arm] = {k: getattr(self, k) for k in _LAYOUT_ATTRS}
         self._with_arm = True
         self.reset()

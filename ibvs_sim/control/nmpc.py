@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ibvs_sim.camera import Intrinsics
-from ibvs_sim.control.arm import ArmState, joint_rows
+from ibvs_sim.control.arm import ArmState, joint_rows, n_joint_rows
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.fampc import FuzzyAlpha
 from ibvs_sim.control.mpc import AlphaPolicy, FixedAlpha
@@ -190,7 +190,7 @@ class NonlinearMPC(Controller):
         ref = ca.SX.sym("ref", ny * Np)
         alpha = ca.SX.sym("alpha")
         # joint-limit rows on z (ibvs_sim.control.arm), zero and loose without an arm
-        self._n_arm = 6 * (2 * Nc - 1) + 1
+        self._n_arm = n_joint_rows(6, Nc)
         A_arm = ca.SX.sym("A_arm", self._n_arm, nu)
         w = ca.SX.sym("w", nu + 1)
         z, eps = w[:nu], w[nu]
