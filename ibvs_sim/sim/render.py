@@ -8,6 +8,7 @@ reflections are off (they cost 5x and add nothing to the corner features).
 from __future__ import annotations
 
 import os
+import weakref
 
 import mujoco
 import numpy as np
@@ -17,6 +18,9 @@ from ibvs_sim.camera import Intrinsics
 from ibvs_sim.errors import ConfigError, RenderBackendError
 from ibvs_sim.frames import T_world_cv_from_mjcam
 from ibvs_sim.sim.backend import GL_HELP, create_gl_context
+from ibvs_sim.sim.zbuffer import Box, ZBufferDepth, ZReader
+
+__all__ = ["FORK_HELP", "RgbdRenderer", "ZBufferDepth", "intrinsics_from_model"]
 
 #: Id of the process that created this process's first GL context (inherited by a fork).
 _GL_PID: int | None = None
@@ -54,63 +58,6 @@ def intrinsics_from_model(model: mujoco.MjModel, camera: str) -> Intrinsics:
     )
 
 
-class ZBufferDepth:
-    """Metric planar depth of one rendered frame, converted from the z-buffer where read.
-
-    Indexing with integer pixel arrays ``depth[v, u]`` (top row first) converts only those
-    pixels; :meth:`full` (or ``np.asarray(depth)``) converts the whole image once. Both
-    give exactly the values of :meth:`RgbdRenderer.render` (float32 m, ``inf`` where
-    nothing was hit).
-
-    Args:
-        zbuf: The window-depth buffer as read from GL (bottom row first), float32 (H, W);
-            kept, not copied.
-        c, d: The renderer's reverse-Z constants: depth = d / (z + c).
-    """
-
-    def __init__(self, zbuf: NDArray[np.float32], c: float, d: float) -> None:
-        self._zbuf = zbuf
-        self._c = c
-        self._d = d
-        self._full: NDArray[np.float32] | None = None
-        self.shape: tuple[int, int] = (int(zbuf.shape[0]), int(zbuf.shape[1]))
-        self.dtype = np.dtype(np.float32)
-
-    def _convert(self, z32: NDArray[np.float32]) -> NDArray[np.float32]:
-        z = z32.astype(np.float64)
-        with np.errstate(divide="ignore"):
-            depth = (self._d / (z + self._c)).astype(np.float32)
-        depth[z <= 0.0] = np.inf
-        return depth
-
-    def full(self) -> NDArray[np.float32]:
-        """The whole depth image (H, W), float32 m, top row first (converted once)."""
-        if self._full is None:
-            self._full = self._convert(np.flipud(self._zbuf))
-        return self._full
-
-    def __array__(self, dtype: object = None, copy: bool | None = None) -> NDArray:
-        out = self.full()
-        return out if dtype is None else out.astype(dtype)
-
-    def __getitem__(self, index: object) -> NDArray[np.float32]:
-        if self._full is None and isinstance(index, tuple) and len(index) == 2:
-            v, u = (np.asarray(i) for i in index)
-            h, w = self.shape
-            if (
-                v.dtype.kind in "iu"
-                and u.dtype.kind in "iu"
-                and v.size
-                and u.size
-                and v.min() >= 0
-                and v.max() < h
-                and u.min() >= 0
-                and u.max() < w
-            ):
-                return self._convert(self._zbuf[h - 1 - v, u])
-        return self.full()[index]
-
-
 class RgbdRenderer:
     """Renders one MuJoCo camera to RGB and metric depth in a single GL pass.
 
@@ -138,6 +85,7 @@ class RgbdRenderer:
         self._ctx = None
         self._pid = os.getpid()
         self._closed = False
+        self._pending: weakref.ref[ZBufferDepth] | None = None
         from mujoco import gl_context
 
         if getattr(gl_context, "GLContext", None) is None:
@@ -198,21 +146,60 @@ class RgbdRenderer:
         Returns:
             ``(rgb, depth)``: uint8 (H, W, 3) and float32 (H, W) metres, top row first.
         """
-        rgb, depth = self.render_lazy(data)
-        return rgb, depth.full()
+        self._draw(data, self._rect)
+        zbuf = np.empty((self.height, self.width), dtype=np.float32)
+        mujoco.mjr_readPixels(self._rgb, zbuf, self._rect, self._ctx)
+        return np.flipud(self._rgb).copy(), ZBufferDepth(zbuf, self._c, self._d).full()
 
     def render_lazy(self, data: mujoco.MjData) -> tuple[NDArray[np.uint8], ZBufferDepth]:
-        """Render like :meth:`render`, but convert depth only where it is read.
+        """Render like :meth:`render`, but read back and convert depth only where it is read.
+
+        The depth is read back from GL where it is first indexed (or prefetched); before
+        this renderer draws its next frame (or closes) a frame's depth that is still
+        referenced is read back in full, so it stays valid.
 
         Returns:
             ``(rgb, depth)``: uint8 (H, W, 3), and a :class:`ZBufferDepth` that gives the
             same metric depths as :meth:`render` (``depth[v, u]``, ``depth.full()``).
         """
         self._draw(data, self._rect)
-        zbuf = np.empty((self.height, self.width), dtype=np.float32)  # owned by the frame
-        mujoco.mjr_readPixels(self._rgb, zbuf, self._rect, self._ctx)
+        mujoco.mjr_readPixels(self._rgb, None, self._rect, self._ctx)
         rgb = np.flipud(self._rgb).copy()
-        return rgb, ZBufferDepth(zbuf, self._c, self._d)
+        depth = ZBufferDepth(
+            None, self._c, self._d, shape=(self.height, self.width), reader=self._zbuffer_reader()
+        )
+        self._pending = weakref.ref(depth)
+        return rgb, depth
+
+    def _zbuffer_reader(self) -> ZReader:
+        """A read-back function for the current frame that does not keep ``self`` alive."""
+        ref = weakref.ref(self)
+
+        def read(box: Box) -> NDArray[np.float32]:
+            renderer = ref()
+            if renderer is None:  # its close() detaches every frame first
+                raise RuntimeError("the renderer of this frame is gone")
+            return renderer._read_zbuffer(box)
+
+        return read
+
+    def _read_zbuffer(self, box: Box) -> NDArray[np.float32]:
+        """The window-depth buffer of ``box`` of the frame last drawn, bottom row first."""
+        if self._pid != os.getpid():
+            raise RenderBackendError(FORK_HELP)
+        v0, v1, u0, u1 = box
+        out = np.empty((v1 - v0, u1 - u0), dtype=np.float32)
+        self._gl.make_current()
+        rect = mujoco.MjrRect(u0, self.height - v1, u1 - u0, v1 - v0)
+        mujoco.mjr_readPixels(None, out, rect, self._ctx)
+        return out
+
+    def _detach_pending(self) -> None:
+        """Read back in full the last lazy frame's depth if anything still holds it."""
+        depth = self._pending() if self._pending is not None else None
+        self._pending = None
+        if depth is not None:
+            depth.detach(self._read_zbuffer)
 
     def render_rgb(self, data: mujoco.MjData, scale: float = 1.0) -> NDArray[np.uint8]:
         """The RGB image alone (no depth read back), optionally at a smaller size.
@@ -238,6 +225,7 @@ class RgbdRenderer:
         """Render the scene of ``data`` into ``rect`` of the offscreen buffer."""
         if self._closed:
             raise RuntimeError("renderer is closed")
+        self._detach_pending()
         if self._ctx is None:
             self._open_context()
         elif self._pid != os.getpid():  # a context inherited through fork is unusable
@@ -263,6 +251,7 @@ class RgbdRenderer:
             self._gl = self._ctx = None
             return
         if self._ctx is not None:
+            self._detach_pending()
             if self._gl is not None:
                 self._gl.make_current()
             self._ctx.free()

@@ -46,6 +46,41 @@ class DepthImage(Protocol):
         ...
 
 
+def read_depth(depth: DepthImage, v: NDArray, u: NDArray) -> NDArray[np.float64]:
+    """Depths (m) at pixels ``(v, u)`` (integer arrays of one shape, inside the image).
+
+    A contiguous array is read through flat indices (about twice as fast as ``depth[v, u]``),
+    anything else by indexing.
+    """
+    if isinstance(depth, np.ndarray) and depth.ndim == 2 and depth.flags.c_contiguous:
+        return depth.ravel().take(v * depth.shape[1] + u).astype(np.float64)
+    return np.asarray(depth[v, u], dtype=np.float64)
+
+
+def prefetch_depth(depth: DepthImage, corners_px: NDArray, options: DepthOptions) -> None:
+    """Tell a lazily read depth image (one with a ``prefetch(box)`` method, such as a
+    renderer's z-buffer) which rectangle :func:`fit_tag_plane` and :func:`check_occlusion`
+    will read for the quad ``corners_px`` (4, 2) px, so it is read back at once."""
+    prefetch = getattr(depth, "prefetch", None)
+    if prefetch is None:
+        return
+    c = np.asarray(corners_px, dtype=float).reshape(4, 2)
+    if not np.isfinite(c).all():
+        return
+    d = c[NEXT] - c
+    short = float(np.sqrt((d * d).sum(axis=1)).min())
+    pad = _window_radius(short, options) + 1  # the occlusion windows and bands, rounded
+    lo, hi = c.min(axis=0), c.max(axis=0)
+    prefetch(
+        (
+            math.floor(lo[1]) - pad,
+            math.ceil(hi[1]) + pad + 1,
+            math.floor(lo[0]) - pad,
+            math.ceil(hi[0]) + pad + 1,
+        )
+    )
+
+
 @dataclass(frozen=True)
 class DepthOptions:
     """Settings of the plane fit and the occlusion test.
@@ -264,7 +299,7 @@ def fit_tag_plane(
         The plane, or a failed fit whose ``detail`` says why.
     """
     u, v = sample_quad(depth.shape, corners_px, options.shrink, options.max_samples)
-    z = depth[v, u].astype(np.float64)
+    z = read_depth(depth, v, u) if u.size else np.zeros(0)
     valid = np.isfinite(z) & (z > 0)
     n_sampled, n_valid = int(u.size), int(valid.sum())
     need = max(options.min_samples, int(np.ceil(options.min_valid_fraction * n_sampled)))
@@ -288,7 +323,7 @@ def fit_tag_plane(
     coef = _weighted_plane(A, z, np.ones(n_valid, dtype=bool))
     resid = _residuals(A, z, coef)
     if np.abs(resid).max() <= options.inlier_floor_m:
-        rms = float(np.sqrt(np.mean(resid**2)))
+        rms = math.sqrt(float(resid @ resid) / n_valid)
         return PlaneFit(coef, n_sampled, n_valid, n_valid, rms)
     coef = _lmeds_plane(A, z, options.candidates)
     resid = _residuals(A, z, coef)
@@ -348,7 +383,10 @@ def _nearer_than_plane(
     plane by ``tol`` (m)."""
     h, w = depth.shape
     in_img = (uu >= 0) & (uu < w) & (vv >= 0) & (vv < h)
-    z = depth[np.clip(vv, 0, h - 1), np.clip(uu, 0, w - 1)].astype(np.float64)
+    # Pixels outside the image read the nearest border pixel (and are not counted).
+    z = read_depth(
+        depth, np.minimum(np.maximum(vv, 0), h - 1), np.minimum(np.maximum(uu, 0), w - 1)
+    )
     a, b, c = (float(x) for x in coef)
     au, bv = a / intrinsics.fx, b / intrinsics.fy
     inv = au * uu + bv * vv + (c - au * intrinsics.cx - bv * intrinsics.cy)  # 1 / plane Z
@@ -370,6 +408,12 @@ def _solid_fraction(in_img: NDArray[np.bool_], near: NDArray[np.bool_]) -> NDArr
     count = rows[:, :, :-2] + rows[:, :, 1:-1] + rows[:, :, 2:]
     solid = near & (count >= 5)
     return solid.sum(axis=(1, 2)) / np.maximum(in_img.sum(axis=(1, 2)), 1)
+
+
+def _window_radius(short_side_px: float, options: DepthOptions) -> int:
+    """Half side (px) of the corner windows and half width of the side bands of
+    :func:`check_occlusion`, for a quad whose shortest side is ``short_side_px``."""
+    return min(8, max(2, round(options.corner_window_cells * short_side_px / 8.0)))
 
 
 def check_occlusion(
@@ -399,7 +443,7 @@ def check_occlusion(
     d = c[NEXT] - c
     lengths = np.sqrt((d * d).sum(axis=1))
     short, long_ = float(lengths.min()), float(lengths.max())
-    r = min(8, max(2, round(options.corner_window_cells * short / 8.0)))
+    r = _window_radius(short, options)
     tol = max(options.occlusion_m, 4.0 * plane.rms_m)
     offs = np.arange(-r, r + 1)
     # Corner windows (4, 2r+1, 2r+1), as flat pixel lists.

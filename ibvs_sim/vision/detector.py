@@ -50,7 +50,13 @@ from ibvs_sim.vision.backends import (
     OpenCvFinder,
     QuadFinder,
 )
-from ibvs_sim.vision.depth import DepthImage, DepthOptions, check_occlusion, fit_tag_plane
+from ibvs_sim.vision.depth import (
+    DepthImage,
+    DepthOptions,
+    check_occlusion,
+    fit_tag_plane,
+    prefetch_depth,
+)
 from ibvs_sim.vision.edges import EdgeFit, refine_corners_by_edges
 from ibvs_sim.vision.orientation import orient_quad, reference_bits
 from ibvs_sim.vision.result import APRILTAG_TO_FEATURE, TagDetection
@@ -419,6 +425,7 @@ class TagDetector:
         reasons: list[str] = []
         if depth is None:
             return depths, bad, reasons, "no depth image"
+        prefetch_depth(depth, corners, o.depth)
         plane = fit_tag_plane(depth, corners, intrinsics, o.depth)
         if not plane.ok:
             return depths, bad, reasons, plane.detail
@@ -472,9 +479,14 @@ def _check_image(image: NDArray, intrinsics: Intrinsics) -> None:
 
 
 def _gray(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
-    """Grayscale of an RGB (H, W, 3) or gray (H, W) uint8 image or crop (contiguous)."""
+    """Grayscale of an RGB (H, W, 3) or gray (H, W) uint8 image or crop (contiguous).
+
+    A crop is copied into one block first: OpenCV converts a strided view several times
+    slower than the copy costs.
+    """
+    image = np.ascontiguousarray(image)
     if image.ndim == 2:
-        return np.ascontiguousarray(image)
+        return image
     return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
 
 

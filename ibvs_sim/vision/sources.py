@@ -46,8 +46,8 @@ class RenderedFeatureSource:
 
     With ``track=True`` (the default) the tag is searched in a window around its predicted
     corners (:class:`~ibvs_sim.vision.tracking.TagTracker`), in the full frame on the
-    first frame, after a loss or when the window search fails. Depth is converted from
-    the z-buffer only at the pixels the depth stage reads.
+    first frame, after a loss or when the window search fails. Depth is read back from GL
+    and converted only near the pixels the depth stage reads.
 
     Args:
         renderer: Renderer of the camera that sees the tag.
@@ -106,8 +106,10 @@ class RenderedFeatureSource:
             rng: Source of randomness; may be None only for an ideal noise config.
         """
         tag_id = self.detector.options.tag_id
+        # Let go of the last frame first: a frame nothing else holds needs no full
+        # read-back of its depth when the next one is drawn.
+        self._frame = None
         if draw_dropped(self.noise, rng):
-            self._frame = None
             if self.tracker is not None:
                 self.tracker.skip()
             return TagDetection.empty("dropped", tag_id, "frame dropped")
