@@ -111,7 +111,7 @@ class OpenCvFinder:
             int(max_iterations),
             float(min_accuracy),
         )
-        self._window_arucos: dict[int, Any] = {}
+        self._window_arucos: dict[int, tuple[Any, Any]] = {}
 
     def _pick(self, corners: Any, ids: Any) -> NDArray[np.float64] | None:
         if ids is None:
@@ -126,15 +126,21 @@ class OpenCvFinder:
         quad = self._pick(*self._aruco.detectMarkers(gray)[:2])
         return None if quad is None else (quad, _OPENCV_NATIVE_ORDER)
 
-    def _window_aruco(self, thresh_win: int) -> Any:
+    def _window_aruco(self, thresh_win: int, min_perimeter_rate: float) -> Any:
+        """The window detector of one threshold window (px), set to skip contours
+        shorter than ``min_perimeter_rate`` times the image's longer side."""
         if thresh_win not in self._window_arucos:
             params = cv2.aruco.DetectorParameters()
             params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_NONE
             params.adaptiveThreshWinSizeMin = thresh_win
             params.adaptiveThreshWinSizeMax = thresh_win
             params.minDistanceToBorder = 0
-            self._window_arucos[thresh_win] = cv2.aruco.ArucoDetector(self._dictionary, params)
-        return self._window_arucos[thresh_win]
+            aruco = cv2.aruco.ArucoDetector(self._dictionary, params)
+            self._window_arucos[thresh_win] = (aruco, params)
+        aruco, params = self._window_arucos[thresh_win]
+        params.minMarkerPerimeterRate = min_perimeter_rate
+        aruco.setDetectorParameters(params)
+        return aruco
 
     def find_window(
         self, gray: NDArray[np.uint8], side_px: float
@@ -142,14 +148,19 @@ class OpenCvFinder:
         """Decode on the window subsampled to a tag about 48 px wide, one threshold pass
         of about two cells; then ``cornerSubPix`` at full resolution, with the window
         OpenCV's own refinement would use (for "edges" and "subpix"; the other
-        refinements search the window at full resolution)."""
+        refinements search the window at full resolution).
+
+        Contours shorter than twice ``side_px`` (the tag's is about four times it) are
+        not decoded: the data cells inside the tag would be candidates otherwise.
+        """
         if self._refinement not in ("edges", "subpix"):
             return self.find(gray)
         step = max(1, int(side_px // 48.0))
         small = gray[::step, ::step] if step > 1 else gray
         cell = side_px / step / 8.0
         thresh_win = int(np.clip(2 * round(cell) + 1, 5, 23))
-        quad = self._pick(*self._window_aruco(thresh_win).detectMarkers(small)[:2])
+        rate = min(1.0, 2.0 * side_px / step / max(small.shape))
+        quad = self._pick(*self._window_aruco(thresh_win, rate).detectMarkers(small)[:2])
         if quad is None:
             return None
         quad = quad * step

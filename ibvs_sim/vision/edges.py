@@ -22,7 +22,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ibvs_sim.tag_geometry import MARKER_CELLS
-from ibvs_sim.vision.robust import NEXT, PREV
 
 
 @dataclass(frozen=True)
@@ -67,25 +66,27 @@ def _fit_lines(
     Returns:
         Slopes ``a`` (S,), intercepts ``b`` (S,), inlier masks (S, L), inlier RMS (S,) px.
     """
-    n_rows = s.shape[0]
     n_use = usable.sum(axis=1)
-    s_ref = np.where(usable, s, 0.0).sum(axis=1) / np.maximum(n_use, 1)
+    s_ref = np.where(usable, s, 0).sum(axis=1) / np.maximum(n_use, 1)
     sc = np.where(usable, s - s_ref[:, None], 0.0)
-    moments = np.stack([np.ones_like(sc), sc, pos, sc * sc, sc * pos], axis=-1)  # (S, L, 5)
-    keep = usable.copy()
+    moments = np.empty((5, *sc.shape))
+    moments[0] = 1.0
+    moments[1] = sc
+    moments[2] = pos
+    np.multiply(sc, sc, out=moments[3])
+    np.multiply(sc, pos, out=moments[4])
+    keep = usable
     active = n_use > 0
-    a = np.zeros(n_rows)
-    b = np.zeros(n_rows)
+    a = b = np.zeros(s.shape[0])
     r = np.zeros_like(pos)
     for _ in range(iterations):
         if not active.any():
             break
-        n, s1, p1, s2, sp = np.einsum("kl,klm->mk", keep.astype(np.float64), moments)
+        n, s1, p1, s2, sp = np.einsum("kl,mkl->mk", keep.astype(np.float64), moments)
         var = n * s2 - s1 * s1
         a_new = (n * sp - s1 * p1) / np.where(var > 0, var, np.inf)
-        b_new = (p1 - a_new * s1) / np.maximum(n, 1.0)
         a = np.where(active, a_new, a)
-        b = np.where(active, b_new, b)
+        b = np.where(active, (p1 - a_new * s1) / np.maximum(n, 1.0), b)
         r = np.where(active[:, None], pos - (a[:, None] * sc + b[:, None]), r)
         ar = np.abs(r)
         thresh = np.maximum(0.25, 4.5 * _masked_median(ar, keep))
@@ -93,12 +94,118 @@ def _fit_lines(
         stop = (new_keep.sum(axis=1) < np.maximum(2, keep.sum(axis=1) // 2)) | np.all(
             new_keep == keep, axis=1
         )
-        update = active & ~stop
-        keep = np.where(update[:, None], new_keep, keep)
-        active = update
+        active = active & ~stop
+        keep = np.where(active[:, None], new_keep, keep)
     n_in = keep.sum(axis=1)
     rms = np.sqrt(np.where(keep, r * r, 0.0).sum(axis=1) / np.maximum(n_in, 1))
     return a, b - a * s_ref, keep, np.where(n_in > 0, rms, np.nan)
+
+
+@dataclass(frozen=True)
+class _Sides:
+    """Scan geometry of the four sides (4,) of a quad, see :func:`_side_geometry`."""
+
+    rows: NDArray[np.bool_]
+    s0: NDArray[np.int64]
+    s1: NDArray[np.int64]
+    a_ax: NDArray[np.float64]
+    a_oth: NDArray[np.float64]
+    d_ax: NDArray[np.float64]
+    d_oth: NDArray[np.float64]
+    limit_s: NDArray[np.int64]
+    limit_p: NDArray[np.int64]
+    step: NDArray[np.int64]
+    along: NDArray[np.int64]
+    across: NDArray[np.int64]
+
+
+def _side_geometry(c: list[list[float]], half: int, end_fraction: float, h: int, w: int) -> _Sides:
+    """Where each side of the quad ``c`` (4 corners ``[u, v]`` px) is scanned.
+
+    A side closer to vertical is scanned along image rows (scan coordinate ``s`` = v,
+    positions along u), one closer to horizontal along columns. Its first and last scan
+    line leave ``end_fraction`` of the side (at least ``half + 1`` px) out at either end;
+    ``step`` (+-1) points a profile from the outer (white) side to the inner one; a
+    profile sample's flat index is ``along * s + across * position``. Computed with
+    Python floats: four sides need no array operations.
+    """
+    cen_u = (c[0][0] + c[1][0] + c[2][0] + c[3][0]) / 4.0
+    cen_v = (c[0][1] + c[1][1] + c[2][1] + c[3][1]) / 4.0
+    cols: list[tuple] = []
+    for k in range(4):
+        (au, av), (bu, bv) = c[k], c[(k + 1) % 4]
+        du, dv = bu - au, bv - av
+        rows = abs(du) <= abs(dv)
+        a_ax, a_oth, d_ax, d_oth = (av, au, dv, du) if rows else (au, av, du, dv)
+        b_ax = a_ax + d_ax
+        lo, hi = min(a_ax, b_ax), max(a_ax, b_ax)
+        trim = max(end_fraction * (hi - lo), half + 1.0)
+        s0, s1 = lo + trim, hi - trim
+        s0 = math.ceil(s0) if math.isfinite(s0) else 0
+        s1 = math.floor(s1) if math.isfinite(s1) else -1
+        # Outward normal (-dv, du) or its opposite, from the side's midpoint.
+        mid_u, mid_v = 0.5 * (au + bu) - cen_u, 0.5 * (av + bv) - cen_v
+        flip = -dv * mid_u + du * mid_v < 0
+        normal_other = (-dv if rows else du) * (-1.0 if flip else 1.0)
+        cols.append(
+            (
+                rows,
+                s0,
+                s1,
+                a_ax,
+                a_oth,
+                d_ax if d_ax != 0 else math.inf,  # a degenerate side has no positions
+                d_oth,
+                h if rows else w,
+                w if rows else h,
+                -1 if normal_other > 0 else 1,
+                w if rows else 1,
+                1 if rows else w,
+            )
+        )
+    t = list(zip(*cols, strict=True))
+    ints = np.array(t[1:3] + t[7:], dtype=np.int64)
+    floats = np.array(t[3:7], dtype=np.float64)
+    return _Sides(
+        np.array(t[0], dtype=bool),
+        ints[0],
+        ints[1],
+        floats[0],
+        floats[1],
+        floats[2],
+        floats[3],
+        ints[2],
+        ints[3],
+        ints[4],
+        ints[5],
+        ints[6],
+    )
+
+
+def _intersect(
+    c: list[list[float]],
+    rows: list[bool],
+    slope: list[float],
+    icpt: list[float],
+    side_ok: list[bool],
+) -> NDArray[np.float64]:
+    """Corners where consecutive fitted lines meet; the input corner where one is missing.
+
+    Side k's line is ``pos = slope*s + icpt`` (``pos`` = u for a row-scanned side, else
+    v), i.e. the homogeneous line ``(la, lb, lc)`` in ``(u, v, 1)``; corner k is the
+    cross product of the lines of sides k-1 and k.
+    """
+    lines = [
+        (1.0, -slope[k], -icpt[k]) if rows[k] else (-slope[k], 1.0, -icpt[k]) for k in range(4)
+    ]
+    out = [list(p) for p in c]
+    for k in range(4):
+        p = (k - 1) % 4
+        (a1, b1, c1), (la, lb, lc) = lines[p], lines[k]
+        den = a1 * lb - la * b1
+        if side_ok[p] and side_ok[k] and abs(den) > 1e-12:
+            out[k] = [(b1 * lc - lb * c1) / den, (la * c1 - a1 * lc) / den]
+    return np.array(out, dtype=np.float64)
 
 
 def refine_corners_by_edges(
@@ -133,75 +240,49 @@ def refine_corners_by_edges(
     """
     g = np.asarray(gray)  # only the profiles are converted to float
     h, w = g.shape
-    c = np.asarray(corners, dtype=float).reshape(4, 2)
-    d = c[NEXT] - c
-    lengths = np.sqrt((d * d).sum(axis=1))
-    half = min(max_half_width, max(2, math.floor(0.5 * float(lengths.min()) / MARKER_CELLS)))
+    c = np.asarray(corners, dtype=float).reshape(4, 2).tolist()
+    shortest = min(math.dist(c[k], c[(k + 1) % 4]) for k in range(4))
+    half = min(max_half_width, max(2, math.floor(0.5 * shortest / MARKER_CELLS)))
     offsets = np.arange(-half, half + 1)
-    # Scan rows (ax = 1, positions along u) for steep edges, columns (ax = 0) otherwise.
-    rows = np.abs(d[:, 0]) <= np.abs(d[:, 1])
-    ax = rows.astype(np.int64)
-    k4 = np.arange(4)
-    a_ax, a_oth = c[k4, ax], c[k4, 1 - ax]
-    d_ax, d_oth = d[k4, ax], d[k4, 1 - ax]
-    b_ax = a_ax + d_ax
-    lo, hi = np.minimum(a_ax, b_ax), np.maximum(a_ax, b_ax)
-    trim = np.maximum(end_fraction * (hi - lo), half + 1.0)
-    s0, s1 = np.ceil(lo + trim), np.floor(hi - trim)
-    n_s = int(max(0.0, float((s1 - s0).max()) + 1.0))
-    limit_s = np.where(rows, h, w)
-    limit_p = np.where(rows, w, h)
-    s = s0[:, None] + np.arange(max(n_s, 1))[None, :]
-    valid = (s <= s1[:, None]) & (s >= 0) & (s < limit_s[:, None]) & (n_s > 0)
-    d_ax_safe = np.where(d_ax != 0, d_ax, np.inf)  # a degenerate side has no positions
-    p0 = a_oth[:, None] + (s - a_ax[:, None]) / d_ax_safe[:, None] * d_oth[:, None]
+    sd = _side_geometry(c, half, end_fraction, h, w)
+    n_s = max(0, int((sd.s1 - sd.s0).max()) + 1)
+    s = sd.s0[:, None] + np.arange(max(n_s, 1))  # (4, L) scan lines
+    valid = (s <= sd.s1[:, None]) & (s >= 0) & (s < sd.limit_s[:, None])
+    p0 = sd.a_oth[:, None] + (s - sd.a_ax[:, None]) / sd.d_ax[:, None] * sd.d_oth[:, None]
     valid &= np.isfinite(p0)
     base = np.round(np.where(valid, p0, 0.0)).astype(np.int64)
-    n_expected = valid.sum(axis=1).astype(np.int64)
-    inside = valid & (base - half >= 0) & (base + half < limit_p[:, None])
-    # Outward normal (-d[1], d[0]) or its opposite; its sign along the scan axis. Each
-    # profile runs from its outer (white) end to its inner (black) end.
-    mid = 0.5 * (c + c[NEXT]) - c.mean(axis=0)
-    flip = -d[:, 1] * mid[:, 0] + d[:, 0] * mid[:, 1] < 0
-    normal_other = np.where(rows, -d[:, 1], d[:, 0]) * np.where(flip, -1.0, 1.0)
-    outer_high = normal_other > 0
-    step = np.where(outer_high, -1, 1)
-    # Flat pixel index of each profile sample: row s, column base + t (scanning rows) or
-    # row base + t, column s (scanning columns).
-    along, across = np.where(rows, w, 1), np.where(rows, 1, w)
-    start = along[:, None] * s.astype(np.int64) + across[:, None] * base  # (4, L)
-    flat = start[:, :, None] + (across * step)[:, None, None] * offsets[None, None, :]
-    prof = g.ravel().take(flat, mode="clip").astype(np.float64)  # (4, L, W)
-    enough = inside.sum(axis=1) >= min_points
-    ends = _masked_median(np.vstack([prof[:, :, 0], prof[:, :, -1]]), np.vstack([inside, inside]))
+    n_expected = valid.sum(axis=1)
+    inside = valid & (base >= half) & (base < (sd.limit_p - half)[:, None])
+    # Profiles (4, L, 2 half + 1) from the outer (white) to the inner (black) end: row s,
+    # column base + t (scanning rows) or row base + t, column s (scanning columns).
+    start = sd.along[:, None] * s + sd.across[:, None] * base
+    flat = start[:, :, None] + (sd.across * sd.step)[:, None, None] * offsets
+    prof = g.ravel().take(flat, mode="clip").astype(np.float64)
+    first, last = prof[:, :, 0], prof[:, :, -1]
+    ends = _masked_median(np.concatenate([first, last]), np.concatenate([inside, inside]))
     white, black = ends[:4], ends[4:]
     contrast = white - black
-    enough &= contrast >= min_contrast
+    enough = (inside.sum(axis=1) >= min_points) & (contrast >= min_contrast)
+    tol = 0.25 * contrast[:, None]
     clean = (
         inside
         & enough[:, None]
-        & (np.abs(prof[:, :, 0] - white[:, None]) <= 0.25 * contrast[:, None])
-        & (np.abs(prof[:, :, -1] - black[:, None]) <= 0.25 * contrast[:, None])
+        & (np.abs(first - white[:, None]) <= tol)
+        & (np.abs(last - black[:, None]) <= tol)
     )
     enough &= clean.sum(axis=1) >= min_points
     clean &= enough[:, None]
     c_safe = np.where(enough, contrast, 1.0)
-    white_len = (prof @ np.ones(offsets.size) - offsets.size * black[:, None]) / c_safe[:, None]
-    pos = base - step[:, None] * (half + 0.5 - white_len)
-    pos = np.where(clean, pos, 0.0)
+    white_len = (prof.sum(axis=2) - offsets.size * black[:, None]) / c_safe[:, None]
+    pos = np.where(clean, base - sd.step[:, None] * (half + 0.5 - white_len), 0.0)
     slope, icpt, keep, rms = _fit_lines(s, pos, clean, iterations)
-    n_inliers = keep.sum(axis=1).astype(np.int64)
+    n_inliers = keep.sum(axis=1)
     side_ok = enough & (n_inliers >= min_points)
-    rms = np.where(enough, rms, np.nan)
-    # Homogeneous lines through (u, v): pos - slope*s - icpt = 0.
-    la = np.where(rows, 1.0, -slope)
-    lb = np.where(rows, -slope, 1.0)
-    lc = -icpt
-    refined = c.copy()
-    a1, b1, c1 = la[PREV], lb[PREV], lc[PREV]
-    den = a1 * lb - la * b1  # the intersection is the cross product of the lines
-    both = side_ok[PREV] & side_ok & (np.abs(den) > 1e-12)
-    den = np.where(both, den, 1.0)
-    refined[both, 0] = ((b1 * lc - lb * c1) / den)[both]
-    refined[both, 1] = ((la * c1 - a1 * lc) / den)[both]
-    return EdgeFit(refined, side_ok, n_expected, n_inliers, rms)
+    refined = _intersect(c, sd.rows.tolist(), slope.tolist(), icpt.tolist(), side_ok.tolist())
+    return EdgeFit(
+        refined,
+        side_ok,
+        n_expected.astype(np.int64),
+        n_inliers.astype(np.int64),
+        np.where(enough, rms, np.nan),
+    )
