@@ -189,13 +189,15 @@ def sample_quad(
         shrink: Fraction pulled toward the centroid.
         max_samples: The grid stride is chosen so about this many pixels are returned.
     """
-    q = np.asarray(corners_px, dtype=float)
+    q = np.asarray(corners_px, dtype=float).reshape(4, 2)
     cen = q.mean(axis=0)
     q = cen + (1.0 - shrink) * (q - cen)
     h, w = shape
-    lo, hi = q.min(axis=0), q.max(axis=0)
-    u0, v0 = max(0, math.floor(lo[0])), max(0, math.floor(lo[1]))
-    u1, v1 = min(w - 1, math.ceil(hi[0])), min(h - 1, math.ceil(hi[1]))
+    (lo_u, lo_v), (hi_u, hi_v) = q.min(axis=0).tolist(), q.max(axis=0).tolist()
+    if not all(math.isfinite(x) for x in (lo_u, lo_v, hi_u, hi_v)):
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    u0, v0 = max(0, math.floor(lo_u)), max(0, math.floor(lo_v))
+    u1, v1 = min(w - 1, math.ceil(hi_u)), min(h - 1, math.ceil(hi_v))
     if u1 < u0 or v1 < v0:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     e = q[NEXT] - q
@@ -203,11 +205,12 @@ def sample_quad(
     stride = max(1, math.ceil(math.sqrt(area / max_samples)))
     gu = np.arange(u0, u1 + 1, stride)
     gv = np.arange(v0, v1 + 1, stride)
-    # Side k's cross product e_k x (p - q_k) over the grid, (4, n_v, n_u): one sign inside.
+    # Side k's cross product e_k x (p - q_k) over the grid, (4, n_v, n_u): one sign inside
+    # (all >= 0 or all <= 0, i.e. the smallest >= 0 or the largest <= 0).
     cross = (e[:, 0, None] * gv[None, :] - (e[:, 0] * q[:, 1] - e[:, 1] * q[:, 0])[:, None])[
         :, :, None
     ] - (e[:, 1, None] * gu[None, :])[:, None, :]
-    inside = np.all(cross >= 0, axis=0) | np.all(cross <= 0, axis=0)
+    inside = (cross.min(axis=0) >= 0) | (cross.max(axis=0) <= 0)
     vi, ui = np.nonzero(inside)
     return gu[ui], gv[vi]
 
@@ -410,6 +413,26 @@ def _solid_fraction(in_img: NDArray[np.bool_], near: NDArray[np.bool_]) -> NDArr
     return solid.sum(axis=(1, 2)) / np.maximum(in_img.sum(axis=(1, 2)), 1)
 
 
+@functools.lru_cache(maxsize=16)
+def _window_offsets(r: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Column and row offsets (px) of a (2r+1, 2r+1) window's pixels, row-major, flat."""
+    offs = np.arange(-r, r + 1)
+    du, dv = np.tile(offs, offs.size), np.repeat(offs, offs.size)
+    du.setflags(write=False)
+    dv.setflags(write=False)
+    return du, dv
+
+
+@functools.lru_cache(maxsize=256)
+def _band_steps(r: int, n_t: int) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Fractions ``t`` (n_t + 1,) along a side and offsets (px) across it of a side band."""
+    t = np.arange(n_t + 1) / n_t
+    across = np.arange(-r, r + 1, 2)
+    t.setflags(write=False)
+    across.setflags(write=False)
+    return t, across
+
+
 def _window_radius(short_side_px: float, options: DepthOptions) -> int:
     """Half side (px) of the corner windows and half width of the side bands of
     :func:`check_occlusion`, for a quad whose shortest side is ``short_side_px``."""
@@ -445,34 +468,30 @@ def check_occlusion(
     short, long_ = float(lengths.min()), float(lengths.max())
     r = _window_radius(short, options)
     tol = max(options.occlusion_m, 4.0 * plane.rms_m)
-    offs = np.arange(-r, r + 1)
-    # Corner windows (4, 2r+1, 2r+1), as flat pixel lists.
-    centre = np.round(c).astype(np.int64)
-    shape = (4, offs.size, offs.size)
-    uu = (centre[:, 0, None, None] + np.zeros((1, offs.size, 1), dtype=np.int64) + offs).ravel()
-    vv = (centre[:, 1, None, None] + offs[:, None] + np.zeros(offs.size, dtype=np.int64)).ravel()
-
+    du, dv = _window_offsets(r)
+    n = 2 * r + 1
+    shape = (4, n, n)
     # Side bands (4, n_t, n_o): points about every 2 px along each side and across it.
     n_t = math.ceil(long_ / 2.0)
-    t = np.arange(n_t + 1) / n_t
-    across = np.arange(-r, r + 1, 2)
+    t, across = _band_steps(r, n_t)
     normal = d[:, ::-1] * (-1.0, 1.0) / np.maximum(lengths, 1e-9)[:, None]  # (-d_v, d_u)
     pts = (
         c[:, None, None, :]
         + t[None, :, None, None] * d[:, None, None, :]
         + across[None, None, :, None] * normal[:, None, None, :]
     )
-    pts = np.round(pts).astype(np.int64)
-    # One depth read for the corner windows and the side bands together.
-    n_win = uu.size
-    in_img, near = _nearer_than_plane(
-        depth,
-        np.concatenate([uu, pts[..., 0].ravel()]),
-        np.concatenate([vv, pts[..., 1].ravel()]),
-        intrinsics,
-        plane.coef,
-        tol,
-    )
+    band = pts.shape[:3]
+    # One depth read for the corner windows (4, 2r+1, 2r+1) and the side bands together.
+    n_win = 4 * du.size
+    uu = np.empty(n_win + pts[..., 0].size, dtype=np.int64)
+    vv = np.empty_like(uu)
+    centre = np.round(c).astype(np.int64)
+    np.add(centre[:, 0, None], du, out=uu[:n_win].reshape(4, -1))
+    np.add(centre[:, 1, None], dv, out=vv[:n_win].reshape(4, -1))
+    rounded = np.round(pts)
+    uu[n_win:] = rounded[..., 0].ravel()
+    vv[n_win:] = rounded[..., 1].ravel()
+    in_img, near = _nearer_than_plane(depth, uu, vv, intrinsics, plane.coef, tol)
     corner_frac = _solid_fraction(in_img[:n_win].reshape(shape), near[:n_win].reshape(shape))
     band = pts.shape[:3]
     side_frac = _solid_fraction(in_img[n_win:].reshape(band), near[n_win:].reshape(band))
