@@ -57,28 +57,36 @@ def read_depth(depth: DepthImage, v: NDArray, u: NDArray) -> NDArray[np.float64]
     return np.asarray(depth[v, u], dtype=np.float64)
 
 
-def prefetch_depth(depth: DepthImage, corners_px: NDArray, options: DepthOptions) -> None:
-    """Tell a lazily read depth image (one with a ``prefetch(box)`` method, such as a
-    renderer's z-buffer) which rectangle :func:`fit_tag_plane` and :func:`check_occlusion`
-    will read for the quad ``corners_px`` (4, 2) px, so it is read back at once."""
-    prefetch = getattr(depth, "prefetch", None)
-    if prefetch is None:
-        return
+def depth_box(
+    corners_px: NDArray, shape: tuple[int, ...], options: DepthOptions
+) -> tuple[int, int, int, int] | None:
+    """Rectangle ``(v0, v1, u0, u1)`` (ends exclusive, clipped to the image ``shape``)
+    holding every pixel :func:`fit_tag_plane` and :func:`check_occlusion` read for the
+    quad ``corners_px`` (4, 2) px; None when the corners are not finite or miss the image.
+    """
     c = np.asarray(corners_px, dtype=float).reshape(4, 2)
     if not np.isfinite(c).all():
-        return
+        return None
     d = c[NEXT] - c
     short = float(np.sqrt((d * d).sum(axis=1)).min())
     pad = _window_radius(short, options) + 1  # the occlusion windows and bands, rounded
-    lo, hi = c.min(axis=0), c.max(axis=0)
-    prefetch(
-        (
-            math.floor(lo[1]) - pad,
-            math.ceil(hi[1]) + pad + 1,
-            math.floor(lo[0]) - pad,
-            math.ceil(hi[0]) + pad + 1,
-        )
-    )
+    (lo_u, lo_v), (hi_u, hi_v) = c.min(axis=0).tolist(), c.max(axis=0).tolist()
+    h, w = int(shape[0]), int(shape[1])
+    v0, v1 = max(0, math.floor(lo_v) - pad), min(h, math.ceil(hi_v) + pad + 1)
+    u0, u1 = max(0, math.floor(lo_u) - pad), min(w, math.ceil(hi_u) + pad + 1)
+    if v0 >= v1 or u0 >= u1:
+        return None
+    return v0, v1, u0, u1
+
+
+def prefetch_depth(depth: DepthImage, corners_px: NDArray, options: DepthOptions) -> None:
+    """Tell a lazily read depth image (one with a ``prefetch(box)`` method, such as a
+    renderer's z-buffer) the rectangle :func:`depth_box` of the quad ``corners_px``
+    (4, 2) px, so it is read back at once."""
+    prefetch = getattr(depth, "prefetch", None)
+    box = None if prefetch is None else depth_box(corners_px, depth.shape, options)
+    if box is not None:
+        prefetch(box)  # type: ignore[misc]
 
 
 @dataclass(frozen=True)
@@ -390,12 +398,18 @@ def _nearer_than_plane(
     z = read_depth(
         depth, np.minimum(np.maximum(vv, 0), h - 1), np.minimum(np.maximum(uu, 0), w - 1)
     )
-    a, b, c = (float(x) for x in coef)
-    au, bv = a / intrinsics.fx, b / intrinsics.fy
-    inv = au * uu + bv * vv + (c - au * intrinsics.cx - bv * intrinsics.cy)  # 1 / plane Z
+    au, bv, k = _plane_inverse_depth(intrinsics, coef)
+    inv = au * uu + bv * vv + k  # 1 / plane Z
     # z < 1/inv - tol, for a plane ahead (inv > 0) and z > 0; NaN and inf compare False.
     near = in_img & (inv > 0) & (z > 0) & (inv * (z + tol) < 1.0)
     return in_img, near
+
+
+def _plane_inverse_depth(intrinsics: Intrinsics, coef: NDArray) -> tuple[float, float, float]:
+    """``(au, bv, k)`` with ``1/Z = au*u + bv*v + k`` of the plane ``coef`` at pixel (u, v)."""
+    a, b, c = (float(x) for x in coef)
+    au, bv = a / intrinsics.fx, b / intrinsics.fy
+    return au, bv, c - au * intrinsics.cx - bv * intrinsics.cy
 
 
 def _solid_fraction(in_img: NDArray[np.bool_], near: NDArray[np.bool_]) -> NDArray[np.float64]:
@@ -492,6 +506,9 @@ def check_occlusion(
     uu[n_win:] = rounded[..., 0].ravel()
     vv[n_win:] = rounded[..., 1].ravel()
     in_img, near = _nearer_than_plane(depth, uu, vv, intrinsics, plane.coef, tol)
+    if not near.any():  # nothing in front of the plane: no occluder
+        none = np.zeros(4)
+        return Occlusion(none, none.copy(), np.zeros(4, dtype=bool))
     corner_frac = _solid_fraction(in_img[:n_win].reshape(shape), near[:n_win].reshape(shape))
     band = pts.shape[:3]
     side_frac = _solid_fraction(in_img[n_win:].reshape(band), near[n_win:].reshape(band))
