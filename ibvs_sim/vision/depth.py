@@ -197,20 +197,27 @@ def sample_quad(
         shrink: Fraction pulled toward the centroid.
         max_samples: The grid stride is chosen so about this many pixels are returned.
     """
-    q = np.asarray(corners_px, dtype=float).reshape(4, 2)
-    cen = q.mean(axis=0)
-    q = cen + (1.0 - shrink) * (q - cen)
+    # The corners pulled toward their centroid, in plain floats (four points).
+    c = np.asarray(corners_px, dtype=float).reshape(4, 2).tolist()
+    cu = (c[0][0] + c[1][0] + c[2][0] + c[3][0]) / 4.0
+    cv = (c[0][1] + c[1][1] + c[2][1] + c[3][1]) / 4.0
+    keep = 1.0 - shrink
+    qu = [cu + keep * (p[0] - cu) for p in c]
+    qv = [cv + keep * (p[1] - cv) for p in c]
+    empty = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    if not all(math.isfinite(x) for x in qu + qv):
+        return empty
     h, w = shape
-    (lo_u, lo_v), (hi_u, hi_v) = q.min(axis=0).tolist(), q.max(axis=0).tolist()
-    if not all(math.isfinite(x) for x in (lo_u, lo_v, hi_u, hi_v)):
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    u0, v0 = max(0, math.floor(lo_u)), max(0, math.floor(lo_v))
-    u1, v1 = min(w - 1, math.ceil(hi_u)), min(h - 1, math.ceil(hi_v))
+    u0, v0 = max(0, math.floor(min(qu))), max(0, math.floor(min(qv)))
+    u1, v1 = min(w - 1, math.ceil(max(qu))), min(h - 1, math.ceil(max(qv)))
     if u1 < u0 or v1 < v0:
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    e = q[NEXT] - q
-    area = 0.5 * abs(float((q[:, 0] * e[:, 1] - e[:, 0] * q[:, 1]).sum()))  # shoelace
+        return empty
+    eu = [qu[(k + 1) % 4] - qu[k] for k in range(4)]
+    ev = [qv[(k + 1) % 4] - qv[k] for k in range(4)]
+    area = 0.5 * abs(sum(qu[k] * ev[k] - eu[k] * qv[k] for k in range(4)))  # shoelace
     stride = max(1, math.ceil(math.sqrt(area / max_samples)))
+    e = np.array([eu, ev]).T  # (4, 2) side vectors
+    q = np.array([qu, qv]).T  # (4, 2) shrunk corners
     gu = np.arange(u0, u1 + 1, stride)
     gv = np.arange(v0, v1 + 1, stride)
     # Side k's cross product e_k x (p - q_k) over the grid, (4, n_v, n_u): one sign inside

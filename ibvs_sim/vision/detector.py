@@ -388,29 +388,35 @@ class TagDetector:
     ) -> tuple[NDArray[np.bool_], list[str]]:
         """Untrusted corners (4,), OpenCV order, from the edges and the image border."""
         o = self.options
-        bad = np.zeros(4, dtype=bool)
-        reasons: list[str] = []
         edge_good = (
             fit.side_ok
             & (fit.n_inliers >= o.min_edge_inlier_fraction * fit.n_expected)
             & (fit.rms_px <= o.max_edge_rms_px)
-        )
-        for k in np.flatnonzero(~edge_good):
-            bad[[k, NEXT[k]]] = True
-            reasons.append(
-                f"edge {_edge(k)} not straight or not supported "
-                f"({fit.n_inliers[k]}/{fit.n_expected[k]} points, rms {fit.rms_px[k]:.2f} px)"
-            )
-        shift = np.linalg.norm(fit.corners - cv_corners, axis=1)
-        for k in np.flatnonzero(edge_good & edge_good[PREV] & (shift > o.max_refine_shift_px)):
-            bad[k] = True
-            reasons.append(f"{_feature(k)} moved {shift[k]:.1f} px in edge refinement")
-        for k in np.flatnonzero(~intrinsics.in_image(corners, margin=o.border_margin_px)):
-            bad[k] = True
-            reasons.append(
-                f"{_feature(k)} outside the image or within {o.border_margin_px:g} px of its border"
-            )
-        return bad, reasons
+        ).tolist()
+        diff = fit.corners - cv_corners
+        shift = np.sqrt((diff * diff).sum(axis=1)).tolist()
+        inside = intrinsics.in_image(corners, margin=o.border_margin_px).tolist()
+        bad = [False] * 4
+        reasons: list[str] = []
+        for k in range(4):
+            if not edge_good[k]:
+                bad[k] = bad[NEXT[k]] = True
+                reasons.append(
+                    f"edge {_edge(k)} not straight or not supported "
+                    f"({fit.n_inliers[k]}/{fit.n_expected[k]} points, rms {fit.rms_px[k]:.2f} px)"
+                )
+        for k in range(4):
+            if edge_good[k] and edge_good[PREV[k]] and shift[k] > o.max_refine_shift_px:
+                bad[k] = True
+                reasons.append(f"{_feature(k)} moved {shift[k]:.1f} px in edge refinement")
+        for k in range(4):
+            if not inside[k]:
+                bad[k] = True
+                reasons.append(
+                    f"{_feature(k)} outside the image or within {o.border_margin_px:g} px "
+                    "of its border"
+                )
+        return np.array(bad), reasons
 
     def _measure_depth(
         self, depth: DepthImage | None, corners: NDArray, intrinsics: Intrinsics

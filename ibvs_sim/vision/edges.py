@@ -85,9 +85,14 @@ def _fit_lines(
         n, s1, p1, s2, sp = np.einsum("kl,mkl->mk", keep.astype(np.float64), moments)
         var = n * s2 - s1 * s1
         a_new = (n * sp - s1 * p1) / np.where(var > 0, var, np.inf)
-        a = np.where(active, a_new, a)
-        b = np.where(active, (p1 - a_new * s1) / np.maximum(n, 1.0), b)
-        r = np.where(active[:, None], pos - (a[:, None] * sc + b[:, None]), r)
+        b_new = (p1 - a_new * s1) / np.maximum(n, 1.0)
+        if active.all():  # the usual case: every row is refitted
+            a, b = a_new, b_new
+            r = pos - (a[:, None] * sc + b[:, None])
+        else:
+            a = np.where(active, a_new, a)
+            b = np.where(active, b_new, b)
+            r = np.where(active[:, None], pos - (a[:, None] * sc + b[:, None]), r)
         ar = np.abs(r)
         thresh = np.maximum(0.25, 4.5 * _masked_median(ar, keep))
         new_keep = usable & (ar <= thresh[:, None])
