@@ -5,6 +5,8 @@ from __future__ import annotations
 import ibvs_sim  # noqa: F401  (selects the EGL backend before MuJoCo is imported)
 
 # isort: split
+import weakref
+
 import mujoco
 import numpy as np
 import pytest
@@ -155,3 +157,22 @@ def test_noisy_source_needs_a_generator(scene, sources):
     with pytest.raises(ConfigError):
         noisy.measure(data)
     assert sources[1].measure(data).ok  # an ideal source needs none
+
+
+def test_rendered_source_reads_back_depth_only_near_the_tag(scene):
+    """A frame nobody else holds is let go before the next one is drawn (so its depth is
+    never read back in full); the last frame still gives the full depth image."""
+    model, data, renderer = scene
+    src = RenderedFeatureSource(renderer, SIDE)
+    set_camera_pose(model, data, view_pose(0.4, tilt_deg=20.0))
+    assert src.measure(data).ok
+    depth = src._frame[1]
+    v0, v1, u0, u1 = depth.box
+    assert (v1 - v0) * (u1 - u0) < 0.25 * 480 * 640
+    first = weakref.ref(depth)
+    del depth
+    set_camera_pose(model, data, view_pose(0.41, tilt_deg=20.0))
+    assert src.measure(data).ok
+    assert first() is None  # freed, not read back in full
+    _, depth = src.last_frame
+    assert np.array_equal(depth, renderer.render(data)[1])

@@ -9,7 +9,7 @@ from ibvs_sim.camera import PAPER_INTRINSICS as K
 from ibvs_sim.errors import ConfigError
 from ibvs_sim.frames import so3_exp
 from ibvs_sim.vision import DepthOptions, add_depth_image_noise
-from ibvs_sim.vision.depth import check_occlusion, fit_tag_plane
+from ibvs_sim.vision.depth import check_occlusion, depth_box, fit_tag_plane, read_depth
 
 OPT = DepthOptions()
 
@@ -151,3 +151,68 @@ def test_plane_fit_averages_depth_image_noise():
     assert np.abs(fit.depth_at(K, px) - z).max() < 0.3 * sigma_pixel
     np.testing.assert_allclose(fit.rms_m, sigma_pixel, rtol=0.25)
     assert not check_occlusion(noisy, px, K, fit, OPT).corner_occluded.any()
+
+
+class RecordingDepth:
+    """A depth image (the DepthImage protocol) that records every pixel read."""
+
+    def __init__(self, depth):
+        self._depth = depth
+        self.shape = depth.shape
+        self.read: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def __getitem__(self, index):
+        v, u = (np.asarray(i) for i in index)
+        self.read.append((v.ravel(), u.ravel()))
+        return self._depth[v, u]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_depth_box_holds_every_pixel_the_depth_stage_reads(seed):
+    """The rectangle a lazy depth image is asked to read back covers the plane fit's and
+    the occlusion test's pixels, for random quads, some running off the image."""
+    rng = np.random.default_rng(seed)
+    depth, px, _ = plane_scene(dist=rng.uniform(0.25, 0.6), tilt=rng.uniform(-0.5, 0.5, 3))
+    px = px + rng.uniform(-200.0, 200.0, size=2)  # some quads leave the image
+    depth[200:260, 300:360] -= 0.05  # an occluder: the occlusion test reads all its pixels
+    rec = RecordingDepth(depth)
+    fit = fit_tag_plane(rec, px, K, OPT)
+    if fit.ok:
+        check_occlusion(rec, px, K, fit, OPT)
+    box = depth_box(px, depth.shape, OPT)
+    v, u = (np.concatenate(x) for x in zip(*rec.read, strict=True))
+    in_img = (v >= 0) & (v < K.height) & (u >= 0) & (u < K.width)
+    assert in_img.all()  # outside pixels are clamped to the border, never read
+    if v.size:
+        v0, v1, u0, u1 = box
+        assert v0 <= v.min() and v.max() < v1 and u0 <= u.min() and u.max() < u1
+
+
+def test_read_depth_equals_indexing_for_any_layout():
+    depth, _, _ = plane_scene()
+    rng = np.random.default_rng(1)
+    v = rng.integers(0, K.height, size=300)
+    u = rng.integers(0, K.width, size=300)
+    for image in (depth, np.asfortranarray(depth), depth.astype(np.float64)):
+        got = read_depth(image, v, u)
+        assert got.dtype == np.float64
+        assert np.array_equal(got, image[v, u].astype(np.float64))
+
+
+def test_clean_and_spiky_depth_give_no_occlusion_by_either_path():
+    """No pixel in front of the plane ends the test early; isolated spikes in front of
+    it go through the full test, which ignores them (they are not solid)."""
+    depth, px, _ = plane_scene()
+    fit = fit_tag_plane(depth, px, K, OPT)
+    clean = check_occlusion(depth, px, K, fit, OPT)
+    spiky = depth.copy()
+    c = np.round(px).astype(int)
+    spiky[c[:, 1], c[:, 0]] -= 0.05  # one spike on every corner pixel
+    occ = check_occlusion(spiky, px, K, fit, OPT)
+    for o in (clean, occ):
+        assert not o.corner_occluded.any()
+        assert np.array_equal(o.corner_fraction, np.zeros(4))
+        assert np.array_equal(o.side_fraction, np.zeros(4))
+    solid = depth.copy()
+    solid[c[0, 1] - 3 : c[0, 1] + 4, c[0, 0] - 3 : c[0, 0] + 4] -= 0.05  # a 7x7 patch on p1
+    assert check_occlusion(solid, px, K, fit, OPT).corner_occluded[0]

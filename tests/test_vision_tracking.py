@@ -25,6 +25,8 @@ from ibvs_sim.sim.freecam_scene import CAMERA, set_camera_pose
 from ibvs_sim.sim.render import RgbdRenderer, ZBufferDepth
 from ibvs_sim.vision import DetectorOptions, TagDetector, TagTracker
 
+K_SHAPE = (480, 640)
+
 
 @pytest.fixture(scope="module")
 def scene():
@@ -163,3 +165,72 @@ def test_lazy_depth_reads_the_same_values(scene):
     assert full[0, 0] == np.float32(0.2 / (0.25 + 0.1)) and full[1, 1] == np.float32(0.2 / 0.6)
     fresh = ZBufferDepth(zbuf, 0.1, 0.2)  # nothing converted yet
     assert np.array_equal(fresh[np.array([0, 1]), np.array([0, 0])], full[:, 0])
+
+
+def test_lazy_depth_is_read_back_only_near_the_tag(scene):
+    """The detector reads back only a rectangle around the tag, and measures exactly what
+    it measures on the full depth image."""
+    model, data, renderer = scene
+    K = renderer.intrinsics
+    set_camera_pose(model, data, view_pose(0.4, tilt_deg=25.0, roll_deg=40.0))
+    rgb, lazy = renderer.render_lazy(data)
+    assert lazy.box is None  # nothing read back yet
+    detector = TagDetector(DetectorOptions(tag_side_m=SIDE))
+    det = detector.detect(rgb, lazy, K)
+    v0, v1, u0, u1 = lazy.box
+    assert det.ok and (v1 - v0) * (u1 - u0) < 0.25 * K.width * K.height
+    ref = detector.detect(rgb, renderer.render(data)[1], K)
+    assert np.array_equal(det.corners_px, ref.corners_px)
+    assert np.array_equal(det.depths, ref.depths)
+
+
+def test_lazy_depth_outlives_the_next_frame_and_the_renderer():
+    """A lazily read frame that is still held is read back in full before the renderer
+    draws again or closes, so its values stay those of its own frame."""
+    model = build_occluder_model()
+    data = mujoco.MjData(model)
+    renderer = RgbdRenderer(model, CAMERA)
+    poses = [view_pose(0.3), view_pose(0.5, tilt_deg=30.0), view_pose(0.45, roll_deg=50.0)]
+    full = []
+    for T in poses:
+        set_camera_pose(model, data, T)
+        full.append(renderer.render(data)[1])
+    lazy = []
+    for k, T in enumerate(poses):
+        set_camera_pose(model, data, T)
+        lazy.append(renderer.render_lazy(data)[1])
+        if k == 0:
+            lazy[0].prefetch((100, 140, 200, 260))  # partly read back, then kept
+    renderer.close()  # the last frame is still pending here
+    v = np.array([[0, 120, 479], [5, 240, 300]])
+    u = np.array([[0, 230, 639], [600, 320, 10]])
+    for got, want in zip(lazy, full, strict=True):
+        assert got.box == (0, K_SHAPE[0], 0, K_SHAPE[1])  # read back in full
+        assert np.array_equal(got[v, u], want[v, u])
+        assert np.array_equal(np.asarray(got), want)
+    assert not np.array_equal(full[0], full[1])
+
+
+def test_zbuffer_depth_reads_back_what_it_needs():
+    """Reads grow the held rectangle; values match a full conversion; bad input fails."""
+    rng = np.random.default_rng(3)
+    zbuf = rng.uniform(0.0, 1.0, size=(40, 50)).astype(np.float32)
+    zbuf[rng.random(zbuf.shape) < 0.1] = 0.0  # nothing hit
+    boxes = []
+
+    def reader(box):
+        boxes.append(box)
+        v0, v1, u0, u1 = box
+        return zbuf[40 - v1 : 40 - v0, u0:u1].copy()  # GL rows: bottom first
+
+    whole = ZBufferDepth(zbuf, 0.1, 0.2).full()
+    lazy = ZBufferDepth(None, 0.1, 0.2, shape=(40, 50), reader=reader)
+    v, u = rng.integers(10, 20, size=30), rng.integers(5, 15, size=30)
+    assert np.array_equal(lazy[v, u], whole[v, u])
+    lazy.prefetch((-5, 12, 40, 80))  # clipped to the image, merged with what is held
+    assert lazy.box == (0, max(12, int(v.max()) + 1), int(u.min()), 50)
+    assert np.array_equal(lazy[np.array([0, 11]), np.array([49, 40])], whole[[0, 11], [49, 40]])
+    assert len(boxes) == 2
+    assert np.array_equal(np.asarray(lazy), whole)
+    with pytest.raises(ValueError, match="z-buffer"):
+        ZBufferDepth(None, 0.1, 0.2)
