@@ -158,7 +158,7 @@ class OpenCvFinder:
         step = max(1, int(side_px // 48.0))
         small = gray[::step, ::step] if step > 1 else gray
         cell = side_px / step / 8.0
-        thresh_win = int(np.clip(2 * round(cell) + 1, 5, 23))
+        thresh_win = min(23, max(5, 2 * round(cell) + 1))
         rate = min(1.0, 2.0 * side_px / step / max(small.shape))
         quad = self._pick(*self._window_aruco(thresh_win, rate).detectMarkers(small)[:2])
         if quad is None:

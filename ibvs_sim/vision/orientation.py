@@ -37,7 +37,6 @@ _QUAD_CELLS = np.array(
 _centres = np.arange(1, 1 + DATA_CELLS) + 0.5
 _DATA_XY = np.stack(np.meshgrid(_centres, _centres), axis=-1).reshape(-1, 2)  # row-major
 _DATA_H = np.column_stack([_DATA_XY, np.ones(len(_DATA_XY))])  # homogeneous
-_NEXT = np.array([1, 2, 3, 0])
 _CW = np.arange(4)
 _CCW = np.array([0, 3, 2, 1])
 
@@ -93,9 +92,8 @@ class Orientation:
 
 def clockwise_order(quad: NDArray) -> NDArray[np.int64]:
     """Indices that list a convex quadrilateral (4, 2) clockwise on screen (v down)."""
-    q = np.asarray(quad, dtype=float)
-    qn = q[_NEXT]
-    area2 = float((q[:, 0] * qn[:, 1] - qn[:, 0] * q[:, 1]).sum())
+    (u0, v0), (u1, v1), (u2, v2), (u3, v3) = np.asarray(quad, dtype=float).reshape(4, 2).tolist()
+    area2 = (u0 * v1 - u1 * v0) + (u1 * v2 - u2 * v1) + (u2 * v3 - u3 * v2) + (u3 * v0 - u0 * v3)
     return _CW if area2 >= 0 else _CCW
 
 
@@ -109,8 +107,8 @@ def sample_data_cells(gray: NDArray, quad_cw: NDArray) -> NDArray:
     H = cv2.getPerspectiveTransform(_QUAD_CELLS, np.asarray(quad_cw, dtype=np.float32))
     p = _DATA_H @ H.T
     h, w = gray.shape
-    u = np.clip(np.rint(p[:, 0] / p[:, 2]), 0, w - 1).astype(np.int64)
-    v = np.clip(np.rint(p[:, 1] / p[:, 2]), 0, h - 1).astype(np.int64)
+    u = np.minimum(np.maximum(np.rint(p[:, 0] / p[:, 2]), 0), w - 1).astype(np.int64)
+    v = np.minimum(np.maximum(np.rint(p[:, 1] / p[:, 2]), 0), h - 1).astype(np.int64)
     return np.asarray(gray)[v, u]
 
 
@@ -138,8 +136,8 @@ def orient_quad(gray: NDArray, quad: NDArray, bits: NDArray[np.bool_]) -> Orient
     lo, hi = int(levels.min()), int(levels.max())
     seen = levels > 0.5 * (lo + hi)
     rots = _rotations(np.ascontiguousarray(bits, dtype=bool).tobytes())
-    errors = (rots != seen).sum(axis=1)
-    k = int(errors.argmin())
+    errors = (rots != seen).sum(axis=1).tolist()
+    k = errors.index(min(errors))  # the first of the smallest, as argmin
+    second = sorted(errors)[1]
     order = cw[_ORDER_FROM_ROTATION[k]]
-    second = int(np.partition(errors, 1)[1])
-    return Orientation(order=order, bit_errors=int(errors[k]), margin=second - int(errors[k]))
+    return Orientation(order=order, bit_errors=errors[k], margin=second - errors[k])
