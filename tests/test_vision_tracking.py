@@ -9,6 +9,7 @@ from __future__ import annotations
 import ibvs_sim  # noqa: F401  (selects the EGL backend before MuJoCo is imported)
 
 # isort: split
+import cv2
 import mujoco
 import numpy as np
 import pytest
@@ -24,6 +25,7 @@ from vision_scenes import (
 from ibvs_sim.sim.freecam_scene import CAMERA, set_camera_pose
 from ibvs_sim.sim.render import RgbdRenderer, ZBufferDepth
 from ibvs_sim.vision import DetectorOptions, TagDetector, TagTracker
+from ibvs_sim.vision.backends import OpenCvFinder
 
 K_SHAPE = (480, 640)
 
@@ -234,3 +236,36 @@ def test_zbuffer_depth_reads_back_what_it_needs():
     assert np.array_equal(np.asarray(lazy), whole)
     with pytest.raises(ValueError, match="z-buffer"):
         ZBufferDepth(None, 0.1, 0.2)
+
+
+def test_window_decoding_skips_only_contours_that_cannot_be_the_tag(scene):
+    """The window decoder ignores contours shorter than the tag's side: on rendered views
+    at every in-plane angle (45 degrees included) it decodes exactly the quad that the
+    same decoder with OpenCV's default length limit decodes."""
+    model, data, renderer = scene
+    finder = OpenCvFinder(0, "edges", 5, 0.3, 30, 0.01)
+    default_rate = cv2.aruco.DetectorParameters().minMarkerPerimeterRate
+    place_occluder(model, data, OCCLUDER_AWAY)
+    found = 0
+    for k, roll in enumerate(np.arange(0.0, 360.0, 22.5)):
+        set_camera_pose(model, data, view_pose(0.25 + 0.03 * (k % 8), 20.0, roll))
+        rgb, _ = renderer.render(data)
+        px = truth(model, data, renderer)[0]
+        side = float(np.linalg.norm(px - np.roll(px, -1, axis=0), axis=1).min())
+        (u0, v0), (u1, v1) = np.floor(px.min(axis=0) - 30), np.ceil(px.max(axis=0) + 30)
+        crop = np.ascontiguousarray(rgb[int(v0) : int(v1), int(u0) : int(u1)])
+        gray = cv2.cvtColor(crop, cv2.COLOR_RGB2GRAY)
+        step = max(1, int(side // 48.0))
+        small = gray[::step, ::step]
+        thresh = min(23, max(5, 2 * round(side / step / 8.0) + 1))
+        rate = side / step / max(small.shape)  # what find_window uses
+        quads = [
+            finder._pick(*finder._window_aruco(thresh, r).detectMarkers(small)[:2])
+            for r in (default_rate, rate)
+        ]
+        assert rate > 5 * default_rate
+        assert (quads[0] is None) == (quads[1] is None)
+        if quads[0] is not None:
+            assert np.array_equal(quads[0], quads[1])
+            found += 1
+    assert found >= 14

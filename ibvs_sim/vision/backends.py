@@ -150,8 +150,9 @@ class OpenCvFinder:
         OpenCV's own refinement would use (for "edges" and "subpix"; the other
         refinements search the window at full resolution).
 
-        Contours shorter than twice ``side_px`` (the tag's is about four times it) are
-        not decoded: the data cells inside the tag would be candidates otherwise.
+        Contours of fewer points than ``side_px`` are not decoded (the data cells inside
+        the tag would be candidates otherwise): the tag's outer contour has at least
+        about 2.8 times as many (four sides, 8-connected).
         """
         if self._refinement not in ("edges", "subpix"):
             return self.find(gray)
@@ -159,7 +160,7 @@ class OpenCvFinder:
         small = gray[::step, ::step] if step > 1 else gray
         cell = side_px / step / 8.0
         thresh_win = min(23, max(5, 2 * round(cell) + 1))
-        rate = min(1.0, 2.0 * side_px / step / max(small.shape))
+        rate = min(1.0, side_px / step / max(small.shape))
         quad = self._pick(*self._window_aruco(thresh_win, rate).detectMarkers(small)[:2])
         if quad is None:
             return None
