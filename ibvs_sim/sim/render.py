@@ -187,6 +187,8 @@ class RgbdRenderer:
         """The window-depth buffer of ``box`` of the frame last drawn, bottom row first."""
         if self._pid != os.getpid():
             raise RenderBackendError(FORK_HELP)
+        if self._ctx is None or self._gl is None:  # close() reads pending frames first
+            raise RuntimeError("renderer is closed")
         v0, v1, u0, u1 = box
         out = np.empty((v1 - v0, u1 - u0), dtype=np.float32)
         self._gl.make_current()

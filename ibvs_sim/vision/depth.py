@@ -288,14 +288,17 @@ def _cross(a: NDArray, b: NDArray) -> NDArray[np.float64]:
     return out
 
 
-def _weighted_plane(A: NDArray, z: NDArray, keep: NDArray[np.bool_]) -> NDArray[np.float64]:
-    """Least-squares plane ``A c = 1/Z`` over the ``keep`` points, weighted by ``Z^2``.
+def _weighted_plane(
+    A: NDArray, z: NDArray, keep: NDArray[np.bool_] | None = None
+) -> NDArray[np.float64]:
+    """Least-squares plane ``A c = 1/Z`` over the ``keep`` points (None: all), weighted
+    by ``Z^2``.
 
     The weights make the residuals metres; solved by the normal equations.
     """
-    wgt = np.where(keep, z * z, 0.0)
+    wgt = z * z if keep is None else np.where(keep, z * z, 0.0)
     Aw = A * wgt[:, None]
-    rhs = np.where(keep, z, 0.0)
+    rhs = z if keep is None else np.where(keep, z, 0.0)
     try:
         return np.linalg.solve(Aw.T @ Aw, Aw.T @ rhs)
     except np.linalg.LinAlgError:  # the points are collinear: the minimum-norm plane
@@ -338,7 +341,7 @@ def fit_tag_plane(
     # When the least-squares plane of all the pixels explains every one of them within
     # the trimming floor, the robust start and the trimming would keep them all and end
     # on this same plane: take it directly.
-    coef = _weighted_plane(A, z, np.ones(n_valid, dtype=bool))
+    coef = _weighted_plane(A, z)
     resid = _residuals(A, z, coef)
     if np.abs(resid).max() <= options.inlier_floor_m:
         rms = math.sqrt(float(resid @ resid) / n_valid)

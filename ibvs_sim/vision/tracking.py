@@ -61,7 +61,7 @@ class TagTracker:
         if self._prev is None:
             return self._last
         ahead = self._last + (1 + self._gap) * (self._last - self._prev)
-        return np.vstack([self._last, ahead])
+        return np.concatenate([self._last, ahead])
 
     def detect(
         self, image: NDArray[np.uint8], depth: DepthImage | None, intrinsics: Intrinsics
