@@ -45,11 +45,13 @@ class EdgeFit:
 
 
 def _masked_median(a: NDArray, mask: NDArray[np.bool_]) -> NDArray[np.float64]:
-    """Per-row median (upper for even counts) of ``a`` (S, L) over ``mask``; 0 if empty."""
-    vals = np.sort(np.where(mask, a, np.inf), axis=1)
+    """Per-row median (upper for even counts) over axis 1 of ``a`` (S, L) or (S, L, M)
+    where ``mask`` (S, L) is set: (S,) or (S, M); 0 where the mask is empty."""
+    extra = (slice(None), slice(None)) + (None,) * (a.ndim - 2)
+    vals = np.sort(np.where(mask[extra], a, np.inf), axis=1)
     count = mask.sum(axis=1)
     med = vals[np.arange(a.shape[0]), np.minimum(count // 2, a.shape[1] - 1)]
-    return np.where(count > 0, med, 0.0)
+    return np.where(count[extra[1:]] > 0, med, 0.0)
 
 
 def _fit_lines(
@@ -117,7 +119,6 @@ class _Sides:
     a_oth: NDArray[np.float64]
     d_ax: NDArray[np.float64]
     d_oth: NDArray[np.float64]
-    limit_s: NDArray[np.int64]
     limit_p: NDArray[np.int64]
     step: NDArray[np.int64]
     along: NDArray[np.int64]
@@ -146,8 +147,9 @@ def _side_geometry(c: list[list[float]], half: int, end_fraction: float, h: int,
         lo, hi = min(a_ax, b_ax), max(a_ax, b_ax)
         trim = max(end_fraction * (hi - lo), half + 1.0)
         s0, s1 = lo + trim, hi - trim
-        s0 = math.ceil(s0) if math.isfinite(s0) else 0
-        s1 = math.floor(s1) if math.isfinite(s1) else -1
+        limit_s = h if rows else w
+        s0 = max(0, math.ceil(s0)) if math.isfinite(s0) else 0  # scan lines in the image
+        s1 = min(limit_s - 1, math.floor(s1)) if math.isfinite(s1) else -1
         # Outward normal (-dv, du) or its opposite, from the side's midpoint.
         mid_u, mid_v = 0.5 * (au + bu) - cen_u, 0.5 * (av + bv) - cen_v
         flip = -dv * mid_u + du * mid_v < 0
@@ -161,7 +163,6 @@ def _side_geometry(c: list[list[float]], half: int, end_fraction: float, h: int,
                 a_oth,
                 d_ax if d_ax != 0 else math.inf,  # a degenerate side has no positions
                 d_oth,
-                h if rows else w,
                 w if rows else h,
                 -1 if normal_other > 0 else 1,
                 w if rows else 1,
@@ -183,7 +184,6 @@ def _side_geometry(c: list[list[float]], half: int, end_fraction: float, h: int,
         ints[3],
         ints[4],
         ints[5],
-        ints[6],
     )
 
 
@@ -252,20 +252,19 @@ def refine_corners_by_edges(
     sd = _side_geometry(c, half, end_fraction, h, w)
     n_s = max(0, int((sd.s1 - sd.s0).max()) + 1)
     s = sd.s0[:, None] + np.arange(max(n_s, 1))  # (4, L) scan lines
-    valid = (s <= sd.s1[:, None]) & (s >= 0) & (s < sd.limit_s[:, None])
+    valid = s <= sd.s1[:, None]  # s0 and s1 are inside the image
     p0 = sd.a_oth[:, None] + (s - sd.a_ax[:, None]) / sd.d_ax[:, None] * sd.d_oth[:, None]
     valid &= np.isfinite(p0)
     base = np.round(np.where(valid, p0, 0.0)).astype(np.int64)
     n_expected = valid.sum(axis=1)
-    inside = valid & (base >= half) & (base < (sd.limit_p - half)[:, None])
+    inside = valid & (base >= half) & (base < sd.limit_p[:, None] - half)
     # Profiles (4, L, 2 half + 1) from the outer (white) to the inner (black) end: row s,
     # column base + t (scanning rows) or row base + t, column s (scanning columns).
     start = sd.along[:, None] * s + sd.across[:, None] * base
     flat = start[:, :, None] + (sd.across * sd.step)[:, None, None] * offsets
     prof = g.ravel().take(flat, mode="clip").astype(np.float64)
     first, last = prof[:, :, 0], prof[:, :, -1]
-    ends = _masked_median(np.concatenate([first, last]), np.concatenate([inside, inside]))
-    white, black = ends[:4], ends[4:]
+    white, black = _masked_median(prof[:, :, :: 2 * half], inside).T  # (4, 2): the ends
     contrast = white - black
     enough = (inside.sum(axis=1) >= min_points) & (contrast >= min_contrast)
     tol = 0.25 * contrast[:, None]
