@@ -46,6 +46,49 @@ class DepthImage(Protocol):
         ...
 
 
+def read_depth(depth: DepthImage, v: NDArray, u: NDArray) -> NDArray[np.float64]:
+    """Depths (m) at pixels ``(v, u)`` (integer arrays of one shape, inside the image).
+
+    A contiguous array is read through flat indices (about twice as fast as ``depth[v, u]``),
+    anything else by indexing.
+    """
+    if isinstance(depth, np.ndarray) and depth.ndim == 2 and depth.flags.c_contiguous:
+        return depth.ravel().take(v * depth.shape[1] + u).astype(np.float64)
+    return np.asarray(depth[v, u], dtype=np.float64)
+
+
+def depth_box(
+    corners_px: NDArray, shape: tuple[int, ...], options: DepthOptions
+) -> tuple[int, int, int, int] | None:
+    """Rectangle ``(v0, v1, u0, u1)`` (ends exclusive, clipped to the image ``shape``)
+    holding every pixel :func:`fit_tag_plane` and :func:`check_occlusion` read for the
+    quad ``corners_px`` (4, 2) px; None when the corners are not finite or miss the image.
+    """
+    c = np.asarray(corners_px, dtype=float).reshape(4, 2)
+    if not np.isfinite(c).all():
+        return None
+    d = c[NEXT] - c
+    short = float(np.sqrt((d * d).sum(axis=1)).min())
+    pad = _window_radius(short, options) + 1  # the occlusion windows and bands, rounded
+    (lo_u, lo_v), (hi_u, hi_v) = c.min(axis=0).tolist(), c.max(axis=0).tolist()
+    h, w = int(shape[0]), int(shape[1])
+    v0, v1 = max(0, math.floor(lo_v) - pad), min(h, math.ceil(hi_v) + pad + 1)
+    u0, u1 = max(0, math.floor(lo_u) - pad), min(w, math.ceil(hi_u) + pad + 1)
+    if v0 >= v1 or u0 >= u1:
+        return None
+    return v0, v1, u0, u1
+
+
+def prefetch_depth(depth: DepthImage, corners_px: NDArray, options: DepthOptions) -> None:
+    """Tell a lazily read depth image (one with a ``prefetch(box)`` method, such as a
+    renderer's z-buffer) the rectangle :func:`depth_box` of the quad ``corners_px``
+    (4, 2) px, so it is read back at once."""
+    prefetch = getattr(depth, "prefetch", None)
+    box = None if prefetch is None else depth_box(corners_px, depth.shape, options)
+    if box is not None:
+        prefetch(box)  # type: ignore[misc]
+
+
 @dataclass(frozen=True)
 class DepthOptions:
     """Settings of the plane fit and the occlusion test.
@@ -154,25 +197,35 @@ def sample_quad(
         shrink: Fraction pulled toward the centroid.
         max_samples: The grid stride is chosen so about this many pixels are returned.
     """
-    q = np.asarray(corners_px, dtype=float)
-    cen = q.mean(axis=0)
-    q = cen + (1.0 - shrink) * (q - cen)
+    # The corners pulled toward their centroid, in plain floats (four points).
+    c = np.asarray(corners_px, dtype=float).reshape(4, 2).tolist()
+    cu = (c[0][0] + c[1][0] + c[2][0] + c[3][0]) / 4.0
+    cv = (c[0][1] + c[1][1] + c[2][1] + c[3][1]) / 4.0
+    keep = 1.0 - shrink
+    qu = [cu + keep * (p[0] - cu) for p in c]
+    qv = [cv + keep * (p[1] - cv) for p in c]
+    empty = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    if not all(math.isfinite(x) for x in qu + qv):
+        return empty
     h, w = shape
-    lo, hi = q.min(axis=0), q.max(axis=0)
-    u0, v0 = max(0, math.floor(lo[0])), max(0, math.floor(lo[1]))
-    u1, v1 = min(w - 1, math.ceil(hi[0])), min(h - 1, math.ceil(hi[1]))
+    u0, v0 = max(0, math.floor(min(qu))), max(0, math.floor(min(qv)))
+    u1, v1 = min(w - 1, math.ceil(max(qu))), min(h - 1, math.ceil(max(qv)))
     if u1 < u0 or v1 < v0:
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    e = q[NEXT] - q
-    area = 0.5 * abs(float((q[:, 0] * e[:, 1] - e[:, 0] * q[:, 1]).sum()))  # shoelace
+        return empty
+    eu = [qu[(k + 1) % 4] - qu[k] for k in range(4)]
+    ev = [qv[(k + 1) % 4] - qv[k] for k in range(4)]
+    area = 0.5 * abs(sum(qu[k] * ev[k] - eu[k] * qv[k] for k in range(4)))  # shoelace
     stride = max(1, math.ceil(math.sqrt(area / max_samples)))
+    e = np.array([eu, ev]).T  # (4, 2) side vectors
+    q = np.array([qu, qv]).T  # (4, 2) shrunk corners
     gu = np.arange(u0, u1 + 1, stride)
     gv = np.arange(v0, v1 + 1, stride)
-    # Side k's cross product e_k x (p - q_k) over the grid, (4, n_v, n_u): one sign inside.
+    # Side k's cross product e_k x (p - q_k) over the grid, (4, n_v, n_u): one sign inside
+    # (all >= 0 or all <= 0, i.e. the smallest >= 0 or the largest <= 0).
     cross = (e[:, 0, None] * gv[None, :] - (e[:, 0] * q[:, 1] - e[:, 1] * q[:, 0])[:, None])[
         :, :, None
     ] - (e[:, 1, None] * gu[None, :])[:, None, :]
-    inside = np.all(cross >= 0, axis=0) | np.all(cross <= 0, axis=0)
+    inside = (cross.min(axis=0) >= 0) | (cross.max(axis=0) <= 0)
     vi, ui = np.nonzero(inside)
     return gu[ui], gv[vi]
 
@@ -235,14 +288,17 @@ def _cross(a: NDArray, b: NDArray) -> NDArray[np.float64]:
     return out
 
 
-def _weighted_plane(A: NDArray, z: NDArray, keep: NDArray[np.bool_]) -> NDArray[np.float64]:
-    """Least-squares plane ``A c = 1/Z`` over the ``keep`` points, weighted by ``Z^2``.
+def _weighted_plane(
+    A: NDArray, z: NDArray, keep: NDArray[np.bool_] | None = None
+) -> NDArray[np.float64]:
+    """Least-squares plane ``A c = 1/Z`` over the ``keep`` points (None: all), weighted
+    by ``Z^2``.
 
     The weights make the residuals metres; solved by the normal equations.
     """
-    wgt = np.where(keep, z * z, 0.0)
+    wgt = z * z if keep is None else np.where(keep, z * z, 0.0)
     Aw = A * wgt[:, None]
-    rhs = np.where(keep, z, 0.0)
+    rhs = z if keep is None else np.where(keep, z, 0.0)
     try:
         return np.linalg.solve(Aw.T @ Aw, Aw.T @ rhs)
     except np.linalg.LinAlgError:  # the points are collinear: the minimum-norm plane
@@ -264,7 +320,7 @@ def fit_tag_plane(
         The plane, or a failed fit whose ``detail`` says why.
     """
     u, v = sample_quad(depth.shape, corners_px, options.shrink, options.max_samples)
-    z = depth[v, u].astype(np.float64)
+    z = read_depth(depth, v, u) if u.size else np.zeros(0)
     valid = np.isfinite(z) & (z > 0)
     n_sampled, n_valid = int(u.size), int(valid.sum())
     need = max(options.min_samples, int(np.ceil(options.min_valid_fraction * n_sampled)))
@@ -285,10 +341,10 @@ def fit_tag_plane(
     # When the least-squares plane of all the pixels explains every one of them within
     # the trimming floor, the robust start and the trimming would keep them all and end
     # on this same plane: take it directly.
-    coef = _weighted_plane(A, z, np.ones(n_valid, dtype=bool))
+    coef = _weighted_plane(A, z)
     resid = _residuals(A, z, coef)
     if np.abs(resid).max() <= options.inlier_floor_m:
-        rms = float(np.sqrt(np.mean(resid**2)))
+        rms = math.sqrt(float(resid @ resid) / n_valid)
         return PlaneFit(coef, n_sampled, n_valid, n_valid, rms)
     coef = _lmeds_plane(A, z, options.candidates)
     resid = _residuals(A, z, coef)
@@ -348,13 +404,22 @@ def _nearer_than_plane(
     plane by ``tol`` (m)."""
     h, w = depth.shape
     in_img = (uu >= 0) & (uu < w) & (vv >= 0) & (vv < h)
-    z = depth[np.clip(vv, 0, h - 1), np.clip(uu, 0, w - 1)].astype(np.float64)
-    a, b, c = (float(x) for x in coef)
-    au, bv = a / intrinsics.fx, b / intrinsics.fy
-    inv = au * uu + bv * vv + (c - au * intrinsics.cx - bv * intrinsics.cy)  # 1 / plane Z
+    # Pixels outside the image read the nearest border pixel (and are not counted).
+    z = read_depth(
+        depth, np.minimum(np.maximum(vv, 0), h - 1), np.minimum(np.maximum(uu, 0), w - 1)
+    )
+    au, bv, k = _plane_inverse_depth(intrinsics, coef)
+    inv = au * uu + bv * vv + k  # 1 / plane Z
     # z < 1/inv - tol, for a plane ahead (inv > 0) and z > 0; NaN and inf compare False.
     near = in_img & (inv > 0) & (z > 0) & (inv * (z + tol) < 1.0)
     return in_img, near
+
+
+def _plane_inverse_depth(intrinsics: Intrinsics, coef: NDArray) -> tuple[float, float, float]:
+    """``(au, bv, k)`` with ``1/Z = au*u + bv*v + k`` of the plane ``coef`` at pixel (u, v)."""
+    a, b, c = (float(x) for x in coef)
+    au, bv = a / intrinsics.fx, b / intrinsics.fy
+    return au, bv, c - au * intrinsics.cx - bv * intrinsics.cy
 
 
 def _solid_fraction(in_img: NDArray[np.bool_], near: NDArray[np.bool_]) -> NDArray[np.float64]:
@@ -370,6 +435,32 @@ def _solid_fraction(in_img: NDArray[np.bool_], near: NDArray[np.bool_]) -> NDArr
     count = rows[:, :, :-2] + rows[:, :, 1:-1] + rows[:, :, 2:]
     solid = near & (count >= 5)
     return solid.sum(axis=(1, 2)) / np.maximum(in_img.sum(axis=(1, 2)), 1)
+
+
+@functools.lru_cache(maxsize=16)
+def _window_offsets(r: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Column and row offsets (px) of a (2r+1, 2r+1) window's pixels, row-major, flat."""
+    offs = np.arange(-r, r + 1)
+    du, dv = np.tile(offs, offs.size), np.repeat(offs, offs.size)
+    du.setflags(write=False)
+    dv.setflags(write=False)
+    return du, dv
+
+
+@functools.lru_cache(maxsize=256)
+def _band_steps(r: int, n_t: int) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Fractions ``t`` (n_t + 1,) along a side and offsets (px) across it of a side band."""
+    t = np.arange(n_t + 1) / n_t
+    across = np.arange(-r, r + 1, 2)
+    t.setflags(write=False)
+    across.setflags(write=False)
+    return t, across
+
+
+def _window_radius(short_side_px: float, options: DepthOptions) -> int:
+    """Half side (px) of the corner windows and half width of the side bands of
+    :func:`check_occlusion`, for a quad whose shortest side is ``short_side_px``."""
+    return min(8, max(2, round(options.corner_window_cells * short_side_px / 8.0)))
 
 
 def check_occlusion(
@@ -399,36 +490,35 @@ def check_occlusion(
     d = c[NEXT] - c
     lengths = np.sqrt((d * d).sum(axis=1))
     short, long_ = float(lengths.min()), float(lengths.max())
-    r = min(8, max(2, round(options.corner_window_cells * short / 8.0)))
+    r = _window_radius(short, options)
     tol = max(options.occlusion_m, 4.0 * plane.rms_m)
-    offs = np.arange(-r, r + 1)
-    # Corner windows (4, 2r+1, 2r+1), as flat pixel lists.
-    centre = np.round(c).astype(np.int64)
-    shape = (4, offs.size, offs.size)
-    uu = (centre[:, 0, None, None] + np.zeros((1, offs.size, 1), dtype=np.int64) + offs).ravel()
-    vv = (centre[:, 1, None, None] + offs[:, None] + np.zeros(offs.size, dtype=np.int64)).ravel()
-
+    du, dv = _window_offsets(r)
+    n = 2 * r + 1
+    shape = (4, n, n)
     # Side bands (4, n_t, n_o): points about every 2 px along each side and across it.
     n_t = math.ceil(long_ / 2.0)
-    t = np.arange(n_t + 1) / n_t
-    across = np.arange(-r, r + 1, 2)
+    t, across = _band_steps(r, n_t)
     normal = d[:, ::-1] * (-1.0, 1.0) / np.maximum(lengths, 1e-9)[:, None]  # (-d_v, d_u)
     pts = (
         c[:, None, None, :]
         + t[None, :, None, None] * d[:, None, None, :]
         + across[None, None, :, None] * normal[:, None, None, :]
     )
-    pts = np.round(pts).astype(np.int64)
-    # One depth read for the corner windows and the side bands together.
-    n_win = uu.size
-    in_img, near = _nearer_than_plane(
-        depth,
-        np.concatenate([uu, pts[..., 0].ravel()]),
-        np.concatenate([vv, pts[..., 1].ravel()]),
-        intrinsics,
-        plane.coef,
-        tol,
-    )
+    band = pts.shape[:3]
+    # One depth read for the corner windows (4, 2r+1, 2r+1) and the side bands together.
+    n_win = 4 * du.size
+    uu = np.empty(n_win + pts[..., 0].size, dtype=np.int64)
+    vv = np.empty_like(uu)
+    centre = np.round(c).astype(np.int64)
+    np.add(centre[:, 0, None], du, out=uu[:n_win].reshape(4, -1))
+    np.add(centre[:, 1, None], dv, out=vv[:n_win].reshape(4, -1))
+    rounded = np.round(pts)
+    uu[n_win:] = rounded[..., 0].ravel()
+    vv[n_win:] = rounded[..., 1].ravel()
+    in_img, near = _nearer_than_plane(depth, uu, vv, intrinsics, plane.coef, tol)
+    if not near.any():  # nothing in front of the plane: no occluder
+        none = np.zeros(4)
+        return Occlusion(none, none.copy(), np.zeros(4, dtype=bool))
     corner_frac = _solid_fraction(in_img[:n_win].reshape(shape), near[:n_win].reshape(shape))
     band = pts.shape[:3]
     side_frac = _solid_fraction(in_img[n_win:].reshape(band), near[n_win:].reshape(band))
