@@ -270,6 +270,8 @@ class ServoLoop:
         desired = sc.desired_px
         rec: dict[str, list] = {k: [] for k in _FIELDS}
         self.reset()
+        if self.renderer is not None:
+            self.renderer.open()  # a one-off cost, outside the loop's wall time
         wall0 = time.perf_counter()
         for k in range(n):
             t = self.t

@@ -185,8 +185,23 @@ class ArmState:
 
     @functools.cached_property
     def _drift_bound(self) -> NDArray[np.float64]:
-        """Largest drift (n,) the rows admit: ``f qdd_max T_a`` (rad/s)."""
+        """Largest drift (n,) the rows admit: ``f qdd_max T_a`` (rad/s; loose without)."""
+        if self._drift is None:
+            return np.full(self.n_joints, _INF)
         return DRIFT_FRACTION * self.accel_limits * self.lookahead_s
+
+    @functools.cached_property
+    def _block0(self) -> NDArray[np.float64]:
+        """The maps (2 n + 1, 6) of :func:`joint_rows`' first rows: ``K``, ``g K`` and
+        ``K_a - K`` (zero rows for a damper or drift that is absent)."""
+        n = self.n_joints
+        M = np.zeros((2 * n + 1, 6))
+        M[:n] = self._inverse
+        if self.has_damper:
+            M[n] = self._gK
+        if self._drift is not None:
+            M[n + 1 :] = self._drift
+        return M
 
     def inverse(self) -> NDArray[np.float64]:
         """``K`` (n, 6): joint velocities per unit camera twist (damped least squares)."""
@@ -216,6 +231,7 @@ def joint_rows(
     du_max: NDArray[np.float64],
     Ts: float,
     Nc: int,
+    unit: bool = True,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Joint-limit rows on the scaled velocity changes ``z`` (``du = du_max * z``).
 
@@ -229,8 +245,8 @@ def joint_rows(
     it), so the rows never make the problem infeasible on their own: when the arm is
     already past a limit they ask only for that deceleration. The damper row asks for at
     most 90 % of the change of the manipulability rate that one period's velocity
-    changes can make. Every row has unit norm (the QP solver sees every constraint on the
-    same scale).
+    changes can make. With ``unit``, every row has unit norm (the QP solver sees every
+    constraint on the same scale; :func:`unit_rows`).
 
     Args:
         arm: The arm's state.
@@ -243,62 +259,63 @@ def joint_rows(
         ``(A, lo, hi)``: (:func:`n_joint_rows`, 6 Nc) rows and their bounds.
     """
     n = arm.n_joints
-    K = arm._inverse
-    qu = K @ u_prev  # joint velocities of the held command
+    M = arm._block0  # K; g K; K_a - K: joint velocity, manipulability rate, drift per twist
     peak = float((np.abs(u_prev) / du_max).max())
     u_dec = (1.0 - min(1.0, 1.0 / peak)) * u_prev if peak > 0 else u_prev * 0.0
-    dec = K @ u_dec  # joint velocities after one period of uniform deceleration
+    held, dec = (M @ np.array([u_prev, u_dec]).T).T  # the held and decelerated command
     amax = arm.accel_limits * Ts
     vplan = arm._planned_speed
-    # block 0, in absolute joint velocities first
-    hi_q = np.minimum(vplan, arm.joint_velocity + amax)
-    lo_q = np.maximum(-vplan, arm.joint_velocity - amax)
+    # block 0, in absolute values first: joint velocities, damper (set below), drift
+    hi0 = np.empty(2 * n + 1)
+    lo0 = np.empty(2 * n + 1)
+    np.minimum(vplan, arm.joint_velocity + amax, out=hi0[:n])
+    np.maximum(-vplan, arm.joint_velocity - amax, out=lo0[:n])
     if arm.joint_positions is not None:
         up, down = arm._position_rates
-        np.minimum(hi_q, up, out=hi_q)
-        np.maximum(lo_q, down, out=lo_q)
-    np.maximum(hi_q, dec, out=hi_q)
-    np.minimum(lo_q, dec, out=lo_q)
+        np.minimum(hi0[:n], up, out=hi0[:n])
+        np.maximum(lo0[:n], down, out=lo0[:n])
+    hi0[n], lo0[n] = _INF, -_INF
+    hi0[n + 1 :] = arm._drift_bound
+    np.negative(arm._drift_bound, out=lo0[n + 1 :])
+    np.maximum(hi0, dec, out=hi0)
+    np.minimum(lo0, dec, out=lo0)
     rows = n_joint_rows(n, Nc)
-    A = np.zeros((rows, 6 * Nc))
-    lo = np.empty(rows)
-    hi = np.empty(rows)
-    KD = K * du_max  # joint velocity per unit z of one block
-    A[:n, :6] = KD
-    np.subtract(lo_q, qu, out=lo[:n])
-    np.subtract(hi_q, qu, out=hi[:n])
-    hi[n] = _INF
-    lo[n] = -_INF
-    if arm.has_damper:
-        A[n, :6] = arm._gK * du_max
-        lo[n] = min(damper_rate(arm) - arm._gK @ u_prev, 0.9 * float(np.abs(A[n, :6]).sum()))
-    D = arm._drift
-    if D is None:
-        lo[n + 1 : 2 * n + 1] = -_INF
-        hi[n + 1 : 2 * n + 1] = _INF
+    if Nc == 1:
+        A = M * du_max
+        lo = lo0 - held
+        hi = hi0 - held
     else:
-        cap = arm._drift_bound
-        drift_dec = D @ u_dec
-        drift_prev = D @ u_prev
-        A[n + 1 : 2 * n + 1, :6] = D * du_max
-        lo[n + 1 : 2 * n + 1] = np.minimum(-cap, drift_dec) - drift_prev
-        hi[n + 1 : 2 * n + 1] = np.maximum(cap, drift_dec) - drift_prev
+        A = np.zeros((rows, 6 * Nc))
+        lo = np.empty(rows)
+        hi = np.empty(rows)
+        A[: 2 * n + 1, :6] = M * du_max
+        np.subtract(lo0, held, out=lo[: 2 * n + 1])
+        np.subtract(hi0, held, out=hi[: 2 * n + 1])
+    if arm.has_damper:
+        lo[n] = min(damper_rate(arm) - held[n], 0.9 * float(np.abs(A[n, :6]).sum()))
+        hi[n] = _INF
     # later blocks (u held after the deceleration admits them: speed rows at dec, change 0)
+    KD = A[:n, :6]  # joint velocity per unit z of one block
+    qu, qdec = held[:n], dec[:n]
     for j in range(1, Nc):
         r = 2 * n + 1 + n * (j - 1)
         A[r : r + n, : 6 * (j + 1)] = np.tile(KD, j + 1)
-        lo[r : r + n] = np.minimum(-vplan, dec) - qu
-        hi[r : r + n] = np.maximum(vplan, dec) - qu
+        lo[r : r + n] = np.minimum(-vplan, qdec) - qu
+        hi[r : r + n] = np.maximum(vplan, qdec) - qu
         r += n * (Nc - 1)
         A[r : r + n, 6 * j : 6 * (j + 1)] = KD
         lo[r : r + n] = -amax
         hi[r : r + n] = amax
+    return unit_rows(A, lo, hi) if unit else (A, lo, hi)
+
+
+def unit_rows(
+    A: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Rows ``lo <= A z <= hi`` scaled to unit norm (zero rows are left as they are)."""
     norm = np.sqrt(np.einsum("ij,ij->i", A, A))
     norm[norm == 0.0] = 1.0
-    A /= norm[:, None]
-    lo /= norm
-    hi /= norm
-    return A, lo, hi
+    return A / norm[:, None], lo / norm, hi / norm
 
 
 def damper_rate(arm: ArmState) -> float:

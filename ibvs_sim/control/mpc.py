@@ -44,7 +44,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import linprog
 
 from ibvs_sim.camera import Intrinsics
-from ibvs_sim.control.arm import ArmState, joint_rows, n_joint_rows
+from ibvs_sim.control.arm import ArmState, joint_rows, n_joint_rows, unit_rows
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.prediction import HorizonPredictor, stack_phi
 from ibvs_sim.control.types import INJECTED_FAILURE, Controller, ControlOutput
@@ -171,6 +171,9 @@ class LinearMPC(Controller):
             self._build_qp(n_joint_rows(6, self.Nc) if with_arm else 0)
             self._layouts[with_arm] = {k: getattr(self, k) for k in _LAYOUT_ATTRS}
         self._with_arm = True
+        # the z box of one step as centre and half-widths (later blocks: [-1, 1])
+        self._box_centre = np.zeros(6 * self.Nc)
+        self._box_half = np.ones(6 * self.Nc)
         self.reset()
 
     # QP layout ---------------------------------------------------------------------
@@ -345,21 +348,24 @@ class LinearMPC(Controller):
         if arm.n_joints != 6:
             raise ConfigError(f"the MPC's joint rows are for a 6-joint arm, got {arm.n_joints}")
         up = self._u_prev
-        A, lo, hi = joint_rows(arm, up, self._du_max, self.config.Ts, self.Nc)
+        # rows of unit norm only when one can bind (the test does not depend on the norm)
+        A, lo, hi = joint_rows(arm, up, self._du_max, self.config.Ts, self.Nc, unit=False)
         # the z box of this step (as in _fill): a bound it cannot reach is dropped; over a
         # box of centre c and half-widths r a row reaches A c -/+ |A| r
         zlo = np.maximum(-1.0, (-self._twist_max - up) / self._du_max)
         zhi = np.minimum(1.0, (self._twist_max - up) / self._du_max)
-        centre = np.zeros(self._nu)
-        half = np.ones(self._nu)
+        centre = self._box_centre
+        half = self._box_half
         centre[:6] = 0.5 * (zlo + zhi)
         half[:6] = 0.5 * (zhi - zlo)
         mid = A @ centre
         rad = np.abs(A) @ half
-        need_lo = mid - rad <= lo + 1e-6
-        need_hi = mid + rad >= hi - 1e-6
+        tol = 1e-6 * rad
+        need_lo = mid - rad <= lo + tol
+        need_hi = mid + rad >= hi - tol
         if not (need_lo.any() or need_hi.any()):
             return None
+        A, lo, hi = unit_rows(A, lo, hi)
         return A, np.where(need_lo, lo, -_INF), np.where(need_hi, hi, _INF)
 
     # Controller API ----------------------------------------------------------------

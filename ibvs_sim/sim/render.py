@@ -106,6 +106,12 @@ class RgbdRenderer:
         """Whether the GL context exists (it is created by the first :meth:`render`)."""
         return self._ctx is not None
 
+    def open(self) -> None:
+        """Create the GL context now, in this process, if it does not exist yet (the
+        first :meth:`render` would; a timed loop opens it before it starts its clock)."""
+        if self._ctx is None:
+            self._open_context()
+
     def _open_context(self) -> None:
         """Create the GL context, in the process that renders.
 
