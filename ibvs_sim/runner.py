@@ -194,6 +194,7 @@ class ServoLoop:
         at the last joint velocities, those velocities, limits, manipulability."""
         J = site_body_jacobian(self.model, self.data, self._site_id)[:, self._dof]
         q = self.servo.q
+        ik = self.ik.config
         m, grad = self.ik.manipulability_and_gradient(q)
         q_ahead = q + self.ik.last_joint_velocity * self._lookahead_s
         return ArmState(
@@ -203,7 +204,8 @@ class ServoLoop:
             self.accel_limits,
             manipulability=m,
             manipulability_gradient=grad,
-            manipulability_min=self.ik.config.manipulability_floor,
+            manipulability_min=ik.manipulability_floor,
+            manipulability_min_at_rest=min(ik.manipulability_threshold, ik.manipulability_floor),
             joint_positions=self.servo.q,
             position_limits=self.position_limits,
             jacobian_ahead=self.ik.jacobian_at(q_ahead)[:, self._dof],
@@ -293,7 +295,9 @@ class ServoLoop:
             applied, twist_measured = self.act(out.twist)
             joint = self.ik.last_limiting_joint
             if joint < 0:
-                joint = limiting_joint(arm, out.twist, du_max=sc.controller.du_max)
+                joint = limiting_joint(
+                    arm, out.twist, du_max=sc.controller.du_max, twist_max=sc.controller.twist_max
+                )
             limited = self.ik.scaled or joint >= 0
             err = float(mean_pixel_error(feats[None], desired)[0])
             arm_status = "limited" if limited else "ok"

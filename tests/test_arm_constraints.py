@@ -12,6 +12,7 @@ from ibvs_sim.control.arm import (
     DRIFT_FRACTION,
     SPEED_MARGIN,
     ArmState,
+    damper_floor,
     damper_rate,
     joint_rows,
     limiting_joint,
@@ -265,3 +266,50 @@ def test_arm_state_checks_the_look_ahead() -> None:
         ArmState(np.eye(6), np.zeros(6), VMAX, AMAX, jacobian_ahead=np.eye(5), lookahead_s=0.2)
     with pytest.raises(ConfigError, match="lookahead_s"):
         ArmState(np.eye(6), np.zeros(6), VMAX, AMAX, jacobian_ahead=np.eye(6), lookahead_s=0.0)
+
+
+def _damped_arm(m: float, rest: float | None) -> ArmState:
+    g = np.zeros(6)
+    g[0] = 1.0  # joint 0 alone changes m
+    return ArmState(
+        np.eye(6) * 0.1,
+        np.zeros(6),
+        VMAX,
+        AMAX,
+        m,
+        manipulability_gradient=g,
+        manipulability_min=0.0125,
+        manipulability_min_at_rest=rest,
+    )
+
+
+def test_damper_floor_falls_with_the_speed_to_its_value_at_rest() -> None:
+    arm = _damped_arm(0.01, rest=0.005)
+    assert damper_floor(arm, 1.0) == pytest.approx(0.0125)
+    assert damper_floor(arm, 3.0) == pytest.approx(0.0125)  # beyond the bound: the full floor
+    assert damper_floor(arm, 0.0) == pytest.approx(0.005)
+    assert damper_floor(arm, 0.4) == pytest.approx(0.005 + 0.4 * 0.0075)
+    assert damper_floor(_damped_arm(0.01, rest=None), 0.0) == pytest.approx(0.0125)
+    # below the full floor but above the one at rest: at rest m may fall, at speed not
+    assert damper_rate(arm, 1.0) == 0.0
+    m, f = 0.01, 0.005
+    assert damper_rate(arm, 0.0) == pytest.approx(-(m * m - f * f) / (2 * m * DAMPER_TIME_S))
+
+
+def test_damper_row_uses_the_floor_at_the_previous_commands_speed() -> None:
+    """The row's bound on d(m)/dt, by hand: g K u >= rate(floor at |u_prev| / u_max)."""
+    arm = _damped_arm(0.01, rest=0.005)
+    K = np.linalg.inv(arm.jacobian)
+    for frac in (0.0, 0.5, 1.0):
+        u_prev = np.zeros(6)
+        u_prev[0] = frac * CFG.v_max
+        A, lo, _ = joint_rows(arm, u_prev, DU, TS, 1, unit=False, twist_max=CFG.twist_max)
+        gK = arm.manipulability_gradient @ K
+        want = min(damper_rate(arm, frac) - gK @ u_prev, 0.9 * float(np.abs(gK * DU).sum()))
+        assert lo[6] == pytest.approx(want)
+        np.testing.assert_allclose(A[6], gK * DU)
+
+
+def test_arm_state_checks_the_floor_at_rest() -> None:
+    with pytest.raises(ConfigError, match="manipulability_min_at_rest"):
+        _damped_arm(0.01, rest=0.02)

@@ -80,7 +80,10 @@ class ArmState:
         accel_limits: Joint acceleration limits (n,), rad/s^2.
         manipulability: ``m = sqrt(det(J J^T))`` now (nan: no damper).
         manipulability_gradient: ``dm/dq`` (n,) per rad, or None (no damper).
-        manipulability_min: The damper's floor ``m_min`` (0: no damper).
+        manipulability_min: The damper's floor ``m_min`` at the camera's speed bound
+            (0: no damper).
+        manipulability_min_at_rest: The floor for a camera at rest (None: the same);
+            in between it falls linearly with the speed (:func:`damper_floor`).
         joint_positions: Joint angles (n,) rad, or None (no position limits).
         position_limits: ``[lower, upper]`` per joint (n, 2) rad (``-inf, inf`` for a
             joint without limits), or None.
@@ -96,6 +99,7 @@ class ArmState:
     manipulability: float = float("nan")
     manipulability_gradient: NDArray[np.float64] | None = None
     manipulability_min: float = 0.0
+    manipulability_min_at_rest: float | None = None
     joint_positions: NDArray[np.float64] | None = None
     position_limits: NDArray[np.float64] | None = None
     jacobian_ahead: NDArray[np.float64] | None = None
@@ -128,6 +132,11 @@ class ArmState:
             if g.shape != (n,) or not np.isfinite(g).all():
                 raise ConfigError(f"manipulability_gradient must be {n} finite numbers")
             object.__setattr__(self, "manipulability_gradient", g)
+        rest = self.manipulability_min_at_rest
+        if rest is not None and not (0 <= rest <= self.manipulability_min):
+            raise ConfigError(
+                f"manipulability_min_at_rest={rest!r} must be in [0, manipulability_min]"
+            )
         if (self.joint_positions is None) != (self.position_limits is None):
             raise ConfigError("joint_positions and position_limits come together")
         if self.joint_positions is not None:
@@ -232,6 +241,7 @@ def joint_rows(
     Ts: float,
     Nc: int,
     unit: bool = True,
+    twist_max: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Joint-limit rows on the scaled velocity changes ``z`` (``du = du_max * z``).
 
@@ -254,6 +264,9 @@ def joint_rows(
         du_max: Velocity-change bounds (6,) per period, m/s and rad/s.
         Ts: Control period (s).
         Nc: Control horizon (blocks of 6 in ``z``).
+        unit: Scale every row to unit norm.
+        twist_max: The twist bounds (6,): the damper's floor follows the speed of
+            ``u_prev`` (:func:`damper_floor`); None: the full floor.
 
     Returns:
         ``(A, lo, hi)``: (:func:`n_joint_rows`, 6 Nc) rows and their bounds.
@@ -292,7 +305,8 @@ def joint_rows(
         np.subtract(lo0, held, out=lo[: 2 * n + 1])
         np.subtract(hi0, held, out=hi[: 2 * n + 1])
     if arm.has_damper:
-        lo[n] = min(damper_rate(arm) - held[n], 0.9 * float(np.abs(A[n, :6]).sum()))
+        rate = damper_rate(arm, twist_speed(u_prev, twist_max))
+        lo[n] = min(rate - held[n], 0.9 * float(np.abs(A[n, :6]).sum()))
         hi[n] = _INF
     # later blocks (u held after the deceleration admits them: speed rows at dec, change 0)
     KD = A[:n, :6]  # joint velocity per unit z of one block
@@ -318,11 +332,36 @@ def unit_rows(
     return A / norm[:, None], lo / norm, hi / norm
 
 
-def damper_rate(arm: ArmState) -> float:
-    """The least manipulability rate ``dm/dt`` the damper admits now (-inf without one)."""
+def damper_floor(arm: ArmState, speed: float = 1.0) -> float:
+    """The damper's floor for a camera at ``speed`` (the largest twist component as a
+    fraction of its bound, clipped to [0, 1]).
+
+    The floor is a braking margin: a camera at its speed bound needs all of it to stop
+    approaching a singularity within its acceleration bound, a camera at rest none. So it
+    falls linearly from ``manipulability_min`` at the bound to
+    ``manipulability_min_at_rest`` at rest, and a goal below the floor is approached
+    slowly instead of stalling.
+    """
+    rest = arm.manipulability_min_at_rest
+    if rest is None:
+        return arm.manipulability_min
+    return rest + (arm.manipulability_min - rest) * min(1.0, max(0.0, speed))
+
+
+def twist_speed(twist: ArrayLike, twist_max: ArrayLike | None) -> float:
+    """The largest component of ``twist`` (6,) as a fraction of ``twist_max`` (6,); 1
+    when ``twist_max`` is None (the damper's full floor)."""
+    if twist_max is None:
+        return 1.0
+    return float((np.abs(np.asarray(twist, dtype=float)) / np.asarray(twist_max)).max())
+
+
+def damper_rate(arm: ArmState, speed: float = 1.0) -> float:
+    """The least manipulability rate ``dm/dt`` the damper admits now for a camera at
+    ``speed`` (:func:`damper_floor`; -inf without a damper)."""
     if not arm.has_damper:
         return -math.inf
-    m, m_min = arm.manipulability, arm.manipulability_min
+    m, m_min = arm.manipulability, damper_floor(arm, speed)
     # on m^2: near a singularity m ~ distance and g K ~ 1/m, so d(m^2)/dt = 2 m g K u has
     # a nearly constant gain, and the approach can be braked in time
     # below the floor it forbids going further down, but never forces motion (which could
@@ -335,6 +374,7 @@ def limiting_joint(
     twist: ArrayLike,
     tol: float = 0.98,
     du_max: NDArray[np.float64] | None = None,
+    twist_max: NDArray[np.float64] | None = None,
 ) -> int:
     """What holds ``twist`` back: a joint index (its speed or acceleration limit), ``n``
     (:attr:`ArmState.n_joints`: the manipulability damper) or -1 (nothing).
@@ -343,7 +383,7 @@ def limiting_joint(
     position damper's rate or its drift bound; the damper when the command's
     manipulability rate is within ``1 - tol`` of the rate change one period's velocity
     changes ``du_max`` (6,) can make (the command's own size when None) of the least it
-    admits.
+    admits (its floor at the speed of ``twist`` against ``twist_max``).
     """
     K = arm.inverse()
     qd = K @ np.asarray(twist, dtype=float)
@@ -366,7 +406,8 @@ def limiting_joint(
         # within (1 - tol) of the rate change one period of velocity changes can make
         if du_max is None:
             du_max = np.abs(np.asarray(twist, dtype=float)) + 1e-12
-        if rate - damper_rate(arm) <= (1 - tol) * float(np.abs(gK * du_max).sum()):
+        least = damper_rate(arm, twist_speed(twist, twist_max))
+        if rate - least <= (1 - tol) * float(np.abs(gK * du_max).sum()):
             return arm.n_joints
     return -1
 

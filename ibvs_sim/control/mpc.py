@@ -349,7 +349,9 @@ class LinearMPC(Controller):
             raise ConfigError(f"the MPC's joint rows are for a 6-joint arm, got {arm.n_joints}")
         up = self._u_prev
         # rows of unit norm only when one can bind (the test does not depend on the norm)
-        A, lo, hi = joint_rows(arm, up, self._du_max, self.config.Ts, self.Nc, unit=False)
+        A, lo, hi = joint_rows(
+            arm, up, self._du_max, self.config.Ts, self.Nc, unit=False, twist_max=self._twist_max
+        )
         # the z box of this step (as in _fill): a bound it cannot reach is dropped; over a
         # box of centre c and half-widths r a row reaches A c -/+ |A| r
         zlo = np.maximum(-1.0, (-self._twist_max - up) / self._du_max)

@@ -331,7 +331,7 @@ class NonlinearMPC(Controller):
         A_arm = np.zeros((self._n_arm, self._nu))
         if arm is not None:
             A_arm, lbg[self._r_arm :], ubg[self._r_arm :] = joint_rows(
-                arm, up, self._du_max, self.config.Ts, self.Nc
+                arm, up, self._du_max, self.config.Ts, self.Nc, twist_max=self._twist_max
             )
         par = np.concatenate(
             [x0, up, np.ascontiguousarray(ref).reshape(-1), [alpha], A_arm.reshape(-1, order="F")]

@@ -24,9 +24,9 @@ class VelocityServo:
         data: The simulation's state; the servo steps it in place.
         ramp_s: Time (s) over which each new command is ramped in from the previous one.
         feedforward: Feed forward the ramp's inertial torque ``M(q) qdd`` while it
-            lasts and the Coriolis and centrifugal torques throughout (computed-torque
-            feed-forward: the joints then follow the set-point closely, and the camera's
-            measured twist its command).
+            lasts, and the Coriolis and centrifugal torques and the joint damping at the
+            set-point throughout (computed-torque feed-forward: the joints then follow
+            the set-point closely, and the camera's measured twist its command).
 
     Attributes:
         speed_limits: Joint speed limits (6,) rad/s; commands are clipped to them.
@@ -53,6 +53,7 @@ class VelocityServo:
         self._act = actuator_indices(model)
         self._dof = dof_indices(model)
         self._qpos = qpos_indices(model)
+        self._damping = model.dof_damping[self._dof].copy()
 
     def command(self, qdot_cmd: ArrayLike) -> NDArray[np.float64]:
         """Set the velocity set-point (6,) rad/s without stepping; returns the clipped command."""
@@ -101,6 +102,9 @@ class VelocityServo:
             if gravity is not None:
                 # Coriolis and centrifugal torques: the bias (of the last step) less gravity
                 np.subtract(d.qfrc_bias, gravity, out=d.qfrc_applied)
+                # and the joints' viscous damping at the set-point, which the servo would
+                # otherwise hold against with a steady velocity error (d qd / kv)
+                d.qfrc_applied[self._dof] += self._damping * d.ctrl[self._act]
                 if i < n_ramp:
                     mujoco.mj_mulM(self.model, d, ff, qdd)
                     d.qfrc_applied[:] += ff
