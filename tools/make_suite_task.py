@@ -256,6 +256,12 @@ TASKS: tuple[Task, ...] = (
         goal=View(depth_m=0.25, tilt_deg=25.0, direction_deg=90.0),
     ),
     Task(
+        "goal_perspective_close",
+        "close goal tilted 20 deg: its pose lies below the damper's full floor",
+        View(scale=0.9, roll_deg=30.0),
+        goal=View(depth_m=0.23, tilt_deg=20.0, direction_deg=240.0),
+    ),
+    Task(
         "tilt_060_30",
         "60 deg about the optical axis with a 30 deg tilt",
         View(roll_deg=60.0, tilt_deg=30.0, direction_deg=180.0),
