@@ -35,10 +35,11 @@ so ``m^2`` can approach ``m_min^2`` no faster than exponentially with time const
 capped at zero: the damper never forces a motion, which could cost the visibility). It
 acts on ``m^2`` because near a singularity ``m`` is proportional to the distance to it
 and ``g K`` to ``1/m``: the constraint's gain stays nearly constant, so the approach can
-be braked in time. The controllers of :mod:`ibvs_sim.control` take an
-:class:`ArmState` per step; on the free-flying camera there is none and the constraints
-are absent. Nothing here imports MuJoCo: the Jacobian
-is a plain array.
+be braked in time. The floor is a braking margin, so it follows the camera's speed
+(:func:`damper_floor`): ``m_min`` at the speed bound, less at rest, where a goal below
+``m_min`` can still be approached slowly. The controllers of :mod:`ibvs_sim.control`
+take an :class:`ArmState` per step; on the free-flying camera there is none and the
+constraints are absent. Nothing here imports MuJoCo: the Jacobian is a plain array.
 """
 
 from __future__ import annotations
