@@ -56,8 +56,10 @@ class IkConfig:
         solver: qpsolvers backend.
         fd_step: Finite-difference step (rad) of the manipulability gradient.
         manipulability_floor: Floor of the controllers' manipulability damper
-            (:mod:`ibvs_sim.control.arm`): they keep the arm above it, so the IK's own
-            singularity terms (below ``manipulability_threshold``) stay a safety net.
+            (:mod:`ibvs_sim.control.arm`) for a camera at its speed bound: they keep the
+            arm above it, so the IK's own singularity terms (below
+            ``manipulability_threshold``) stay a safety net. For a slower camera the
+            floor falls linearly to ``manipulability_threshold`` at rest.
     """
 
     tracking_gain: float = 1.0
