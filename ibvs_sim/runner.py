@@ -61,6 +61,7 @@ from ibvs_sim.vision import (
     RenderedFeatureSource,
     TagDetection,
 )
+from ibvs_sim.vision.sources import PendingMeasurement
 
 #: Called after every step with (step index, number of steps).
 ProgressFn = Callable[[int, int], None]
@@ -151,6 +152,11 @@ class ServoLoop:
         #: Extra entries for the trajectory's meta (e.g. the fault log of ibvs_sim.faults).
         self.extra_meta: dict[str, object] = {}
         self._queue: deque[TagDetection] = deque(maxlen=scenario.sensor.latency_steps + 1)
+        #: Let :meth:`run` render each frame while the previous step computes, where that
+        #: gives the same results (see ``_renders_ahead``); False: one after the other.
+        self.render_ahead = True
+        #: The measurement rendering while :meth:`run` computes a step (see ``_observe_ahead``).
+        self._inflight: PendingMeasurement | None = None
         self.k = 0
         self.reset()
 
@@ -168,6 +174,7 @@ class ServoLoop:
         self.controller.reset()
         self.ik.reset()
         self.stall.reset()
+        self._drop_inflight()
         if isinstance(self.source, RenderedFeatureSource):
             self.source.reset()
         self._queue.clear()
@@ -188,6 +195,58 @@ class ServoLoop:
         self._queue.append(self.source.measure(self.data, self.rng))
         self.last_measurement = self._queue[0]
         return self._queue[0]
+
+    def _renders_ahead(self) -> bool:
+        """Whether :meth:`run` may render each frame while the step before it computes.
+
+        Only for the loop's own rendered source with a latency of at least one period (a
+        frame is then first used one step after it is taken), and only when nothing has
+        wrapped the source's ``measure`` or the renderer's ``render_lazy`` (recordings,
+        videos and scripted faults do, and keep the sequential path).
+        """
+        src = self.source
+        return (
+            self.render_ahead
+            and type(src) is RenderedFeatureSource
+            and self.scenario.sensor.latency_steps >= 1
+            and "measure" not in vars(src)
+            and src.renderer is self.renderer
+            and "render_lazy" not in vars(src.renderer)
+        )
+
+    def _observe_ahead(self) -> TagDetection:
+        """:meth:`observe`, with this step's frame left rendering on the GL thread.
+
+        The measurement taken one step earlier is collected (its noise drawn) before this
+        step's is submitted (its drop drawn), so the generator is used in the order
+        :meth:`observe` uses it and the measurements are the same, bit for bit.
+        """
+        if self._inflight is not None:
+            pending, self._inflight = self._inflight, None
+            self._queue.append(pending.result())
+            del pending  # hold no frame while the next one is drawn
+        if self.target_motion is not None:
+            set_tag_pose(self.model, self.data, self.target_motion(self.t))
+        pending = self.source.submit(self.data, self.rng)  # type: ignore[union-attr]
+        if not self._queue:  # the first step uses its own frame
+            self._queue.append(pending.result())
+        else:
+            self._inflight = pending
+        # the queue holds the measurements up to the previous step's
+        lag = self.scenario.sensor.latency_steps
+        meas = self._queue[len(self._queue) - lag if len(self._queue) > lag else 0]
+        self.last_measurement = meas
+        return meas
+
+    def _drop_inflight(self, collect: bool = False) -> None:
+        """Finish the measurement in flight: queue it (``collect``) or wait it out."""
+        pending, self._inflight = self._inflight, None
+        if pending is None:
+            return
+        if collect:
+            self._queue.append(pending.result())
+        else:
+            pending.wait()
 
     def arm_state(self) -> ArmState:
         """The arm now: camera Jacobian (OpenCV frame) here and one look-ahead time on
@@ -231,7 +290,8 @@ class ServoLoop:
         return applied, body_twist_between(T0, self.camera_pose(), self.Ts)
 
     def close(self) -> None:
-        """Free the renderer's GL context."""
+        """Free the renderer's GL context (after the frame in flight, if any)."""
+        self._drop_inflight()
         if self.renderer is not None:
             self.renderer.close()
             self.renderer = None
@@ -266,16 +326,44 @@ class ServoLoop:
         if not np.isfinite(duration) or duration < self.Ts:
             raise ConfigError(f"duration={duration!r} s must be at least one period ({self.Ts} s)")
         n = round(duration / self.Ts)
-        Np = sc.controller.Np
         desired = sc.desired_px
         rec: dict[str, list] = {k: [] for k in _FIELDS}
         self.reset()
         if self.renderer is not None:
             self.renderer.open()  # a one-off cost, outside the loop's wall time
+        ahead = self._renders_ahead()
+        observe = self._observe_ahead if ahead else self.observe
         wall0 = time.perf_counter()
+        try:
+            self._run_steps(n, observe, rec, progress, on_step)
+            self._drop_inflight(collect=True)
+        finally:
+            self._drop_inflight()
+        wall = time.perf_counter() - wall0
+        meta = {
+            **self.static_meta(),
+            "sim_time_s": n * self.Ts,
+            "wall_time_s": wall,
+            **self.extra_meta,
+        }
+        arrays = {k: np.array(v) for k, v in rec.items()}
+        return Trajectory(desired=np.asarray(desired, dtype=float), meta=meta, **arrays)
+
+    def _run_steps(
+        self,
+        n: int,
+        observe: Callable[[], TagDetection],
+        rec: dict[str, list],
+        progress: ProgressFn | None,
+        on_step: StepHook | None,
+    ) -> None:
+        """The ``n`` control steps of :meth:`run`, appended to ``rec``."""
+        sc = self.scenario
+        Np = sc.controller.Np
+        desired = sc.desired_px
         for k in range(n):
             t = self.t
-            meas = self.observe()
+            meas = observe()
             if meas.status == "ok":
                 feats, deps = meas.corners_px, meas.depths
             else:
@@ -334,15 +422,6 @@ class ServoLoop:
                 on_step(self, k)
             if progress is not None:
                 progress(k + 1, n)
-        wall = time.perf_counter() - wall0
-        meta = {
-            **self.static_meta(),
-            "sim_time_s": n * self.Ts,
-            "wall_time_s": wall,
-            **self.extra_meta,
-        }
-        arrays = {k: np.array(v) for k, v in rec.items()}
-        return Trajectory(desired=np.asarray(desired, dtype=float), meta=meta, **arrays)
 
     def static_meta(self) -> dict[str, object]:
         """The trajectory meta entries known before the run (scenario, bounds, sensor)."""

@@ -7,8 +7,13 @@ reflections are off (they cost 5x and add nothing to the corner features).
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import os
 import weakref
+from collections.abc import Callable
+from concurrent.futures import Future, wait
+from typing import TypeVar
 
 import mujoco
 import numpy as np
@@ -18,6 +23,7 @@ from ibvs_sim.camera import Intrinsics
 from ibvs_sim.errors import ConfigError, RenderBackendError
 from ibvs_sim.frames import T_world_cv_from_mjcam
 from ibvs_sim.sim.backend import GL_HELP, create_gl_context
+from ibvs_sim.sim.gl_thread import GLThread
 from ibvs_sim.sim.zbuffer import Box, ZBufferDepth, ZReader
 
 __all__ = ["FORK_HELP", "RgbdRenderer", "ZBufferDepth", "intrinsics_from_model"]
@@ -27,11 +33,23 @@ _GL_PID: int | None = None
 #: GL objects a forked child inherited: kept alive, never freed (their owner is the parent).
 _INHERITED: list[object] = []
 
+T = TypeVar("T")
+#: Renderers with a live context, closed at exit while their GL threads still run.
+_LIVE: weakref.WeakSet[RgbdRenderer] = weakref.WeakSet()
+
 FORK_HELP = (
     "this process was forked from one that had already rendered, and EGL cannot create a "
     "context in such a child (it hangs); start worker processes with the 'forkserver' or "
     "'spawn' method, or fork before the first frame is rendered"
 )
+
+
+@atexit.register
+def _close_live_renderers() -> None:
+    """Free every context still open (atexit runs while daemon threads still do)."""
+    for renderer in list(_LIVE):
+        with contextlib.suppress(Exception):
+            renderer.close()
 
 
 def intrinsics_from_model(model: mujoco.MjModel, camera: str) -> Intrinsics:
@@ -86,6 +104,11 @@ class RgbdRenderer:
         self._pid = os.getpid()
         self._closed = False
         self._pending: weakref.ref[ZBufferDepth] | None = None
+        #: The thread that runs every GL call (made with the context), and the frame in
+        #: flight there (see :meth:`submit_lazy`).
+        self._worker: GLThread | None = None
+        self._inflight: Future[object] | None = None
+        self._serial = 0
         from mujoco import gl_context
 
         if getattr(gl_context, "GLContext", None) is None:
@@ -106,6 +129,11 @@ class RgbdRenderer:
         """Whether the GL context exists (it is created by the first :meth:`render`)."""
         return self._ctx is not None
 
+    @property
+    def gl_thread_id(self) -> int | None:
+        """Id of the thread that runs this renderer's GL calls (None before the context)."""
+        return None if self._worker is None else self._worker.ident
+
     def open(self) -> None:
         """Create the GL context now, in this process, if it does not exist yet (the
         first :meth:`render` would; a timed loop opens it before it starts its clock)."""
@@ -113,31 +141,24 @@ class RgbdRenderer:
             self._open_context()
 
     def _open_context(self) -> None:
-        """Create the GL context, in the process that renders.
+        """Create the GL context, in the process that renders, on this renderer's thread.
 
         Deferred to the first frame so that building a renderer (or a loop, or an
         environment that owns one) touches no GL state: a process may build one and then
         fork workers that each render with their own context.
         """
-        global _GL_PID
         if _GL_PID is not None and os.getpid() != _GL_PID:
             self.close()
             raise RenderBackendError(FORK_HELP)
-        model = self.model
-        # a failed context is never left to MuJoCo's noisy finalizer (sim.backend)
-        self._gl = create_gl_context(self.width, self.height)
+        worker = GLThread(f"gl-{self.camera_name}")
         try:
-            self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
-        except Exception as exc:  # a context without GL functions fails here
-            self.close()
-            raise RenderBackendError(
-                f"MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} failed ({exc}); {GL_HELP}"
-            ) from None
-        RgbdRenderer.live_contexts += 1
-        self._pid = os.getpid()
-        _GL_PID = self._pid if _GL_PID is None else _GL_PID
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
-        self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+            worker.call(self._open_gl)
+        except BaseException:
+            worker.stop()
+            raise
+        self._worker = worker
+        _LIVE.add(self)
+        model = self.model
         self._scene = mujoco.MjvScene(model, maxgeom=2000)
         self._scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
         self._scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
@@ -146,13 +167,36 @@ class RgbdRenderer:
         self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._cam.fixedcamid = self.cam_id
 
+    def _open_gl(self) -> None:
+        """The GL part of :meth:`_open_context` (on the GL thread)."""
+        global _GL_PID
+        # a failed context is never left to MuJoCo's noisy finalizer (sim.backend)
+        self._gl = create_gl_context(self.width, self.height)
+        try:
+            self._ctx = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_100)
+        except Exception as exc:  # a context without GL functions fails here
+            self._closed = True
+            self._close_gl()
+            raise RenderBackendError(
+                f"MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} failed ({exc}); {GL_HELP}"
+            ) from None
+        RgbdRenderer.live_contexts += 1
+        self._pid = os.getpid()
+        _GL_PID = self._pid if _GL_PID is None else _GL_PID
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
+        self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+
     def render(self, data: mujoco.MjData) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
         """Render the camera for the (forwarded) state in ``data``.
 
         Returns:
             ``(rgb, depth)``: uint8 (H, W, 3) and float32 (H, W) metres, top row first.
         """
-        self._draw(data, self._rect)
+        self._prepare(data)
+        return self._worker.call(self._render_gl)  # type: ignore[union-attr]
+
+    def _render_gl(self) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
+        self._draw_gl(self._rect)
         zbuf = np.empty((self.height, self.width), dtype=np.float32)
         mujoco.mjr_readPixels(self._rgb, zbuf, self._rect, self._ctx)
         return np.flipud(self._rgb).copy(), ZBufferDepth(zbuf, self._c, self._d).full()
@@ -168,7 +212,35 @@ class RgbdRenderer:
             ``(rgb, depth)``: uint8 (H, W, 3), and a :class:`ZBufferDepth` that gives the
             same metric depths as :meth:`render` (``depth[v, u]``, ``depth.full()``).
         """
-        self._draw(data, self._rect)
+        self._prepare(data)
+        return self._worker.call(self._render_lazy_gl)  # type: ignore[union-attr]
+
+    def submit_lazy(
+        self,
+        data: mujoco.MjData,
+        then: Callable[[NDArray[np.uint8], ZBufferDepth], T],
+    ) -> Future[T]:
+        """Start rendering ``data`` like :meth:`render_lazy` and return at once.
+
+        The scene is taken from ``data`` now, in the calling thread, so ``data`` may change
+        as soon as this returns; drawing, the read-back and ``then(rgb, depth)`` run on
+        this renderer's GL thread (``then`` may read the lazy depth). The next call that
+        renders waits until this frame is done.
+
+        Returns:
+            A future of what ``then`` returns.
+        """
+        self._prepare(data)
+
+        def job() -> T:
+            return then(*self._render_lazy_gl())
+
+        fut = self._worker.submit(job)  # type: ignore[union-attr]
+        self._inflight = fut
+        return fut
+
+    def _render_lazy_gl(self) -> tuple[NDArray[np.uint8], ZBufferDepth]:
+        self._draw_gl(self._rect)
         mujoco.mjr_readPixels(self._rgb, None, self._rect, self._ctx)
         rgb = np.flipud(self._rgb).copy()
         depth = ZBufferDepth(
@@ -180,27 +252,37 @@ class RgbdRenderer:
     def _zbuffer_reader(self) -> ZReader:
         """A read-back function for the current frame that does not keep ``self`` alive."""
         ref = weakref.ref(self)
+        serial = self._serial
 
         def read(box: Box) -> NDArray[np.float32]:
             renderer = ref()
             if renderer is None:  # its close() detaches every frame first
                 raise RuntimeError("the renderer of this frame is gone")
-            return renderer._read_zbuffer(box)
+            return renderer._read_zbuffer(box, serial)
 
         return read
 
-    def _read_zbuffer(self, box: Box) -> NDArray[np.float32]:
-        """The window-depth buffer of ``box`` of the frame last drawn, bottom row first."""
+    def _read_zbuffer(self, box: Box, serial: int | None = None) -> NDArray[np.float32]:
+        """The window-depth buffer of ``box`` of the frame last drawn, bottom row first
+        (``serial``: of that frame, checked)."""
         if self._pid != os.getpid():
             raise RenderBackendError(FORK_HELP)
-        if self._ctx is None or self._gl is None:  # close() reads pending frames first
+        worker = self._worker
+        if worker is None or self._ctx is None or self._gl is None:
+            # close() reads pending frames first
             raise RuntimeError("renderer is closed")
-        v0, v1, u0, u1 = box
-        out = np.empty((v1 - v0, u1 - u0), dtype=np.float32)
-        self._gl.make_current()
-        rect = mujoco.MjrRect(u0, self.height - v1, u1 - u0, v1 - v0)
-        mujoco.mjr_readPixels(None, out, rect, self._ctx)
-        return out
+
+        def read() -> NDArray[np.float32]:
+            if serial is not None and serial != self._serial:
+                raise RuntimeError("this frame's depth was read while a later frame was drawn")
+            v0, v1, u0, u1 = box
+            out = np.empty((v1 - v0, u1 - u0), dtype=np.float32)
+            self._gl.make_current()  # type: ignore[union-attr]
+            rect = mujoco.MjrRect(u0, self.height - v1, u1 - u0, v1 - v0)
+            mujoco.mjr_readPixels(None, out, rect, self._ctx)
+            return out
+
+        return worker.call(read)
 
     def _detach_pending(self) -> None:
         """Read back in full the last lazy frame's depth if anything still holds it."""
@@ -224,24 +306,37 @@ class RgbdRenderer:
             raise ConfigError(f"scale={scale!r} must be in (0, 1]")
         w, h = round(self.width * scale), round(self.height * scale)
         rect = mujoco.MjrRect(0, 0, w, h)
-        self._draw(data, rect)
-        rgb = np.empty((h, w, 3), dtype=np.uint8)
-        mujoco.mjr_readPixels(rgb, None, rect, self._ctx)
-        return np.flipud(rgb).copy()
 
-    def _draw(self, data: mujoco.MjData, rect: mujoco.MjrRect) -> None:
-        """Render the scene of ``data`` into ``rect`` of the offscreen buffer."""
+        def draw() -> NDArray[np.uint8]:
+            self._draw_gl(rect)
+            rgb = np.empty((h, w, 3), dtype=np.uint8)
+            mujoco.mjr_readPixels(rgb, None, rect, self._ctx)
+            return np.flipud(rgb).copy()
+
+        self._prepare(data)
+        return self._worker.call(draw)  # type: ignore[union-attr]
+
+    def _prepare(self, data: mujoco.MjData) -> None:
+        """The caller's part of a frame: checks, the context, and the scene of ``data``
+        (after the frame in flight, if any, is done with the scene)."""
         if self._closed:
             raise RuntimeError("renderer is closed")
-        self._detach_pending()
         if self._ctx is None:
             self._open_context()
         elif self._pid != os.getpid():  # a context inherited through fork is unusable
             raise RenderBackendError(FORK_HELP)
-        self._gl.make_current()
+        fut, self._inflight = self._inflight, None
+        if fut is not None and not self._worker.on_thread():  # type: ignore[union-attr]
+            wait([fut])
         mujoco.mjv_updateScene(
             self.model, data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene
         )
+
+    def _draw_gl(self, rect: mujoco.MjrRect) -> None:
+        """Draw the prepared scene into ``rect`` of the offscreen buffer (on the GL thread)."""
+        self._detach_pending()
+        self._serial += 1
+        self._gl.make_current()  # type: ignore[union-attr]
         mujoco.mjr_render(rect, self._scene, self._ctx)
 
     def T_world_cam(self, data: mujoco.MjData) -> NDArray[np.float64]:
@@ -249,15 +344,29 @@ class RgbdRenderer:
         return T_world_cv_from_mjcam(data.cam_xpos[self.cam_id], data.cam_xmat[self.cam_id])
 
     def close(self) -> None:
-        """Free the GL resources (idempotent); a closed renderer renders no more."""
+        """Free the GL resources (idempotent); a closed renderer renders no more. A frame
+        still in flight is finished first (its future keeps its result)."""
         self._closed = True
+        self._inflight = None
         if self._pid != os.getpid() and (self._ctx is not None or self._gl is not None):
             # inherited through fork: the parent owns it, and freeing it here could hang
-            _INHERITED.append((self._gl, self._ctx))
+            # (and the parent's GL thread does not exist here)
+            _INHERITED.append((self._gl, self._ctx, self._worker))
             if self._ctx is not None:
                 RgbdRenderer.live_contexts -= 1
-            self._gl = self._ctx = None
+            self._gl = self._ctx = self._worker = None
             return
+        worker = self._worker
+        if worker is None:
+            return
+        try:
+            worker.call(self._close_gl)
+        finally:
+            self._worker = None
+            worker.stop()
+
+    def _close_gl(self) -> None:
+        """Free the context and its GL objects (on the GL thread)."""
         if self._ctx is not None:
             self._detach_pending()
             if self._gl is not None:

@@ -17,6 +17,7 @@ image resolution (a tag too small to decode) and depth-sensor failures.
 from __future__ import annotations
 
 import dataclasses
+from concurrent.futures import Future, wait
 from typing import Protocol, runtime_checkable
 
 import mujoco
@@ -77,11 +78,15 @@ class RenderedFeatureSource:
         self.tracker = TagTracker(self.detector) if track else None
         self.noise = noise if noise is not None else NoiseConfig()
         self._frame: tuple[np.ndarray, ZBufferDepth | np.ndarray] | None = None
+        #: The measurement submitted last, while not collected (see :meth:`submit`).
+        self._pending: PendingMeasurement | None = None
 
     @property
     def last_frame(self) -> tuple[np.ndarray, np.ndarray] | None:
         """``(rgb, depth)`` of the latest rendered frame (None before the first frame and
         after a dropped one); the full depth image is converted on first access."""
+        if self._pending is not None:
+            self._frame = self._pending.frame()
         if self._frame is None:
             return None
         rgb, depth = self._frame
@@ -89,7 +94,10 @@ class RenderedFeatureSource:
 
     def reset(self) -> None:
         """Forget the tracked tag and the last frame (a new episode)."""
+        if self._pending is not None:
+            self._pending.wait()
         self._frame = None
+        self._pending = None
         if self.tracker is not None:
             self.tracker.reset()
 
@@ -109,6 +117,9 @@ class RenderedFeatureSource:
         # Let go of the last frame first: a frame nothing else holds needs no full
         # read-back of its depth when the next one is drawn.
         self._frame = None
+        if self._pending is not None:
+            self._pending.wait()  # the tracker is the GL thread's until then
+            self._pending = None
         if draw_dropped(self.noise, rng):
             if self.tracker is not None:
                 self.tracker.skip()
@@ -121,6 +132,99 @@ class RenderedFeatureSource:
         else:
             det = self.detector.detect(rgb, depth, K)
         return apply_noise(det, self.noise, rng)
+
+    def submit(
+        self, data: mujoco.MjData, rng: np.random.Generator | None = None
+    ) -> PendingMeasurement:
+        """Start a measurement like :meth:`measure` and return before the frame is drawn.
+
+        What :meth:`measure` draws from ``rng`` it draws in the same order: the drop
+        decision now, the noise when :meth:`PendingMeasurement.result` is called; so
+        collecting each measurement before submitting the next gives exactly the
+        measurements of calling :meth:`measure` in turn. The scene is taken from ``data``
+        now (it may change at once); rendering and detection run on the renderer's GL
+        thread (the tracker is only touched there while a frame is in flight).
+
+        Args:
+            data: Forwarded simulator state.
+            rng: Source of randomness; may be None only for an ideal noise config.
+        """
+        tag_id = self.detector.options.tag_id
+        self._frame = None
+        if self._pending is not None:
+            self._pending.wait()  # the tracker is the GL thread's until then
+            self._pending = None
+        if draw_dropped(self.noise, rng):
+            if self.tracker is not None:
+                self.tracker.skip()
+            dropped = TagDetection.empty("dropped", tag_id, "frame dropped")
+            return PendingMeasurement(self, None, rng, dropped)
+        K = self.renderer.intrinsics
+        tracker = self.tracker
+
+        def detect(rgb: np.ndarray, depth: ZBufferDepth) -> _Detected:
+            if tracker is not None:
+                return rgb, depth, tracker.detect(rgb, depth, K)
+            return rgb, depth, self.detector.detect(rgb, depth, K)
+
+        pending = PendingMeasurement(self, self.renderer.submit_lazy(data, detect), rng, None)
+        self._pending = pending
+        return pending
+
+
+#: A frame and its raw detection (before noise).
+_Detected = tuple[np.ndarray, ZBufferDepth, TagDetection]
+
+
+class PendingMeasurement:
+    """A rendered measurement in flight (see :meth:`RenderedFeatureSource.submit`).
+
+    Args:
+        source: The source that submitted it.
+        future: The frame and its raw detection, or None for a dropped frame.
+        rng: The generator the noise is drawn from at :meth:`result`.
+        detection: The final measurement when there is nothing to wait for (dropped).
+    """
+
+    def __init__(
+        self,
+        source: RenderedFeatureSource,
+        future: Future[_Detected] | None,
+        rng: np.random.Generator | None,
+        detection: TagDetection | None,
+    ) -> None:
+        self._source = source
+        self._future = future
+        self._rng = rng
+        self._detection = detection
+
+    def done(self) -> bool:
+        """Whether the frame and its detection are ready."""
+        return self._future is None or self._future.done()
+
+    def frame(self) -> tuple[np.ndarray, ZBufferDepth] | None:
+        """``(rgb, depth)`` of the frame, waiting for it (None for a dropped frame, and
+        once collected: the source then holds it as its ``last_frame``)."""
+        if self._future is None:
+            return None
+        rgb, depth, _ = self._future.result()
+        return rgb, depth
+
+    def wait(self) -> None:
+        """Wait until the frame is done (or failed), without collecting it."""
+        if self._future is not None:
+            wait([self._future])
+
+    def result(self) -> TagDetection:
+        """The measurement, noise added on the first call (waits for the frame)."""
+        if self._detection is None:
+            rgb, depth, det = self._future.result()  # type: ignore[union-attr]
+            self._future = None  # holds the frame no longer (the source does, as its last)
+            if self._source._pending is self:
+                self._source._frame = (rgb, depth)
+                self._source._pending = None
+            self._detection = apply_noise(det, self._source.noise, self._rng)
+        return self._detection
 
 
 class OracleFeatureSource:
