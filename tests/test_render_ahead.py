@@ -1,0 +1,155 @@
+"""Rendering the next frame while the loop computes a step changes no result.
+
+With a latency of at least one period the frame taken at step k is first used at step
+k + 1, so :meth:`ServoLoop.run` renders and detects it on the renderer's GL thread while
+step k's controller, IK and physics run. The sequential loop is the oracle: the same
+scenario (with pixel and depth noise and dropped frames, which draw from the generator)
+must give the same trajectory, bit for bit, and leave the generator in the same state.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+
+import mujoco
+import numpy as np
+import pytest
+
+from ibvs_sim.runner import ServoLoop
+from ibvs_sim.scenario import Scenario, load_scenario
+from ibvs_sim.sim.render import RgbdRenderer
+from ibvs_sim.trajectory import STEP_FIELDS, Trajectory
+from ibvs_sim.vision.tracking import TagTracker
+
+
+def _scenario(latency: int, drop: float = 0.15) -> Scenario:
+    sc = load_scenario("test1")
+    sensor = dataclasses.replace(
+        sc.sensor,
+        latency_steps=latency,
+        drop_probability=drop,
+        pixel_noise_px=0.5,
+        depth_noise_k_per_m=0.01,
+    )
+    return sc.replace(sensor=sensor)
+
+
+def _run(sc: Scenario, ahead: bool, duration_s: float) -> tuple[Trajectory, dict, bool]:
+    with ServoLoop(sc, "fampc") as loop:
+        loop.render_ahead = ahead
+        used = loop._renders_ahead()
+        traj = loop.run(duration_s)
+        return traj, loop.rng.bit_generator.state, used
+
+
+def _assert_same(a: Trajectory, b: Trajectory) -> None:
+    for name in STEP_FIELDS:
+        x, y = np.asarray(getattr(a, name)), np.asarray(getattr(b, name))
+        if name == "solve_time_s":  # wall-clock time, not a result
+            continue
+        assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), name
+
+
+@pytest.mark.parametrize("latency", [1, 2])
+def test_rendering_ahead_gives_the_sequential_trajectory_bit_for_bit(latency: int) -> None:
+    sc = _scenario(latency)
+    ahead, state_ahead, used_ahead = _run(sc, True, 3.0)
+    seq, state_seq, used_seq = _run(sc, False, 3.0)
+    assert used_ahead and not used_seq
+    status = list(seq.detection_status)
+    # the case exercises drops and detections both (the generator decides both)
+    assert "dropped" in status and status.count("ok") > len(status) / 2
+    _assert_same(ahead, seq)
+    assert state_ahead == state_seq  # the generator was drawn the same number of times
+
+
+def test_latency_zero_runs_sequentially_and_converges() -> None:
+    sc = _scenario(0, drop=0.0)
+    with ServoLoop(sc, "fampc") as loop:
+        assert not loop._renders_ahead()
+        traj = loop.run(4.0)
+    err = np.abs(np.asarray(traj.features[-1]) - sc.desired_px).max()
+    assert err < 2.0  # test1 converges within about 2 s
+
+
+def test_every_gl_call_runs_on_the_renderers_thread(monkeypatch: pytest.MonkeyPatch) -> None:
+    threads: dict[str, set[int]] = {"render": set(), "read": set(), "detect": set()}
+
+    def spy(kind: str, fn):  # type: ignore[no-untyped-def]
+        def wrapped(*args, **kwargs):  # type: ignore[no-untyped-def]
+            threads[kind].add(threading.get_ident())
+            return fn(*args, **kwargs)
+
+        return wrapped
+
+    monkeypatch.setattr(mujoco, "mjr_render", spy("render", mujoco.mjr_render))
+    monkeypatch.setattr(mujoco, "mjr_readPixels", spy("read", mujoco.mjr_readPixels))
+    monkeypatch.setattr(TagTracker, "detect", spy("detect", TagTracker.detect))
+    with ServoLoop(_scenario(1), "fampc") as loop:
+        loop.run(0.5)
+        gl = loop.renderer.gl_thread_id  # type: ignore[union-attr]
+        frame = loop.source.last_frame  # full depth read back from the main thread's call
+        loop.renderer.render_rgb(loop.data)  # type: ignore[union-attr]
+    assert frame is not None and np.isfinite(frame[1]).any()
+    assert gl is not None and gl != threading.get_ident()
+    assert threads == {"render": {gl}, "read": {gl}, "detect": {gl}}
+
+
+def test_last_frame_is_the_frame_of_the_latest_step() -> None:
+    sc = _scenario(1, drop=0.0)
+
+    def grabber(out: dict[int, np.ndarray]):  # type: ignore[no-untyped-def]
+        def grab(loop: ServoLoop, k: int) -> None:
+            rgb, depth = loop.source.last_frame  # type: ignore[misc, union-attr]
+            out[k] = np.concatenate([rgb.ravel().astype(np.float32), depth.ravel()])
+
+        return grab
+
+    seen: dict[int, np.ndarray] = {}
+    ref: dict[int, np.ndarray] = {}
+    for ahead, out in ((True, seen), (False, ref)):
+        with ServoLoop(sc, "fampc") as loop:
+            loop.render_ahead = ahead
+            assert loop._renders_ahead() is ahead
+            loop.run(0.4, on_step=grabber(out))
+    assert len(seen) == len(ref) == 10
+    assert not np.array_equal(seen[0], seen[9])  # the camera moved
+    assert all(np.array_equal(seen[k], ref[k]) for k in ref)
+
+
+def test_close_with_a_frame_in_flight_finishes_it_and_frees_the_context() -> None:
+    before = RgbdRenderer.live_contexts
+    loop = ServoLoop(_scenario(1, drop=0.0), "fampc")
+    loop.renderer.open()  # type: ignore[union-attr]
+    pending = loop.source.submit(loop.data, loop.rng)  # type: ignore[union-attr]
+    loop._inflight = pending
+    gl = loop.renderer.gl_thread_id  # type: ignore[union-attr]
+    loop.close()
+    assert RgbdRenderer.live_contexts == before
+    assert pending.done() and pending.result().status == "ok"
+    assert all(t.ident != gl for t in threading.enumerate())  # the GL thread has ended
+
+
+def test_an_interrupted_run_leaves_no_frame_in_flight_and_runs_again() -> None:
+    sc = _scenario(1)
+
+    def interrupt(loop: ServoLoop, k: int) -> None:
+        if k == 5:
+            raise KeyboardInterrupt
+
+    with ServoLoop(sc, "fampc") as loop:
+        with pytest.raises(KeyboardInterrupt):
+            loop.run(1.0, on_step=interrupt)
+        assert loop._inflight is None
+        again = loop.run(1.0)
+    fresh, _, _ = _run(sc, False, 1.0)
+    _assert_same(again, fresh)
+
+
+def test_a_wrapped_measure_keeps_the_sequential_path() -> None:
+    with ServoLoop(_scenario(1), "fampc") as loop:
+        assert loop._renders_ahead()
+        measure = loop.source.measure
+        loop.source.measure = lambda data, rng=None: measure(data, rng)  # type: ignore[method-assign]
+        assert not loop._renders_ahead()
