@@ -26,6 +26,7 @@ from __future__ import annotations
 import time
 from collections import deque
 from collections.abc import Callable
+from concurrent.futures import Future, wait
 from dataclasses import asdict
 
 import mujoco
@@ -61,7 +62,7 @@ from ibvs_sim.vision import (
     RenderedFeatureSource,
     TagDetection,
 )
-from ibvs_sim.vision.sources import PendingMeasurement
+from ibvs_sim.vision.sources import Frame
 
 #: Called after every step with (step index, number of steps).
 ProgressFn = Callable[[int, int], None]
@@ -155,8 +156,8 @@ class ServoLoop:
         #: Let :meth:`run` render each frame while the previous step computes, where that
         #: gives the same results (see ``_renders_ahead``); False: one after the other.
         self.render_ahead = True
-        #: The measurement rendering while :meth:`run` computes a step (see ``_observe_ahead``).
-        self._inflight: PendingMeasurement | None = None
+        #: The frame rendering while :meth:`run` computes a step (see ``_observe_ahead``).
+        self._inflight: Future[Frame] | None = None
         self.k = 0
         self.reset()
 
@@ -196,17 +197,19 @@ class ServoLoop:
         self.last_measurement = self._queue[0]
         return self._queue[0]
 
-    def _renders_ahead(self) -> bool:
+    def _renders_ahead(self, on_step: StepHook | None = None) -> bool:
         """Whether :meth:`run` may render each frame while the step before it computes.
 
         Only for the loop's own rendered source with a latency of at least one period (a
-        frame is then first used one step after it is taken), and only when nothing has
-        wrapped the source's ``measure`` or the renderer's ``render_lazy`` (recordings,
-        videos and scripted faults do, and keep the sequential path).
+        frame is then first used one step after it is taken), without an ``on_step`` hook
+        (which may look at the source between steps), and only when nothing has wrapped
+        the source's ``measure`` or the renderer's ``render_lazy`` (recordings, videos and
+        scripted faults do): all of those keep the sequential path.
         """
         src = self.source
         return (
             self.render_ahead
+            and on_step is None
             and type(src) is RenderedFeatureSource
             and self.scenario.sensor.latency_steps >= 1
             and "measure" not in vars(src)
@@ -217,21 +220,21 @@ class ServoLoop:
     def _observe_ahead(self) -> TagDetection:
         """:meth:`observe`, with this step's frame left rendering on the GL thread.
 
-        The measurement taken one step earlier is collected (its noise drawn) before this
-        step's is submitted (its drop drawn), so the generator is used in the order
-        :meth:`observe` uses it and the measurements are the same, bit for bit.
+        This step's frame is submitted, then the previous step's frame (rendered while that
+        step computed) is measured: drop decision, detection, noise, in the order
+        :meth:`observe` draws the generator, so the measurements are the same, bit for bit.
         """
-        if self._inflight is not None:
-            pending, self._inflight = self._inflight, None
-            self._queue.append(pending.result())
-            del pending  # hold no frame while the next one is drawn
+        src: RenderedFeatureSource = self.source  # type: ignore[assignment]
+        previous, self._inflight = self._inflight, None
         if self.target_motion is not None:
             set_tag_pose(self.model, self.data, self.target_motion(self.t))
-        pending = self.source.submit(self.data, self.rng)  # type: ignore[union-attr]
-        if not self._queue:  # the first step uses its own frame
-            self._queue.append(pending.result())
-        else:
-            self._inflight = pending
+        frame = src.submit(self.data)
+        if previous is not None:
+            self._queue.append(src.measure_rendered(previous, self.rng))
+        if self._queue:
+            self._inflight = frame
+        else:  # the first step uses its own frame
+            self._queue.append(src.measure_rendered(frame, self.rng))
         # the queue holds the measurements up to the previous step's
         lag = self.scenario.sensor.latency_steps
         meas = self._queue[len(self._queue) - lag if len(self._queue) > lag else 0]
@@ -239,14 +242,15 @@ class ServoLoop:
         return meas
 
     def _drop_inflight(self, collect: bool = False) -> None:
-        """Finish the measurement in flight: queue it (``collect``) or wait it out."""
-        pending, self._inflight = self._inflight, None
-        if pending is None:
+        """Finish the frame in flight: measure and queue it (``collect``), or wait it out."""
+        frame, self._inflight = self._inflight, None
+        if frame is None:
             return
         if collect:
-            self._queue.append(pending.result())
+            src: RenderedFeatureSource = self.source  # type: ignore[assignment]
+            self._queue.append(src.measure_rendered(frame, self.rng))
         else:
-            pending.wait()
+            wait([frame])
 
     def arm_state(self) -> ArmState:
         """The arm now: camera Jacobian (OpenCV frame) here and one look-ahead time on
@@ -331,7 +335,7 @@ class ServoLoop:
         self.reset()
         if self.renderer is not None:
             self.renderer.open()  # a one-off cost, outside the loop's wall time
-        ahead = self._renders_ahead()
+        ahead = self._renders_ahead(on_step)
         observe = self._observe_ahead if ahead else self.observe
         wall0 = time.perf_counter()
         try:

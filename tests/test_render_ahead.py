@@ -87,47 +87,49 @@ def test_every_gl_call_runs_on_the_renderers_thread(monkeypatch: pytest.MonkeyPa
     monkeypatch.setattr(mujoco, "mjr_readPixels", spy("read", mujoco.mjr_readPixels))
     monkeypatch.setattr(TagTracker, "detect", spy("detect", TagTracker.detect))
     with ServoLoop(_scenario(1), "fampc") as loop:
+        assert loop._renders_ahead()
         loop.run(0.5)
         gl = loop.renderer.gl_thread_id  # type: ignore[union-attr]
         frame = loop.source.last_frame  # full depth read back from the main thread's call
         loop.renderer.render_rgb(loop.data)  # type: ignore[union-attr]
     assert frame is not None and np.isfinite(frame[1]).any()
     assert gl is not None and gl != threading.get_ident()
-    assert threads == {"render": {gl}, "read": {gl}, "detect": {gl}}
+    # detection runs in the loop's thread while the next frame renders
+    assert threads == {"render": {gl}, "read": {gl}, "detect": {threading.get_ident()}}
 
 
-def test_last_frame_is_the_frame_of_the_latest_step() -> None:
+def test_after_a_run_the_last_frame_is_the_sequential_runs_last_frame() -> None:
     sc = _scenario(1, drop=0.0)
-
-    def grabber(out: dict[int, np.ndarray]):  # type: ignore[no-untyped-def]
-        def grab(loop: ServoLoop, k: int) -> None:
-            rgb, depth = loop.source.last_frame  # type: ignore[misc, union-attr]
-            out[k] = np.concatenate([rgb.ravel().astype(np.float32), depth.ravel()])
-
-        return grab
-
-    seen: dict[int, np.ndarray] = {}
-    ref: dict[int, np.ndarray] = {}
-    for ahead, out in ((True, seen), (False, ref)):
+    frames = {}
+    for ahead in (True, False):
         with ServoLoop(sc, "fampc") as loop:
             loop.render_ahead = ahead
-            assert loop._renders_ahead() is ahead
-            loop.run(0.4, on_step=grabber(out))
-    assert len(seen) == len(ref) == 10
-    assert not np.array_equal(seen[0], seen[9])  # the camera moved
-    assert all(np.array_equal(seen[k], ref[k]) for k in ref)
+            loop.run(0.4)
+            rgb, depth = loop.source.last_frame  # type: ignore[misc, union-attr]
+            frames[ahead] = (rgb.copy(), depth.copy())
+    assert np.array_equal(frames[True][0], frames[False][0])
+    assert np.array_equal(frames[True][1], frames[False][1])
+    assert np.isfinite(frames[True][1]).mean() > 0.5  # a real depth image
+
+
+def test_a_step_hook_keeps_the_sequential_path() -> None:
+    with ServoLoop(_scenario(1), "fampc") as loop:
+        assert loop._renders_ahead(None)
+        assert not loop._renders_ahead(lambda lp, k: None)
 
 
 def test_close_with_a_frame_in_flight_finishes_it_and_frees_the_context() -> None:
     before = RgbdRenderer.live_contexts
     loop = ServoLoop(_scenario(1, drop=0.0), "fampc")
     loop.renderer.open()  # type: ignore[union-attr]
-    pending = loop.source.submit(loop.data, loop.rng)  # type: ignore[union-attr]
-    loop._inflight = pending
+    frame = loop.source.submit(loop.data)  # type: ignore[union-attr]
+    loop._inflight = frame
     gl = loop.renderer.gl_thread_id  # type: ignore[union-attr]
     loop.close()
     assert RgbdRenderer.live_contexts == before
-    assert pending.done() and pending.result().status == "ok"
+    assert frame.done()
+    rgb, depth = frame.result()  # the frame outlives its renderer
+    assert rgb.shape == (*depth.shape, 3) and np.isfinite(depth.full()).mean() > 0.5
     assert all(t.ident != gl for t in threading.enumerate())  # the GL thread has ended
 
 

@@ -11,9 +11,7 @@ import atexit
 import contextlib
 import os
 import weakref
-from collections.abc import Callable
 from concurrent.futures import Future, wait
-from typing import TypeVar
 
 import mujoco
 import numpy as np
@@ -33,7 +31,6 @@ _GL_PID: int | None = None
 #: GL objects a forked child inherited: kept alive, never freed (their owner is the parent).
 _INHERITED: list[object] = []
 
-T = TypeVar("T")
 #: Renderers with a live context, closed at exit while their GL threads still run.
 _LIVE: weakref.WeakSet[RgbdRenderer] = weakref.WeakSet()
 
@@ -105,10 +102,9 @@ class RgbdRenderer:
         self._closed = False
         self._pending: weakref.ref[ZBufferDepth] | None = None
         #: The thread that runs every GL call (made with the context), and the frame in
-        #: flight there (see :meth:`submit_lazy`).
+        #: flight there (see :meth:`submit`).
         self._worker: GLThread | None = None
         self._inflight: Future[object] | None = None
-        self._serial = 0
         from mujoco import gl_context
 
         if getattr(gl_context, "GLContext", None) is None:
@@ -215,29 +211,29 @@ class RgbdRenderer:
         self._prepare(data)
         return self._worker.call(self._render_lazy_gl)  # type: ignore[union-attr]
 
-    def submit_lazy(
-        self,
-        data: mujoco.MjData,
-        then: Callable[[NDArray[np.uint8], ZBufferDepth], T],
-    ) -> Future[T]:
-        """Start rendering ``data`` like :meth:`render_lazy` and return at once.
+    def submit(self, data: mujoco.MjData) -> Future[tuple[NDArray[np.uint8], ZBufferDepth]]:
+        """Start rendering ``data`` and return at once (the frame renders on the GL thread).
 
         The scene is taken from ``data`` now, in the calling thread, so ``data`` may change
-        as soon as this returns; drawing, the read-back and ``then(rgb, depth)`` run on
-        this renderer's GL thread (``then`` may read the lazy depth). The next call that
-        renders waits until this frame is done.
+        as soon as this returns. The frame's whole z-buffer is read back with its RGB (a
+        read-back costs the same for any size), so its depth stays valid whatever this
+        renderer draws next, and is converted to metres only where it is read. The next
+        call that renders waits until this frame is done.
 
         Returns:
-            A future of what ``then`` returns.
+            A future of ``(rgb, depth)`` as :meth:`render_lazy` gives them.
         """
         self._prepare(data)
-
-        def job() -> T:
-            return then(*self._render_lazy_gl())
-
-        fut = self._worker.submit(job)  # type: ignore[union-attr]
+        fut = self._worker.submit(self._render_detached_gl)  # type: ignore[union-attr]
         self._inflight = fut
         return fut
+
+    def _render_detached_gl(self) -> tuple[NDArray[np.uint8], ZBufferDepth]:
+        self._draw_gl(self._rect)
+        rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        zbuf = np.empty((self.height, self.width), dtype=np.float32)
+        mujoco.mjr_readPixels(rgb, zbuf, self._rect, self._ctx)
+        return np.flipud(rgb).copy(), ZBufferDepth(zbuf, self._c, self._d)
 
     def _render_lazy_gl(self) -> tuple[NDArray[np.uint8], ZBufferDepth]:
         self._draw_gl(self._rect)
@@ -252,19 +248,17 @@ class RgbdRenderer:
     def _zbuffer_reader(self) -> ZReader:
         """A read-back function for the current frame that does not keep ``self`` alive."""
         ref = weakref.ref(self)
-        serial = self._serial
 
         def read(box: Box) -> NDArray[np.float32]:
             renderer = ref()
             if renderer is None:  # its close() detaches every frame first
                 raise RuntimeError("the renderer of this frame is gone")
-            return renderer._read_zbuffer(box, serial)
+            return renderer._read_zbuffer(box)
 
         return read
 
-    def _read_zbuffer(self, box: Box, serial: int | None = None) -> NDArray[np.float32]:
-        """The window-depth buffer of ``box`` of the frame last drawn, bottom row first
-        (``serial``: of that frame, checked)."""
+    def _read_zbuffer(self, box: Box) -> NDArray[np.float32]:
+        """The window-depth buffer of ``box`` of the frame last drawn, bottom row first."""
         if self._pid != os.getpid():
             raise RenderBackendError(FORK_HELP)
         worker = self._worker
@@ -273,8 +267,6 @@ class RgbdRenderer:
             raise RuntimeError("renderer is closed")
 
         def read() -> NDArray[np.float32]:
-            if serial is not None and serial != self._serial:
-                raise RuntimeError("this frame's depth was read while a later frame was drawn")
             v0, v1, u0, u1 = box
             out = np.empty((v1 - v0, u1 - u0), dtype=np.float32)
             self._gl.make_current()  # type: ignore[union-attr]
@@ -335,7 +327,6 @@ class RgbdRenderer:
     def _draw_gl(self, rect: mujoco.MjrRect) -> None:
         """Draw the prepared scene into ``rect`` of the offscreen buffer (on the GL thread)."""
         self._detach_pending()
-        self._serial += 1
         self._gl.make_current()  # type: ignore[union-attr]
         mujoco.mjr_render(rect, self._scene, self._ctx)
 

@@ -17,7 +17,7 @@ image resolution (a tag too small to decode) and depth-sensor failures.
 from __future__ import annotations
 
 import dataclasses
-from concurrent.futures import Future, wait
+from concurrent.futures import Future
 from typing import Protocol, runtime_checkable
 
 import mujoco
@@ -31,6 +31,9 @@ from ibvs_sim.vision.detector import DetectorOptions, TagDetector
 from ibvs_sim.vision.noise import NoiseConfig, apply_noise, draw_dropped
 from ibvs_sim.vision.result import TagDetection
 from ibvs_sim.vision.tracking import TagTracker
+
+#: A rendered frame: RGB uint8 (H, W, 3) and its depth, top row first.
+Frame = tuple[np.ndarray, ZBufferDepth]
 
 
 @runtime_checkable
@@ -78,15 +81,11 @@ class RenderedFeatureSource:
         self.tracker = TagTracker(self.detector) if track else None
         self.noise = noise if noise is not None else NoiseConfig()
         self._frame: tuple[np.ndarray, ZBufferDepth | np.ndarray] | None = None
-        #: The measurement submitted last, while not collected (see :meth:`submit`).
-        self._pending: PendingMeasurement | None = None
 
     @property
     def last_frame(self) -> tuple[np.ndarray, np.ndarray] | None:
         """``(rgb, depth)`` of the latest rendered frame (None before the first frame and
         after a dropped one); the full depth image is converted on first access."""
-        if self._pending is not None:
-            self._frame = self._pending.frame()
         if self._frame is None:
             return None
         rgb, depth = self._frame
@@ -94,10 +93,7 @@ class RenderedFeatureSource:
 
     def reset(self) -> None:
         """Forget the tracked tag and the last frame (a new episode)."""
-        if self._pending is not None:
-            self._pending.wait()
         self._frame = None
-        self._pending = None
         if self.tracker is not None:
             self.tracker.reset()
 
@@ -113,18 +109,45 @@ class RenderedFeatureSource:
             data: Forwarded simulator state.
             rng: Source of randomness; may be None only for an ideal noise config.
         """
-        tag_id = self.detector.options.tag_id
         # Let go of the last frame first: a frame nothing else holds needs no full
         # read-back of its depth when the next one is drawn.
         self._frame = None
-        if self._pending is not None:
-            self._pending.wait()  # the tracker is the GL thread's until then
-            self._pending = None
         if draw_dropped(self.noise, rng):
-            if self.tracker is not None:
-                self.tracker.skip()
-            return TagDetection.empty("dropped", tag_id, "frame dropped")
-        rgb, depth = self.renderer.render_lazy(data)
+            return self._dropped()
+        return self._detect(*self.renderer.render_lazy(data), rng)
+
+    def submit(self, data: mujoco.MjData) -> Future[Frame]:
+        """Start rendering the camera for ``data`` (see :meth:`RgbdRenderer.submit`);
+        :meth:`measure_rendered` turns the frame into the measurement."""
+        return self.renderer.submit(data)
+
+    def measure_rendered(
+        self, frame: Future[Frame], rng: np.random.Generator | None = None
+    ) -> TagDetection:
+        """What :meth:`measure` gives for the state a submitted frame was rendered from.
+
+        The generator is drawn exactly as :meth:`measure` draws it (the drop decision,
+        then the noise), so measuring submitted frames in turn gives the measurements of
+        :meth:`measure`, bit for bit; a dropped frame was rendered for nothing.
+
+        Args:
+            frame: The future :meth:`submit` returned.
+            rng: Source of randomness; may be None only for an ideal noise config.
+        """
+        self._frame = None
+        if draw_dropped(self.noise, rng):
+            return self._dropped()
+        return self._detect(*frame.result(), rng)
+
+    def _dropped(self) -> TagDetection:
+        if self.tracker is not None:
+            self.tracker.skip()
+        return TagDetection.empty("dropped", self.detector.options.tag_id, "frame dropped")
+
+    def _detect(
+        self, rgb: np.ndarray, depth: ZBufferDepth, rng: np.random.Generator | None
+    ) -> TagDetection:
+        """Detect the tag in a frame (kept as :attr:`last_frame`) and add noise."""
         self._frame = (rgb, depth)
         K = self.renderer.intrinsics
         if self.tracker is not None:
@@ -132,99 +155,6 @@ class RenderedFeatureSource:
         else:
             det = self.detector.detect(rgb, depth, K)
         return apply_noise(det, self.noise, rng)
-
-    def submit(
-        self, data: mujoco.MjData, rng: np.random.Generator | None = None
-    ) -> PendingMeasurement:
-        """Start a measurement like :meth:`measure` and return before the frame is drawn.
-
-        What :meth:`measure` draws from ``rng`` it draws in the same order: the drop
-        decision now, the noise when :meth:`PendingMeasurement.result` is called; so
-        collecting each measurement before submitting the next gives exactly the
-        measurements of calling :meth:`measure` in turn. The scene is taken from ``data``
-        now (it may change at once); rendering and detection run on the renderer's GL
-        thread (the tracker is only touched there while a frame is in flight).
-
-        Args:
-            data: Forwarded simulator state.
-            rng: Source of randomness; may be None only for an ideal noise config.
-        """
-        tag_id = self.detector.options.tag_id
-        self._frame = None
-        if self._pending is not None:
-            self._pending.wait()  # the tracker is the GL thread's until then
-            self._pending = None
-        if draw_dropped(self.noise, rng):
-            if self.tracker is not None:
-                self.tracker.skip()
-            dropped = TagDetection.empty("dropped", tag_id, "frame dropped")
-            return PendingMeasurement(self, None, rng, dropped)
-        K = self.renderer.intrinsics
-        tracker = self.tracker
-
-        def detect(rgb: np.ndarray, depth: ZBufferDepth) -> _Detected:
-            if tracker is not None:
-                return rgb, depth, tracker.detect(rgb, depth, K)
-            return rgb, depth, self.detector.detect(rgb, depth, K)
-
-        pending = PendingMeasurement(self, self.renderer.submit_lazy(data, detect), rng, None)
-        self._pending = pending
-        return pending
-
-
-#: A frame and its raw detection (before noise).
-_Detected = tuple[np.ndarray, ZBufferDepth, TagDetection]
-
-
-class PendingMeasurement:
-    """A rendered measurement in flight (see :meth:`RenderedFeatureSource.submit`).
-
-    Args:
-        source: The source that submitted it.
-        future: The frame and its raw detection, or None for a dropped frame.
-        rng: The generator the noise is drawn from at :meth:`result`.
-        detection: The final measurement when there is nothing to wait for (dropped).
-    """
-
-    def __init__(
-        self,
-        source: RenderedFeatureSource,
-        future: Future[_Detected] | None,
-        rng: np.random.Generator | None,
-        detection: TagDetection | None,
-    ) -> None:
-        self._source = source
-        self._future = future
-        self._rng = rng
-        self._detection = detection
-
-    def done(self) -> bool:
-        """Whether the frame and its detection are ready."""
-        return self._future is None or self._future.done()
-
-    def frame(self) -> tuple[np.ndarray, ZBufferDepth] | None:
-        """``(rgb, depth)`` of the frame, waiting for it (None for a dropped frame, and
-        once collected: the source then holds it as its ``last_frame``)."""
-        if self._future is None:
-            return None
-        rgb, depth, _ = self._future.result()
-        return rgb, depth
-
-    def wait(self) -> None:
-        """Wait until the frame is done (or failed), without collecting it."""
-        if self._future is not None:
-            wait([self._future])
-
-    def result(self) -> TagDetection:
-        """The measurement, noise added on the first call (waits for the frame)."""
-        if self._detection is None:
-            rgb, depth, det = self._future.result()  # type: ignore[union-attr]
-            self._future = None  # holds the frame no longer (the source does, as its last)
-            if self._source._pending is self:
-                self._source._frame = (rgb, depth)
-                self._source._pending = None
-            self._detection = apply_noise(det, self._source.noise, self._rng)
-        return self._detection
 
 
 class OracleFeatureSource:
