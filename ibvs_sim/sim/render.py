@@ -11,7 +11,9 @@ import atexit
 import contextlib
 import os
 import weakref
+from collections.abc import Callable
 from concurrent.futures import Future, wait
+from typing import TypeVar
 
 import mujoco
 import numpy as np
@@ -31,6 +33,7 @@ _GL_PID: int | None = None
 #: GL objects a forked child inherited: kept alive, never freed (their owner is the parent).
 _INHERITED: list[object] = []
 
+T = TypeVar("T")
 #: Renderers with a live context, closed at exit while their GL threads still run.
 _LIVE: weakref.WeakSet[RgbdRenderer] = weakref.WeakSet()
 
@@ -210,6 +213,18 @@ class RgbdRenderer:
         """
         self._prepare(data)
         return self._worker.call(self._render_lazy_gl)  # type: ignore[union-attr]
+
+    def call(self, fn: Callable[[], T]) -> T:
+        """Run ``fn()`` on this renderer's GL thread (creating the context first if need
+        be) and return its result: this renderer's calls inside ``fn`` then run directly,
+        without a hand-over between threads each."""
+        if self._closed:
+            raise RuntimeError("renderer is closed")
+        if self._ctx is None:
+            self._open_context()
+        elif self._pid != os.getpid():
+            raise RenderBackendError(FORK_HELP)
+        return self._worker.call(fn)  # type: ignore[union-attr]
 
     def submit(self, data: mujoco.MjData) -> Future[tuple[NDArray[np.uint8], ZBufferDepth]]:
         """Start rendering ``data`` and return at once (the frame renders on the GL thread).

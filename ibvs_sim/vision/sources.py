@@ -109,6 +109,10 @@ class RenderedFeatureSource:
             data: Forwarded simulator state.
             rng: Source of randomness; may be None only for an ideal noise config.
         """
+        # On the renderer's thread, where its lazy depth reads need no hand-over.
+        return self.renderer.call(lambda: self._measure(data, rng))
+
+    def _measure(self, data: mujoco.MjData, rng: np.random.Generator | None) -> TagDetection:
         # Let go of the last frame first: a frame nothing else holds needs no full
         # read-back of its depth when the next one is drawn.
         self._frame = None
