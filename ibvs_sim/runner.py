@@ -333,9 +333,10 @@ class ServoLoop:
         desired = sc.desired_px
         rec: dict[str, list] = {k: [] for k in _FIELDS}
         self.reset()
-        if self.renderer is not None:
-            self.renderer.open()  # a one-off cost, outside the loop's wall time
         ahead = self._renders_ahead(on_step)
+        if self.renderer is not None:
+            # a one-off cost, outside the loop's wall time; a GL thread to render ahead on
+            self.renderer.open(threaded=ahead)
         observe = self._observe_ahead if ahead else self.observe
         wall0 = time.perf_counter()
         try:

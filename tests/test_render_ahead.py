@@ -112,6 +112,17 @@ def test_after_a_run_the_last_frame_is_the_sequential_runs_last_frame() -> None:
     assert np.isfinite(frames[True][1]).mean() > 0.5  # a real depth image
 
 
+def test_a_sequential_run_renders_in_the_loops_own_thread() -> None:
+    with ServoLoop(_scenario(1), "fampc") as loop:
+        loop.render_ahead = False
+        loop.run(0.2)
+        assert loop.renderer.gl_thread_id == threading.get_ident()  # type: ignore[union-attr]
+        # a renderer opened without a thread still renders ahead, one frame at a time
+        loop.render_ahead = True
+        ahead = loop.run(1.0)
+    _assert_same(ahead, _run(_scenario(1), False, 1.0)[0])
+
+
 def test_a_step_hook_keeps_the_sequential_path() -> None:
     with ServoLoop(_scenario(1), "fampc") as loop:
         assert loop._renders_ahead(None)
@@ -121,7 +132,7 @@ def test_a_step_hook_keeps_the_sequential_path() -> None:
 def test_close_with_a_frame_in_flight_finishes_it_and_frees_the_context() -> None:
     before = RgbdRenderer.live_contexts
     loop = ServoLoop(_scenario(1, drop=0.0), "fampc")
-    loop.renderer.open()  # type: ignore[union-attr]
+    loop.renderer.open(threaded=True)  # type: ignore[union-attr]
     frame = loop.source.submit(loop.data)  # type: ignore[union-attr]
     loop._inflight = frame
     gl = loop.renderer.gl_thread_id  # type: ignore[union-attr]

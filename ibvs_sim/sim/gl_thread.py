@@ -21,7 +21,7 @@ from collections.abc import Callable
 from concurrent.futures import Future
 from typing import Any, TypeVar
 
-__all__ = ["GLThread"]
+__all__ = ["GLThread", "run_now"]
 
 T = TypeVar("T")
 
@@ -84,6 +84,13 @@ class GLThread:
                 return
             _run(*job)
             del job  # hold no result (a frame) between jobs
+
+
+def run_now(fn: Callable[[], T]) -> Future[T]:
+    """Run ``fn()`` in the calling thread into a done future (a stand-in for a thread)."""
+    fut: Future[T] = Future()
+    _run(fut, fn)
+    return fut
 
 
 def _run(fut: Future[Any], fn: Callable[[], Any]) -> None:

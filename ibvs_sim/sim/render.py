@@ -10,6 +10,7 @@ from __future__ import annotations
 import atexit
 import contextlib
 import os
+import threading
 import weakref
 from collections.abc import Callable
 from concurrent.futures import Future, wait
@@ -23,7 +24,7 @@ from ibvs_sim.camera import Intrinsics
 from ibvs_sim.errors import ConfigError, RenderBackendError
 from ibvs_sim.frames import T_world_cv_from_mjcam
 from ibvs_sim.sim.backend import GL_HELP, create_gl_context
-from ibvs_sim.sim.gl_thread import GLThread
+from ibvs_sim.sim.gl_thread import GLThread, run_now
 from ibvs_sim.sim.zbuffer import Box, ZBufferDepth, ZReader
 
 __all__ = ["FORK_HELP", "RgbdRenderer", "ZBufferDepth", "intrinsics_from_model"]
@@ -34,7 +35,7 @@ _GL_PID: int | None = None
 _INHERITED: list[object] = []
 
 T = TypeVar("T")
-#: Renderers with a live context, closed at exit while their GL threads still run.
+#: Renderers with a GL thread, closed at exit while their threads still run.
 _LIVE: weakref.WeakSet[RgbdRenderer] = weakref.WeakSet()
 
 FORK_HELP = (
@@ -80,7 +81,9 @@ class RgbdRenderer:
     """Renders one MuJoCo camera to RGB and metric depth in a single GL pass.
 
     The GL context is created at the first :meth:`render`, in the process that renders
-    (so objects that own a renderer can be built in a parent that forks workers).
+    (so objects that own a renderer can be built in a parent that forks workers), current
+    in the calling thread, or on a thread of the renderer's own (``open(threaded=True)``)
+    that then makes every GL call, so that frames can render while the caller works.
 
     Args:
         model: Compiled model; its offscreen buffer must be at least the camera's resolution.
@@ -108,6 +111,7 @@ class RgbdRenderer:
         #: flight there (see :meth:`submit`).
         self._worker: GLThread | None = None
         self._inflight: Future[object] | None = None
+        self._gl_thread_id: int | None = None
         from mujoco import gl_context
 
         if getattr(gl_context, "GLContext", None) is None:
@@ -131,16 +135,23 @@ class RgbdRenderer:
     @property
     def gl_thread_id(self) -> int | None:
         """Id of the thread that runs this renderer's GL calls (None before the context)."""
-        return None if self._worker is None else self._worker.ident
+        return self._gl_thread_id
 
-    def open(self) -> None:
+    def open(self, threaded: bool = False) -> None:
         """Create the GL context now, in this process, if it does not exist yet (the
-        first :meth:`render` would; a timed loop opens it before it starts its clock)."""
-        if self._ctx is None:
-            self._open_context()
+        first :meth:`render` would; a timed loop opens it before it starts its clock).
 
-    def _open_context(self) -> None:
-        """Create the GL context, in the process that renders, on this renderer's thread.
+        Args:
+            threaded: Make the context on a thread of this renderer's own that then runs
+                all its GL calls, so that :meth:`submit` renders while the caller works
+                (each call then hands over to that thread: about 0.1 ms). Otherwise the
+                context is current in the calling thread, which must make every call.
+        """
+        if self._ctx is None:
+            self._open_context(threaded)
+
+    def _open_context(self, threaded: bool = False) -> None:
+        """Create the GL context, in the process that renders (see :meth:`open`).
 
         Deferred to the first frame so that building a renderer (or a loop, or an
         environment that owns one) touches no GL state: a process may build one and then
@@ -149,14 +160,19 @@ class RgbdRenderer:
         if _GL_PID is not None and os.getpid() != _GL_PID:
             self.close()
             raise RenderBackendError(FORK_HELP)
-        worker = GLThread(f"gl-{self.camera_name}")
-        try:
-            worker.call(self._open_gl)
-        except BaseException:
-            worker.stop()
-            raise
-        self._worker = worker
-        _LIVE.add(self)
+        if threaded:
+            worker = GLThread(f"gl-{self.camera_name}")
+            try:
+                worker.call(self._open_gl)
+            except BaseException:
+                worker.stop()
+                raise
+            self._worker = worker
+            self._gl_thread_id = worker.ident
+            _LIVE.add(self)
+        else:
+            self._open_gl()
+            self._gl_thread_id = threading.get_ident()
         model = self.model
         self._scene = mujoco.MjvScene(model, maxgeom=2000)
         self._scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
@@ -192,7 +208,7 @@ class RgbdRenderer:
             ``(rgb, depth)``: uint8 (H, W, 3) and float32 (H, W) metres, top row first.
         """
         self._prepare(data)
-        return self._worker.call(self._render_gl)  # type: ignore[union-attr]
+        return self._on_gl(self._render_gl)
 
     def _render_gl(self) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
         self._draw_gl(self._rect)
@@ -212,22 +228,23 @@ class RgbdRenderer:
             same metric depths as :meth:`render` (``depth[v, u]``, ``depth.full()``).
         """
         self._prepare(data)
-        return self._worker.call(self._render_lazy_gl)  # type: ignore[union-attr]
+        return self._on_gl(self._render_lazy_gl)
 
     def call(self, fn: Callable[[], T]) -> T:
-        """Run ``fn()`` on this renderer's GL thread (creating the context first if need
-        be) and return its result: this renderer's calls inside ``fn`` then run directly,
-        without a hand-over between threads each."""
+        """Run ``fn()`` where this renderer's context is current (on its GL thread, if it
+        was opened ``threaded``; the context is created first if need be) and return its
+        result: this renderer's calls inside ``fn`` then need no hand-over each."""
         if self._closed:
             raise RuntimeError("renderer is closed")
         if self._ctx is None:
             self._open_context()
         elif self._pid != os.getpid():
             raise RenderBackendError(FORK_HELP)
-        return self._worker.call(fn)  # type: ignore[union-attr]
+        return self._on_gl(fn)
 
     def submit(self, data: mujoco.MjData) -> Future[tuple[NDArray[np.uint8], ZBufferDepth]]:
-        """Start rendering ``data`` and return at once (the frame renders on the GL thread).
+        """Start rendering ``data`` and return at once: the frame renders on the GL thread
+        (opened ``threaded``; otherwise it is rendered now and the future is done).
 
         The scene is taken from ``data`` now, in the calling thread, so ``data`` may change
         as soon as this returns. The frame's whole z-buffer is read back with its RGB (a
@@ -239,9 +256,16 @@ class RgbdRenderer:
             A future of ``(rgb, depth)`` as :meth:`render_lazy` gives them.
         """
         self._prepare(data)
-        fut = self._worker.submit(self._render_detached_gl)  # type: ignore[union-attr]
+        if self._worker is None:  # no thread to render on: rendered now
+            return run_now(self._render_detached_gl)
+        fut = self._worker.submit(self._render_detached_gl)
         self._inflight = fut
         return fut
+
+    def _on_gl(self, fn: Callable[[], T]) -> T:
+        """Run ``fn()`` where this renderer's context is current."""
+        worker = self._worker
+        return fn() if worker is None else worker.call(fn)
 
     def _render_detached_gl(self) -> tuple[NDArray[np.uint8], ZBufferDepth]:
         self._draw_gl(self._rect)
@@ -276,8 +300,7 @@ class RgbdRenderer:
         """The window-depth buffer of ``box`` of the frame last drawn, bottom row first."""
         if self._pid != os.getpid():
             raise RenderBackendError(FORK_HELP)
-        worker = self._worker
-        if worker is None or self._ctx is None or self._gl is None:
+        if self._ctx is None or self._gl is None:
             # close() reads pending frames first
             raise RuntimeError("renderer is closed")
 
@@ -289,7 +312,7 @@ class RgbdRenderer:
             mujoco.mjr_readPixels(None, out, rect, self._ctx)
             return out
 
-        return worker.call(read)
+        return self._on_gl(read)
 
     def _detach_pending(self) -> None:
         """Read back in full the last lazy frame's depth if anything still holds it."""
@@ -321,7 +344,7 @@ class RgbdRenderer:
             return np.flipud(rgb).copy()
 
         self._prepare(data)
-        return self._worker.call(draw)  # type: ignore[union-attr]
+        return self._on_gl(draw)
 
     def _prepare(self, data: mujoco.MjData) -> None:
         """The caller's part of a frame: checks, the context, and the scene of ``data``
@@ -333,7 +356,7 @@ class RgbdRenderer:
         elif self._pid != os.getpid():  # a context inherited through fork is unusable
             raise RenderBackendError(FORK_HELP)
         fut, self._inflight = self._inflight, None
-        if fut is not None and not self._worker.on_thread():  # type: ignore[union-attr]
+        if fut is not None and self._worker is not None and not self._worker.on_thread():
             wait([fut])
         mujoco.mjv_updateScene(
             self.model, data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene
@@ -364,6 +387,7 @@ class RgbdRenderer:
             return
         worker = self._worker
         if worker is None:
+            self._close_gl()
             return
         try:
             worker.call(self._close_gl)
