@@ -463,11 +463,17 @@ def run_scenario(
     progress: ProgressFn | None = None,
     target_motion: TargetMotion | None = None,
     on_step: StepHook | None = None,
+    render_ahead: bool = True,
 ) -> Trajectory:
-    """Build the loop, run it, free it: one episode."""
+    """Build the loop, run it, free it: one episode.
+
+    ``render_ahead``: see :attr:`ServoLoop.render_ahead` (the same trajectory either way;
+    rendering ahead is faster where a core is free, and costs a little more CPU time).
+    """
     with ServoLoop(
         scenario, controller, oracle=oracle, seed=seed, target_motion=target_motion
     ) as loop:
+        loop.render_ahead = render_ahead
         return loop.run(duration_s, progress, on_step)
 
 

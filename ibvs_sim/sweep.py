@@ -198,8 +198,15 @@ def run_episode(ep: Episode) -> dict[str, Any]:
         )
         row["initial_px"] = start.initial_px.reshape(-1).tolist()
         row["initial_error_px"] = float(mean_pixel_error(start.initial_px[None], sc.desired_px)[0])
+        # one worker per core by default keeps the cores busy: rendering ahead would only
+        # add CPU time
         tr = run_scenario(
-            start, ep.controller, oracle=ep.oracle, seed=ep.noise_seed, duration_s=ep.duration_s
+            start,
+            ep.controller,
+            oracle=ep.oracle,
+            seed=ep.noise_seed,
+            duration_s=ep.duration_s,
+            render_ahead=False,
         )
     except IbvsSimError as exc:
         row["error"] = str(exc)
