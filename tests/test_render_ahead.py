@@ -10,6 +10,7 @@ must give the same trajectory, bit for bit, and leave the generator in the same 
 from __future__ import annotations
 
 import dataclasses
+import gc
 import threading
 
 import mujoco
@@ -18,7 +19,9 @@ import pytest
 
 from ibvs_sim.runner import ServoLoop
 from ibvs_sim.scenario import Scenario, load_scenario
+from ibvs_sim.sim import render as render_module
 from ibvs_sim.sim.render import RgbdRenderer
+from ibvs_sim.sim.scene import CAMERA
 from ibvs_sim.trajectory import STEP_FIELDS, Trajectory
 from ibvs_sim.vision.tracking import TagTracker
 
@@ -166,3 +169,35 @@ def test_a_wrapped_measure_keeps_the_sequential_path() -> None:
         measure = loop.source.measure
         loop.source.measure = lambda data, rng=None: measure(data, rng)  # type: ignore[method-assign]
         assert not loop._renders_ahead()
+
+
+def test_a_renderer_collected_on_another_renderers_gl_thread_spares_that_context() -> None:
+    sc = _scenario(1)
+    with ServoLoop(sc, "fampc") as loop:
+        loop.renderer.open(threaded=True)  # type: ignore[union-attr]
+        threaded = loop.renderer
+        before = threaded.render(loop.data)[0]  # type: ignore[union-attr]
+        count = RgbdRenderer.live_contexts
+        direct = RgbdRenderer(loop.model, "overview" if _has_camera(loop.model) else CAMERA)
+        direct.render(loop.data)  # its context is current in this thread
+        assert RgbdRenderer.live_contexts == count + 1
+        ref = [direct]
+        del direct
+        # the last reference goes, and the renderer is closed, on the other GL thread
+        threaded.call(lambda: ref.clear())  # type: ignore[union-attr]
+        gc.collect()
+        after = threaded.render(loop.data)[0]  # type: ignore[union-attr]
+        assert np.array_equal(before, after)  # the threaded renderer's GL objects are intact
+        assert RgbdRenderer.live_contexts == count
+        # freed by its own thread at this thread's next GL call of a direct renderer
+        with RgbdRenderer(loop.model, CAMERA) as other:
+            other.render(loop.data)
+        assert not [d for d in render_module._DEFERRED if d[0] == threading.get_ident()]
+
+
+def _has_camera(model: mujoco.MjModel) -> bool:
+    try:
+        model.camera("overview")
+    except KeyError:
+        return False
+    return True

@@ -14,7 +14,7 @@ import threading
 import weakref
 from collections.abc import Callable
 from concurrent.futures import Future, wait
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import mujoco
 import numpy as np
@@ -35,6 +35,8 @@ _GL_PID: int | None = None
 _INHERITED: list[object] = []
 
 T = TypeVar("T")
+#: Contexts closed in a thread they are not current in: (owning thread id, GL, MjrContext).
+_DEFERRED: list[tuple[int, Any, Any]] = []
 #: Renderers with a GL thread, closed at exit while their threads still run.
 _LIVE: weakref.WeakSet[RgbdRenderer] = weakref.WeakSet()
 
@@ -51,6 +53,21 @@ def _close_live_renderers() -> None:
     for renderer in list(_LIVE):
         with contextlib.suppress(Exception):
             renderer.close()
+    _free_deferred()
+
+
+def _free_deferred() -> None:
+    """Free the contexts closed in a thread other than theirs that this thread owns."""
+    me = threading.get_ident()
+    mine = [item for item in _DEFERRED if item[0] == me]
+    for item in mine:
+        _DEFERRED.remove(item)
+        _, gl, ctx = item
+        with contextlib.suppress(Exception):
+            gl.make_current()
+            if ctx is not None:
+                ctx.free()
+            gl.free()
 
 
 def intrinsics_from_model(model: mujoco.MjModel, camera: str) -> Intrinsics:
@@ -265,7 +282,11 @@ class RgbdRenderer:
     def _on_gl(self, fn: Callable[[], T]) -> T:
         """Run ``fn()`` where this renderer's context is current."""
         worker = self._worker
-        return fn() if worker is None else worker.call(fn)
+        if worker is not None:
+            return worker.call(fn)
+        if _DEFERRED:
+            _free_deferred()
+        return fn()
 
     def _render_detached_gl(self) -> tuple[NDArray[np.uint8], ZBufferDepth]:
         self._draw_gl(self._rect)
@@ -387,6 +408,15 @@ class RgbdRenderer:
             return
         worker = self._worker
         if worker is None:
+            owner = self._gl_thread_id
+            if owner is not None and owner != threading.get_ident() and self._gl is not None:
+                # e.g. collected in another renderer's GL thread, where another context is
+                # current: freed by the thread that owns it, at its next GL call
+                _DEFERRED.append((owner, self._gl, self._ctx))
+                if self._ctx is not None:
+                    RgbdRenderer.live_contexts -= 1
+                self._gl = self._ctx = None
+                return
             self._close_gl()
             return
         try:
