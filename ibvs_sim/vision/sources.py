@@ -17,6 +17,7 @@ image resolution (a tag too small to decode) and depth-sensor failures.
 from __future__ import annotations
 
 import dataclasses
+from concurrent.futures import Future
 from typing import Protocol, runtime_checkable
 
 import mujoco
@@ -30,6 +31,9 @@ from ibvs_sim.vision.detector import DetectorOptions, TagDetector
 from ibvs_sim.vision.noise import NoiseConfig, apply_noise, draw_dropped
 from ibvs_sim.vision.result import TagDetection
 from ibvs_sim.vision.tracking import TagTracker
+
+#: A rendered frame: RGB uint8 (H, W, 3) and its depth, top row first.
+Frame = tuple[np.ndarray, ZBufferDepth]
 
 
 @runtime_checkable
@@ -105,15 +109,49 @@ class RenderedFeatureSource:
             data: Forwarded simulator state.
             rng: Source of randomness; may be None only for an ideal noise config.
         """
-        tag_id = self.detector.options.tag_id
+        # On the renderer's thread, where its lazy depth reads need no hand-over.
+        return self.renderer.call(lambda: self._measure(data, rng))
+
+    def _measure(self, data: mujoco.MjData, rng: np.random.Generator | None) -> TagDetection:
         # Let go of the last frame first: a frame nothing else holds needs no full
         # read-back of its depth when the next one is drawn.
         self._frame = None
         if draw_dropped(self.noise, rng):
-            if self.tracker is not None:
-                self.tracker.skip()
-            return TagDetection.empty("dropped", tag_id, "frame dropped")
-        rgb, depth = self.renderer.render_lazy(data)
+            return self._dropped()
+        return self._detect(*self.renderer.render_lazy(data), rng)
+
+    def submit(self, data: mujoco.MjData) -> Future[Frame]:
+        """Start rendering the camera for ``data`` (see :meth:`RgbdRenderer.submit`);
+        :meth:`measure_rendered` turns the frame into the measurement."""
+        return self.renderer.submit(data)
+
+    def measure_rendered(
+        self, frame: Future[Frame], rng: np.random.Generator | None = None
+    ) -> TagDetection:
+        """What :meth:`measure` gives for the state a submitted frame was rendered from.
+
+        The generator is drawn exactly as :meth:`measure` draws it (the drop decision,
+        then the noise), so measuring submitted frames in turn gives the measurements of
+        :meth:`measure`, bit for bit; a dropped frame was rendered for nothing.
+
+        Args:
+            frame: The future :meth:`submit` returned.
+            rng: Source of randomness; may be None only for an ideal noise config.
+        """
+        self._frame = None
+        if draw_dropped(self.noise, rng):
+            return self._dropped()
+        return self._detect(*frame.result(), rng)
+
+    def _dropped(self) -> TagDetection:
+        if self.tracker is not None:
+            self.tracker.skip()
+        return TagDetection.empty("dropped", self.detector.options.tag_id, "frame dropped")
+
+    def _detect(
+        self, rgb: np.ndarray, depth: ZBufferDepth, rng: np.random.Generator | None
+    ) -> TagDetection:
+        """Detect the tag in a frame (kept as :attr:`last_frame`) and add noise."""
         self._frame = (rgb, depth)
         K = self.renderer.intrinsics
         if self.tracker is not None:
