@@ -37,7 +37,8 @@ _INHERITED: list[object] = []
 T = TypeVar("T")
 #: Contexts closed in a thread they are not current in: (owning thread id, GL, MjrContext).
 _DEFERRED: list[tuple[int, Any, Any]] = []
-#: Renderers with a GL thread, closed at exit while their threads still run.
+#: Renderers with a GL context, closed at exit: while GL threads still run, and before the
+#: interpreter's teardown, where a finalizer could free a context after its GL library.
 _LIVE: weakref.WeakSet[RgbdRenderer] = weakref.WeakSet()
 
 FORK_HELP = (
@@ -186,10 +187,10 @@ class RgbdRenderer:
                 raise
             self._worker = worker
             self._gl_thread_id = worker.ident
-            _LIVE.add(self)
         else:
             self._open_gl()
             self._gl_thread_id = threading.get_ident()
+        _LIVE.add(self)
         model = self.model
         self._scene = mujoco.MjvScene(model, maxgeom=2000)
         self._scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0

@@ -204,6 +204,16 @@ class AprilTag3Finder:
             decode_sharpening=0.25,
         )
 
+    def __del__(self) -> None:
+        # pupil_apriltags' Detector.__del__ frees its tag families before the detector,
+        # whose destructor then reads them again (a use after free: heap corruption or a
+        # crash, at random). Detaching the families first leaves it nothing to read.
+        det = getattr(self, "_detector", None)
+        try:  # noqa: SIM105 (at interpreter shutdown contextlib may be gone)
+            det.libc.apriltag_detector_clear_families(det.tag_detector_ptr)
+        except Exception:
+            pass
+
     def find(self, gray: NDArray[np.uint8]) -> tuple[NDArray[np.float64], NDArray] | None:
         """Corners (4, 2) in AprilTag's order (BL, BR, TR, TL), OpenCV pixel convention."""
         found = [
