@@ -206,8 +206,9 @@ class AprilTag3Finder:
 
     def __del__(self) -> None:
         # pupil_apriltags' Detector.__del__ frees its tag families before the detector,
-        # whose destructor then reads them again (a use after free: heap corruption or a
-        # crash, at random). Detaching the families first leaves it nothing to read.
+        # whose destructor then reads them again (quick_decode_uninit: a use after free,
+        # heap corruption or a crash at random; pupil-labs/apriltags issues 34 and 46).
+        # Detaching the families first leaves it nothing to read.
         det = getattr(self, "_detector", None)
         try:  # noqa: SIM105 (at interpreter shutdown contextlib may be gone)
             det.libc.apriltag_detector_clear_families(det.tag_detector_ptr)
