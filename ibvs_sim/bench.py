@@ -362,14 +362,7 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--n", type=cli_args.positive_int, default=5000, help="solves per controller (default 5000)"
     )
-    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    p.add_argument(
-        "--plots",
-        type=cli_args.output_dir,
-        default=None,
-        metavar="DIR",
-        help="write the Fig. 14 analogue",
-    )
+    cli_args.add_json_and_plots(p, "write the Fig. 14 analogue")
     p.add_argument(
         "--save",
         type=cli_args.output_npz,

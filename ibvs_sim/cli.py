@@ -198,14 +198,7 @@ def _add_episode_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--duration", type=cli_args.positive_float, default=None, help="simulated seconds"
     )
-    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    p.add_argument(
-        "--plots",
-        type=cli_args.output_dir,
-        default=None,
-        metavar="DIR",
-        help="write PNG figures into DIR",
-    )
+    cli_args.add_json_and_plots(p, "write PNG figures into DIR")
     p.add_argument(
         "--record",
         type=cli_args.output_rrd,

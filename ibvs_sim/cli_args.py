@@ -123,3 +123,18 @@ def output_npz(value: str) -> str:
 def output_rrd(value: str) -> str:
     """An ``.rrd`` recording to write (see :func:`output_file`)."""
     return _output_file(value, ".rrd")
+
+
+def add_output_dir(parser: argparse.ArgumentParser, flag: str, help: str) -> None:
+    """An optional output folder ``flag DIR`` (checked by :func:`output_dir` before work)."""
+    parser.add_argument(flag, type=output_dir, default=None, metavar="DIR", help=help)
+
+
+def add_json_and_plots(
+    parser: argparse.ArgumentParser,
+    plots_help: str,
+    json_help: str = "print one JSON object on stdout",
+) -> None:
+    """The ``--json`` switch and the ``--plots DIR`` folder most commands take."""
+    parser.add_argument("--json", action="store_true", help=json_help)
+    add_output_dir(parser, "--plots", plots_help)

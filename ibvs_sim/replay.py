@@ -380,13 +380,8 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--summary", action="store_true", help="print the metrics computed from the recording"
     )
-    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    p.add_argument(
-        "--plots",
-        type=cli_args.output_dir,
-        default=None,
-        metavar="DIR",
-        help="redraw the run's figures",
+    cli_args.add_json_and_plots(
+        p, "redraw the run's figures", json_help="print the summary as one JSON object"
     )
     p.add_argument(
         "--video",

@@ -222,14 +222,7 @@ def register(subparsers: Any) -> None:
         default=None,
         help="start of the tracking window, s (default: when the target starts to move)",
     )
-    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    p.add_argument(
-        "--plots",
-        type=cli_args.output_dir,
-        default=None,
-        metavar="DIR",
-        help="write PNG figures into DIR",
-    )
+    cli_args.add_json_and_plots(p, "write PNG figures into DIR")
     p.set_defaults(func=_cmd_track)
 
 

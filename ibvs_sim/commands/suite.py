@@ -52,27 +52,10 @@ def register(subparsers: Any) -> None:
         metavar="N",
         help="run tasks in a pool of N processes (default: one after another here)",
     )
-    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    p.add_argument(
-        "--plots",
-        type=cli_args.output_dir,
-        default=None,
-        metavar="DIR",
-        help="run figures into DIR/TASK/C/",
-    )
-    p.add_argument(
-        "--save",
-        type=cli_args.output_dir,
-        default=None,
-        metavar="DIR",
-        help="trajectories into DIR/TASK__C.npz",
-    )
-    p.add_argument(
-        "--video",
-        type=cli_args.output_dir,
-        default=None,
-        metavar="DIR",
-        help="one video per run into DIR/TASK__C.mp4 (wrist and overview views)",
+    cli_args.add_json_and_plots(p, "run figures into DIR/TASK/C/")
+    cli_args.add_output_dir(p, "--save", "trajectories into DIR/TASK__C.npz")
+    cli_args.add_output_dir(
+        p, "--video", "one video per run into DIR/TASK__C.mp4 (wrist and overview views)"
     )
     p.set_defaults(func=_cmd_suite)
 

@@ -42,13 +42,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="ADDRESS",
         help="use a running Dask cluster, e.g. tcp://10.0.0.1:8786",
     )
-    p.add_argument(
-        "--out",
-        type=cli_args.output_dir,
-        default=None,
-        metavar="DIR",
-        help="results folder (default: sweep_<name>)",
-    )
+    cli_args.add_output_dir(p, "--out", "results folder (default: sweep_<name>)")
     p.add_argument("--no-plots", action="store_true", help="do not write the summary figures")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=_cmd_sweep)

@@ -39,14 +39,7 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "scenario", nargs="?", default="test1", help="built-in name or TOML path (default: test1)"
     )
-    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    p.add_argument(
-        "--plots",
-        type=cli_args.output_dir,
-        default=None,
-        metavar="DIR",
-        help="write PNG maps into DIR",
-    )
+    cli_args.add_json_and_plots(p, "write PNG maps into DIR")
     p.set_defaults(func=_cmd_workspace)
 
 
