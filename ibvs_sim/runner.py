@@ -269,7 +269,7 @@ class ServoLoop:
             manipulability_gradient=grad,
             manipulability_min=ik.manipulability_floor,
             manipulability_min_at_rest=min(ik.manipulability_threshold, ik.manipulability_floor),
-            joint_positions=self.servo.q,
+            joint_positions=q,
             position_limits=self.position_limits,
             jacobian_ahead=self.ik.jacobian_at(q_ahead)[:, self._dof],
             lookahead_s=self._lookahead_s,

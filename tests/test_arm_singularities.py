@@ -15,10 +15,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ibvs_sim.control import ControllerConfig
 from ibvs_sim.runner import ServoLoop
 from ibvs_sim.scenario import load_scenario
-from ibvs_sim.suite import builtin_suite_dir
+from ibvs_sim.suite import builtin_suite_dir, task_row
 from ibvs_sim.trajectory import Trajectory
 
 
@@ -33,19 +32,18 @@ def _run(task: str, **change: object) -> Trajectory:
         return loop.run()
 
 
-def _bound_ratios(tr: Trajectory) -> tuple[float, float]:
-    """Measured (acceleration, speed) as the largest ratio to their bounds (defaults)."""
-    m = tr.metrics()
-    c = ControllerConfig()
-    accel = max(m.max_linear_accel / c.a_lin_max, m.max_angular_accel / c.a_ang_max)
-    speed = max(m.max_linear_speed / c.v_max, m.max_angular_speed / c.w_max)
+def _bound_ratios(tr: Trajectory, task: str) -> tuple[float, float]:
+    """Measured (acceleration, speed) as the largest ratio to their bounds (the suite's)."""
+    row = task_row(tr, load_scenario(builtin_suite_dir() / f"{task}.toml"), task)
+    accel = max(row["accel_ratio_linear"], row["accel_ratio_angular"])
+    speed = max(row["speed_ratio_linear"], row["speed_ratio_angular"])
     return accel, speed
 
 
 @pytest.mark.parametrize("drift", [True, False])
 def test_drift_rows_keep_the_measured_acceleration_near_a_singularity(drift: bool) -> None:
     tr = _run("tilt_m120_25") if drift else _run("tilt_m120_25", jacobian_ahead=None)
-    accel, speed = _bound_ratios(tr)
+    accel, speed = _bound_ratios(tr, "tilt_m120_25")
     if drift:
         assert accel <= 1.15 and speed <= 1.02
     else:
@@ -64,7 +62,7 @@ def test_a_goal_below_the_full_floor_is_reached_with_the_speed_dependent_floor(
     if speed_floor:
         assert final < 1.0 and not tr.stalled
         assert float(tr.manipulability[-1]) < 0.0125  # the goal does lie below the full floor
-        accel, speed = _bound_ratios(tr)
+        accel, speed = _bound_ratios(tr, task)
         assert accel <= 1.15 and speed <= 1.02
     else:
         assert final > 1.0 and tr.stalled  # the full floor holds the arm short of the goal

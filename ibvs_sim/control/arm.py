@@ -386,7 +386,7 @@ def limiting_joint(
     changes ``du_max`` (6,) can make (the command's own size when None) of the least it
     admits (its floor at the speed of ``twist`` against ``twist_max``).
     """
-    K = arm.inverse()
+    K = arm._inverse
     qd = K @ np.asarray(twist, dtype=float)
     use = np.abs(qd) / (SPEED_MARGIN * arm.speed_limits)
     if arm.joint_positions is not None:
@@ -402,7 +402,7 @@ def limiting_joint(
     if use[i] >= tol:
         return i
     if arm.has_damper:
-        gK = arm.manipulability_gradient @ K
+        gK = arm._gK
         rate = float(gK @ np.asarray(twist, dtype=float))
         # within (1 - tol) of the rate change one period of velocity changes can make
         if du_max is None:

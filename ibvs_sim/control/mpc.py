@@ -258,6 +258,7 @@ class LinearMPC(Controller):
             Y0,
             np.broadcast_to(p_nom.reshape(1, -1), Y0.shape),
             0.5 * (c.alpha_low + c.alpha_high),
+            self._velocity_box(),
         )
         P0 = spa.csc_matrix((self._P[self._p_rows, self._p_cols], *self._p_ind), shape=(nz, nz))
         A0 = spa.csc_matrix((self._A[self._a_rows, self._a_cols], *self._a_ind), shape=(m, nz))
@@ -289,6 +290,7 @@ class LinearMPC(Controller):
         Y0: NDArray[np.float64],
         ref: NDArray[np.float64],
         alpha: float,
+        box: tuple[NDArray[np.float64], NDArray[np.float64]],
         arm_rows: tuple[NDArray[np.float64], ...] | None = None,
     ) -> NDArray[np.float64]:
         """Write this step's QP data into the dense work arrays; returns ``Phi D`` (ny Np, nu)."""
@@ -303,9 +305,7 @@ class LinearMPC(Controller):
         self._q[:nu] = (2.0 * w) * (Phis.T @ e0)
         self._A[:nyp, :nu] = Phis
         # Velocity bounds in z units: block 0 meets the velocity-change box directly.
-        up = self._u_prev
-        vlo = (-self._twist_max - up) / self._du_max
-        vhi = (self._twist_max - up) / self._du_max
+        vlo, vhi = box
         zlo = self._zlo
         zhi = self._zhi
         np.maximum(-1.0, vlo, out=zlo[:6])
@@ -339,10 +339,19 @@ class LinearMPC(Controller):
         self._A[:nyp, nu] = np.where(need_hi & ~need_lo, -1.0, 1.0)
         return Phis
 
+    def _velocity_box(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """This step's twist bounds as velocity changes in z units (6,) x 2 (unclipped to
+        the velocity-change box, which block 0 meets as well)."""
+        up = self._u_prev
+        return (-self._twist_max - up) / self._du_max, (self._twist_max - up) / self._du_max
+
     def _arm_rows(
-        self, arm: ArmState | None
+        self,
+        arm: ArmState | None,
+        box: tuple[NDArray[np.float64], NDArray[np.float64]],
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None:
-        """The joint-limit rows with the bounds the z box can reach, or None if none can."""
+        """The joint-limit rows with the bounds the z box can reach, or None if none can
+        (``box``: :meth:`_velocity_box`)."""
         if arm is None:
             return None
         if arm.n_joints != 6:
@@ -354,8 +363,8 @@ class LinearMPC(Controller):
         )
         # the z box of this step (as in _fill): a bound it cannot reach is dropped; over a
         # box of centre c and half-widths r a row reaches A c -/+ |A| r
-        zlo = np.maximum(-1.0, (-self._twist_max - up) / self._du_max)
-        zhi = np.minimum(1.0, (self._twist_max - up) / self._du_max)
+        zlo = np.maximum(-1.0, box[0])
+        zhi = np.minimum(1.0, box[1])
         centre = self._box_centre
         half = self._box_half
         centre[:6] = 0.5 * (zlo + zhi)
@@ -406,9 +415,10 @@ class LinearMPC(Controller):
         if self._solver_fault_active():
             self._restart_solver()
             return self._fallback(t0, INJECTED_FAILURE, G, Y0, alpha, S, M)
-        arm_rows = self._arm_rows(arm)
+        box = self._velocity_box()
+        arm_rows = self._arm_rows(arm, box)
         self._use_layout(arm_rows is not None)
-        Phis = self._fill(G, Y0, ref, alpha, arm_rows)
+        Phis = self._fill(G, Y0, ref, alpha, box, arm_rows)
         solver = self._solver
         solver.update(
             q=self._q,
