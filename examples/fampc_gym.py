@@ -18,7 +18,7 @@ import numpy as np
 
 import ibvs_sim  # noqa: F401  (selects the EGL backend)
 from ibvs_sim.control import make_controller
-from ibvs_sim.registration import ENV_ID, register_envs
+from ibvs_sim.gym.registration import ENV_ID, register_envs
 
 
 def run_episode(env: gym.Env, seed: int | None = None) -> dict[str, float]:

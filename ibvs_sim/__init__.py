@@ -16,6 +16,6 @@ __version__ = "0.1.0"
 
 __all__ = ["__version__"]
 
-from ibvs_sim.registration import register_envs as _register_envs
+from ibvs_sim.gym.registration import register_envs as _register_envs
 
 _register_envs()

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ibvs_sim.camera import PAPER_INTRINSICS
 from ibvs_sim.control import ControllerConfig, make_controller
 from ibvs_sim.control.arm import (
     DAMPER_TIME_S,
@@ -19,7 +18,8 @@ from ibvs_sim.control.arm import (
     lookahead_time,
     n_joint_rows,
 )
-from ibvs_sim.errors import ConfigError
+from ibvs_sim.core.camera import PAPER_INTRINSICS
+from ibvs_sim.core.errors import ConfigError
 
 CFG = ControllerConfig()
 TS = CFG.Ts

@@ -15,10 +15,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ibvs_sim.runner import ServoLoop
-from ibvs_sim.scenario import load_scenario
-from ibvs_sim.suite import builtin_suite_dir, task_row
-from ibvs_sim.trajectory import Trajectory
+from ibvs_sim.experiment.runner import ServoLoop
+from ibvs_sim.experiment.scenario import load_scenario
+from ibvs_sim.experiment.trajectory import Trajectory
+from ibvs_sim.studies.suite import builtin_suite_dir, task_row
 
 
 def _run(task: str, **change: object) -> Trajectory:

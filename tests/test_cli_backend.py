@@ -49,7 +49,7 @@ def test_pyopengl_version_is_named(record_property: pytest.RecordProperty) -> No
 def test_failed_renderer_leaves_nothing_for_the_finalizer(tmp_path: Path) -> None:
     """A renderer on a broken backend raises one error; nothing is printed at exit."""
     code = (
-        "from ibvs_sim.errors import RenderBackendError\n"
+        "from ibvs_sim.core.errors import RenderBackendError\n"
         "try:\n"
         "    from ibvs_sim.sim.render import RgbdRenderer\n"
         "    import mujoco\n"
@@ -81,7 +81,7 @@ def test_half_made_context_is_quiet(monkeypatch: pytest.MonkeyPatch) -> None:
     """A context class whose constructor fails before setting its handle stays quiet."""
     from mujoco import gl_context
 
-    from ibvs_sim.errors import RenderBackendError
+    from ibvs_sim.core.errors import RenderBackendError
     from ibvs_sim.sim import backend
 
     freed: list[object] = []

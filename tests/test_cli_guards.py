@@ -17,10 +17,10 @@ import pytest
 
 from ibvs_sim.cli import main
 from ibvs_sim.control import CONTROLLER_NAMES
-from ibvs_sim.recording import Recording
-from ibvs_sim.replay import read_recording
-from ibvs_sim.runner import ServoLoop
-from ibvs_sim.scenario import load_scenario
+from ibvs_sim.experiment.runner import ServoLoop
+from ibvs_sim.experiment.scenario import load_scenario
+from ibvs_sim.record.recording import Recording
+from ibvs_sim.record.replay import read_recording
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -32,17 +32,17 @@ def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
     def forbidden(*args: object, **kwargs: object) -> None:
         raise AssertionError("work started before the output path was checked")
 
-    import ibvs_sim.bench
-    import ibvs_sim.jobs
-    import ibvs_sim.runner
-    import ibvs_sim.snapshot
-    import ibvs_sim.sweep
+    import ibvs_sim.bench.controllers
+    import ibvs_sim.experiment.runner
+    import ibvs_sim.plots.snapshot
+    import ibvs_sim.studies.episode
+    import ibvs_sim.sweep.run
 
-    monkeypatch.setattr(ibvs_sim.runner.ServoLoop, "__init__", forbidden)
-    monkeypatch.setattr(ibvs_sim.jobs, "run_job", forbidden)
-    monkeypatch.setattr(ibvs_sim.bench, "run_bench", forbidden)
-    monkeypatch.setattr(ibvs_sim.snapshot, "render_snapshot", forbidden)
-    monkeypatch.setattr(ibvs_sim.sweep, "run_sweep", forbidden)
+    monkeypatch.setattr(ibvs_sim.experiment.runner.ServoLoop, "__init__", forbidden)
+    monkeypatch.setattr(ibvs_sim.studies.episode, "run_job", forbidden)
+    monkeypatch.setattr(ibvs_sim.bench.controllers, "run_bench", forbidden)
+    monkeypatch.setattr(ibvs_sim.plots.snapshot, "render_snapshot", forbidden)
+    monkeypatch.setattr(ibvs_sim.sweep.run, "run_sweep", forbidden)
 
 
 def _refused(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:

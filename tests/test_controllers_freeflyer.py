@@ -12,10 +12,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ibvs_sim.camera import PAPER_INTRINSICS
 from ibvs_sim.control import ControllerConfig, make_controller
-from ibvs_sim.frames import se3_exp
-from ibvs_sim.freeflyer import (
+from ibvs_sim.core.camera import PAPER_INTRINSICS
+from ibvs_sim.core.frames import se3_exp
+from ibvs_sim.core.tag_geometry import corners_in_tag
+from ibvs_sim.experiment.freeflyer import (
     DESIRED_FEATURES,
     TEST_INITIAL_FEATURES,
     FreeFlyerRun,
@@ -25,8 +26,7 @@ from ibvs_sim.freeflyer import (
     paper_scenario,
     simulate,
 )
-from ibvs_sim.metrics import violation_px
-from ibvs_sim.tag_geometry import corners_in_tag
+from ibvs_sim.experiment.metrics import violation_px
 
 CFG = ControllerConfig()
 TOL = 1e-9
@@ -149,7 +149,7 @@ def test_fampc_with_depth_propagation_converges() -> None:
 
 
 def test_tag_corner_order_and_validation() -> None:
-    from ibvs_sim.errors import ConfigError
+    from ibvs_sim.core.errors import ConfigError
 
     c = corners_in_tag(0.2)
     # p1..p4: bottom-right, top-right, top-left, bottom-left (+x right, +y up on the tag)

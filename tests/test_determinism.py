@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ibvs_sim.runner import run_scenario
-from ibvs_sim.scenario import load_scenario
+from ibvs_sim.experiment.runner import run_scenario
+from ibvs_sim.experiment.scenario import load_scenario
 
 ARRAYS = ("features", "depths", "twist_cmd", "twist_measured", "q", "qdot", "alpha")
 

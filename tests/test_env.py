@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from ibvs_sim.env import UR3ServoEnv
-from ibvs_sim.perturb import PoseNoise
-from ibvs_sim.registration import ENV_ID, register_envs
-from ibvs_sim.scenario import load_scenario
+from ibvs_sim.experiment.perturb import PoseNoise
+from ibvs_sim.experiment.scenario import load_scenario
+from ibvs_sim.gym.env import UR3ServoEnv
+from ibvs_sim.gym.registration import ENV_ID, register_envs
 
 register_envs()
 
@@ -56,10 +56,10 @@ def test_check_env_passes_without_warnings(kwargs: dict) -> None:
 
 def test_registration_does_not_import_mujoco() -> None:
     code = (
-        "import sys, ibvs_sim.registration as r; r.register_envs(); import gymnasium; "
+        "import sys, ibvs_sim.gym.registration as r; r.register_envs(); import gymnasium; "
         "assert 'mujoco' not in sys.modules, 'mujoco imported'; "
         "assert r.ENV_ID in gymnasium.registry; "
-        "assert gymnasium.spec(r.ENV_ID).entry_point == 'ibvs_sim.env:UR3ServoEnv'"
+        "assert gymnasium.spec(r.ENV_ID).entry_point == 'ibvs_sim.gym.env:UR3ServoEnv'"
     )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
 
@@ -209,8 +209,8 @@ import json, sys
 import gymnasium as gym
 import numpy as np
 import ibvs_sim
-from ibvs_sim.env import UR3ServoEnv
-from ibvs_sim.registration import ENV_ID
+from ibvs_sim.gym.env import UR3ServoEnv
+from ibvs_sim.gym.registration import ENV_ID
 
 def main(method):
     actions = np.random.default_rng(2).uniform(-0.3, 0.3, (3, 2, 6)).astype(np.float32)
@@ -272,7 +272,7 @@ import multiprocessing as mp
 import sys
 import ibvs_sim
 import mujoco
-from ibvs_sim.errors import RenderBackendError
+from ibvs_sim.core.errors import RenderBackendError
 from ibvs_sim.sim.render import RgbdRenderer
 from ibvs_sim.sim.scene import CAMERA, build_scene
 
@@ -312,7 +312,7 @@ def test_a_fork_of_a_process_that_rendered_gets_an_error_instead_of_hanging(
 def test_the_spec_holds_the_episode_length_and_spec_tools_accept_it() -> None:
     from gymnasium.wrappers import TimeAwareObservation
 
-    from ibvs_sim.registration import MAX_EPISODE_STEPS
+    from ibvs_sim.gym.registration import MAX_EPISODE_STEPS
 
     sc = load_scenario("test1")
     assert gym.spec(ENV_ID).max_episode_steps == MAX_EPISODE_STEPS

@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ibvs_sim.errors import ConfigError
-from ibvs_sim.faults import Fault, inject_faults
-from ibvs_sim.runner import ServoLoop
-from ibvs_sim.scenario import load_scenario
-from ibvs_sim.setup_pose import target_pose
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.experiment.faults import Fault, inject_faults
+from ibvs_sim.experiment.runner import ServoLoop
+from ibvs_sim.experiment.scenario import load_scenario
+from ibvs_sim.experiment.setup_pose import target_pose
 from ibvs_sim.sim.ur3 import joint_ranges, joint_speed_limits
 
 TS = 0.04
@@ -142,8 +142,8 @@ def test_arm_driven_into_a_wrist_singularity_and_a_joint_limit() -> None:
 
 
 def test_fault_events_and_statuses_reach_the_recording(tmp_path: Path) -> None:
-    from ibvs_sim.recording import Recording
-    from ibvs_sim.replay import read_recording
+    from ibvs_sim.record.recording import Recording
+    from ibvs_sim.record.replay import read_recording
 
     f = Fault("occlusion", 0.4, 0.8)
     sc = load_scenario("test2")

@@ -12,18 +12,16 @@ import numpy as np
 import pytest
 from vision_scenes import SIDE, random_views, truth, view_pose
 
-from ibvs_sim.errors import ConfigError
-from ibvs_sim.frames import make_T
-from ibvs_sim.sim.freecam_scene import CAMERA, build_freecam_model, set_camera_pose
-from ibvs_sim.sim.render import RgbdRenderer
-from ibvs_sim.vision import (
-    DetectorOptions,
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.frames import make_T
+from ibvs_sim.experiment.feature_sources import (
     FeatureSource,
-    NoiseConfig,
     OracleFeatureSource,
     RenderedFeatureSource,
-    TagDetection,
 )
+from ibvs_sim.sim.freecam_scene import CAMERA, build_freecam_model, set_camera_pose
+from ibvs_sim.sim.render import RgbdRenderer
+from ibvs_sim.vision import DetectorOptions, NoiseConfig, TagDetection
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,7 @@ import pytest
 from scipy.linalg import expm, logm
 from scipy.spatial.transform import Rotation
 
-from ibvs_sim import frames
+from ibvs_sim.core import frames
 
 
 def _twist_matrix(xi: np.ndarray) -> np.ndarray:

@@ -21,7 +21,7 @@ from ibvs_sim.control.fuzzy import (
     input_memberships,
     mamdani_alpha,
 )
-from ibvs_sim.errors import ConfigError
+from ibvs_sim.core.errors import ConfigError
 
 # scikit-fuzzy's control module calls np.maximum with a positional output (deprecated)
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")

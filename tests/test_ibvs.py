@@ -11,12 +11,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ibvs_sim.camera import PAPER_INTRINSICS
 from ibvs_sim.control import ClassicIBVS, ControllerConfig
 from ibvs_sim.control.ibvs import adaptive_gain
-from ibvs_sim.errors import ConfigError
-from ibvs_sim.freeflyer import DESIRED_FEATURES, paper_scenario, simulate
-from ibvs_sim.model import interaction_matrix
+from ibvs_sim.core.camera import PAPER_INTRINSICS
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.model import interaction_matrix
+from ibvs_sim.experiment.freeflyer import DESIRED_FEATURES, paper_scenario, simulate
 
 K = PAPER_INTRINSICS
 CFG = ControllerConfig()

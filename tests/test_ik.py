@@ -6,8 +6,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from ibvs_sim.frames import body_twist_between
-from ibvs_sim.ik import CameraTwistIK, IkConfig, manipulability, site_body_jacobian
+from ibvs_sim.core.frames import body_twist_between
+from ibvs_sim.sim.ik import CameraTwistIK, IkConfig, manipulability, site_body_jacobian
 from ibvs_sim.sim.scene import DEFAULT_Q, build_scene
 from ibvs_sim.sim.ur3 import CAMERA_SITE, JOINT_NAMES, joint_speed_limits
 from ibvs_sim.sim.ur3_dh import fk_camera

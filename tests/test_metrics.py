@@ -5,7 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ibvs_sim.metrics import compute_metrics, mean_pixel_error, response_time, violation_px
+from ibvs_sim.experiment.metrics import (
+    compute_metrics,
+    mean_pixel_error,
+    response_time,
+    violation_px,
+)
 
 DESIRED = np.array([[380, 300], [380, 180], [260, 180], [260, 300]], dtype=float)
 UB, VB = (40.0, 600.0), (30.0, 450.0)

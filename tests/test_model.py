@@ -13,10 +13,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from ibvs_sim.camera import PAPER_INTRINSICS, Intrinsics
-from ibvs_sim.errors import ConfigError
-from ibvs_sim.frames import inv_T, se3_exp, transform_points
-from ibvs_sim.model import (
+from ibvs_sim.core.camera import PAPER_INTRINSICS, Intrinsics
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.frames import inv_T, se3_exp, transform_points
+from ibvs_sim.core.model import (
     depth_rate_matrix,
     feature_dynamics,
     interaction_matrix,

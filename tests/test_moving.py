@@ -17,14 +17,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ibvs_sim.errors import ScenarioError
-from ibvs_sim.frames import make_T
-from ibvs_sim.metrics import mean_pixel_error
-from ibvs_sim.runner import run_scenario
-from ibvs_sim.scenario import load_scenario, loads_scenario
-from ibvs_sim.target_motion import TargetMotionConfig, motion_function
-from ibvs_sim.tracking import tracking_metrics, tracking_window_start
-from ibvs_sim.trajectory import Trajectory
+from ibvs_sim.core.errors import ScenarioError
+from ibvs_sim.core.frames import make_T
+from ibvs_sim.experiment.metrics import mean_pixel_error
+from ibvs_sim.experiment.runner import run_scenario
+from ibvs_sim.experiment.scenario import load_scenario, loads_scenario
+from ibvs_sim.experiment.target_motion import TargetMotionConfig, motion_function
+from ibvs_sim.experiment.trajectory import Trajectory
+from ibvs_sim.studies.tracking import tracking_metrics, tracking_window_start
 
 T0 = make_T(np.eye(3), [0.4, 0.1, 0.004])
 CFG = TargetMotionConfig(

@@ -15,7 +15,6 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog
 
-from ibvs_sim.camera import PAPER_INTRINSICS
 from ibvs_sim.control import (
     CONTROLLER_NAMES,
     STATUSES,
@@ -24,9 +23,10 @@ from ibvs_sim.control import (
     make_controller,
 )
 from ibvs_sim.control.prediction import prediction_matrices
-from ibvs_sim.errors import ConfigError
-from ibvs_sim.freeflyer import DESIRED_FEATURES
-from ibvs_sim.model import linearize, zoh
+from ibvs_sim.core.camera import PAPER_INTRINSICS
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.model import linearize, zoh
+from ibvs_sim.experiment.freeflyer import DESIRED_FEATURES
 
 K = PAPER_INTRINSICS
 CFG = ControllerConfig()

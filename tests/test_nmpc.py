@@ -1,6 +1,6 @@
 """The nonlinear MPC: model, optimality, bounds, fallbacks and the closed loop on the UR3.
 
-Oracles: the independent state dynamics of :mod:`ibvs_sim.model`; the free-flying camera
+Oracles: the independent state dynamics of :mod:`ibvs_sim.core.model`; the free-flying camera
 integrated exactly on SE(3) (the prediction and the bounds are checked on the exact
 motion, not on the controller's own model); a brute-force search of the command box
 with the exact-motion cost.
@@ -16,16 +16,16 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from ibvs_sim.camera import PAPER_INTRINSICS
 from ibvs_sim.control import ControllerConfig, NMPCOptions, NonlinearMPC, make_controller
 from ibvs_sim.control.nmpc import point_rates
-from ibvs_sim.errors import ConfigError
-from ibvs_sim.frames import make_T
-from ibvs_sim.freeflyer import DESIRED_FEATURES, FreeFlyingCamera, paper_scenario
-from ibvs_sim.model import state_dynamics
-from ibvs_sim.runner import run_scenario
-from ibvs_sim.scenario import load_scenario
-from ibvs_sim.tag_geometry import R_TAG_CV_UPRIGHT, corners_in_tag
+from ibvs_sim.core.camera import PAPER_INTRINSICS
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.frames import make_T
+from ibvs_sim.core.model import state_dynamics
+from ibvs_sim.core.tag_geometry import R_TAG_CV_UPRIGHT, corners_in_tag
+from ibvs_sim.experiment.freeflyer import DESIRED_FEATURES, FreeFlyingCamera, paper_scenario
+from ibvs_sim.experiment.runner import run_scenario
+from ibvs_sim.experiment.scenario import load_scenario
 
 K = PAPER_INTRINSICS
 CFG = ControllerConfig()
@@ -49,7 +49,7 @@ def exact_features(cam: FreeFlyingCamera, twists: np.ndarray) -> np.ndarray:
 
 def random_camera(rng: np.random.Generator, depth: float = 0.25) -> FreeFlyingCamera:
     """A camera looking at the 0.065 m tag from a random nearby pose."""
-    from ibvs_sim.frames import se3_exp
+    from ibvs_sim.core.frames import se3_exp
 
     T = make_T(R_TAG_CV_UPRIGHT, [0.0, 0.0, depth]) @ se3_exp(
         np.concatenate([rng.uniform(-0.04, 0.04, 3), rng.uniform(-0.3, 0.3, 3)])

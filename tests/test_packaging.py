@@ -15,7 +15,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def test_data_folders_found_from_checkout_install() -> None:
-    from ibvs_sim.resources import asset_path, assets_dir, scenarios_dir
+    from ibvs_sim.utils.resources import asset_path, assets_dir, scenarios_dir
 
     assert asset_path("tag36h11_id0.png").is_file()
     assert assets_dir().name == "assets"

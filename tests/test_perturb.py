@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ibvs_sim.perturb import PoseNoise, perturbed_scenario, sample_initial_features
-from ibvs_sim.scenario import load_scenario
-from ibvs_sim.setup_pose import initial_state
+from ibvs_sim.experiment.perturb import PoseNoise, perturbed_scenario, sample_initial_features
+from ibvs_sim.experiment.scenario import load_scenario
+from ibvs_sim.experiment.setup_pose import initial_state
 
 
 def test_samples_are_seeded_inside_the_bounds_and_reachable() -> None:

@@ -8,17 +8,17 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from ibvs_sim.compare_plots import (
+from ibvs_sim.experiment.paper import TABLE5
+from ibvs_sim.experiment.runner import run_scenario
+from ibvs_sim.experiment.scenario import load_scenario
+from ibvs_sim.experiment.summary import compare_summary
+from ibvs_sim.plots.compare import (
     plot_compare_errors,
     plot_compare_indices,
     plot_compare_velocities,
     save_compare_plots,
 )
-from ibvs_sim.jobs import compare_summary
-from ibvs_sim.paper import TABLE5
-from ibvs_sim.plots import plot_velocities, save_run_plots
-from ibvs_sim.runner import run_scenario
-from ibvs_sim.scenario import load_scenario
+from ibvs_sim.plots.episode import plot_velocities, save_run_plots
 
 
 @pytest.fixture(scope="module")
@@ -107,10 +107,10 @@ def test_comparison_figures_overlay_every_controller(runs, tmp_path: Path) -> No
 
 
 def test_compare_plots_flag_writes_the_comparison_figures(tmp_path: Path, monkeypatch, capsys):
-    import ibvs_sim.plots
+    import ibvs_sim.plots.episode
     from ibvs_sim.cli import main
 
-    monkeypatch.setattr(ibvs_sim.plots, "save_run_plots", lambda *a, **k: [])  # only these
+    monkeypatch.setattr(ibvs_sim.plots.episode, "save_run_plots", lambda *a, **k: [])  # only these
     argv = ["compare", "test2", "--oracle", "--duration", "0.2", "--json"]
     assert main([*argv, "--plots", str(tmp_path)]) == 0
     capsys.readouterr()

@@ -12,13 +12,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ibvs_sim.camera import PAPER_INTRINSICS
 from ibvs_sim.control.prediction import HorizonPredictor, prediction_matrices, stack_phi
-from ibvs_sim.errors import ConfigError
-from ibvs_sim.frames import make_T, so3_exp
-from ibvs_sim.freeflyer import FreeFlyingCamera
-from ibvs_sim.model import linearize, zoh
-from ibvs_sim.tag_geometry import R_TAG_CV_UPRIGHT, corners_in_tag
+from ibvs_sim.core.camera import PAPER_INTRINSICS
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.frames import make_T, so3_exp
+from ibvs_sim.core.model import linearize, zoh
+from ibvs_sim.core.tag_geometry import R_TAG_CV_UPRIGHT, corners_in_tag
+from ibvs_sim.experiment.freeflyer import FreeFlyingCamera
 
 K = PAPER_INTRINSICS
 seeds = st.integers(min_value=0, max_value=2**32 - 1)

@@ -6,7 +6,7 @@ import io
 import re
 import time
 
-from ibvs_sim.progress import ProgressBar
+from ibvs_sim.utils.progress import ProgressBar
 
 
 class _Tty(io.StringIO):

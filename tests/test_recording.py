@@ -17,12 +17,12 @@ import pytest
 import rerun as rr
 
 from ibvs_sim.cli import main
-from ibvs_sim.jobs import run_job
-from ibvs_sim.recording import Recording
-from ibvs_sim.replay import read_recording
-from ibvs_sim.rerun_columns import StepBuffer
-from ibvs_sim.runner import ServoLoop, run_scenario
-from ibvs_sim.scenario import load_scenario
+from ibvs_sim.experiment.runner import ServoLoop, run_scenario
+from ibvs_sim.experiment.scenario import load_scenario
+from ibvs_sim.record.columns import StepBuffer
+from ibvs_sim.record.recording import Recording
+from ibvs_sim.record.replay import read_recording
+from ibvs_sim.studies.episode import run_job
 
 
 def _chunks(path: Path) -> dict[str, list]:
@@ -215,7 +215,7 @@ def test_compare_records_one_root_per_controller(tmp_path: Path, capsys) -> None
     for name, summary in printed.items():
         ep = contents.episodes[name]
         assert ep.status == "completed" and ep.n_steps == 10
-        from ibvs_sim.jobs import compare_summary
+        from ibvs_sim.experiment.summary import compare_summary
 
         assert compare_summary(ep.trajectory) == summary
         prop = contents.properties[f"episode_{name}"]
@@ -274,7 +274,7 @@ def test_replay_without_a_display_says_so_and_exits_cleanly(
     path = oracle_run[0]
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    import ibvs_sim.replay as replay
+    import ibvs_sim.cli.replay as replay
 
     def no_viewer(*a, **k):
         raise AssertionError("no viewer without a display")
@@ -334,7 +334,7 @@ def test_a_flush_interrupted_half_way_resumes_without_loss_or_repeats() -> None:
 
 
 def test_record_refuses_an_undeclared_controller(tmp_path: Path) -> None:
-    from ibvs_sim.errors import ConfigError
+    from ibvs_sim.core.errors import ConfigError
 
     with (
         ServoLoop(load_scenario("test1"), "ibvs", oracle=True) as loop,

@@ -17,12 +17,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from ibvs_sim.runner import ServoLoop
-from ibvs_sim.scenario import Scenario, load_scenario
+from ibvs_sim.experiment.runner import ServoLoop
+from ibvs_sim.experiment.scenario import Scenario, load_scenario
+from ibvs_sim.experiment.trajectory import STEP_FIELDS, Trajectory
 from ibvs_sim.sim import render as render_module
 from ibvs_sim.sim.render import RgbdRenderer
 from ibvs_sim.sim.scene import CAMERA
-from ibvs_sim.trajectory import STEP_FIELDS, Trajectory
 from ibvs_sim.vision.tracking import TagTracker
 
 

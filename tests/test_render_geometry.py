@@ -21,9 +21,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from ibvs_sim.camera import PAPER_INTRINSICS
-from ibvs_sim.errors import RenderBackendError
-from ibvs_sim.frames import inv_T, make_T, transform_points
+from ibvs_sim.core.camera import PAPER_INTRINSICS
+from ibvs_sim.core.errors import RenderBackendError
+from ibvs_sim.core.frames import inv_T, make_T, transform_points
 from ibvs_sim.sim import scene, ur3_dh
 from ibvs_sim.sim.render import RgbdRenderer
 from ibvs_sim.sim.target import corners_in_tag
@@ -213,7 +213,7 @@ def test_overview_camera_sees_the_robot() -> None:
 _BACKEND_SCRIPT = textwrap.dedent(
     """
     import sys
-    from ibvs_sim.errors import RenderBackendError
+    from ibvs_sim.core.errors import RenderBackendError
     try:
         from ibvs_sim.sim.render import RgbdRenderer
         from ibvs_sim.sim.scene import CAMERA, build_scene

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from ibvs_sim.errors import ScenarioError
-from ibvs_sim.scenario import builtin_scenarios, load_scenario, loads_scenario
+from ibvs_sim.core.errors import ScenarioError
+from ibvs_sim.experiment.scenario import builtin_scenarios, load_scenario, loads_scenario
 
 GOOD = """
 name = "t"

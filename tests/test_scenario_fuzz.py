@@ -7,8 +7,8 @@ import math
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ibvs_sim.errors import ScenarioError
-from ibvs_sim.scenario import Scenario, _parse, load_scenario, loads_scenario
+from ibvs_sim.core.errors import ScenarioError
+from ibvs_sim.experiment.scenario import Scenario, _parse, load_scenario, loads_scenario
 
 BASE = {
     "name": "fuzz",

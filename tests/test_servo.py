@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from ibvs_sim.errors import ConfigError
+from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.sim import scene, ur3
 from ibvs_sim.sim.servo import VelocityServo
 

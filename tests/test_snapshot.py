@@ -10,10 +10,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from ibvs_sim.camera import Intrinsics
 from ibvs_sim.cli import main
-from ibvs_sim.scenario import load_scenario
-from ibvs_sim.snapshot import depth_figure, depth_range_m
+from ibvs_sim.core.camera import Intrinsics
+from ibvs_sim.experiment.scenario import load_scenario
+from ibvs_sim.plots.snapshot import depth_figure, depth_range_m
 from ibvs_sim.vision import detect_tag
 
 

@@ -6,14 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ibvs_sim.camera import PAPER_INTRINSICS
 from ibvs_sim.control import ControllerConfig, make_controller
 from ibvs_sim.control.types import INJECTED_FAILURE
-from ibvs_sim.errors import ConfigError
-from ibvs_sim.faults import Fault, inject_faults
-from ibvs_sim.freeflyer import DESIRED_FEATURES, paper_scenario
-from ibvs_sim.runner import ServoLoop
-from ibvs_sim.scenario import load_scenario
+from ibvs_sim.core.camera import PAPER_INTRINSICS
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.experiment.faults import Fault, inject_faults
+from ibvs_sim.experiment.freeflyer import DESIRED_FEATURES, paper_scenario
+from ibvs_sim.experiment.runner import ServoLoop
+from ibvs_sim.experiment.scenario import load_scenario
 
 CFG = ControllerConfig()
 

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ibvs_sim.errors import ConfigError
-from ibvs_sim.stall import StallConfig, StallDetector
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.experiment.stall import StallConfig, StallDetector
 
 TS = 0.04
 
@@ -82,8 +82,8 @@ def test_out_of_reach_goal_stalls_at_the_manipulability_floor(tmp_path: Path) ->
     import subprocess
     import sys
 
-    from ibvs_sim.runner import run_scenario
-    from ibvs_sim.scenario import loads_scenario
+    from ibvs_sim.experiment.runner import run_scenario
+    from ibvs_sim.experiment.scenario import loads_scenario
 
     sc = loads_scenario(FAR_GOAL)
     tr = run_scenario(sc, "fampc", oracle=True)
@@ -105,7 +105,7 @@ def test_out_of_reach_goal_stalls_at_the_manipulability_floor(tmp_path: Path) ->
 
 def test_limit_names_are_the_robots_joints_then_the_damper() -> None:
     """The trajectory names its limits without importing MuJoCo; they must stay the arm's."""
+    from ibvs_sim.experiment.trajectory import LIMIT_NAMES
     from ibvs_sim.sim.ur3 import JOINT_NAMES
-    from ibvs_sim.trajectory import LIMIT_NAMES
 
     assert (*JOINT_NAMES, "manipulability") == LIMIT_NAMES

@@ -14,10 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ibvs_sim.freeflyer import pose_from_features
-from ibvs_sim.runner import run_scenario
-from ibvs_sim.scenario import load_scenario
-from ibvs_sim.suite import (
+from ibvs_sim.core.pose import pose_from_features
+from ibvs_sim.core.tag_geometry import corners_in_tag
+from ibvs_sim.experiment.runner import run_scenario
+from ibvs_sim.experiment.scenario import load_scenario
+from ibvs_sim.studies.suite import (
     ACCEL_TOLERANCE,
     SPEED_TOLERANCE,
     builtin_suite_dir,
@@ -27,7 +28,6 @@ from ibvs_sim.suite import (
     suite_files,
     task_row,
 )
-from ibvs_sim.tag_geometry import corners_in_tag
 
 ROOT = Path(__file__).resolve().parents[1]
 BOUNDS = (0.3, 0.3, 0.6, 0.6)

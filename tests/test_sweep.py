@@ -20,15 +20,15 @@ import pyarrow.parquet as pq
 import pytest
 
 from ibvs_sim.cli import main
-from ibvs_sim.errors import ConfigError, ScenarioError
-from ibvs_sim.jobs import RUN_KEYS, run_summary
-from ibvs_sim.perturb import PoseNoise, perturbed_scenario
-from ibvs_sim.runner import run_scenario
-from ibvs_sim.scenario import builtin_scenarios, load_scenario
-from ibvs_sim.sweep import Episode, plan_episodes, run_episode, run_sweep, sweep_client
-from ibvs_sim.sweep_spec import builtin_sweeps, load_sweep_spec, loads_sweep_spec
-from ibvs_sim.sweep_summary import FIGURES, format_summary, summarize
-from ibvs_sim.sweep_table import SCHEMA, TABLE_FILE, part_path, read_parts, write_part
+from ibvs_sim.core.errors import ConfigError, ScenarioError
+from ibvs_sim.experiment.perturb import PoseNoise, perturbed_scenario
+from ibvs_sim.experiment.runner import run_scenario
+from ibvs_sim.experiment.scenario import builtin_scenarios, load_scenario
+from ibvs_sim.experiment.summary import RUN_KEYS, run_summary
+from ibvs_sim.sweep.run import Episode, plan_episodes, run_episode, run_sweep, sweep_client
+from ibvs_sim.sweep.spec import builtin_sweeps, load_sweep_spec, loads_sweep_spec
+from ibvs_sim.sweep.summary import FIGURES, format_summary, summarize
+from ibvs_sim.sweep.table import SCHEMA, TABLE_FILE, part_path, read_parts, write_part
 
 # The slow task of the kill test is defined here; workers get it by value.
 cloudpickle.register_pickle_by_value(sys.modules[__name__])
@@ -141,7 +141,7 @@ def test_a_finished_sweep_needs_no_cluster(finished, spec_path, monkeypatch, cap
     def no_cluster(*a, **k):
         raise AssertionError("a cluster was started for a finished sweep")
 
-    monkeypatch.setattr("ibvs_sim.sweep.sweep_client", no_cluster)
+    monkeypatch.setattr("ibvs_sim.sweep.run.sweep_client", no_cluster)
     assert main(["sweep", str(spec_path), "--out", str(out), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
     assert (info["rows"], info["ran"], info["skipped"], info["failed"]) == (8, 0, 8, 0)

@@ -6,7 +6,7 @@ import ipaddress
 
 import psutil
 
-from ibvs_sim.sweep import sweep_client
+from ibvs_sim.sweep.run import sweep_client
 
 
 def _listening(pids: list[int]) -> list[tuple[int, str, int]]:

@@ -17,13 +17,13 @@ import pytest
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-from ibvs_sim.camera import PAPER_INTRINSICS
-from ibvs_sim.errors import ConfigError, ScenarioError
-from ibvs_sim.frames import inv_T, make_T, transform_points
-from ibvs_sim.freeflyer import pose_from_features
-from ibvs_sim.scenario import builtin_scenarios, load_scenario, loads_scenario
-from ibvs_sim.tag_geometry import R_TAG_CV_UPRIGHT, corners_in_tag
-from ibvs_sim.task_check import (
+from ibvs_sim.core.camera import PAPER_INTRINSICS
+from ibvs_sim.core.errors import ConfigError, ScenarioError
+from ibvs_sim.core.frames import inv_T, make_T, transform_points
+from ibvs_sim.core.pose import pose_from_features
+from ibvs_sim.core.tag_geometry import R_TAG_CV_UPRIGHT, corners_in_tag
+from ibvs_sim.experiment.scenario import builtin_scenarios, load_scenario, loads_scenario
+from ibvs_sim.experiment.task_check import (
     MAX_SQUARE_RESIDUAL_PX,
     MIN_SEPARATION_PX,
     MIN_TURN_PX,
@@ -255,7 +255,7 @@ def test_builtin_scenarios_load_and_keep_opencvs_pose() -> None:
         assert ok
         T = make_T(cv2.Rodrigues(rvec)[0], tvec.reshape(3))
         np.testing.assert_array_equal(pose_from_features(sc.initial_px, obj, K), T)
-    from ibvs_sim.sweep_spec import load_sweep_spec
+    from ibvs_sim.sweep.spec import load_sweep_spec
 
     assert load_sweep_spec("example").scenarios[0].name == "test1"
 
@@ -272,7 +272,7 @@ def test_a_scenario_changed_in_code_is_checked_too() -> None:
 
 
 def test_env_refuses_an_ill_posed_start_and_scenario() -> None:
-    from ibvs_sim.env import UR3ServoEnv
+    from ibvs_sim.gym.env import UR3ServoEnv
 
     env = UR3ServoEnv("test1", oracle=True, random_start=False)
     try:

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from ibvs_sim.camera import PAPER_INTRINSICS, Intrinsics
-from ibvs_sim.errors import ConfigError
-from ibvs_sim.frames import T_world_cv_from_mjcam, inv_T, make_T, rotation_error
+from ibvs_sim.core.camera import PAPER_INTRINSICS, Intrinsics
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.frames import T_world_cv_from_mjcam, inv_T, make_T, rotation_error
 from ibvs_sim.sim import scene, ur3, ur3_dh
 from ibvs_sim.sim.render import intrinsics_from_model
 from ibvs_sim.sim.target import corners_in_tag, corners_world

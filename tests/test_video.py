@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from ibvs_sim.cli import main
-from ibvs_sim.registration import ENV_ID, register_envs
-from ibvs_sim.runner import ServoLoop
-from ibvs_sim.scenario import load_scenario
-from ibvs_sim.snapshot import render_snapshot
-from ibvs_sim.video import POINT_COLORS, EpisodeVideo, FrameInfo, VideoComposer, draw_wrist
+from ibvs_sim.experiment.runner import ServoLoop
+from ibvs_sim.experiment.scenario import load_scenario
+from ibvs_sim.gym.registration import ENV_ID, register_envs
+from ibvs_sim.plots.snapshot import render_snapshot
+from ibvs_sim.video.writer import POINT_COLORS, EpisodeVideo, FrameInfo, VideoComposer, draw_wrist
 
 register_envs()
 

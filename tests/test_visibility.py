@@ -14,9 +14,9 @@ import sys
 import numpy as np
 import pytest
 
-from ibvs_sim.metrics import violation_px
-from ibvs_sim.runner import run_scenario
-from ibvs_sim.scenario import builtin_scenarios, load_scenario
+from ibvs_sim.experiment.metrics import violation_px
+from ibvs_sim.experiment.runner import run_scenario
+from ibvs_sim.experiment.scenario import builtin_scenarios, load_scenario
 
 
 def test_every_builtin_scenario_shares_the_test1_settings() -> None:

@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 from vision_scenes import SIDE, random_views, truth
 
-from ibvs_sim.errors import ConfigError, ScenarioError
-from ibvs_sim.runner import ServoLoop
-from ibvs_sim.scenario import load_scenario, loads_scenario
+from ibvs_sim.core.errors import ConfigError, ScenarioError
+from ibvs_sim.experiment.runner import ServoLoop
+from ibvs_sim.experiment.scenario import load_scenario, loads_scenario
 from ibvs_sim.sim.freecam_scene import CAMERA, build_freecam_model, set_camera_pose
 from ibvs_sim.sim.render import RgbdRenderer
 from ibvs_sim.vision import DetectorOptions, detect_tag
@@ -83,7 +83,7 @@ def test_missing_pupil_apriltags_is_one_clear_error():
         """
         import sys
         sys.modules["pupil_apriltags"] = None  # an import of it now fails
-        from ibvs_sim.errors import ConfigError
+        from ibvs_sim.core.errors import ConfigError
         from ibvs_sim.vision import DetectorOptions, TagDetector
         try:
             TagDetector(DetectorOptions(backend="apriltag3"))

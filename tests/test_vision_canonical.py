@@ -17,11 +17,11 @@ import pupil_apriltags
 import pytest
 from vision_scenes import SIDE, truth, view_pose
 
-from ibvs_sim.camera import PAPER_INTRINSICS
-from ibvs_sim.resources import asset_path
+from ibvs_sim.core.camera import PAPER_INTRINSICS
+from ibvs_sim.core.tag_geometry import MARKER_CELLS, TEXTURE_CELLS
 from ibvs_sim.sim.freecam_scene import CAMERA, build_freecam_model, set_camera_pose
 from ibvs_sim.sim.render import RgbdRenderer
-from ibvs_sim.tag_geometry import MARKER_CELLS, TEXTURE_CELLS
+from ibvs_sim.utils.resources import asset_path
 from ibvs_sim.vision import detect_tag
 from ibvs_sim.vision.orientation import orient_quad, reference_bits
 from ibvs_sim.vision.tag36h11 import canonical_marker

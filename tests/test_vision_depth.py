@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ibvs_sim.camera import PAPER_INTRINSICS as K
-from ibvs_sim.errors import ConfigError
-from ibvs_sim.frames import so3_exp
+from ibvs_sim.core.camera import PAPER_INTRINSICS as K
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.frames import so3_exp
 from ibvs_sim.vision import DepthOptions, add_depth_image_noise
 from ibvs_sim.vision.depth import check_occlusion, depth_box, fit_tag_plane, read_depth
 

@@ -26,7 +26,7 @@ from vision_scenes import (
     view_pose,
 )
 
-from ibvs_sim.errors import ConfigError
+from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.sim.freecam_scene import CAMERA, set_camera_pose
 from ibvs_sim.sim.render import RgbdRenderer
 from ibvs_sim.vision import DetectorOptions, TagDetector, detect_tag

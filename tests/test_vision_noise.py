@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ibvs_sim.errors import ConfigError
+from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.vision import NoiseConfig, TagDetection, add_depth_image_noise, apply_noise
 from ibvs_sim.vision.noise import draw_dropped
 

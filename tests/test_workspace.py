@@ -1,8 +1,8 @@
 """Workspace analysis: batched DH kinematics against MuJoCo and ur3_dh, reach by continuation.
 
-Oracles: MuJoCo's site Jacobian of the shipped model (:func:`ibvs_sim.ik.site_body_jacobian`),
+Oracles: MuJoCo's site Jacobian of the shipped model (:func:`ibvs_sim.sim.ik.site_body_jacobian`),
 the reference forward kinematics :func:`ibvs_sim.sim.ur3_dh.fk_camera`, the existing
-least-squares reach :func:`ibvs_sim.setup_pose.solve_joint_angles`, and geometry of the
+least-squares reach :func:`ibvs_sim.experiment.setup_pose.solve_joint_angles`, and geometry of the
 viewing poses.
 """
 
@@ -16,12 +16,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from ibvs_sim import workspace as ws
-from ibvs_sim.errors import ConfigError, ScenarioError
-from ibvs_sim.frames import inv_T, se3_log
-from ibvs_sim.ik import manipulability, site_body_jacobian
-from ibvs_sim.scenario import load_scenario
-from ibvs_sim.setup_pose import solve_joint_angles, target_pose
+from ibvs_sim.core.errors import ConfigError, ScenarioError
+from ibvs_sim.core.frames import inv_T, se3_log
+from ibvs_sim.experiment import workspace as ws
+from ibvs_sim.experiment.scenario import load_scenario
+from ibvs_sim.experiment.setup_pose import solve_joint_angles, target_pose
+from ibvs_sim.sim.ik import manipulability, site_body_jacobian
 from ibvs_sim.sim.ur3 import CAMERA_SITE, joint_ranges, qpos_indices, ur3_xml_path
 from ibvs_sim.sim.ur3_dh import fk_camera
 

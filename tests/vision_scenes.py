@@ -10,8 +10,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from ibvs_sim.camera import PAPER_INTRINSICS, Intrinsics
-from ibvs_sim.frames import inv_T, make_T, transform_points
+from ibvs_sim.core.camera import PAPER_INTRINSICS, Intrinsics
+from ibvs_sim.core.frames import inv_T, make_T, transform_points
 from ibvs_sim.sim.freecam_scene import build_freecam_spec
 from ibvs_sim.sim.render import RgbdRenderer
 from ibvs_sim.sim.target import TagSpec, corners_world

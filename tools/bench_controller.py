@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from ibvs_sim.control import CONTROLLER_NAMES, ControllerConfig, make_controller
-from ibvs_sim.freeflyer import DESIRED_FEATURES, paper_scenario, simulate
+from ibvs_sim.experiment.freeflyer import DESIRED_FEATURES, paper_scenario, simulate
 
 
 def record_states(

@@ -28,8 +28,8 @@ import ibvs_sim  # noqa: F401  (selects the EGL backend before mujoco is importe
 # isort: split
 import numpy as np
 
-from ibvs_sim.env import UR3ServoEnv
-from ibvs_sim.registration import MAX_EPISODE_STEPS
+from ibvs_sim.gym.env import UR3ServoEnv
+from ibvs_sim.gym.registration import MAX_EPISODE_STEPS
 
 CONFIGS = {
     "oracle": {"oracle": True},
@@ -75,9 +75,9 @@ def bench_env(steps: int, seed: int = 0, **kwargs: object) -> dict[str, float]:
 
 def bench_record(duration_s: float = 4.0) -> dict[str, dict[str, float]]:
     """Wall time per step of a test1 FAMPC run without and with ``--record``, and the file size."""
-    from ibvs_sim.recording import Recording
-    from ibvs_sim.runner import ServoLoop
-    from ibvs_sim.scenario import load_scenario
+    from ibvs_sim.experiment.runner import ServoLoop
+    from ibvs_sim.experiment.scenario import load_scenario
+    from ibvs_sim.record.recording import Recording
 
     sc = load_scenario("test1")
     out = {}

@@ -17,8 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from ibvs_sim.sweep import plan_episodes, run_episode, run_sweep, sweep_client
-from ibvs_sim.sweep_spec import loads_sweep_spec
+from ibvs_sim.sweep.run import plan_episodes, run_episode, run_sweep, sweep_client
+from ibvs_sim.sweep.spec import loads_sweep_spec
 
 
 def _spec_text(poses: int, duration_s: float) -> str:

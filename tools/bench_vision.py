@@ -33,7 +33,7 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ibvs_sim.frames import inv_T, make_T, transform_points
+from ibvs_sim.core.frames import inv_T, make_T, transform_points
 from ibvs_sim.sim.freecam_scene import CAMERA, build_freecam_model, set_camera_pose
 from ibvs_sim.sim.render import RgbdRenderer
 from ibvs_sim.sim.target import TagSpec, corners_world

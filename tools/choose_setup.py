@@ -7,11 +7,12 @@ the table top) and the direction of its face matter: the face normal is tilted b
 The tag frame is ``Rz(az) Ry(elev) Rz(-90 deg)`` (flat and upright seen from a camera
 above it at ``elev = 0``). Each placement is scored on the envelope "depth 0.15-0.45 m,
 every rotation about the optical axis, tilt <= 30 deg in eight directions"
-(:mod:`ibvs_sim.workspace`, continuation only) over every IK branch, where a pose is
+(:mod:`ibvs_sim.experiment.workspace`, continuation only) over every IK branch, where a pose is
 *good* when it is reachable with manipulability >= 2x the IK's threshold: first the size
 (grid points of depth x tilt) of the largest fully good box "depth range around the goal's
-depth, every roll, every direction, tilt <= t" (:func:`ibvs_sim.workspace.measured_envelope`),
-then the good fraction of the whole envelope. The search is SciPy's
+depth, every roll, every direction, tilt <= t"
+(:func:`ibvs_sim.experiment.workspace.measured_envelope`), then the good fraction of the whole
+envelope. The search is SciPy's
 differential evolution (seeded, so the result is reproducible).
 
 The optimum is rounded (1 mm, 0.1 deg) and the tag's in-plane turn chosen by
@@ -31,9 +32,9 @@ import numpy as np
 from scipy.optimize import differential_evolution
 from scipy.spatial.transform import Rotation
 
-from ibvs_sim import workspace as ws
-from ibvs_sim.frames import make_T
-from ibvs_sim.ik import IkConfig
+from ibvs_sim.core.frames import make_T
+from ibvs_sim.experiment import workspace as ws
+from ibvs_sim.sim.ik import IkConfig
 
 #: The scoring envelope (coarser in roll than the analysis' default, eight directions).
 SEARCH_GRID = ws.WorkspaceGrid(
@@ -63,8 +64,8 @@ def choose_in_plane_yaw(p: np.ndarray, q_root: np.ndarray) -> dict:
     """
     from scipy.optimize import brentq
 
-    from ibvs_sim.scenario import load_scenario
-    from ibvs_sim.setup_pose import camera_pose_for_features, solve_joint_angles
+    from ibvs_sim.experiment.scenario import load_scenario
+    from ibvs_sim.experiment.setup_pose import camera_pose_for_features, solve_joint_angles
 
     t2 = load_scenario("test2")
     T_tag_cam2 = camera_pose_for_features(t2, t2.initial_px)

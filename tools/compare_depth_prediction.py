@@ -20,17 +20,17 @@ import sys
 
 import numpy as np
 
-from ibvs_sim.camera import PAPER_INTRINSICS
 from ibvs_sim.control import ControllerConfig, make_controller
 from ibvs_sim.control.prediction import HorizonPredictor
-from ibvs_sim.frames import make_T, so3_exp
-from ibvs_sim.freeflyer import (
+from ibvs_sim.core.camera import PAPER_INTRINSICS
+from ibvs_sim.core.frames import make_T, so3_exp
+from ibvs_sim.core.tag_geometry import R_TAG_CV_UPRIGHT, corners_in_tag
+from ibvs_sim.experiment.freeflyer import (
     DESIRED_FEATURES,
     FreeFlyingCamera,
     paper_scenario,
     simulate,
 )
-from ibvs_sim.tag_geometry import R_TAG_CV_UPRIGHT, corners_in_tag
 
 
 def random_camera(rng: np.random.Generator, config: ControllerConfig) -> FreeFlyingCamera:

@@ -2,9 +2,9 @@
 
 Every task's ``initial_px`` (and, when the goal is not Table 3's, ``desired_px``) is the
 exact pinhole projection of the four corners of a square tag of the scenario's side
-(:func:`ibvs_sim.tag_geometry.corners_in_tag`) seen from a camera pose chosen relative to
+(:func:`ibvs_sim.core.tag_geometry.corners_in_tag`) seen from a camera pose chosen relative to
 the tag, so each task is consistent with a real square. A pose is given, in the tag frame,
-as in :func:`ibvs_sim.workspace.viewing_pose` (the optical axis through the tag centre):
+as in :func:`ibvs_sim.experiment.workspace.viewing_pose` (the optical axis through the tag centre):
 
 * ``scale``: the tag's size in the image relative to Table 3's goal (the camera sits at
   depth ``Z* / scale``, ``Z* = fx side / 120 px``), or ``depth_m`` directly;
@@ -32,12 +32,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ibvs_sim.camera import PAPER_INTRINSICS
 from ibvs_sim.control.config import ControllerConfig
-from ibvs_sim.frames import inv_T, make_T, transform_points
-from ibvs_sim.scenario import load_scenario
-from ibvs_sim.tag_geometry import corners_in_tag
-from ibvs_sim.workspace import viewing_pose
+from ibvs_sim.core.camera import PAPER_INTRINSICS
+from ibvs_sim.core.frames import inv_T, make_T, transform_points
+from ibvs_sim.core.tag_geometry import corners_in_tag
+from ibvs_sim.experiment.scenario import load_scenario
+from ibvs_sim.experiment.workspace import viewing_pose
 
 SIDE_M = 0.065
 #: Table 3's goal: a 120 px square centred on the principal point, seen upright.

@@ -20,7 +20,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ibvs_sim.tag_geometry import MARKER_CELLS, TEXTURE_CELLS
+from ibvs_sim.core.tag_geometry import MARKER_CELLS, TEXTURE_CELLS
 from ibvs_sim.vision.tag36h11 import canonical_marker
 
 

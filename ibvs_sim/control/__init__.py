@@ -9,14 +9,14 @@ frame and never import MuJoCo.
 
 from __future__ import annotations
 
-from ibvs_sim.camera import Intrinsics
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.fampc import FuzzyAdaptiveMPC, mpc_high, mpc_low
 from ibvs_sim.control.ibvs import ClassicIBVS
 from ibvs_sim.control.mpc import FixedAlpha, LinearMPC
 from ibvs_sim.control.nmpc import NMPCOptions, NonlinearMPC
 from ibvs_sim.control.types import STATUSES, Controller, ControlOutput
-from ibvs_sim.errors import ConfigError
+from ibvs_sim.core.camera import Intrinsics
+from ibvs_sim.core.errors import ConfigError
 
 #: Names accepted by :func:`make_controller`.
 CONTROLLER_NAMES = ("fampc", "mpc-l", "mpc-h", "ibvs", "nmpc")
@@ -35,7 +35,7 @@ def make_controller(
     Raises:
         ConfigError: On an unknown name (the message lists the valid ones).
     """
-    from ibvs_sim.camera import PAPER_INTRINSICS
+    from ibvs_sim.core.camera import PAPER_INTRINSICS
 
     cfg = ControllerConfig() if config is None else config
     intr = PAPER_INTRINSICS if intrinsics is None else intrinsics

@@ -52,7 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ibvs_sim.errors import ConfigError
+from ibvs_sim.core.errors import ConfigError
 
 #: Damping (in the units of J's singular values) of the Jacobian inverse.
 INVERSE_DAMPING = 1.0e-6

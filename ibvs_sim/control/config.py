@@ -13,7 +13,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numpy.typing import NDArray
 
-from ibvs_sim.errors import ConfigError
+from ibvs_sim.core.errors import ConfigError
 
 #: Interaction matrices the classic law can use.
 IBVS_MATRICES = ("current", "desired", "mean")

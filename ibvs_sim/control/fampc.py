@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from ibvs_sim.camera import Intrinsics
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.fuzzy import FuzzyAlphaTable, FuzzyScheduler
 from ibvs_sim.control.mpc import AlphaPolicy, FixedAlpha, LinearMPC
+from ibvs_sim.core.camera import Intrinsics
 
 
 class FuzzyAlpha(AlphaPolicy):

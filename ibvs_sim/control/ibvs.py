@@ -15,13 +15,13 @@ import time
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ibvs_sim.camera import Intrinsics
 from ibvs_sim.control.arm import ArmState
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.prediction import HorizonPredictor
 from ibvs_sim.control.types import Controller, ControlOutput
-from ibvs_sim.errors import ConfigError
-from ibvs_sim.model import interaction_matrix
+from ibvs_sim.core.camera import Intrinsics
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.model import interaction_matrix
 
 
 def adaptive_gain(x: float, gain_zero: float, gain_inf: float, slope_zero: float) -> float:

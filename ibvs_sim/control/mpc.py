@@ -43,12 +43,12 @@ import scipy.sparse as spa
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import linprog
 
-from ibvs_sim.camera import Intrinsics
 from ibvs_sim.control.arm import ArmState, joint_rows, n_joint_rows, unit_rows
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.prediction import HorizonPredictor, stack_phi
 from ibvs_sim.control.types import INJECTED_FAILURE, Controller, ControlOutput
-from ibvs_sim.errors import ConfigError
+from ibvs_sim.core.camera import Intrinsics
+from ibvs_sim.core.errors import ConfigError
 
 _OSQP_OK = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 _INF = 1.0e30

@@ -11,7 +11,7 @@ horizons, slack), with the nonlinear model in place of the successive linearizat
                 eps >= 0
 
 The state of each point is ``(u, v, Z)`` (px, px, m) with ``pdot = L_p(p, Z) u`` and
-``Zdot = L_Z(p, Z) u`` (see :mod:`ibvs_sim.model`): the depths are always propagated.
+``Zdot = L_Z(p, Z) u`` (see :mod:`ibvs_sim.core.model`): the depths are always propagated.
 Each period of Ts is integrated by explicit RK4 in ``substeps`` steps, with the twist
 ``u(k+j) = u(k-1) + du(k) + ... + du(k+min(j, Nc-1))`` held over the period. The decision
 variables are ``z = du / (a Ts)`` (dimensionless, in [-1, 1], as in the linear MPC) and
@@ -42,13 +42,13 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ibvs_sim.camera import Intrinsics
 from ibvs_sim.control.arm import ArmState, joint_rows, n_joint_rows
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.fampc import FuzzyAlpha
 from ibvs_sim.control.mpc import AlphaPolicy, FixedAlpha
 from ibvs_sim.control.types import INJECTED_FAILURE, Controller, ControlOutput
-from ibvs_sim.errors import ConfigError
+from ibvs_sim.core.camera import Intrinsics
+from ibvs_sim.core.errors import ConfigError
 
 #: Sources of the input weight.
 NMPC_ALPHAS = ("fuzzy", "low", "high")
@@ -93,7 +93,7 @@ class NMPCOptions:
 def point_rates(x: ca.SX, u: ca.SX, k: Intrinsics, n: int) -> ca.SX:
     """Rates (3N,) of the state ``x = [u1, v1, Z1, ..., uN, vN, ZN]`` under twist ``u`` (6,).
 
-    Pixel rows of :func:`ibvs_sim.model.interaction_matrix` and the depth rate
+    Pixel rows of :func:`ibvs_sim.core.model.interaction_matrix` and the depth rate
     ``Zdot = -vz + Z (x wy - y wx)`` with normalized ``x = ub / fx``, ``y = vb / fy``.
     """
     fx, fy = k.fx, k.fy

@@ -21,8 +21,8 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
-from ibvs_sim.camera import Intrinsics
-from ibvs_sim.errors import ConfigError
+from ibvs_sim.core.camera import Intrinsics
+from ibvs_sim.core.errors import ConfigError
 
 #: Series used for ``Psi_i`` over the whole horizon when ``||A_J||_1 Np Ts`` is at most this.
 _HORIZON_SERIES_MAX_NORM = 1.0

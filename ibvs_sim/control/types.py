@@ -16,10 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ibvs_sim.camera import Intrinsics
 from ibvs_sim.control.arm import ArmState
 from ibvs_sim.control.config import ControllerConfig
-from ibvs_sim.errors import ConfigError
+from ibvs_sim.core.camera import Intrinsics
+from ibvs_sim.core.errors import ConfigError
 
 #: Values of :attr:`ControlOutput.status`.
 STATUSES = ("ok", "soft", "fallback")

@@ -5,7 +5,7 @@ backend shows depends on PyOpenGL: with 3.1.x an unknown name raises RuntimeErro
 backend whose system library is missing (e.g. osmesa) fails inside PyOpenGL at import;
 with 4.0 the platform library is bound lazily, so the import succeeds and the failure
 comes with the first GL call. :func:`check_backend` makes both look the same (one
-:class:`~ibvs_sim.errors.RenderBackendError`), and :func:`create_gl_context` builds a
+:class:`~ibvs_sim.core.errors.RenderBackendError`), and :func:`create_gl_context` builds a
 context so that a failed one is never left to MuJoCo's finalizer (which, on a half-made
 context, raises ``AttributeError`` at interpreter exit).
 """
@@ -16,7 +16,7 @@ import contextlib
 import os
 from typing import Any
 
-from ibvs_sim.errors import RenderBackendError
+from ibvs_sim.core.errors import RenderBackendError
 
 GL_HELP = (
     "offscreen rendering needs an OpenGL backend: set MUJOCO_GL=egl and install the EGL "

@@ -7,8 +7,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
-from ibvs_sim.camera import Intrinsics
-from ibvs_sim.frames import R_MJCAM_CV, quat_xyzw_to_wxyz
+from ibvs_sim.core.camera import Intrinsics
+from ibvs_sim.core.frames import R_MJCAM_CV, quat_xyzw_to_wxyz
 
 
 def add_pinhole_camera(

@@ -11,8 +11,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
-from ibvs_sim.camera import PAPER_INTRINSICS, Intrinsics
-from ibvs_sim.frames import quat_xyzw_to_wxyz
+from ibvs_sim.core.camera import PAPER_INTRINSICS, Intrinsics
+from ibvs_sim.core.frames import quat_xyzw_to_wxyz
 from ibvs_sim.sim.cameras import add_pinhole_camera
 from ibvs_sim.sim.lighting import add_soft_lighting
 from ibvs_sim.sim.target import TagSpec, add_tag

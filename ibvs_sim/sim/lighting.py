@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import mujoco
 
-from ibvs_sim.camera import Intrinsics
+from ibvs_sim.core.camera import Intrinsics
 
 
 def add_soft_lighting(spec: mujoco.MjSpec, intrinsics: Intrinsics) -> None:

@@ -20,9 +20,9 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from ibvs_sim.camera import Intrinsics
-from ibvs_sim.errors import ConfigError, RenderBackendError
-from ibvs_sim.frames import T_world_cv_from_mjcam
+from ibvs_sim.core.camera import Intrinsics
+from ibvs_sim.core.errors import ConfigError, RenderBackendError
+from ibvs_sim.core.frames import T_world_cv_from_mjcam
 from ibvs_sim.sim.backend import GL_HELP, create_gl_context
 from ibvs_sim.sim.gl_thread import GLThread, run_now
 from ibvs_sim.sim.zbuffer import Box, ZBufferDepth, ZReader

@@ -4,7 +4,7 @@ World frame: origin on the table top, z up. The robot base (DH frame 0) stands o
 table at ``T_world_base`` (identity by default). The target is a mocap body, so it can be
 moved while the simulation runs (:func:`set_tag_pose`).
 
-The wrist camera's intrinsics are set here, from an :class:`~ibvs_sim.camera.Intrinsics`,
+The wrist camera's intrinsics are set here, from an :class:`~ibvs_sim.core.camera.Intrinsics`,
 on body ``camera_mount`` of ``assets/ur3.xml``, whose frame is the camera's OpenCV frame.
 """
 
@@ -15,9 +15,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
-from ibvs_sim.camera import PAPER_INTRINSICS, Intrinsics
-from ibvs_sim.errors import ConfigError
-from ibvs_sim.frames import make_T, quat_wxyz_to_xyzw, quat_xyzw_to_wxyz
+from ibvs_sim.core.camera import PAPER_INTRINSICS, Intrinsics
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.frames import make_T, quat_wxyz_to_xyzw, quat_xyzw_to_wxyz
 from ibvs_sim.sim.cameras import add_pinhole_camera
 from ibvs_sim.sim.lighting import add_soft_lighting
 from ibvs_sim.sim.target import TAG_BODY, TagSpec, add_tag

@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ibvs_sim.errors import ConfigError
+from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.sim.ur3 import actuator_indices, dof_indices, joint_speed_limits, qpos_indices
 
 

@@ -18,9 +18,9 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from ibvs_sim.errors import ConfigError
-from ibvs_sim.resources import asset_path
-from ibvs_sim.tag_geometry import CORNER_NAMES, MARKER_CELLS, TEXTURE_CELLS, corners_in_tag
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.tag_geometry import CORNER_NAMES, MARKER_CELLS, TEXTURE_CELLS, corners_in_tag
+from ibvs_sim.utils.resources import asset_path
 
 #: Thickness of the target plate (m).
 PLATE_THICKNESS = 0.004

@@ -9,8 +9,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from ibvs_sim.errors import ConfigError
-from ibvs_sim.resources import asset_path
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.utils.resources import asset_path
 
 #: MJCF file of the arm, table and camera mount.
 UR3_XML = "ur3.xml"

@@ -8,13 +8,12 @@ Public API:
       upright canonical marker's bottom-right, top-right, top-left, bottom-left corner).
     * :class:`DepthOptions`: the corner-depth plane fit.
     * :class:`NoiseConfig`, :func:`apply_noise`, :func:`add_depth_image_noise`: sensor noise.
-    * :class:`FeatureSource`, :class:`RenderedFeatureSource`, :class:`OracleFeatureSource`:
-      simulator state to features (imported on first use, as they need MuJoCo).
+
+The layer needs no simulator: the feature sources that turn simulator state into features
+are in :mod:`ibvs_sim.experiment.feature_sources`.
 """
 
 from __future__ import annotations
-
-from typing import Any
 
 from ibvs_sim.vision.backends import BACKENDS
 from ibvs_sim.vision.depth import DepthOptions
@@ -23,18 +22,13 @@ from ibvs_sim.vision.noise import NoiseConfig, add_depth_image_noise, apply_nois
 from ibvs_sim.vision.result import FEATURE_NAMES, STATUSES, Status, TagDetection
 from ibvs_sim.vision.tracking import TagTracker
 
-_SOURCES = ("FeatureSource", "OracleFeatureSource", "RenderedFeatureSource")
-
 __all__ = [
     "BACKENDS",
     "FEATURE_NAMES",
     "STATUSES",
     "DepthOptions",
     "DetectorOptions",
-    "FeatureSource",
     "NoiseConfig",
-    "OracleFeatureSource",
-    "RenderedFeatureSource",
     "Status",
     "TagDetection",
     "TagDetector",
@@ -43,13 +37,3 @@ __all__ = [
     "apply_noise",
     "detect_tag",
 ]
-
-
-def __getattr__(name: str) -> Any:
-    # The sources bridge to the simulator; importing them lazily keeps this layer free of
-    # MuJoCo for users that only detect tags in images.
-    if name in _SOURCES:
-        from ibvs_sim.vision import sources
-
-        return getattr(sources, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from ibvs_sim.errors import ConfigError
+from ibvs_sim.core.errors import ConfigError
 
 #: Detector backends (``DetectorOptions.backend``), with what each is.
 BACKENDS: dict[str, str] = {

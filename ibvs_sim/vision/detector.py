@@ -38,9 +38,9 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from ibvs_sim.camera import Intrinsics
-from ibvs_sim.errors import ConfigError
-from ibvs_sim.tag_geometry import MARKER_CELLS
+from ibvs_sim.core.camera import Intrinsics
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.tag_geometry import MARKER_CELLS
 from ibvs_sim.vision.backends import (
     APRILTAG3_REFINEMENTS,
     BACKENDS,

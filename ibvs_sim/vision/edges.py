@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ibvs_sim.tag_geometry import MARKER_CELLS
+from ibvs_sim.core.tag_geometry import MARKER_CELLS
 
 
 @dataclass(frozen=True)

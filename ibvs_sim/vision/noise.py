@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ibvs_sim.errors import ConfigError
+from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.vision.result import TagDetection
 
 

@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from ibvs_sim.tag_geometry import MARKER_CELLS
+from ibvs_sim.core.tag_geometry import MARKER_CELLS
 from ibvs_sim.vision.tag36h11 import DATA_CELLS, canonical_marker, has_code_word
 
 #: Most differing data cells accepted for the best rotation (tag36h11 codes, rotations

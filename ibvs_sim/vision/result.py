@@ -15,8 +15,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ibvs_sim.errors import ConfigError
-from ibvs_sim.tag_geometry import CORNER_NAMES
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.tag_geometry import CORNER_NAMES
 
 Status = Literal["ok", "partial", "not_found", "depth_invalid", "dropped"]
 

@@ -17,8 +17,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from ibvs_sim.errors import ConfigError
-from ibvs_sim.tag_geometry import MARKER_CELLS
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.tag_geometry import MARKER_CELLS
 
 #: AprilTag tag36h11 code words by id (the ids whose canonical orientation is known here).
 CODE_WORDS: dict[int, int] = {0: 0x0000000D7E00984B}

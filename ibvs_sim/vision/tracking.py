@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from ibvs_sim.camera import Intrinsics
+from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.vision.depth import DepthImage
 from ibvs_sim.vision.detector import DetectorOptions, TagDetector
 from ibvs_sim.vision.result import TagDetection

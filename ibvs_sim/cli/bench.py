@@ -1,0 +1,65 @@
+"""``ibvs-sim bench``: FAMPC against NMPC on the same recorded problems (see
+:mod:`ibvs_sim.bench.controllers`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from ibvs_sim.bench.controllers import format_summary, run_bench
+from ibvs_sim.cli import args as cli_args
+from ibvs_sim.experiment.scenario import load_scenario
+
+# command line ------------------------------------------------------------------------
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    res = run_bench(
+        scenario, args.n, oracle=not args.rendered, duration_s=args.duration, seed=args.seed
+    )
+    summary = res.summary()
+    if args.save:
+        res.save(args.save)
+    if args.plots:
+        from ibvs_sim.bench.plots import save_bench_plots
+
+        save_bench_plots(res, Path(args.plots))
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(format_summary(summary))
+        if args.plots:
+            print(f"plots: {args.plots}")
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add ``bench`` to the ``ibvs-sim`` command line."""
+    p = subparsers.add_parser(
+        "bench", help="time FAMPC and NMPC on the same recorded problems (Sec. 4.4)"
+    )
+    p.add_argument("scenario", nargs="?", default="test1", help="run to record (default: test1)")
+    p.add_argument(
+        "--n", type=cli_args.positive_int, default=5000, help="solves per controller (default 5000)"
+    )
+    cli_args.add_json_and_plots(p, "write the Fig. 14 analogue")
+    p.add_argument(
+        "--save",
+        type=cli_args.output_npz,
+        default=None,
+        metavar="FILE.npz",
+        help="save the per-solve records",
+    )
+    p.add_argument(
+        "--duration", type=cli_args.positive_float, default=None, help="recorded run length (s)"
+    )
+    p.add_argument(
+        "--rendered", action="store_true", help="record from rendered features (default: exact)"
+    )
+    p.add_argument(
+        "--seed", type=cli_args.seed, default=None, help="sensor-noise seed of the recording"
+    )
+    p.set_defaults(func=_cmd_bench)

@@ -1,0 +1,176 @@
+"""``ibvs-sim run`` (one closed-loop episode) and ``ibvs-sim compare`` (MPC-L, MPC-H, FAMPC
+and the classic law on one scenario, beside the paper's Table 5)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Sequence
+from contextlib import AbstractContextManager, nullcontext
+from pathlib import Path
+from typing import Any
+
+from ibvs_sim.cli import args as cli_args
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from ibvs_sim.experiment.scenario import load_scenario
+    from ibvs_sim.studies.episode import run_job
+
+    _check_video(args.video)
+    scenario = load_scenario(args.scenario)
+    plots = Path(args.plots) if args.plots else None
+    with (
+        _recording(args.record, [args.controller]) as rec,
+        _video(args.video, [args.controller], scenario) as video,
+    ):
+        tr, summary = run_job(
+            scenario,
+            args.controller,
+            oracle=True if args.oracle else None,
+            seed=args.seed,
+            duration_s=args.duration,
+            plots=plots,
+            recording=rec,
+            video=video,
+        )
+    if args.save:
+        tr.save(args.save)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        for k, v in summary.items():
+            print(f"{k:>24}: {v}")
+        if plots:
+            print(f"{'plots':>24}: {plots}")
+        if args.record:
+            print(f"{'recording':>24}: {args.record}")
+        if args.video:
+            print(f"{'video':>24}: {args.video}")
+    return 0
+
+
+def _recording(path: str | None, controllers: Sequence[str]) -> AbstractContextManager[Any]:
+    """The ``--record`` file for these controllers' episodes (a no-op context without one)."""
+    if not path:
+        return nullcontext()
+    from ibvs_sim.record.recording import Recording
+
+    return Recording(path, controllers)
+
+
+def _check_video(path: str | None) -> None:
+    """Refuse a ``--video`` file that cannot be written, before anything runs."""
+    if path:
+        from ibvs_sim.video.writer import check_video_path
+
+        check_video_path(path)
+
+
+def _video(
+    path: str | None, controllers: Sequence[str], scenario: Any
+) -> AbstractContextManager[Any]:
+    """The ``--video`` file for these controllers' episodes (a no-op context without one)."""
+    if not path:
+        return nullcontext()
+    from ibvs_sim.video.writer import VideoComposer
+
+    return VideoComposer(path, controllers, fps=1.0 / scenario.controller.Ts)
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from ibvs_sim.experiment.scenario import load_scenario
+    from ibvs_sim.experiment.summary import compare_summary
+    from ibvs_sim.studies.episode import COMPARE_CONTROLLERS, compare_table, run_job
+
+    _check_video(args.video)
+    scenario = load_scenario(args.scenario)
+    results = {}
+    trajectories = {}
+    with (
+        _recording(args.record, COMPARE_CONTROLLERS) as rec,
+        _video(args.video, COMPARE_CONTROLLERS, scenario) as video,
+    ):
+        for name in COMPARE_CONTROLLERS:
+            plots = Path(args.plots) / name if args.plots else None
+            tr, _ = run_job(
+                scenario,
+                name,
+                oracle=True if args.oracle else None,
+                seed=args.seed,
+                duration_s=args.duration,
+                plots=plots,
+                recording=rec,
+                video=video,
+            )
+            results[name] = compare_summary(tr)
+            trajectories[name] = tr
+    if args.plots:
+        from ibvs_sim.plots.compare import save_compare_plots
+
+        save_compare_plots(trajectories, results, scenario.name, args.plots)
+    if args.json:
+        print(json.dumps(results))
+    else:
+        print(compare_table(scenario.name, results))
+        if args.record:
+            print(f"recording: {args.record}")
+        if args.video:
+            print(f"video: {args.video}")
+    return 0
+
+
+def _add_episode_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "scenario", nargs="?", default="test1", help="built-in name or TOML path (default: test1)"
+    )
+    p.add_argument(
+        "--oracle", action="store_true", help="exact projected features instead of rendering"
+    )
+    p.add_argument(
+        "--seed",
+        type=cli_args.seed,
+        default=None,
+        help="sensor-noise seed (default: the scenario's)",
+    )
+    p.add_argument(
+        "--duration", type=cli_args.positive_float, default=None, help="simulated seconds"
+    )
+    cli_args.add_json_and_plots(p, "write PNG figures into DIR")
+    p.add_argument(
+        "--record",
+        type=cli_args.output_rrd,
+        default=None,
+        metavar="FILE.rrd",
+        help="record every step for the rerun viewer (see 'ibvs-sim replay')",
+    )
+    p.add_argument(
+        "--video",
+        default=None,
+        metavar="FILE.mp4",
+        help="write a video: the wrist image with the features beside the overview camera",
+    )
+
+
+def register(sub: Any) -> None:
+    """Add ``run`` and ``compare`` to the ``ibvs-sim`` subcommands."""
+    p = sub.add_parser("run", help="run one scenario with one controller (the default job)")
+    _add_episode_args(p)
+    p.add_argument(
+        "--controller",
+        type=cli_args.controller_name,
+        default="fampc",
+        help="fampc (default), mpc-l, mpc-h, ibvs or nmpc",
+    )
+    p.add_argument(
+        "--save",
+        type=cli_args.output_npz,
+        default=None,
+        metavar="FILE.npz",
+        help="save the trajectory",
+    )
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("compare", help="run MPC-L, MPC-H, FAMPC and the classic law; Table 5")
+    _add_episode_args(p)
+    p.set_defaults(func=_cmd_compare)

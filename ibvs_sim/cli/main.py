@@ -1,0 +1,95 @@
+"""The ``ibvs-sim`` command line.
+
+Every failure a user can cause (a bad flag, an unknown name, an invalid scenario, no GL
+backend) ends with one line on stderr, ``ibvs-sim: error: ...``, and exit status 2.
+Ctrl-C ends a command with status 130, SIGTERM (``timeout``, batch schedulers) with 143;
+both close open recordings with their status "interrupted".
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+from collections.abc import Callable, Sequence
+
+from ibvs_sim import __version__
+from ibvs_sim.core.errors import IbvsSimError
+from ibvs_sim.utils.signals import EXIT_SIGTERM, Terminated, sigterm_as_interrupt
+
+EXIT_USAGE = 2
+
+#: The subcommand modules, in the order ``--help`` lists them: each has
+#: ``register(subparsers)``, which adds its parser and sets ``func`` (taking the parsed
+#: namespace, returning the exit status).
+COMMANDS: tuple[str, ...] = (
+    "ibvs_sim.cli.episode",
+    "ibvs_sim.cli.scenarios",
+    "ibvs_sim.cli.sweep",
+    "ibvs_sim.cli.replay",
+    "ibvs_sim.cli.bench",
+    "ibvs_sim.cli.track",
+    "ibvs_sim.cli.workspace",
+    "ibvs_sim.cli.suite",
+    "ibvs_sim.cli.render",
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    """Argument parser whose errors are one line (no usage dump) and exit status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"ibvs-sim: error: {message} (see 'ibvs-sim --help')\n")
+        raise SystemExit(EXIT_USAGE)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full argument parser (one subcommand per job)."""
+    parser = _Parser(
+        prog="ibvs-sim",
+        description="Image-based visual servoing of a simulated UR3 with fuzzy adaptive MPC.",
+    )
+    parser.add_argument("--version", action="version", version=f"ibvs-sim {__version__}")
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
+
+    for name in COMMANDS:
+        importlib.import_module(name).register(sub)
+
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status."""
+    try:
+        # MuJoCo first, through the package's GL guard: a broken backend is one line too.
+        importlib.import_module("ibvs_sim.sim").backend.check_backend()
+        parser = build_parser()
+    except IbvsSimError as exc:
+        sys.stderr.write(f"ibvs-sim: error: {exc}\n")
+        return EXIT_USAGE
+    args = parser.parse_args(argv)
+    if args.command is None:
+        args = parser.parse_args(["run"])
+    func: Callable[[argparse.Namespace], int] = args.func
+    try:
+        with sigterm_as_interrupt():
+            return func(args)
+    except IbvsSimError as exc:
+        sys.stderr.write(f"ibvs-sim: error: {exc}\n")
+        return EXIT_USAGE
+    except Terminated:
+        sys.stderr.write("ibvs-sim: terminated (SIGTERM)\n")
+        return EXIT_SIGTERM
+    except KeyboardInterrupt:
+        sys.stderr.write("ibvs-sim: interrupted\n")
+        return 130
+    except BrokenPipeError:
+        # the reader of our stdout went away (e.g. `| head`): not an error of ours
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,60 @@
+"""``ibvs-sim render``: the default scene or a scenario's start from the wrist or overview
+camera (RGB and metric depth PNGs, the intrinsics and the tag corners)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from ibvs_sim.cli import args as cli_args
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from ibvs_sim.plots.snapshot import render_snapshot
+
+    scenario = None
+    if args.scenario is not None:
+        from ibvs_sim.experiment.scenario import load_scenario
+
+        scenario = load_scenario(args.scenario)
+    info = render_snapshot(Path(args.out), scenario=scenario, camera=args.camera)
+    if args.json:
+        print(json.dumps(info))
+    else:
+        k = info["intrinsics"]
+        print(f"wrote {info['rgb_png']} and {info['depth_png']}")
+        lo, hi = info["depth_range_m"]
+        print(f"depth colour bar: {lo:.3f} to {hi:.3f} m")
+        print(
+            f"camera '{info['camera']}': {k['width']}x{k['height']} px, "
+            f"fx={k['fx']:.2f} fy={k['fy']:.2f} cx={k['cx']:.2f} cy={k['cy']:.2f}"
+        )
+        print(f"tag corners (px): {info['tag_corners_px']}")
+    return 0
+
+
+def register(sub: Any) -> None:
+    """Add ``render`` to the ``ibvs-sim`` subcommands."""
+    p = sub.add_parser("render", help="render a scene from the wrist or overview camera")
+    p.add_argument(
+        "--out",
+        type=cli_args.output_dir,
+        default="ibvs_render",
+        help="output folder (default: ibvs_render)",
+    )
+    p.add_argument(
+        "--scenario",
+        default=None,
+        help="render this scenario's start (built-in name or TOML path; default: the "
+        "default scene)",
+    )
+    p.add_argument(
+        "--camera",
+        choices=("wrist", "overview"),
+        default="wrist",
+        help="view to render (default: wrist)",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_render)

@@ -1,0 +1,78 @@
+"""``ibvs-sim track``: moving-target tracking indices and figures (see
+:mod:`ibvs_sim.studies.tracking`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from ibvs_sim.cli import args as cli_args
+from ibvs_sim.experiment.scenario import load_scenario
+from ibvs_sim.plots.tracking import save_tracking_plots
+from ibvs_sim.studies.tracking import tracking_metrics, tracking_window_start
+
+# command line ------------------------------------------------------------------------
+
+
+def _cmd_track(args: argparse.Namespace) -> int:
+    from ibvs_sim.studies.episode import run_job
+
+    scenario = load_scenario(args.scenario)
+    tr, summary = run_job(
+        scenario,
+        args.controller,
+        oracle=True if args.oracle else None,
+        seed=args.seed,
+        duration_s=args.duration,
+        plots=Path(args.plots) if args.plots else None,
+    )
+    start = tracking_window_start(scenario) if args.start is None else args.start
+    tm = tracking_metrics(tr, start, (scenario.intrinsics.width, scenario.intrinsics.height))
+    if args.plots:
+        save_tracking_plots(tr, start, args.plots)
+    out = {**summary, "tracking": tm.as_dict()}
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for k, v in summary.items():
+            print(f"{k:>24}: {v}")
+        print(f"tracking from t = {start:g} s ({tm.samples} samples):")
+        for k, v in tm.as_dict().items():
+            if k not in ("window_start_s", "samples"):
+                print(f"{k:>24}: {v}")
+        if args.plots:
+            print(f"{'plots':>24}: {args.plots}")
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add ``track`` to the ``ibvs-sim`` command line."""
+    p = subparsers.add_parser(
+        "track", help="track a moving target (default scenario: moving); Fig. 13"
+    )
+    p.add_argument(
+        "scenario", nargs="?", default="moving", help="built-in name or TOML path (default: moving)"
+    )
+    p.add_argument(
+        "--controller",
+        type=cli_args.controller_name,
+        default="fampc",
+        help="fampc (default), mpc-l, mpc-h, ibvs or nmpc",
+    )
+    p.add_argument(
+        "--oracle", action="store_true", help="exact projected features instead of rendering"
+    )
+    p.add_argument("--seed", type=cli_args.seed, default=None, help="sensor-noise seed")
+    p.add_argument(
+        "--duration", type=cli_args.positive_float, default=None, help="simulated seconds"
+    )
+    p.add_argument(
+        "--start",
+        type=cli_args.nonneg_float,
+        default=None,
+        help="start of the tracking window, s (default: when the target starts to move)",
+    )
+    cli_args.add_json_and_plots(p, "write PNG figures into DIR")
+    p.set_defaults(func=_cmd_track)

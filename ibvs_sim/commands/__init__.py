@@ -1,1 +1,0 @@
-"""Subcommands of ``ibvs-sim`` that live in their own modules (see ``cli.EXTRA_COMMANDS``)."""

@@ -1,0 +1,334 @@
+"""Scenario files: TOML, validated on load into frozen dataclasses.
+
+A scenario fixes the image-space task (initial and desired features), the target, the
+sensor, the controller and IK settings, and the run length. The robot's initial
+configuration is *derived*: the camera pose that sees the initial features is found by
+PnP on the tag corners, then reached by inverse kinematics from ``robot.q_seed``.
+See the README's "Scenario files" section for the schema.
+
+Every problem (missing file, invalid TOML, unknown key, wrong type, out-of-range value,
+an ill-posed task: see :mod:`ibvs_sim.experiment.task_check`) raises
+:class:`~ibvs_sim.core.errors.ScenarioError` naming the file, the key, the value and what is
+allowed. A :class:`Scenario` built or changed in code is checked the same way.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ibvs_sim.control.config import ControllerConfig
+from ibvs_sim.core.camera import PAPER_INTRINSICS, Intrinsics
+from ibvs_sim.core.errors import ConfigError, ScenarioError
+from ibvs_sim.experiment.stall import StallConfig
+from ibvs_sim.experiment.target_motion import TargetMotionConfig
+from ibvs_sim.experiment.task_check import check_task
+from ibvs_sim.sim.ik import IkConfig
+from ibvs_sim.utils.resources import scenarios_dir
+from ibvs_sim.utils.toml_files import builtin_tomls, parse_toml, read_text, resolve_toml
+from ibvs_sim.vision.backends import BACKENDS
+
+FEATURE_SOURCES = ("rendered", "oracle")
+
+
+@dataclass(frozen=True)
+class TargetConfig:
+    """Where the tag is.
+
+    Attributes:
+        side_m: Side of the tag's black square (m).
+        position_m: Centre of the tag face in the world (m); the table top is z = 0.
+        rpy_deg: Roll, pitch, yaw of the tag frame in the world (deg, fixed axes x-y-z).
+        motion: How the tag moves about that start pose (the ``[target.motion]`` table;
+            static by default), see :mod:`ibvs_sim.experiment.target_motion`.
+    """
+
+    side_m: float = 0.065
+    position_m: tuple[float, float, float] = (0.543, 0.0, 0.042)
+    rpy_deg: tuple[float, float, float] = (31.576, 18.702, -87.951)
+    motion: TargetMotionConfig = field(default_factory=TargetMotionConfig)
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """How features are measured.
+
+    Attributes:
+        source: "rendered" (render RGB-D, detect the tag) or "oracle" (exact projection).
+        pixel_noise_px: Standard deviation of the corner pixel noise (px).
+        depth_noise_k_per_m: Depth noise coefficient k: sigma_Z = k Z^2 (m).
+        drop_probability: Probability that a frame is lost.
+        latency_steps: The image used at step k was taken this many control periods earlier.
+        detector: Tag decoder of the rendered source, a key of
+            :data:`ibvs_sim.vision.BACKENDS`: "opencv" or "apriltag3" (AprilTag 3, needs
+            the optional extra ``ibvs_sim[apriltag]``).
+    """
+
+    source: str = "rendered"
+    pixel_noise_px: float = 0.1
+    depth_noise_k_per_m: float = 0.002
+    drop_probability: float = 0.0
+    latency_steps: int = 1
+    detector: str = "opencv"
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """Robot settings.
+
+    Attributes:
+        q_seed: Joint angles (rad) that seed the IK for the initial configuration; they
+            pick the arm's branch (elbow up, wrist down).
+    """
+
+    q_seed: tuple[float, ...] = (0.05, -1.93, -1.86, -0.34, 1.84, 0.19)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete, validated scenario."""
+
+    name: str
+    description: str
+    duration_s: float
+    seed: int
+    initial_px: NDArray[np.float64]  # (4, 2)
+    desired_px: NDArray[np.float64]  # (4, 2)
+    target: TargetConfig = field(default_factory=TargetConfig)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    ik: IkConfig = field(default_factory=IkConfig)
+    stall: StallConfig = field(default_factory=StallConfig)
+    intrinsics: Intrinsics = PAPER_INTRINSICS
+    path: str = ""
+
+    def __post_init__(self) -> None:
+        """Refuse an ill-posed task (see :mod:`ibvs_sim.experiment.task_check`), however it
+        was built."""
+        c = self.controller
+        check_task(
+            self.initial_px,
+            self.desired_px,
+            self.target.side_m,
+            self.intrinsics,
+            (c.u_min_px, c.u_max_px, c.v_min_px, c.v_max_px),
+            where=self.path,
+        )
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with some fields changed (nested configs are replaced whole)."""
+        return dataclasses.replace(self, **changes)
+
+
+# ----------------------------------------------------------------------------- loading
+
+_TOP_KEYS = {
+    "name",
+    "description",
+    "duration_s",
+    "seed",
+    "features",
+    "target",
+    "sensor",
+    "robot",
+    "controller",
+    "ik",
+    "stall",
+}
+
+
+class _Ctx:
+    """Error context: the file being read."""
+
+    def __init__(self, where: str) -> None:
+        self.where = where
+
+    def fail(self, key: str, value: Any, allowed: str) -> ScenarioError:
+        return ScenarioError(f"{self.where}: {key} = {value!r} is invalid: {allowed}")
+
+
+def _number(
+    ctx: _Ctx,
+    key: str,
+    v: Any,
+    *,
+    lo: float | None = None,
+    lo_open: bool = False,
+    hi: float | None = None,
+    integer: bool = False,
+) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ctx.fail(key, v, "expected " + ("an integer" if integer else "a number"))
+    if integer and not isinstance(v, int):
+        raise ctx.fail(key, v, "expected an integer")
+    if not math.isfinite(v):
+        raise ctx.fail(key, v, "expected a finite number")
+    if lo is not None and (v <= lo if lo_open else v < lo):
+        raise ctx.fail(key, v, f"must be {'>' if lo_open else '>='} {lo}")
+    if hi is not None and v > hi:
+        raise ctx.fail(key, v, f"must be <= {hi}")
+    return v
+
+
+def _vector(ctx: _Ctx, key: str, v: Any, n: int) -> tuple[float, ...]:
+    if not isinstance(v, list) or len(v) != n:
+        raise ctx.fail(key, v, f"expected a list of {n} numbers")
+    return tuple(float(_number(ctx, f"{key}[{i}]", x)) for i, x in enumerate(v))
+
+
+def _points(ctx: _Ctx, key: str, v: Any, K: Intrinsics) -> NDArray[np.float64]:
+    if not isinstance(v, list) or len(v) != 4:
+        raise ctx.fail(key, v, "expected 4 pixel points [[u, v], ...] in order p1..p4")
+    pts = np.array([_vector(ctx, f"{key}[{i}]", p, 2) for i, p in enumerate(v)])
+    inside = K.in_image(pts)
+    if not inside.all():
+        i = int(np.flatnonzero(~inside)[0])
+        raise ctx.fail(
+            f"{key}[{i}]", pts[i].tolist(), f"must lie inside the {K.width}x{K.height} image"
+        )
+    return pts
+
+
+def _table(ctx: _Ctx, key: str, v: Any) -> dict[str, Any]:
+    if not isinstance(v, dict):
+        raise ctx.fail(key, v, "expected a table")
+    return v
+
+
+def _check_keys(ctx: _Ctx, section: str, table: dict[str, Any], allowed: set[str]) -> None:
+    for k in table:
+        if k not in allowed:
+            name = f"{section}.{k}" if section else k
+            raise ScenarioError(
+                f"{ctx.where}: unknown key {name!r}; allowed: {', '.join(sorted(allowed))}"
+            )
+
+
+def _dataclass_from(ctx: _Ctx, section: str, cls: type, table: dict[str, Any]) -> Any:
+    """Build a frozen config dataclass from a TOML table, checking keys and types."""
+    fdefs = {f.name: f for f in dataclasses.fields(cls)}
+    _check_keys(ctx, section, table, set(fdefs))
+    kwargs: dict[str, Any] = {}
+    for k, v in table.items():
+        default = getattr(cls(), k)
+        key = f"{section}.{k}"
+        if isinstance(default, bool):
+            if not isinstance(v, bool):
+                raise ctx.fail(key, v, "expected true or false")
+        elif isinstance(default, str):
+            if not isinstance(v, str):
+                raise ctx.fail(key, v, "expected a string")
+        elif isinstance(default, tuple):
+            v = _vector(ctx, key, v, len(default))
+        elif isinstance(default, int):
+            v = int(_number(ctx, key, v, integer=True))
+        elif isinstance(default, float):
+            v = float(_number(ctx, key, v))
+        kwargs[k] = v
+    try:
+        return cls(**kwargs)
+    except ConfigError as exc:
+        raise ScenarioError(f"{ctx.where}: [{section}] {exc}") from exc
+
+
+def _parse(raw: dict[str, Any], where: str, default_name: str) -> Scenario:
+    ctx = _Ctx(where)
+    _check_keys(ctx, "", raw, _TOP_KEYS)
+    K = PAPER_INTRINSICS
+    name = raw.get("name", default_name)
+    if not isinstance(name, str) or not name:
+        raise ctx.fail("name", name, "expected a non-empty string")
+    desc = raw.get("description", "")
+    if not isinstance(desc, str):
+        raise ctx.fail("description", desc, "expected a string")
+    duration = float(_number(ctx, "duration_s", raw.get("duration_s", 12.0), lo=0.0, lo_open=True))
+    seed = int(_number(ctx, "seed", raw.get("seed", 0), lo=0, integer=True))
+
+    if "features" not in raw:
+        raise ScenarioError(f"{where}: missing table [features] with initial_px and desired_px")
+    feats = _table(ctx, "features", raw["features"])
+    _check_keys(ctx, "features", feats, {"initial_px", "desired_px"})
+    for k in ("initial_px", "desired_px"):
+        if k not in feats:
+            raise ScenarioError(f"{where}: missing key features.{k} (4 pixel points)")
+    initial = _points(ctx, "features.initial_px", feats["initial_px"], K)
+    desired = _points(ctx, "features.desired_px", feats["desired_px"], K)
+
+    target_raw = dict(_table(ctx, "target", raw.get("target", {})))
+    motion_raw = target_raw.pop("motion", {})
+    target = _dataclass_from(ctx, "target", TargetConfig, target_raw)
+    motion = _dataclass_from(
+        ctx, "target.motion", TargetMotionConfig, _table(ctx, "target.motion", motion_raw)
+    )
+    target = dataclasses.replace(target, motion=motion)
+    _number(ctx, "target.side_m", target.side_m, lo=0.0, lo_open=True, hi=1.0)
+    sensor = _dataclass_from(
+        ctx, "sensor", SensorConfig, _table(ctx, "sensor", raw.get("sensor", {}))
+    )
+    if sensor.source not in FEATURE_SOURCES:
+        raise ctx.fail("sensor.source", sensor.source, f"allowed: {', '.join(FEATURE_SOURCES)}")
+    _number(ctx, "sensor.pixel_noise_px", sensor.pixel_noise_px, lo=0.0)
+    _number(ctx, "sensor.depth_noise_k_per_m", sensor.depth_noise_k_per_m, lo=0.0)
+    _number(ctx, "sensor.drop_probability", sensor.drop_probability, lo=0.0, hi=1.0)
+    _number(ctx, "sensor.latency_steps", sensor.latency_steps, lo=0, hi=50, integer=True)
+    if sensor.detector not in BACKENDS:
+        raise ctx.fail("sensor.detector", sensor.detector, f"allowed: {', '.join(BACKENDS)}")
+    robot = _dataclass_from(ctx, "robot", RobotConfig, _table(ctx, "robot", raw.get("robot", {})))
+    controller = _dataclass_from(
+        ctx, "controller", ControllerConfig, _table(ctx, "controller", raw.get("controller", {}))
+    )
+    ik = _dataclass_from(ctx, "ik", IkConfig, _table(ctx, "ik", raw.get("ik", {})))
+    stall = _dataclass_from(ctx, "stall", StallConfig, _table(ctx, "stall", raw.get("stall", {})))
+    if duration < controller.Ts:
+        raise ctx.fail(
+            "duration_s", duration, f"must cover at least one period ({controller.Ts} s)"
+        )
+    return Scenario(
+        name=name,
+        description=desc,
+        duration_s=duration,
+        seed=seed,
+        initial_px=initial,
+        desired_px=desired,
+        target=target,
+        sensor=sensor,
+        robot=robot,
+        controller=controller,
+        ik=ik,
+        stall=stall,
+        intrinsics=K,
+        path=where,
+    )
+
+
+def builtin_scenarios() -> dict[str, Path]:
+    """Names and paths of the scenarios shipped with the package."""
+    return builtin_tomls(scenarios_dir())
+
+
+def resolve_scenario_path(name_or_path: str | Path) -> Path:
+    """Path of a scenario given by built-in name (``"test1"``) or by a file path."""
+    return resolve_toml(name_or_path, builtin_scenarios(), "scenario", ScenarioError)
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load and validate a scenario by built-in name or path.
+
+    Raises:
+        ScenarioError: With the file, the key, the value and what is allowed.
+    """
+    path = resolve_scenario_path(name_or_path)
+    text = read_text(path, "scenario", ScenarioError)
+    return loads_scenario(text, where=str(path), default_name=path.stem)
+
+
+def loads_scenario(text: str, where: str = "<string>", default_name: str = "scenario") -> Scenario:
+    """Parse and validate a scenario from TOML text."""
+    return _parse(parse_toml(text, where, ScenarioError), where, default_name)

@@ -1,0 +1,92 @@
+"""From an image-space task to a robot state: target pose, initial camera pose, initial q.
+
+The scenario gives the features the camera must see at t = 0. The camera pose relative
+to the tag that projects the tag corners onto them is found by PnP; the target's world
+pose is given; the joint angles that put the wrist camera there are found by
+least squares on the UR3's DH kinematics, seeded by ``robot.q_seed``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+from ibvs_sim.core.errors import ScenarioError
+from ibvs_sim.core.frames import inv_T, make_T, se3_log
+from ibvs_sim.core.pose import pose_from_features
+from ibvs_sim.core.tag_geometry import corners_in_tag
+from ibvs_sim.experiment.scenario import Scenario, TargetConfig
+from ibvs_sim.sim.ur3_dh import fk_camera
+
+#: Largest pose residual (twist norm, m and rad) accepted for the initial configuration.
+REACH_TOL = 1e-6
+
+
+def target_pose(target: TargetConfig) -> NDArray[np.float64]:
+    """``T_world_tag`` (4, 4) of a target configuration."""
+    R = Rotation.from_euler("xyz", target.rpy_deg, degrees=True).as_matrix()
+    return make_T(R, target.position_m)
+
+
+def camera_pose_for_features(
+    scenario: Scenario, features_px: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """``T_tag_cam`` (4, 4): the camera pose whose view of the tag best matches the features."""
+    T_cam_tag = pose_from_features(
+        features_px, corners_in_tag(scenario.target.side_m), scenario.intrinsics
+    )
+    return inv_T(T_cam_tag)
+
+
+def solve_joint_angles(
+    T_world_cam: NDArray[np.float64],
+    q_seed: NDArray[np.float64],
+    T_world_base: NDArray[np.float64] | None = None,
+    q_bounds: tuple[float, float] = (-2 * np.pi, 2 * np.pi),
+) -> NDArray[np.float64]:
+    """Joint angles (6,) that put the wrist camera's OpenCV frame at ``T_world_cam``.
+
+    Raises:
+        ScenarioError: If the pose is out of the arm's reach from this seed.
+    """
+    T_base_cam = T_world_cam if T_world_base is None else inv_T(T_world_base) @ T_world_cam
+
+    def residual(q: NDArray[np.float64]) -> NDArray[np.float64]:
+        return se3_log(inv_T(fk_camera(q)) @ T_base_cam)
+
+    sol = least_squares(
+        residual, np.asarray(q_seed, dtype=float), bounds=q_bounds, xtol=1e-14, ftol=1e-14
+    )
+    err = float(np.linalg.norm(sol.fun))
+    if err > REACH_TOL:
+        p = np.round(T_world_cam[:3, 3], 3).tolist()
+        raise ScenarioError(
+            f"the camera pose at {p} m is out of the UR3's reach (pose error {err:.3g}); "
+            "move the target (target.position_m) or change robot.q_seed"
+        )
+    return sol.x
+
+
+def centre_revolutions(
+    q: NDArray[np.float64], q_bounds: tuple[float, float] = (-2 * np.pi, 2 * np.pi)
+) -> NDArray[np.float64]:
+    """``q`` (rad) with each joint turned by whole revolutions (the same arm pose) toward
+    the middle of its range, so that it can turn as far one way as the other."""
+    q = np.asarray(q, dtype=float)
+    lo, hi = q_bounds
+    out = q - 2 * np.pi * np.round((q - 0.5 * (lo + hi)) / (2 * np.pi))
+    return np.where((out >= lo) & (out <= hi), out, q)
+
+
+def initial_state(scenario: Scenario) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(T_world_tag, q0)`` that make the wrist camera see the scenario's initial features.
+
+    Of the equivalent joint angles (whole revolutions apart), ``q0`` is the one nearest
+    the middle of the joint ranges (:func:`centre_revolutions`).
+    """
+    T_world_tag = target_pose(scenario.target)
+    T_world_cam = T_world_tag @ camera_pose_for_features(scenario, scenario.initial_px)
+    q0 = solve_joint_angles(T_world_cam, np.asarray(scenario.robot.q_seed))
+    return T_world_tag, centre_revolutions(q0)

@@ -1,0 +1,43 @@
+"""The summary of one episode: the flat dict behind ``ibvs-sim run --json`` and ``compare``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ibvs_sim.experiment.trajectory import Trajectory
+
+#: Keys of ``ibvs-sim run --json``, in order.
+RUN_KEYS = (
+    "scenario",
+    "controller",
+    "converged",
+    "rt_s",
+    "itae",
+    "mse",
+    "final_error_px",
+    "visibility_violation_px",
+    "max_linear_speed",
+    "max_angular_speed",
+    "max_linear_accel",
+    "max_angular_accel",
+    "stalled",
+    "stall_limit",
+    "sim_time_s",
+    "wall_time_s",
+)
+
+
+def run_summary(tr: Trajectory) -> dict[str, Any]:
+    """The ``run --json`` object of a trajectory."""
+    m = tr.metrics().as_dict()
+    out = {"scenario": tr.meta["scenario"], "controller": tr.meta["controller"], **m}
+    out["stalled"] = tr.stalled
+    out["stall_limit"] = tr.stall_limit()
+    out["sim_time_s"] = tr.meta["sim_time_s"]
+    out["wall_time_s"] = round(tr.meta["wall_time_s"], 4)
+    return {k: out[k] for k in RUN_KEYS}
+
+
+def compare_summary(tr: Trajectory) -> dict[str, Any]:
+    """One controller's entry of ``compare --json``: the ``run`` fields plus ``settle_s``."""
+    return {**run_summary(tr), "settle_s": tr.metrics().as_dict()["settle_s"]}

@@ -1,0 +1,2 @@
+"""Figures from trajectories: one episode, a comparison, workspace maps and scene
+snapshots (matplotlib)."""

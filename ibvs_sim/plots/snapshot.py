@@ -1,0 +1,138 @@
+"""Render one view of a scene (``ibvs-sim render``): a check that the stack works.
+
+The default scene (arm at :data:`~ibvs_sim.sim.scene.DEFAULT_Q`, default tag), or a
+scenario's start (its tag, the arm at the joint angles that see ``initial_px``), from the
+wrist or the overview camera. Writes ``{view}_rgb.png`` and ``{view}_depth.png``, the
+metric depth with a colour bar in metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import cv2
+import mujoco
+import numpy as np
+
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.frames import inv_T, transform_points
+from ibvs_sim.sim.render import RgbdRenderer
+from ibvs_sim.sim.scene import (
+    DEFAULT_Q,
+    VIEW_CAMERAS,
+    build_scene,
+    reset_scene,
+    set_joint_positions,
+    set_tag_pose,
+)
+from ibvs_sim.sim.target import TagSpec, corners_world
+
+if TYPE_CHECKING:
+    import matplotlib.figure
+
+    from ibvs_sim.experiment.scenario import Scenario
+
+
+def depth_range_m(depth: np.ndarray) -> tuple[float, float]:
+    """Colour-scale limits of a depth map: its 1st and 99th percentiles (m)."""
+    finite = depth[np.isfinite(depth)]
+    if finite.size == 0:
+        return 0.0, 1.0
+    lo, hi = (float(x) for x in np.percentile(finite, [1, 99]))
+    return lo, max(hi, lo + 1e-3)
+
+
+def depth_figure(depth: np.ndarray, title: str = "") -> matplotlib.figure.Figure:
+    """The depth map (m) in colour (near = warm, no surface = black) with a colour bar in m."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    lo, hi = depth_range_m(depth)
+    h, w = depth.shape
+    fig, ax = plt.subplots(figsize=(w / 100 + 1.4, h / 100 + 0.5), dpi=100)
+    cmap = matplotlib.colormaps["turbo_r"].with_extremes(bad="black")
+    im = ax.imshow(np.ma.masked_invalid(depth), cmap=cmap, vmin=lo, vmax=hi)
+    ax.set_axis_off()
+    if title:
+        ax.set_title(title, fontsize=9)
+    bar = fig.colorbar(im, ax=ax, fraction=0.05, pad=0.02)
+    bar.set_label("depth (m)")
+    fig.tight_layout()
+    return fig
+
+
+def _scenario_scene(scenario: Scenario) -> tuple[mujoco.MjModel, mujoco.MjData, TagSpec]:
+    """The scene at a scenario's start: its tag where it starts, the arm at ``q0``."""
+    from ibvs_sim.experiment.setup_pose import initial_state
+    from ibvs_sim.experiment.target_motion import motion_function
+
+    tag = TagSpec(side_m=scenario.target.side_m)
+    T_world_tag, q0 = initial_state(scenario)
+    model = build_scene(tag, T_world_tag, intrinsics=scenario.intrinsics)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetData(model, data)
+    motion = motion_function(scenario.target.motion, T_world_tag)
+    set_tag_pose(model, data, T_world_tag if motion is None else motion(0.0), forward=False)
+    set_joint_positions(model, data, q0)
+    return model, data, tag
+
+
+def render_snapshot(
+    out_dir: Path,
+    tag: TagSpec | None = None,
+    *,
+    scenario: Scenario | None = None,
+    camera: str = "wrist",
+) -> dict[str, Any]:
+    """Render a view and write its RGB and depth PNGs into ``out_dir``.
+
+    Args:
+        out_dir: Output folder (created).
+        tag: Tag of the default scene (ignored with a scenario, which has its own).
+        scenario: Render this scenario's start instead of the default scene.
+        camera: "wrist" or "overview".
+
+    Returns:
+        A JSON-ready summary: file paths, the view and MuJoCo camera name, its intrinsics
+        (px), the tag corners p1..p4 projected from ground truth (px), the depth at the
+        image centre and the colour bar's range (m).
+    """
+    if camera not in VIEW_CAMERAS:
+        raise ConfigError(f"camera {camera!r}; valid: {', '.join(VIEW_CAMERAS)}")
+    if scenario is None:
+        tag = tag or TagSpec()
+        model = build_scene(tag)
+        data = mujoco.MjData(model)
+        reset_scene(model, data, DEFAULT_Q)
+    else:
+        model, data, tag = _scenario_scene(scenario)
+    cam = VIEW_CAMERAS[camera]
+    with RgbdRenderer(model, cam) as renderer:
+        rgb, depth = renderer.render(data)
+        T_world_cam = renderer.T_world_cam(data)
+        K = renderer.intrinsics
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rgb_path, depth_path = out_dir / f"{camera}_rgb.png", out_dir / f"{camera}_depth.png"
+    cv2.imwrite(str(rgb_path), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    import matplotlib.pyplot as plt
+
+    name = scenario.name if scenario is not None else "default scene"
+    fig = depth_figure(depth, f"{name}: {camera} camera depth")
+    fig.savefig(depth_path)
+    plt.close(fig)
+    corners_cam = transform_points(inv_T(T_world_cam), corners_world(model, data, tag.side_m))
+    return {
+        "rgb_png": str(rgb_path),
+        "depth_png": str(depth_path),
+        "scenario": None if scenario is None else scenario.name,
+        "view": camera,
+        "camera": cam,
+        "intrinsics": asdict(K),
+        "tag_corners_px": np.round(K.project(corners_cam), 2).tolist(),
+        "center_depth_m": float(depth[K.height // 2, K.width // 2]),
+        "depth_range_m": list(depth_range_m(depth)),
+    }

@@ -1,0 +1,1 @@
+"""Rerun recordings of episodes: writing, the column layout, and reading them back."""

@@ -1,0 +1,381 @@
+"""Camera twist -> joint velocities with mink, singularity-aware (manipulability term).
+
+The IK solves, at each control step, the QP (in joint velocities ``qd``, rad/s)
+
+    min  1/2 * lam * ||J(q) qd - xi||^2  +  1/2 * mu(q) * ||qd||^2  -  w(q) * grad M(q) . qd
+    s.t. joint position limits (one step ahead)
+
+where ``J`` is the body Jacobian of the camera frame (6 x nv, OpenCV camera frame),
+``xi`` the commanded camera twist ``[v; w]`` in that frame, and
+``M(q) = sqrt(det(J J^T))`` the manipulability. The term's weight is
+``w(q) = weight * a(q)^2`` with the activation ``a(q) = max(0, 1 - M / m_threshold)``:
+zero away from singularities, so a reachable twist is tracked exactly there, and growing
+as the arm nears one, where it pulls the motion toward better-conditioned configurations.
+The damping ``mu(q) = damping_max * a(q)^2`` is gated the same way (damped least squares
+near singularities only): without it the linear term, facing an almost singular
+Hessian, would drive the joints from one velocity limit to the other. Both gates are
+``a^2``: continuous with a continuous slope at the threshold, so the joint velocities do
+not jump when the terms switch on. mink works in displacements ``dq = qd * dt``; the
+objective above is scaled by ``dt^2`` to match.
+
+The joint speed limits and the joint acceleration limits (``|qd - qd_prev| <= a_max``
+over one period) are then met by scaling the solution uniformly (:func:`uniform_scale`):
+the realized camera twist keeps the commanded direction, so the image moves along the
+planned path, only slower; the scale and the limiting joint are reported.
+
+The solver keeps its own ``MjData`` (inside ``mink.Configuration``), never the simulation's.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import mink
+import mujoco
+import numpy as np
+from mink.limits import Constraint
+from mink.tasks import BaseTask, Objective
+from numpy.typing import ArrayLike, NDArray
+
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.frames import body_twist_between, make_T
+
+
+@dataclass(frozen=True)
+class IkConfig:
+    """IK settings.
+
+    Attributes:
+        tracking_gain: ``lam``, weight of the twist-tracking residual (dimensionless).
+        manipulability_weight: ``weight`` of the manipulability gradient term.
+        manipulability_threshold: ``m_threshold``: below it the term is active.
+        damping: Constant Levenberg-Marquardt damping (keeps the QP strictly convex).
+        damping_max: Extra damping ``mu`` at a singularity (same units as ``lam``).
+        position_limit_gain: mink's configuration-limit gain in (0, 1].
+        solver: qpsolvers backend.
+        fd_step: Finite-difference step (rad) of the manipulability gradient.
+        manipulability_floor: Floor of the controllers' manipulability damper
+            (:mod:`ibvs_sim.control.arm`) for a camera at its speed bound: they keep the
+            arm above it, so the IK's own singularity terms (below
+            ``manipulability_threshold``) stay a safety net. For a slower camera the
+            floor falls linearly to ``manipulability_threshold`` at rest.
+    """
+
+    tracking_gain: float = 1.0
+    manipulability_weight: float = 20.0
+    manipulability_threshold: float = 0.005
+    damping: float = 1e-9
+    damping_max: float = 1.0
+    position_limit_gain: float = 0.95
+    solver: str = "daqp"
+    fd_step: float = 1e-6
+    manipulability_floor: float = 0.0125
+
+    def __post_init__(self) -> None:
+        for name in ("tracking_gain", "manipulability_threshold", "fd_step"):
+            v = getattr(self, name)
+            if not np.isfinite(v) or v <= 0:
+                raise ConfigError(f"ik.{name}={v!r} must be a positive number")
+        if not np.isfinite(self.manipulability_floor) or self.manipulability_floor < 0:
+            raise ConfigError(f"ik.manipulability_floor={self.manipulability_floor!r} must be >= 0")
+        if not np.isfinite(self.damping_max) or self.damping_max < 0:
+            raise ConfigError(f"ik.damping_max={self.damping_max!r} must be >= 0")
+        if not np.isfinite(self.manipulability_weight) or self.manipulability_weight < 0:
+            raise ConfigError(
+                f"ik.manipulability_weight={self.manipulability_weight!r} must be >= 0"
+            )
+        if not 0 < self.position_limit_gain <= 1:
+            raise ConfigError(
+                f"ik.position_limit_gain={self.position_limit_gain!r} must be in (0, 1]"
+            )
+
+
+def site_body_jacobian(
+    model: mujoco.MjModel, data: mujoco.MjData, site_id: int
+) -> NDArray[np.float64]:
+    """Body Jacobian (6, nv) of a site: ``[v; w]`` in the site's own frame per unit qd."""
+    jp = np.empty((3, model.nv))
+    jr = np.empty((3, model.nv))
+    mujoco.mj_jacSite(model, data, jp, jr, site_id)
+    R = data.site_xmat[site_id].reshape(3, 3)
+    return np.vstack([R.T @ jp, R.T @ jr])
+
+
+def manipulability(J: ArrayLike) -> float:
+    """Yoshikawa manipulability ``sqrt(det(J J^T))`` of a Jacobian (m, n), m <= n."""
+    J = np.asarray(J, dtype=float)
+    return float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
+
+
+class _TwistTask(mink.Task):
+    """Track a body twist of a site over one step: error ``-xi dt``, Jacobian the body one."""
+
+    def __init__(self, site: str, cost: float) -> None:
+        super().__init__(cost=np.full(6, np.sqrt(cost)), gain=1.0)
+        self.site = site
+        self.displacement = np.zeros(6)  # xi * dt, body frame
+
+    def compute_error(self, configuration: mink.Configuration) -> np.ndarray:
+        return -self.displacement
+
+    def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
+        return configuration.get_frame_jacobian(self.site, "site")
+
+
+class _LinearTerm(BaseTask):
+    """A linear objective ``c . dq`` (no Hessian)."""
+
+    def __init__(self, nv: int) -> None:
+        self.c = np.zeros(nv)
+        self._H = np.zeros((nv, nv))
+
+    def compute_qp_objective(self, configuration: mink.Configuration) -> Objective:
+        return Objective(self._H, self.c)
+
+
+class CameraTwistIK:
+    """Joint velocities that realise a camera twist, with limits and singularity avoidance.
+
+    Args:
+        model: Robot model (the IK makes its own ``MjData``).
+        site: Site whose frame is the OpenCV camera frame.
+        velocity_limits: Joint name -> speed limit (rad/s).
+        config: IK settings.
+        accel_limits: Joint name -> acceleration limit (rad/s^2); none when None.
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        site: str,
+        velocity_limits: Mapping[str, float],
+        config: IkConfig | None = None,
+        accel_limits: Mapping[str, float] | None = None,
+    ) -> None:
+        self.config = config or IkConfig()
+        self.model = model
+        self.site = site
+        self.site_id = model.site(site).id
+        self.configuration = mink.Configuration(model)
+        self._fd_data = mujoco.MjData(model)
+        self._twist = _TwistTask(site, self.config.tracking_gain)
+        self._manip = _LinearTerm(model.nv)
+        self.limits = [
+            mink.ConfigurationLimit(model, gain=self.config.position_limit_gain),
+            mink.VelocityLimit(model, dict(velocity_limits)),
+        ]
+        self._vmax = np.full(model.nv, np.inf)
+        for name, vmax in velocity_limits.items():
+            self._vmax[model.joint(name).dofadr[0]] = vmax
+        self._amax = np.full(model.nv, np.inf)
+        for name, amax in (accel_limits or {}).items():
+            self._amax[model.joint(name).dofadr[0]] = amax
+        self._accel = _AccelerationLimit(self._amax)
+        self.last_manipulability = float("nan")
+        self.last_term_weight = 0.0
+        self.reset()
+
+    def _manipulability_at(self, q: NDArray[np.float64]) -> float:
+        return manipulability(self.jacobian_at(q))
+
+    def jacobian_at(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Camera body Jacobian (6, nv) at joint angles ``q`` (nq,) rad, OpenCV frame."""
+        d = self._fd_data
+        d.qpos[:] = q
+        mujoco.mj_kinematics(self.model, d)
+        mujoco.mj_comPos(self.model, d)
+        return site_body_jacobian(self.model, d, self.site_id)
+
+    def manipulability_gradient(self, q: ArrayLike, m0: float | None = None) -> NDArray[np.float64]:
+        """Gradient (nv,) of ``M`` at ``q`` by forward finite differences (``m0 = M(q)``)."""
+        q = np.asarray(q, dtype=float)
+        m0 = self._manipulability_at(q) if m0 is None else m0
+        h = self.config.fd_step
+        grad = np.empty(self.model.nv)
+        for i in range(self.model.nv):
+            qq = q.copy()
+            qq[i] += h
+            grad[i] = (self._manipulability_at(qq) - m0) / h
+        return grad
+
+    def manipulability_and_gradient(self, q: ArrayLike) -> tuple[float, NDArray[np.float64]]:
+        """``M(q)`` and its gradient (nv,) by forward finite differences."""
+        q = np.asarray(q, dtype=float)
+        m0 = self._manipulability_at(q)
+        return m0, self.manipulability_gradient(q, m0)
+
+    def reset(self, joint_velocity: ArrayLike | None = None) -> None:
+        """Forget the last joint velocity (zero, or the given one (nv,) rad/s)."""
+        self._qd_prev = (
+            np.zeros(self.model.nv)
+            if joint_velocity is None
+            else np.asarray(joint_velocity, dtype=float).reshape(self.model.nv).copy()
+        )
+        self.last_scale = 1.0
+        self.last_limiting_joint = -1
+        self.last_twist_realized = np.zeros(6)
+
+    @property
+    def scaled(self) -> bool:
+        """Whether the last solve had to scale the twist down (:attr:`last_scale` < 1)."""
+        return self.last_scale < 1.0 - 1e-9
+
+    @property
+    def last_joint_velocity(self) -> NDArray[np.float64]:
+        """The joint velocities (nv,) of the last solve (rad/s), zero after :meth:`reset`."""
+        return self._qd_prev.copy()
+
+    def solve(self, q: ArrayLike, xi_cv: ArrayLike, dt: float) -> NDArray[np.float64]:
+        """Joint velocities (nv,) rad/s for the camera twist ``xi_cv`` held over ``dt`` s.
+
+        The QP of the module docstring is solved without the speed and acceleration
+        limits; when its solution breaks them, it is scaled uniformly by the largest
+        ``s`` in [0, 1] that meets them, so the realized twist keeps the commanded
+        direction (and the image moves the way the controller planned, only slower).
+        Only when no uniform scaling meets the acceleration limits (the last joint
+        velocity is far off the new direction) is the QP solved again with every limit,
+        which bends the direction. :attr:`last_scale`, :attr:`last_limiting_joint` and
+        :attr:`last_twist_realized` report the outcome.
+
+        Args:
+            q: Current joint positions (nq,), rad.
+            xi_cv: Camera twist ``[v; w]`` (6,) in the OpenCV camera frame, m/s and rad/s.
+            dt: Control period (s).
+        """
+        q = np.asarray(q, dtype=float)
+        xi = np.asarray(xi_cv, dtype=float)
+        self.configuration.update(q)
+        self._twist.displacement = xi * dt
+        # M from the Jacobian mink already has at q; its gradient only where the term acts
+        J = self.configuration.get_frame_jacobian(self.site, "site")
+        m = manipulability(J)
+        act = max(0.0, 1.0 - m / self.config.manipulability_threshold)
+        w = self.config.manipulability_weight * act**2
+        self.last_manipulability = m
+        self.last_term_weight = w
+        if w > 0:
+            self._manip.c = -w * dt * self.manipulability_gradient(q, m)
+        mu = self.config.damping + self.config.damping_max * act**2
+        tasks: list[BaseTask] = [self._twist]
+        if w > 0:
+            tasks.append(self._manip)
+        qd_free = self._solve_qp(tasks, dt, mu, self.limits[:1])
+        s, joint = uniform_scale(qd_free, self._qd_prev, self._vmax, self._amax * dt)
+        if s is not None:
+            qd = s * qd_free
+            qd = self._hold_over_period(q, qd, dt, J, mu)
+            # the correction is O(dt): it may nudge a joint that was at its limit
+            s2, j2 = uniform_scale(qd, self._qd_prev, self._vmax, self._amax * dt)
+            if s2 is not None and s2 < 1.0:
+                qd, s, joint = qd * s2, s * s2, j2
+        else:
+            self._accel.qd_prev = self._qd_prev
+            try:
+                qd = self._solve_qp(tasks, dt, mu, [*self.limits, self._accel])
+            except mink.NoSolutionFound:  # the position limits leave nothing: slow down
+                qd = self._qd_prev - np.clip(self._qd_prev, -self._amax * dt, self._amax * dt)
+            joint = int(np.argmax(np.abs(qd - self._qd_prev) / (self._amax * dt)))
+        # The limits hold to solver precision; make them exact.
+        qd = np.clip(qd, -self._vmax, self._vmax)
+        realized = J @ qd
+        nxi = float(xi @ xi)
+        self.last_scale = 1.0 if nxi == 0.0 else float(np.clip(realized @ xi / nxi, 0.0, 1.0))
+        if s is not None:
+            self.last_scale = float(s)
+        self.last_limiting_joint = joint
+        self.last_twist_realized = realized
+        self._qd_prev = qd
+        return qd
+
+    def _site_pose(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        d = self._fd_data
+        d.qpos[:] = q
+        mujoco.mj_kinematics(self.model, d)
+        return make_T(d.site_xmat[self.site_id].reshape(3, 3), d.site_xpos[self.site_id])
+
+    def _hold_over_period(
+        self,
+        q: NDArray[np.float64],
+        qd: NDArray[np.float64],
+        dt: float,
+        J: NDArray[np.float64],
+        damping: float,
+    ) -> NDArray[np.float64]:
+        """One Newton step so that holding ``qd`` for ``dt`` moves the camera by ``J qd dt``.
+
+        ``J qd`` is the twist at the start of the period only; the Jacobian changes while
+        the joints move, and the twist realized over the period (the measured one)
+        drifts by O(dt) from it (3 % at 0.3 rad/s about three axes). The step corrects
+        ``qd`` by the displacement it actually produces, leaving O(dt^2). It is damped
+        like the QP, so it stays continuous where the singularity terms switch on.
+        """
+        target = J @ qd
+        realized = body_twist_between(self._site_pose(q), self._site_pose(q + qd * dt), dt)
+        H = J.T @ J + damping * np.eye(J.shape[1])
+        return qd + np.linalg.solve(H, J.T @ (target - realized))
+
+    def _solve_qp(
+        self, tasks: list[BaseTask], dt: float, damping: float, limits: list[mink.Limit]
+    ) -> NDArray[np.float64]:
+        return mink.solve_ik(
+            self.configuration,
+            tasks,
+            dt,
+            solver=self.config.solver,
+            damping=damping,
+            limits=limits,
+            safety_break=False,
+        )
+
+
+class _AccelerationLimit(mink.Limit):
+    """``|qd - qd_prev| <= a_max`` per joint, as a bound on the step ``dq = qd dt``."""
+
+    def __init__(self, accel_limits: NDArray[np.float64]) -> None:
+        self.accel_limits = accel_limits
+        self.qd_prev = np.zeros_like(accel_limits)
+
+    def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> Constraint:
+        del configuration
+        n = self.accel_limits.size
+        G = np.vstack([np.eye(n), -np.eye(n)])
+        lo = (self.qd_prev - self.accel_limits * dt) * dt
+        hi = (self.qd_prev + self.accel_limits * dt) * dt
+        return Constraint(G=G, h=np.concatenate([hi, -lo]))
+
+
+def uniform_scale(
+    qd: NDArray[np.float64],
+    qd_prev: NDArray[np.float64],
+    speed_limits: NDArray[np.float64],
+    max_change: NDArray[np.float64],
+) -> tuple[float | None, int]:
+    """Largest ``s`` in [0, 1] with ``|s qd| <= vmax`` and ``|s qd - qd_prev| <= max_change``.
+
+    Args:
+        qd: Joint velocities of the full command (n,), rad/s.
+        qd_prev: Joint velocities of the last period (n,), rad/s.
+        speed_limits: Joint speed limits (n,), rad/s.
+        max_change: Largest change of each joint velocity in one period (n,), rad/s.
+
+    Returns:
+        ``(s, joint)``: the scale (None when no ``s`` in [0, 1] meets every bound) and the
+        joint whose bound sets it (-1 when ``s = 1``).
+    """
+    lo = np.zeros_like(qd)
+    hi = np.ones_like(qd)
+    moving = np.abs(qd) > 1e-12
+    with np.errstate(divide="ignore", invalid="ignore"):
+        spd = np.where(moving, speed_limits / np.abs(qd), np.inf)
+        a = np.where(moving, (qd_prev - max_change) / qd, -np.inf)
+        b = np.where(moving, (qd_prev + max_change) / qd, np.inf)
+    hi = np.minimum(hi, np.minimum(spd, np.maximum(a, b)))
+    lo = np.maximum(lo, np.minimum(a, b))
+    # a joint that does not move must already be within reach of zero
+    if np.any(~moving & (np.abs(qd_prev) > max_change * (1 + 1e-12))):
+        return None, int(np.argmax(np.where(moving, 0.0, np.abs(qd_prev) / max_change)))
+    s_lo, s_hi = float(lo.max()), float(hi.min())
+    if s_lo > s_hi + 1e-12:
+        return None, int(np.argmax(lo))
+    return s_hi, (int(np.argmin(hi)) if s_hi < 1.0 else -1)

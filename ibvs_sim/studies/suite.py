@@ -1,0 +1,275 @@
+"""The generality suite: many image-space tasks, one row per task and controller.
+
+A suite is a folder of scenario files (the shipped one is ``scenarios/suite``). Every task
+runs with each controller; a row holds the run's indices (:mod:`ibvs_sim.experiment.metrics`, on the
+exact features and the measured camera twist) and the ratios of the measured speed and
+acceleration to their bounds, linear and angular separately (the bounds are per
+component, so a ratio is the largest component over its bound).
+
+A run *passes* when it converged (final mean error below 1 px), never left the output
+bounds (violation 0 px), and its measured speed stays within :data:`SPEED_TOLERANCE`
+and its acceleration within :data:`ACCEL_TOLERANCE` times the bounds.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+from ibvs_sim.core.errors import IbvsSimError, ScenarioError
+from ibvs_sim.experiment.scenario import Scenario, load_scenario
+from ibvs_sim.experiment.trajectory import Trajectory
+
+#: Controllers of a suite run unless others are named.
+SUITE_CONTROLLERS = ("fampc", "mpc-l", "mpc-h", "nmpc")
+#: Largest measured speed / bound of a passing run (per component).
+SPEED_TOLERANCE = 1.02
+#: Largest measured acceleration / bound of a passing run (per component).
+ACCEL_TOLERANCE = 1.15
+
+Progress = Callable[[int, int], None]
+
+
+def builtin_suite_dir() -> Path:
+    """Folder of the shipped suite (``scenarios/suite`` of the package)."""
+    from importlib.resources import files
+
+    return Path(str(files("ibvs_sim.scenarios.suite")))
+
+
+def suite_files(folder: str | Path | None = None) -> list[Path]:
+    """The task files (``*.toml``) of a suite folder, sorted by name.
+
+    Raises:
+        ScenarioError: If the folder does not exist or holds no task.
+    """
+    d = builtin_suite_dir() if folder is None else Path(folder)
+    if not d.is_dir():
+        raise ScenarioError(f"suite folder {str(d)!r} does not exist")
+    out = sorted(d.glob("*.toml"))
+    if not out:
+        raise ScenarioError(f"suite folder {str(d)!r} holds no *.toml task")
+    return out
+
+
+def task_row(tr: Trajectory, scenario: Scenario, task: str) -> dict[str, Any]:
+    """One suite row of a finished run (see the module docstring)."""
+    m = tr.metrics()
+    c = scenario.controller
+    return row_from_metrics(
+        task=task,
+        controller=str(tr.meta["controller"]),
+        final_error_px=m.final_error_px,
+        settle_s=m.settle_s,
+        violation_px=m.visibility_violation_px,
+        speeds=(m.max_linear_speed, m.max_angular_speed),
+        accels=(m.max_linear_accel, m.max_angular_accel),
+        bounds=(c.v_max, c.w_max, c.a_lin_max, c.a_ang_max),
+        stall=tr.stalled,
+        converged_px=1.0,
+    )
+
+
+def row_from_metrics(
+    *,
+    task: str,
+    controller: str,
+    final_error_px: float,
+    settle_s: float,
+    violation_px: float,
+    speeds: tuple[float, float],
+    accels: tuple[float, float],
+    bounds: tuple[float, float, float, float],
+    stall: bool | None,
+    converged_px: float = 1.0,
+) -> dict[str, Any]:
+    """A suite row from a run's indices.
+
+    Args:
+        speeds: Largest measured linear (m/s) and angular (rad/s) speed component.
+        accels: Largest measured linear (m/s^2) and angular (rad/s^2) acceleration component.
+        bounds: ``(v_max, w_max, a_lin_max, a_ang_max)``.
+    """
+    v_max, w_max, a_max, al_max = bounds
+    converged = bool(math.isfinite(final_error_px) and final_error_px < converged_px)
+    row = {
+        "task": task,
+        "controller": controller,
+        "converged": converged,
+        "final_error_px": final_error_px,
+        "settle_s": settle_s,
+        "visibility_violation_px": violation_px,
+        "speed_ratio_linear": speeds[0] / v_max,
+        "speed_ratio_angular": speeds[1] / w_max,
+        "accel_ratio_linear": accels[0] / a_max,
+        "accel_ratio_angular": accels[1] / al_max,
+        "stalled": stall,
+    }
+    row["passed"] = passes(row)
+    return row
+
+
+def error_row(task: str, controller: str, message: str) -> dict[str, Any]:
+    """The row of a task that could not run (``error`` holds why); it does not pass."""
+    nan = float("nan")
+    row = row_from_metrics(
+        task=task,
+        controller=controller,
+        final_error_px=nan,
+        settle_s=nan,
+        violation_px=nan,
+        speeds=(nan, nan),
+        accels=(nan, nan),
+        bounds=(1.0, 1.0, 1.0, 1.0),
+        stall=None,
+    )
+    row["error"] = message
+    return row
+
+
+def passes(row: dict[str, Any]) -> bool:
+    """The pass rule of the module docstring on one row."""
+    return bool(
+        row["converged"]
+        and row["visibility_violation_px"] == 0.0
+        and row["speed_ratio_linear"] <= SPEED_TOLERANCE
+        and row["speed_ratio_angular"] <= SPEED_TOLERANCE
+        and row["accel_ratio_linear"] <= ACCEL_TOLERANCE
+        and row["accel_ratio_angular"] <= ACCEL_TOLERANCE
+    )
+
+
+def run_task(
+    path: str,
+    controller: str,
+    oracle: bool,
+    plots: str | None = None,
+    save: str | None = None,
+    duration_s: float | None = None,
+    video: str | None = None,
+) -> dict[str, Any]:
+    """Run one task file with one controller and return its row (picklable arguments)."""
+    from ibvs_sim.experiment.runner import run_scenario
+
+    sc = load_scenario(path)
+    name = Path(path).stem
+    orc = True if oracle else None
+    try:
+        if video:
+            tr = _filmed(sc, controller, orc, duration_s, Path(video) / f"{name}__{controller}.mp4")
+        else:
+            tr = run_scenario(sc, controller, oracle=orc, duration_s=duration_s)
+    except IbvsSimError as exc:  # e.g. the start is out of the arm's reach: a failed row
+        return error_row(name, controller, str(exc))
+    if plots:
+        from ibvs_sim.plots.episode import save_run_plots
+
+        save_run_plots(tr, Path(plots) / name / controller)
+    if save:
+        Path(save).mkdir(parents=True, exist_ok=True)
+        tr.save(Path(save) / f"{name}__{controller}.npz")
+    return task_row(tr, sc, name)
+
+
+def _filmed(
+    sc: Scenario, controller: str, oracle: bool | None, duration_s: float | None, path: Path
+) -> Trajectory:
+    """Run one task and write its video (the ``run --video`` layout)."""
+    from ibvs_sim.experiment.runner import ServoLoop
+    from ibvs_sim.studies.episode import _run_loop
+    from ibvs_sim.utils.progress import ProgressBar
+    from ibvs_sim.video.writer import VideoComposer
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with (
+        ServoLoop(sc, controller, oracle=oracle) as loop,
+        VideoComposer(path, [controller], fps=1.0 / sc.controller.Ts) as composer,
+    ):
+        return _run_loop(loop, duration_s, ProgressBar("", enabled=False), None, composer)
+
+
+def run_suite(
+    files: Sequence[Path],
+    controllers: Iterable[str] = SUITE_CONTROLLERS,
+    *,
+    oracle: bool = False,
+    workers: int | None = None,
+    plots: str | Path | None = None,
+    save: str | Path | None = None,
+    duration_s: float | None = None,
+    progress: Progress | None = None,
+    video: str | Path | None = None,
+) -> list[dict[str, Any]]:
+    """Every task with every controller: rows in task, then controller order.
+
+    Every file is loaded first, so an invalid task stops the suite before any run.
+    With ``workers`` the runs go to a process pool of that size; otherwise they run here.
+    """
+    for f in files:
+        load_scenario(f)
+    jobs = [
+        (
+            str(f),
+            c,
+            oracle,
+            None if plots is None else str(plots),
+            None if save is None else str(save),
+            duration_s,
+            None if video is None else str(video),
+        )
+        for f in files
+        for c in controllers
+    ]
+    rows: list[dict[str, Any]] = []
+    if workers is None or workers <= 1:
+        for i, j in enumerate(jobs, 1):
+            rows.append(run_task(*j))
+            if progress:
+                progress(i, len(jobs))
+        return rows
+    with ProcessPoolExecutor(max_workers=workers) as ex:
+        futures = [ex.submit(run_task, *j) for j in jobs]
+        for i, fut in enumerate(futures, 1):
+            rows.append(fut.result())
+            if progress:
+                progress(i, len(jobs))
+    return rows
+
+
+def _f(v: Any, fmt: str) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return format(v, fmt)
+
+
+def _yn(v: bool | None) -> str:
+    return "-" if v is None else ("yes" if v else "no")
+
+
+def format_suite_table(rows: Sequence[dict[str, Any]]) -> str:
+    """One line per row, then ``N of M runs pass``."""
+    head = (
+        f"{'task':<24} {'controller':<10} {'conv':>4} {'final px':>8} {'settle s':>8} "
+        f"{'viol px':>7} {'v/max':>6} {'w/max':>6} {'a/max':>6} {'al/max':>6} "
+        f"{'stall':>5} {'pass':>4}"
+    )
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        if r.get("error"):
+            msg = r["error"] if len(r["error"]) <= 90 else r["error"][:87] + "..."
+            lines.append(f"{r['task']:<24} {r['controller']:<10} not run: {msg}")
+            continue
+        lines.append(
+            f"{r['task']:<24} {r['controller']:<10} {_yn(r['converged']):>4} "
+            f"{_f(r['final_error_px'], '8.2f')} {_f(r['settle_s'], '8.2f')} "
+            f"{_f(r['visibility_violation_px'], '7.1f')} {_f(r['speed_ratio_linear'], '6.2f')} "
+            f"{_f(r['speed_ratio_angular'], '6.2f')} {_f(r['accel_ratio_linear'], '6.2f')} "
+            f"{_f(r['accel_ratio_angular'], '6.2f')} {_yn(r['stalled']):>5} "
+            f"{_yn(r['passed']):>4}"
+        )
+    n = sum(1 for r in rows if r["passed"])
+    lines.append(f"{n} of {len(rows)} runs pass")
+    return "\n".join(lines)

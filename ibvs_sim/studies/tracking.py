@@ -1,0 +1,96 @@
+"""Tracking a moving target (Sec. 4.3): indices, the Fig. 13 analogue, ``ibvs-sim track``.
+
+Indices of a run, computed from the exact projections of the tag corners:
+
+* **tracking window**: the samples from ``start_s`` (by default the start of the
+  target's motion, when the set-point transient of the scenario is over) to the end;
+* **mean / median / p95 / max error** (px): statistics over the window of the mean pixel
+  error ``e(t)`` of :mod:`ibvs_sim.experiment.metrics` (mean over the four points of the distance
+  to the desired point);
+* **in view**: every corner inside the image and every detection "ok" over the whole
+  run (not only the window); **min image margin**: the smallest distance of any corner
+  to the image border over the run (px);
+* **visibility violation** (px): as in :mod:`ibvs_sim.experiment.metrics`, over the whole run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.experiment.metrics import mean_pixel_error, violation_px
+from ibvs_sim.experiment.scenario import Scenario
+from ibvs_sim.experiment.trajectory import Trajectory
+
+
+@dataclass(frozen=True)
+class TrackingMetrics:
+    """Tracking indices of a run (see the module docstring; px unless named otherwise)."""
+
+    window_start_s: float
+    samples: int
+    mean_error_px: float
+    median_error_px: float
+    p95_error_px: float
+    max_error_px: float
+    in_view: bool
+    min_image_margin_px: float
+    visibility_violation_px: float
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain dict (JSON-ready)."""
+        return asdict(self)
+
+
+def tracking_window_start(scenario: Scenario) -> float:
+    """Default start of the tracking window (s): the start of the target's motion."""
+    m = scenario.target.motion
+    return float(m.start_s) if m.moving else 0.0
+
+
+def tracking_metrics(
+    tr: Trajectory, start_s: float, image_size: tuple[int, int] = (640, 480)
+) -> TrackingMetrics:
+    """Tracking indices of a trajectory from ``start_s`` (s) on.
+
+    Args:
+        tr: The run.
+        start_s: Start of the tracking window (s).
+        image_size: Image width and height (px).
+    """
+    e = mean_pixel_error(tr.features_true, tr.desired)
+    win = tr.t >= start_s - 1e-9
+    ew = e[win]
+    if ew.size == 0:
+        raise ConfigError(f"no samples at or after start_s={start_s} s (run ends at {tr.t[-1]} s)")
+    f = tr.features_true
+    W, H = image_size
+    # pixel centres run from 0 to W - 1: the image spans [-0.5, W - 0.5]
+    margin = np.minimum.reduce(
+        [f[..., 0] + 0.5, W - 0.5 - f[..., 0], f[..., 1] + 0.5, H - 0.5 - f[..., 1]]
+    )
+    min_margin = float(np.nanmin(margin)) if np.isfinite(margin).any() else float("nan")
+    m = tr.meta
+    return TrackingMetrics(
+        window_start_s=float(start_s),
+        samples=int(ew.size),
+        mean_error_px=float(np.mean(ew)),
+        median_error_px=float(np.median(ew)),
+        p95_error_px=float(np.percentile(ew, 95)),
+        max_error_px=float(np.max(ew)),
+        in_view=bool(np.all(tr.detection_status == "ok") and min_margin > 0),
+        min_image_margin_px=min_margin,
+        visibility_violation_px=violation_px(
+            f, (m["u_min_px"], m["u_max_px"]), (m["v_min_px"], m["v_max_px"])
+        ),
+    )
+
+
+__all__ = [
+    "TrackingMetrics",
+    "tracking_metrics",
+    "tracking_window_start",
+]
