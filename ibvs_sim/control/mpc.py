@@ -36,6 +36,7 @@ from __future__ import annotations
 import abc
 import math
 import time
+from typing import Any
 
 import numpy as np
 import osqp
@@ -45,6 +46,7 @@ from scipy.optimize import linprog
 
 from ibvs_sim.control.arm import ArmState, joint_rows, n_joint_rows, unit_rows
 from ibvs_sim.control.config import ControllerConfig
+from ibvs_sim.control.interrupts import raise_if_interrupted
 from ibvs_sim.control.prediction import HorizonPredictor, stack_phi
 from ibvs_sim.control.types import INJECTED_FAILURE, Controller, ControlOutput
 from ibvs_sim.core.camera import Intrinsics
@@ -427,7 +429,7 @@ class LinearMPC(Controller):
             Px=self._P[self._p_rows, self._p_cols],
             Ax=self._A[self._a_rows, self._a_cols],
         )
-        res = solver.solve(raise_error=False)
+        res = self._solve(solver)
         info = res.info
         iterations = int(info.iter)
         nu = self._nu
@@ -447,7 +449,7 @@ class LinearMPC(Controller):
             if not ok:
                 self._restart_solver()
                 solver.warm_start(x=lp)
-            res = solver.solve(raise_error=False)
+            res = self._solve(solver)
             iterations += int(res.info.iter)
             if res.info.status_val in _OSQP_OK and np.isfinite(res.x).all():
                 z, solver_status = res.x, res.info.status
@@ -465,6 +467,13 @@ class LinearMPC(Controller):
         return self._commit(
             u_cmd, "solved", t0, predicted, alpha, S, M, slack, solver_status, iterations, clip
         )
+
+    @staticmethod
+    def _solve(solver: Any) -> Any:
+        """One OSQP solve; a Ctrl-C that OSQP caught during it is raised again."""
+        res = solver.solve(raise_error=False)
+        raise_if_interrupted(res)
+        return res
 
     def _least_violation(self) -> NDArray[np.float64] | None:
         """``[z; eps]`` of least slack (px) that the current constraints admit (LP, HiGHS)."""

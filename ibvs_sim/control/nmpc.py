@@ -45,6 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 from ibvs_sim.control.arm import ArmState, joint_rows, n_joint_rows
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.fampc import FuzzyAlpha
+from ibvs_sim.control.interrupts import signals_after_solve
 from ibvs_sim.control.mpc import AlphaPolicy, FixedAlpha
 from ibvs_sim.control.types import INJECTED_FAILURE, Controller, ControlOutput
 from ibvs_sim.core.camera import Intrinsics
@@ -257,7 +258,8 @@ class NonlinearMPC(Controller):
     @staticmethod
     def _call(solver: ca.Function, args: dict) -> tuple[dict, str, int, bool]:
         """Run an IPOPT instance: solution, status text, iterations, success."""
-        sol = solver(**args)
+        with signals_after_solve():
+            sol = solver(**args)
         st = solver.stats()
         status = str(st.get("return_status", ""))
         ok = bool(st.get("success", False)) or status in _IPOPT_OK
