@@ -1,22 +1,25 @@
-"""``ibvs-sim bench``: FAMPC against NMPC on the same sequence of problems (Sec. 4.4).
+"""``ibvs-sim bench``: FAMPC against NMPC (or another controller) on the same problems (Sec. 4.4).
 
 1. **Record**: one closed-loop run of a scenario (Test 1 by default) with FAMPC; every
    step where the controller got a usable measurement gives one problem: the features
    (4, 2) px and depths (4,) m it was given, the command in force before the step,
    ``u(k-1)`` (6,) (the previous step's command; zero at the first step), and the arm's
    state (Jacobian, joint velocities, manipulability: the joint-limit rows).
-2. **Solve**: FAMPC then NMPC (each built once, before timing) solve ``n`` problems:
+2. **Solve**: FAMPC then NMPC, or the controller given by ``--controller SPEC`` (each
+   built once, before timing) solve ``n`` problems:
    problem ``i`` is recorded state ``i mod K`` (``K`` states), so when ``n > K`` the
    sequence is cycled, and both controllers are reset at the start of every cycle (warm
    starts and the fuzzy rate ``M`` then follow the recorded sequence as in a run). Before
-   each solve the controller's previous command is set to the recorded ``u(k-1)``, so
-   both controllers always answer exactly the same problem, whatever they commanded the
-   step before.
+   each solve the controller's previous command is set to the recorded ``u(k-1)``
+   (through its ``set_applied``, which a controller needs here), so both controllers
+   always answer exactly the same problem, whatever they commanded the step before.
+   Controllers whose ``wants_arm`` is True get the recorded arm state.
    FAMPC solves the same problems once more without the arm's rows, which gives the
    cost of the joint constraints.
 3. **Report**: per controller the mean, median, 99th percentile and largest wall time of
    one ``step()`` (everything the controller does for one period) in ms; the ratio of the
-   means (and of the medians); how close the two commands are on the same problem.
+   means (and of the medians); how close the two commands are on the same problem
+   and, for NMPC, how much more the FAMPC command costs in the NMPC's objective.
 
 Command agreement is measured on the velocity change ``du = u - u(k-1)``, which both
 controllers bound by ``a Ts`` per component: ``d = max_j |du_nmpc_j - du_fampc_j| / (a_j Ts)``
@@ -36,13 +39,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ibvs_sim import cli_args
-from ibvs_sim.control import Controller, NonlinearMPC, make_controller
-from ibvs_sim.control.arm import ArmState, accepts_arm
+from ibvs_sim.control import ControllerConfig, NonlinearMPC, ServoController
+from ibvs_sim.control.arm import ArmState
+from ibvs_sim.control.protocol import wants_arm
 from ibvs_sim.errors import ConfigError
 from ibvs_sim.paper import SOLVE_TIME_MS
 from ibvs_sim.scenario import Scenario, load_scenario
 
-#: The two controllers compared, in order.
+#: The two controllers compared by default, in order (the first is the reference).
 BENCH_CONTROLLERS = ("fampc", "nmpc")
 #: FAMPC timed again without the arm's joint-limit rows.
 FREE = "fampc_without_arm"
@@ -117,6 +121,7 @@ class BenchResult:
             to the latter: 0 when FAMPC found the nonlinear optimum too.
         du_max: Velocity-change bound per component (6,).
         twist_max: Speed bound per component (6,).
+        names: The two compared controllers' names, the reference (FAMPC) first.
     """
 
     states: RecordedStates
@@ -128,6 +133,7 @@ class BenchResult:
     cost_excess: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     du_max: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
     twist_max: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
+    names: tuple[str, str] = BENCH_CONTROLLERS
 
     @property
     def n(self) -> int:
@@ -140,8 +146,8 @@ class BenchResult:
         return self.states.u_prev[self.index]
 
     def agreement(self) -> NDArray[np.float64]:
-        """``max_j |du_nmpc_j - du_fampc_j| / (a_j Ts)`` per solve (n,), in [0, 2]."""
-        a, b = (self.twists[name] for name in BENCH_CONTROLLERS)
+        """``max_j |du_other_j - du_fampc_j| / (a_j Ts)`` per solve (n,), in [0, 2]."""
+        a, b = (self.twists[name] for name in self.names)
         return (np.abs(a - b) / self.du_max).max(axis=1)
 
     def summary(self) -> dict[str, Any]:
@@ -151,8 +157,9 @@ class BenchResult:
             "oracle": self.states.oracle,
             "n": self.n,
             "states": len(self.states),
+            "controllers": list(self.names),
         }
-        for name in BENCH_CONTROLLERS:
+        for name in self.names:
             out[name] = {
                 **time_stats(self.times_ms[name]),
                 "ok": int(np.sum(self.statuses[name] == "ok")),
@@ -160,11 +167,11 @@ class BenchResult:
         if FREE in self.times_ms:
             out[FREE] = time_stats(self.times_ms[FREE])
             out["arm_rows_ms_median"] = out["fampc"]["median_ms"] - out[FREE]["median_ms"]
-        f, m = out["fampc"], out["nmpc"]
+        f, m = (out[name] for name in self.names)
         out["ratio_mean"] = m["mean_ms"] / f["mean_ms"]
         out["ratio_median"] = m["median_ms"] / f["median_ms"]
         d = self.agreement()
-        a, b = (self.twists[name] for name in BENCH_CONTROLLERS)
+        a, b = (self.twists[name] for name in self.names)
         diff = np.abs(a - b)
         out["agreement"] = {
             "median_du_diff": float(np.median(d)),
@@ -173,10 +180,13 @@ class BenchResult:
             "share_below_0.1": float(np.mean(d < 0.1)),
             "max_linear_diff_m_s": float(diff[:, :3].max()),
             "max_angular_diff_rad_s": float(diff[:, 3:].max()),
-            "median_cost_excess": float(np.median(self.cost_excess)),
-            "p95_cost_excess": float(np.percentile(self.cost_excess, 95)),
-            "max_cost_excess": float(self.cost_excess.max()),
         }
+        if self.cost_excess.size:
+            out["agreement"].update(
+                median_cost_excess=float(np.median(self.cost_excess)),
+                p95_cost_excess=float(np.percentile(self.cost_excess, 95)),
+                max_cost_excess=float(self.cost_excess.max()),
+            )
         out["paper_ms"] = SOLVE_TIME_MS
         return out
 
@@ -184,7 +194,7 @@ class BenchResult:
         """Write the per-solve records to a compressed ``.npz`` file."""
         path = Path(path)
         arrays: dict[str, Any] = {"index": self.index, "u_prev": self.u_prev}
-        for name in BENCH_CONTROLLERS:
+        for name in self.names:
             key = name.replace("-", "_")
             arrays[f"{key}_times_ms"] = self.times_ms[name]
             arrays[f"{key}_twists"] = self.twists[name]
@@ -208,27 +218,43 @@ def time_stats(ms: NDArray[np.float64]) -> dict[str, float]:
 
 
 def solve_sequence(
-    states: RecordedStates, n: int, controllers: dict[str, Controller]
+    states: RecordedStates,
+    n: int,
+    controllers: dict[str, ServoController],
+    config: ControllerConfig | None = None,
 ) -> BenchResult:
-    """Time ``n`` solves of the recorded problems with each controller (see module docstring)."""
+    """Time ``n`` solves of the recorded problems with each controller (see module docstring).
+
+    Args:
+        states: The recorded problems.
+        n: Solves per controller.
+        controllers: Two controllers by name, the reference (FAMPC) first; each needs
+            ``set_applied`` (to be given the recorded previous command).
+        config: The bounds' source (default: the first controller's ``config``).
+
+    Raises:
+        ConfigError: Bad ``n``, no state, or a controller without ``set_applied``.
+    """
     if int(n) != n or n < 1:
         raise ConfigError(f"n={n!r} must be a positive integer")
     K = len(states)
     if K == 0:
         raise ConfigError("the recorded run has no usable states to solve")
+    _check_settable(controllers)
     index = np.arange(int(n)) % K
-    first = next(iter(controllers.values()))
+    cfg = config if config is not None else next(iter(controllers.values())).config  # type: ignore[attr-defined]
     res = BenchResult(
         states=states,
         index=index,
-        du_max=first.config.du_max,
-        twist_max=first.config.twist_max,
+        du_max=cfg.du_max,
+        twist_max=cfg.twist_max,
+        names=tuple(controllers)[:2],  # type: ignore[arg-type]
     )
     runs = [(name, ctrl, True) for name, ctrl in controllers.items()]
     if "fampc" in controllers and states.arms is not None:
         runs.append((FREE, controllers["fampc"], False))
     for name, ctrl, with_arm in runs:
-        give_arm = with_arm and states.arms is not None and accepts_arm(ctrl.step)
+        give_arm = with_arm and states.arms is not None and wants_arm(ctrl)
         times = np.empty(n)
         twists = np.empty((n, 6))
         statuses = []
@@ -238,7 +264,7 @@ def solve_sequence(
                 ctrl.reset()
             # the same previous command for every controller (reset() would also clear
             # the warm start and the fuzzy memory, which must follow the sequence)
-            ctrl._u_prev = states.u_prev[j].copy()
+            ctrl.set_applied(states.u_prev[j])  # type: ignore[attr-defined]
             args = (states.features[j], states.depths[j], states.desired)
             if give_arm:
                 t0 = time.perf_counter()
@@ -254,10 +280,20 @@ def solve_sequence(
         res.twists[name] = twists
         res.statuses[name] = np.array(statuses)
         res.alphas[name] = alphas
-    nmpc = controllers.get("nmpc")
-    if isinstance(nmpc, NonlinearMPC) and "fampc" in controllers:
-        res.cost_excess = _cost_excess(res, nmpc)
+    other = controllers.get(res.names[-1])
+    if isinstance(other, NonlinearMPC) and "fampc" in controllers:
+        res.cost_excess = _cost_excess(res, other)
     return res
+
+
+def _check_settable(controllers: dict[str, ServoController]) -> None:
+    """Refuse a controller that cannot be given the recorded previous command."""
+    for name, ctrl in controllers.items():
+        if not callable(getattr(ctrl, "set_applied", None)):
+            raise ConfigError(
+                f"controller {name!r} has no set_applied(twist), so the benchmark cannot give "
+                "it the recorded previous command (subclass ibvs_sim.control.Controller)"
+            )
 
 
 def _cost_excess(res: BenchResult, nmpc: NonlinearMPC) -> NDArray[np.float64]:
@@ -266,11 +302,11 @@ def _cost_excess(res: BenchResult, nmpc: NonlinearMPC) -> NDArray[np.float64]:
     out = np.empty(res.n)
     for i, j in enumerate(res.index):
         args = (st.features[j], st.depths[j], st.u_prev[j])
-        a = res.alphas["nmpc"][i]
+        a = res.alphas[res.names[-1]][i]
         if not np.isfinite(a):
             out[i] = np.nan
             continue
-        jn = nmpc.objective(*args, res.twists["nmpc"][i], st.desired, a)
+        jn = nmpc.objective(*args, res.twists[res.names[-1]][i], st.desired, a)
         jf = nmpc.objective(*args, res.twists["fampc"][i], st.desired, a)
         out[i] = (jf - jn) / max(jn, 1e-12)
     return out
@@ -283,14 +319,21 @@ def run_bench(
     oracle: bool = True,
     duration_s: float | None = None,
     seed: int | None = None,
+    controller: str = "nmpc",
 ) -> BenchResult:
-    """Record the scenario's states, then time FAMPC and NMPC on them."""
+    """Record the scenario's states, then time FAMPC and ``controller`` (a spec) on them.
+
+    Raises:
+        ConfigError: A bad spec, or one with FAMPC's name (see :func:`solve_sequence`).
+    """
+    from ibvs_sim.control.resolve import check_controllers
+
+    setup = (scenario.controller, scenario.intrinsics)
+    factories = check_controllers(["fampc", controller], [setup])
+    ctrls = {f.name: f.build(*setup) for f in factories}
+    _check_settable(ctrls)  # before the recorded run
     states = record_states(scenario, oracle=oracle, duration_s=duration_s, seed=seed)
-    ctrls = {
-        name: make_controller(name, scenario.controller, scenario.intrinsics)
-        for name in BENCH_CONTROLLERS
-    }
-    return solve_sequence(states, n, ctrls)
+    return solve_sequence(states, n, ctrls, scenario.controller)
 
 
 def format_summary(s: dict[str, Any]) -> str:
@@ -301,7 +344,8 @@ def format_summary(s: dict[str, Any]) -> str:
         f"({src}), ms per solve:",
         f"{'controller':<10} {'mean':>8} {'median':>8} {'p99':>8} {'max':>8} {'ok':>6}",
     ]
-    for name in BENCH_CONTROLLERS:
+    ref, other = s["controllers"]
+    for name in (ref, other):
         r = s[name]
         lines.append(
             f"{name:<10} {r['mean_ms']:>8.3f} {r['median_ms']:>8.3f} {r['p99_ms']:>8.3f} "
@@ -315,17 +359,22 @@ def format_summary(s: dict[str, Any]) -> str:
             f"{s['arm_rows_ms_median']:+.3f} ms at the median"
         )
     a = s["agreement"]
+    paper = ""
+    if other == "nmpc":
+        p_n, p_f = SOLVE_TIME_MS["nmpc"]["mean_ms"], SOLVE_TIME_MS["fampc"]["mean_ms"]
+        paper = f" (paper: {p_n} / {p_f} ms = {p_n / p_f:.1f}x)"
     lines += [
-        f"NMPC / FAMPC: mean {s['ratio_mean']:.1f}x, median {s['ratio_median']:.1f}x "
-        f"(paper: {SOLVE_TIME_MS['nmpc']['mean_ms']} / {SOLVE_TIME_MS['fampc']['mean_ms']} ms "
-        f"= {SOLVE_TIME_MS['nmpc']['mean_ms'] / SOLVE_TIME_MS['fampc']['mean_ms']:.1f}x)",
-        "command agreement, max |du_nmpc - du_fampc| / (a Ts) per solve: "
+        f"{other} / {ref}: mean {s['ratio_mean']:.1f}x, median {s['ratio_median']:.1f}x{paper}",
+        f"command agreement, max |du_{other} - du_{ref}| / (a Ts) per solve: "
         f"median {a['median_du_diff']:.3f}, p95 {a['p95_du_diff']:.3f}, max {a['max_du_diff']:.3f}"
         f"; below 0.1 in {100 * a['share_below_0.1']:.1f} % of the solves",
-        "extra NMPC cost of the FAMPC command (relative): "
-        f"median {a['median_cost_excess']:.2e}, p95 {a['p95_cost_excess']:.2e}, "
-        f"max {a['max_cost_excess']:.2e}",
     ]
+    if "median_cost_excess" in a:
+        lines.append(
+            f"extra {other} cost of the {ref} command (relative): "
+            f"median {a['median_cost_excess']:.2e}, p95 {a['p95_cost_excess']:.2e}, "
+            f"max {a['max_cost_excess']:.2e}"
+        )
     return "\n".join(lines)
 
 
@@ -335,7 +384,12 @@ def format_summary(s: dict[str, Any]) -> str:
 def _cmd_bench(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     res = run_bench(
-        scenario, args.n, oracle=not args.rendered, duration_s=args.duration, seed=args.seed
+        scenario,
+        args.n,
+        oracle=not args.rendered,
+        duration_s=args.duration,
+        seed=args.seed,
+        controller=args.controller,
     )
     summary = res.summary()
     if args.save:
@@ -359,6 +413,13 @@ def register(subparsers: Any) -> None:
         "bench", help="time FAMPC and NMPC on the same recorded problems (Sec. 4.4)"
     )
     p.add_argument("scenario", nargs="?", default="test1", help="run to record (default: test1)")
+    p.add_argument(
+        "--controller",
+        type=cli_args.controller_spec,
+        default="nmpc",
+        metavar="SPEC",
+        help="the controller timed against FAMPC (default: nmpc): " + cli_args.CONTROLLER_SPEC_HELP,
+    )
     p.add_argument(
         "--n", type=cli_args.positive_int, default=5000, help="solves per controller (default 5000)"
     )

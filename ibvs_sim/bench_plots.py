@@ -14,20 +14,28 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ibvs_sim.bench import BENCH_CONTROLLERS, BenchResult
+from ibvs_sim.bench import BenchResult
 
 _COLORS = {"fampc": "tab:blue", "nmpc": "tab:red"}
 _LABELS = {"fampc": "FAMPC", "nmpc": "NMPC"}
+
+
+def _color(name: str) -> str:
+    return _COLORS.get(name, "tab:green")
+
+
+def _label(name: str) -> str:
+    return _LABELS.get(name, name)
 
 
 def plot_solve_times(res: BenchResult) -> plt.Figure:
     """Time per solve (ms) over the sequence of problems."""
     fig, ax = plt.subplots(figsize=(7.5, 3.5))
     k = np.arange(res.n)
-    for name in BENCH_CONTROLLERS:
+    for name in res.names:
         ms = res.times_ms[name]
         ax.plot(
-            k, ms, lw=0.6, color=_COLORS[name], label=f"{_LABELS[name]} (mean {ms.mean():.2f} ms)"
+            k, ms, lw=0.6, color=_color(name), label=f"{_label(name)} (mean {ms.mean():.2f} ms)"
         )
     ax.set_yscale("log")
     ax.set_xlabel("solve")
@@ -41,11 +49,11 @@ def plot_solve_times(res: BenchResult) -> plt.Figure:
 def plot_solve_time_hist(res: BenchResult, bins: int = 60) -> plt.Figure:
     """Histograms of the solve times (ms), log-spaced bins."""
     fig, ax = plt.subplots(figsize=(6.4, 3.5))
-    all_ms = np.concatenate([res.times_ms[n] for n in BENCH_CONTROLLERS])
+    all_ms = np.concatenate([res.times_ms[n] for n in res.names])
     lo, hi = max(all_ms.min(), 1e-4), all_ms.max()
     edges = np.geomspace(lo, hi * 1.0001, bins + 1)
-    for name in BENCH_CONTROLLERS:
-        ax.hist(res.times_ms[name], bins=edges, color=_COLORS[name], alpha=0.6, label=_LABELS[name])
+    for name in res.names:
+        ax.hist(res.times_ms[name], bins=edges, color=_color(name), alpha=0.6, label=_label(name))
     ax.set_xscale("log")
     ax.set_xlabel("time per solve (ms)")
     ax.set_ylabel("solves")

@@ -69,19 +69,21 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from ibvs_sim.control.resolve import check_controllers
     from ibvs_sim.jobs import run_job
     from ibvs_sim.scenario import load_scenario
 
     _check_video(args.video)
     scenario = load_scenario(args.scenario)
+    (ctrl,) = check_controllers([args.controller], [(scenario.controller, scenario.intrinsics)])
     plots = Path(args.plots) if args.plots else None
     with (
-        _recording(args.record, [args.controller]) as rec,
-        _video(args.video, [args.controller], scenario) as video,
+        _recording(args.record, [ctrl.name]) as rec,
+        _video(args.video, [ctrl.name], scenario) as video,
     ):
         tr, summary = run_job(
             scenario,
-            args.controller,
+            ctrl.spec,
             oracle=True if args.oracle else None,
             seed=args.seed,
             duration_s=args.duration,
@@ -134,22 +136,28 @@ def _video(
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from ibvs_sim.jobs import COMPARE_CONTROLLERS, compare_summary, compare_table, run_job
+    from ibvs_sim.control.resolve import check_controllers
+    from ibvs_sim.jobs import compare_summary, compare_table, run_job
     from ibvs_sim.scenario import load_scenario
 
     _check_video(args.video)
     scenario = load_scenario(args.scenario)
+    ctrls = check_controllers(
+        cli_args.controller_set(args), [(scenario.controller, scenario.intrinsics)]
+    )
+    names = [c.name for c in ctrls]
     results = {}
     trajectories = {}
     with (
-        _recording(args.record, COMPARE_CONTROLLERS) as rec,
-        _video(args.video, COMPARE_CONTROLLERS, scenario) as video,
+        _recording(args.record, names) as rec,
+        _video(args.video, names, scenario) as video,
     ):
-        for name in COMPARE_CONTROLLERS:
+        for ctrl in ctrls:
+            name = ctrl.name
             plots = Path(args.plots) / name if args.plots else None
             tr, _ = run_job(
                 scenario,
-                name,
+                ctrl.spec,
                 oracle=True if args.oracle else None,
                 seed=args.seed,
                 duration_s=args.duration,
@@ -172,6 +180,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         if args.video:
             print(f"video: {args.video}")
     return 0
+
+
+def _compare_default() -> tuple[str, ...]:
+    from ibvs_sim.jobs import COMPARE_CONTROLLERS
+
+    return COMPARE_CONTROLLERS
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
@@ -227,9 +241,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_episode_args(p)
     p.add_argument(
         "--controller",
-        type=cli_args.controller_name,
+        type=cli_args.controller_spec,
         default="fampc",
-        help="fampc (default), mpc-l, mpc-h, ibvs or nmpc",
+        metavar="SPEC",
+        help=cli_args.CONTROLLER_SPEC_HELP + " (default: fampc)",
     )
     p.add_argument(
         "--save",
@@ -242,6 +257,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("compare", help="run MPC-L, MPC-H, FAMPC and the classic law; Table 5")
     _add_episode_args(p)
+    cli_args.add_controller_set(p, _compare_default())
     p.set_defaults(func=_cmd_compare)
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")

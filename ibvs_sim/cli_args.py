@@ -6,19 +6,58 @@ import argparse
 import math
 import os
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 
+#: Help text of every option that takes a controller spec.
+CONTROLLER_SPEC_HELP = (
+    "fampc, mpc-l, mpc-h, ibvs, nmpc, package.module:ClassName or an entry-point name "
+    "of the group ibvs_sim.controllers"
+)
 
-def controller_name(value: str) -> str:
-    """A controller name from :data:`ibvs_sim.control.CONTROLLER_NAMES` (case-insensitive)."""
-    from ibvs_sim.control import CONTROLLER_NAMES
 
-    key = value.strip().lower()
-    if key not in CONTROLLER_NAMES:
-        raise argparse.ArgumentTypeError(
-            f"unknown controller {value!r}; valid: {', '.join(CONTROLLER_NAMES)}"
-        )
-    return key
+def controller_spec(value: str) -> str:
+    """A controller spec (:func:`ibvs_sim.control.resolve_controller`) in canonical form.
+
+    The module is imported and the class checked when the command line is read, so a bad
+    spec fails before any work; the spec string itself is what the jobs get.
+    """
+    from ibvs_sim.control import resolve_controller
+    from ibvs_sim.errors import ConfigError
+
+    try:
+        return resolve_controller(value).spec
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_controller_set(parser: argparse.ArgumentParser, default: Sequence[str]) -> None:
+    """``--controllers SPEC ...`` (the set, replacing ``default``) and ``--controller SPEC``
+    (repeatable: one more controller); :func:`controller_set` reads them back."""
+    parser.add_argument(
+        "--controllers",
+        nargs="+",
+        type=controller_spec,
+        default=None,
+        metavar="SPEC",
+        help=f"the controllers to run (default: {' '.join(default)}); each is "
+        + CONTROLLER_SPEC_HELP,
+    )
+    parser.add_argument(
+        "--controller",
+        action="append",
+        type=controller_spec,
+        default=[],
+        metavar="SPEC",
+        help="add one controller to that set (repeatable)",
+    )
+    parser.set_defaults(default_controllers=list(default))
+
+
+def controller_set(args: argparse.Namespace) -> list[str]:
+    """The specs of :func:`add_controller_set`: the set, then the added ones."""
+    base = args.controllers if args.controllers is not None else args.default_controllers
+    return [*base, *args.controller]
 
 
 def _number(value: str, kind: type) -> float:

@@ -78,7 +78,7 @@ class FaultInjector:
         self.events: list[dict[str, Any]] = []
         self._on: set[int] = set()
         kinds = {f.kind for f in self.faults}
-        if "qp_failure" in kinds and not loop.controller.solves_online:
+        if "qp_failure" in kinds and not getattr(loop.controller, "solves_online", False):
             raise ConfigError(
                 f"qp_failure needs a controller that solves a QP or NLP online (an MPC); "
                 f"{loop.controller_name!r} has none"

@@ -8,9 +8,10 @@ One control step k (time ``t = k Ts``):
    oldest one during the first steps); a lost or invalid one is passed as NaN, so the
    controller decelerates its previous command to zero within the velocity-change bounds
    and resumes servoing when the tag is seen again;
-   Controllers that predict also get the arm's state (camera Jacobian, joint velocities
-   and limits, :class:`~ibvs_sim.control.arm.ArmState`) and keep their command within
-   the joint limits;
+   Controllers whose ``wants_arm`` is True (the predictive ones) also get the arm's
+   state (camera Jacobian, joint velocities and limits,
+   :class:`~ibvs_sim.control.arm.ArmState`) and keep their command within the joint
+   limits;
 3. the IK turns the camera twist into joint velocities, scaling the twist uniformly when
    the joint speed or acceleration limits cannot realize it (the realized twist then
    becomes the controller's previous command);
@@ -33,8 +34,10 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from ibvs_sim.control import make_controller
-from ibvs_sim.control.arm import ArmState, accepts_arm, limiting_joint, lookahead_time
+from ibvs_sim.control.arm import ArmState, limiting_joint, lookahead_time
+from ibvs_sim.control.protocol import ServoController, wants_arm
+from ibvs_sim.control.resolve import build_controller
+from ibvs_sim.control.types import ControlOutput
 from ibvs_sim.errors import ConfigError
 from ibvs_sim.frames import T_world_cv_from_mjcam, body_twist_between
 from ibvs_sim.ik import CameraTwistIK, site_body_jacobian
@@ -77,7 +80,10 @@ class ServoLoop:
 
     Args:
         scenario: The scenario to run.
-        controller: Controller name (see :data:`ibvs_sim.control.CONTROLLER_NAMES`).
+        controller: A controller spec (a built-in name, ``package.module:Class`` or an
+            entry-point name; see :mod:`ibvs_sim.control.resolve`), built from the
+            scenario's controller config and intrinsics, or a controller instance (used as
+            it is; see :mod:`ibvs_sim.control.protocol`).
         oracle: Use the exact projection instead of rendering and detecting.
         seed: Seed of the sensor noise (the scenario's when None).
         target_motion: Optional moving-target trajectory; the scenario's
@@ -87,15 +93,16 @@ class ServoLoop:
     def __init__(
         self,
         scenario: Scenario,
-        controller: str = "fampc",
+        controller: str | ServoController = "fampc",
         *,
         oracle: bool | None = None,
         seed: int | None = None,
         target_motion: TargetMotion | None = None,
     ) -> None:
         self.scenario = scenario
-        self.controller_name = controller
-        self.controller = make_controller(controller, scenario.controller, scenario.intrinsics)
+        self.controller, self.controller_name = build_controller(
+            controller, scenario.controller, scenario.intrinsics
+        )
         self.oracle = scenario.sensor.source == "oracle" if oracle is None else bool(oracle)
         self.seed = scenario.seed if seed is None else int(seed)
         self.rng = np.random.default_rng(self.seed)
@@ -129,7 +136,7 @@ class ServoLoop:
         self._site_id = self.model.site(CAMERA_SITE).id
         self._dof = np.array([self.model.joint(j).dofadr[0] for j in JOINT_NAMES])
         self.stall = StallDetector(scenario.stall)
-        self._takes_arm = accepts_arm(self.controller.step)
+        self._takes_arm = wants_arm(self.controller)
         s = scenario.sensor
         noise = NoiseConfig(s.pixel_noise_px, s.depth_noise_k_per_m, s.drop_probability)
         self.renderer: RgbdRenderer | None = None
@@ -288,9 +295,10 @@ class ServoLoop:
         """
         T0 = self.camera_pose()
         qdot = self.ik.solve(self.servo.q, twist_cv, self.Ts)
-        if self.ik.scaled:
+        applied_hook = getattr(self.controller, "set_applied", None)
+        if self.ik.scaled and applied_hook is not None:
             # the arm moves slower than commanded: the next step starts from what it does
-            self.controller.set_applied(self.ik.last_twist_realized)
+            applied_hook(self.ik.last_twist_realized)
         applied = self.servo.step(qdot, self.Ts)
         self.k += 1
         return applied, body_twist_between(T0, self.camera_pose(), self.Ts)
@@ -380,6 +388,11 @@ class ServoLoop:
                 out = self.controller.step(feats, deps, desired, arm=arm)
             else:
                 out = self.controller.step(feats, deps, desired)
+            if not (isinstance(out, ControlOutput) and _finite_twist(out.twist)):
+                raise ConfigError(
+                    f"controller {self.controller_name!r}: step() returned {out!r:.80}, not a "
+                    "ControlOutput with a finite twist of 6 numbers"
+                )
             self.last_output = out
             q = self.servo.q.copy()
             T0 = self.camera_pose()
@@ -457,9 +470,18 @@ class ServoLoop:
 _FIELDS = STEP_FIELDS
 
 
+def _finite_twist(twist: object) -> bool:
+    """Whether ``twist`` is 6 finite numbers."""
+    try:
+        u = np.asarray(twist, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return u.shape == (6,) and bool(np.isfinite(u).all())
+
+
 def run_scenario(
     scenario: Scenario,
-    controller: str = "fampc",
+    controller: str | ServoController = "fampc",
     *,
     oracle: bool | None = None,
     seed: int | None = None,

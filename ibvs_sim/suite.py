@@ -151,26 +151,33 @@ def run_task(
     duration_s: float | None = None,
     video: str | None = None,
 ) -> dict[str, Any]:
-    """Run one task file with one controller and return its row (picklable arguments)."""
+    """Run one task file with one controller and return its row (picklable arguments).
+
+    ``controller`` is a spec (:func:`ibvs_sim.control.resolve_controller`); rows and file
+    names use its display name.
+    """
+    from ibvs_sim.control import resolve_controller
     from ibvs_sim.runner import run_scenario
 
     sc = load_scenario(path)
     name = Path(path).stem
     orc = True if oracle else None
+    label = controller
     try:
+        label = resolve_controller(controller).name
         if video:
-            tr = _filmed(sc, controller, orc, duration_s, Path(video) / f"{name}__{controller}.mp4")
+            tr = _filmed(sc, controller, orc, duration_s, Path(video) / f"{name}__{label}.mp4")
         else:
             tr = run_scenario(sc, controller, oracle=orc, duration_s=duration_s)
     except IbvsSimError as exc:  # e.g. the start is out of the arm's reach: a failed row
-        return error_row(name, controller, str(exc))
+        return error_row(name, label, str(exc))
     if plots:
         from ibvs_sim.plots import save_run_plots
 
-        save_run_plots(tr, Path(plots) / name / controller)
+        save_run_plots(tr, Path(plots) / name / label)
     if save:
         Path(save).mkdir(parents=True, exist_ok=True)
-        tr.save(Path(save) / f"{name}__{controller}.npz")
+        tr.save(Path(save) / f"{name}__{label}.npz")
     return task_row(tr, sc, name)
 
 
@@ -186,7 +193,7 @@ def _filmed(
     path.parent.mkdir(parents=True, exist_ok=True)
     with (
         ServoLoop(sc, controller, oracle=oracle) as loop,
-        VideoComposer(path, [controller], fps=1.0 / sc.controller.Ts) as composer,
+        VideoComposer(path, [loop.controller_name], fps=1.0 / sc.controller.Ts) as composer,
     ):
         return _run_loop(loop, duration_s, ProgressBar("", enabled=False), None, composer)
 
@@ -205,11 +212,17 @@ def run_suite(
 ) -> list[dict[str, Any]]:
     """Every task with every controller: rows in task, then controller order.
 
-    Every file is loaded first, so an invalid task stops the suite before any run.
-    With ``workers`` the runs go to a process pool of that size; otherwise they run here.
+    Every file is loaded and every outside controller built for each task first, so an
+    invalid task or controller stops the suite before any run. ``controllers`` are specs
+    (:func:`ibvs_sim.control.resolve_controller`); with ``workers`` the runs go to a
+    process pool of that size (each process imports an outside controller's module
+    itself); otherwise they run here.
     """
-    for f in files:
-        load_scenario(f)
+    from ibvs_sim.control.resolve import check_controllers
+
+    controllers = list(controllers)
+    scenarios = [load_scenario(f) for f in files]
+    check_controllers(controllers, [(sc.controller, sc.intrinsics) for sc in scenarios])
     jobs = [
         (
             str(f),

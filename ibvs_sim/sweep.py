@@ -81,6 +81,8 @@ class Episode:
         noise_seed: Derived sensor-noise seed (see the module docstring).
         oracle: Exact projected features (True), rendered (False), the scenario's (None).
         duration_s: Simulated time (s), or None for the scenario's.
+        controller: The controller's spec (a string: the worker resolves it, so an
+            outside controller's module must be importable on every worker).
     """
 
     episode_id: str
@@ -174,6 +176,7 @@ def plan_episodes(spec: SweepSpec) -> list[Episode]:
 
 def run_episode(ep: Episode) -> dict[str, Any]:
     """Run one episode and return its row (configuration + ``run --json`` metrics)."""
+    from ibvs_sim.control import resolve_controller
     from ibvs_sim.jobs import run_summary
     from ibvs_sim.metrics import mean_pixel_error
     from ibvs_sim.perturb import perturbed_scenario
@@ -193,6 +196,8 @@ def run_episode(ep: Episode) -> dict[str, Any]:
         duration_s=sc.duration_s if ep.duration_s is None else ep.duration_s,
     )
     try:
+        # an outside controller's module must be importable here, on the worker
+        row["controller"] = resolve_controller(ep.controller).name
         start = perturbed_scenario(
             sc, pose_rng(ep.master_seed, sc.name, ep.pose_index), ep.pose_noise
         )

@@ -7,7 +7,8 @@ every combination is one episode::
     description = "..."
     seed = 0                          # master seed of the pose draws and noise seeds
     scenarios = ["test1"]             # built-in names or TOML paths (relative to this file)
-    controllers = ["fampc", "mpc-l"]  # see ibvs_sim.control.CONTROLLER_NAMES
+    controllers = ["fampc", "mpc-l"]  # specs: built-in names, "package.module:Class" or
+                                      # entry-point names (ibvs_sim.control.resolve)
     poses = 4                         # random initial poses per scenario
     seeds = [0]                       # noise seeds: each pose runs once per seed
     duration_s = 12.0                 # optional: simulated time (default: the scenario's)
@@ -21,7 +22,9 @@ every combination is one episode::
 
 Every problem raises :class:`~ibvs_sim.errors.ConfigError` (or, for a scenario the spec
 names, :class:`~ibvs_sim.errors.ScenarioError`) naming the file, the key, the value and
-what is allowed.
+what is allowed. A controller outside the package is imported and built for every
+scenario when the spec is loaded; it travels to the workers as its spec string, so its
+module must be importable on every worker too.
 """
 
 from __future__ import annotations
@@ -147,9 +150,25 @@ def _pose_noise(ctx: _Ctx, table: Any) -> PoseNoise:
     return PoseNoise(**kwargs)
 
 
-def _parse(raw: dict[str, Any], where: str, default_name: str, base_dir: Path | None) -> SweepSpec:
-    from ibvs_sim.control import CONTROLLER_NAMES
+def _controllers(ctx: _Ctx, raw: list[str], scenarios: list[Scenario]) -> list[str]:
+    """The controller specs, resolved and (outside ones) built for every scenario."""
+    from ibvs_sim.control.resolve import canonical_spec, check_controllers, resolve_controller
 
+    specs = [canonical_spec(c) for c in raw]
+    for i, c in enumerate(specs):
+        try:
+            resolve_controller(c)
+        except ConfigError as exc:
+            raise ctx.fail(f"controllers[{i}]", raw[i], str(exc)) from None
+    _unique(ctx, "controllers", specs)
+    try:
+        check_controllers(specs, [(sc.controller, sc.intrinsics) for sc in scenarios])
+    except ConfigError as exc:
+        raise ConfigError(f"{ctx.where}: controllers: {exc}") from None
+    return specs
+
+
+def _parse(raw: dict[str, Any], where: str, default_name: str, base_dir: Path | None) -> SweepSpec:
     ctx = _Ctx(where)
     for k in raw:
         if k not in _KEYS:
@@ -167,15 +186,7 @@ def _parse(raw: dict[str, Any], where: str, default_name: str, base_dir: Path | 
         raise ctx.fail("description", desc, "expected a string")
     seed = _int(ctx, "seed", raw.get("seed", 0), 0)
 
-    controllers = [c.strip().lower() for c in _str_list(ctx, "controllers", raw["controllers"])]
-    for i, c in enumerate(controllers):
-        if c not in CONTROLLER_NAMES:
-            raise ctx.fail(
-                f"controllers[{i}]",
-                raw["controllers"][i],
-                f"unknown controller; valid: {', '.join(CONTROLLER_NAMES)}",
-            )
-    _unique(ctx, "controllers", controllers)
+    controllers_raw = _str_list(ctx, "controllers", raw["controllers"])
 
     refs = _str_list(ctx, "scenarios", raw["scenarios"])
     scenarios = [_scenario(ctx, f"scenarios[{i}]", r, base_dir) for i, r in enumerate(refs)]
@@ -187,6 +198,7 @@ def _parse(raw: dict[str, Any], where: str, default_name: str, base_dir: Path | 
                 f"a second scenario named {sc.name!r}; names must differ",
             )
 
+    controllers = _controllers(ctx, controllers_raw, scenarios)
     poses = _int(ctx, "poses", raw["poses"], 1)
     seeds_raw = raw.get("seeds", [0])
     if not isinstance(seeds_raw, list) or not seeds_raw:

@@ -165,9 +165,11 @@ def save_tracking_plots(tr: Trajectory, start_s: float, out_dir: str | Path) -> 
 
 
 def _cmd_track(args: argparse.Namespace) -> int:
+    from ibvs_sim.control.resolve import check_controllers
     from ibvs_sim.jobs import run_job
 
     scenario = load_scenario(args.scenario)
+    check_controllers([args.controller], [(scenario.controller, scenario.intrinsics)])
     tr, summary = run_job(
         scenario,
         args.controller,
@@ -205,9 +207,10 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument(
         "--controller",
-        type=cli_args.controller_name,
+        type=cli_args.controller_spec,
         default="fampc",
-        help="fampc (default), mpc-l, mpc-h, ibvs or nmpc",
+        metavar="SPEC",
+        help=cli_args.CONTROLLER_SPEC_HELP + " (default: fampc)",
     )
     p.add_argument(
         "--oracle", action="store_true", help="exact projected features instead of rendering"

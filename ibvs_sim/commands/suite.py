@@ -30,14 +30,7 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "folder", nargs="?", default=None, metavar="DIR", help="suite folder (default: built-in)"
     )
-    p.add_argument(
-        "--controllers",
-        nargs="+",
-        type=cli_args.controller_name,
-        default=list(SUITE_CONTROLLERS),
-        metavar="C",
-        help=f"controllers to run (default: {' '.join(SUITE_CONTROLLERS)})",
-    )
+    cli_args.add_controller_set(p, SUITE_CONTROLLERS)
     p.add_argument("--tasks", nargs="+", default=None, metavar="NAME", help="only these tasks")
     p.add_argument(
         "--oracle", action="store_true", help="exact projected features instead of rendering"
@@ -82,7 +75,7 @@ def _cmd_suite(args: argparse.Namespace) -> int:
         files = [known[t] for t in args.tasks]
     rows = run_suite(
         files,
-        args.controllers,
+        cli_args.controller_set(args),
         oracle=args.oracle,
         workers=args.workers,
         plots=Path(args.plots) if args.plots else None,

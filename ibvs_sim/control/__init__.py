@@ -4,66 +4,69 @@ classic IBVS law.
 All controllers share :class:`~ibvs_sim.control.types.Controller`'s interface
 (``reset()``, ``step(features, depths, desired) -> ControlOutput``), take every parameter
 from one :class:`~ibvs_sim.control.config.ControllerConfig`, work in the OpenCV camera
-frame and never import MuJoCo.
+frame and never import MuJoCo. Controllers from outside the package follow the protocol
+of :mod:`ibvs_sim.control.protocol` and are named by the specs of
+:mod:`ibvs_sim.control.resolve` (``package.module:ClassName`` or an entry point).
 """
 
 from __future__ import annotations
 
 from ibvs_sim.camera import Intrinsics
 from ibvs_sim.control.config import ControllerConfig
-from ibvs_sim.control.fampc import FuzzyAdaptiveMPC, mpc_high, mpc_low
+from ibvs_sim.control.fampc import FuzzyAdaptiveMPC
 from ibvs_sim.control.ibvs import ClassicIBVS
 from ibvs_sim.control.mpc import FixedAlpha, LinearMPC
 from ibvs_sim.control.nmpc import NMPCOptions, NonlinearMPC
+from ibvs_sim.control.protocol import ServoController
+from ibvs_sim.control.resolve import (
+    BUILTIN_NAMES,
+    ENTRY_POINT_GROUP,
+    ControllerFactory,
+    resolve_controller,
+)
 from ibvs_sim.control.types import STATUSES, Controller, ControlOutput
-from ibvs_sim.errors import ConfigError
 
-#: Names accepted by :func:`make_controller`.
-CONTROLLER_NAMES = ("fampc", "mpc-l", "mpc-h", "ibvs", "nmpc")
+#: The built-in names accepted by :func:`make_controller` (besides outside specs).
+CONTROLLER_NAMES = BUILTIN_NAMES
 
 
 def make_controller(
     name: str, config: ControllerConfig | None = None, intrinsics: Intrinsics | None = None
-) -> Controller:
-    """Build a controller by name.
+) -> ServoController:
+    """Build a controller from a spec.
 
     Args:
-        name: One of :data:`CONTROLLER_NAMES` (case-insensitive).
+        name: One of :data:`CONTROLLER_NAMES` (case-insensitive), ``package.module:Class``
+            or an entry-point name (see :func:`~ibvs_sim.control.resolve.resolve_controller`).
         config: Parameters; the defaults when None.
         intrinsics: Camera intrinsics; the paper's camera when None.
 
     Raises:
-        ConfigError: On an unknown name (the message lists the valid ones).
+        ConfigError: On an unknown name (the message lists the valid ones) or a spec that
+            does not give a controller.
     """
     from ibvs_sim.camera import PAPER_INTRINSICS
 
     cfg = ControllerConfig() if config is None else config
     intr = PAPER_INTRINSICS if intrinsics is None else intrinsics
-    key = str(name).strip().lower()
-    if key == "fampc":
-        return FuzzyAdaptiveMPC(cfg, intr)
-    if key == "mpc-l":
-        return mpc_low(cfg, intr)
-    if key == "mpc-h":
-        return mpc_high(cfg, intr)
-    if key == "ibvs":
-        return ClassicIBVS(cfg, intr)
-    if key == "nmpc":
-        return NonlinearMPC(cfg, intr)
-    raise ConfigError(f"unknown controller {name!r}; valid names: {', '.join(CONTROLLER_NAMES)}")
+    return resolve_controller(name).build(cfg, intr)
 
 
 __all__ = [
     "CONTROLLER_NAMES",
+    "ENTRY_POINT_GROUP",
     "STATUSES",
     "ClassicIBVS",
     "ControlOutput",
     "Controller",
     "ControllerConfig",
+    "ControllerFactory",
     "FixedAlpha",
     "FuzzyAdaptiveMPC",
     "LinearMPC",
     "NMPCOptions",
     "NonlinearMPC",
+    "ServoController",
     "make_controller",
+    "resolve_controller",
 ]

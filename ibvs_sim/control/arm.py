@@ -45,7 +45,6 @@ constraints are absent. Nothing here imports MuJoCo: the Jacobian is a plain arr
 from __future__ import annotations
 
 import functools
-import inspect
 import math
 from dataclasses import dataclass
 
@@ -411,13 +410,3 @@ def limiting_joint(
         if rate - least <= (1 - tol) * float(np.abs(gK * du_max).sum()):
             return arm.n_joints
     return -1
-
-
-def accepts_arm(step: object) -> bool:
-    """Whether a controller's ``step`` takes the ``arm`` keyword (controllers written
-    before it was added, or outside the package, may not; they get no arm then)."""
-    try:
-        params = inspect.signature(step).parameters  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        return False
-    return "arm" in params or any(p.kind is p.VAR_KEYWORD for p in params.values())

@@ -138,6 +138,7 @@ class LinearMPC(Controller):
 
     name = "mpc"
     solves_online = True
+    wants_arm = True
 
     def __init__(
         self,

@@ -137,6 +137,7 @@ class NonlinearMPC(Controller):
 
     name = "nmpc"
     solves_online = True
+    wants_arm = True
 
     def __init__(
         self,

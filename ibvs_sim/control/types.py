@@ -72,8 +72,11 @@ class Controller(abc.ABC):
         n_points: Number of feature points.
     """
 
-    #: Name used by :func:`ibvs_sim.control.make_controller`.
+    #: Name used by :func:`ibvs_sim.control.make_controller` and in every output.
     name: str = "controller"
+    #: Whether :meth:`step` takes the arm's state: the loop passes ``arm=ArmState`` only
+    #: to controllers that set this (see :mod:`ibvs_sim.control.protocol`).
+    wants_arm: bool = False
     #: Whether each step solves an optimization problem (QP, NLP) that can fail; only
     #: such controllers take :meth:`set_solver_fault`.
     solves_online: bool = False
@@ -122,8 +125,9 @@ class Controller(abc.ABC):
             depths: Measured depths (N,), m.
             desired: Desired features (N, 2), or a reference over the horizon (Np, N, 2), px.
             arm: The arm's Jacobian, joint velocities and limits now (None on a free-flying
-                camera). Controllers that predict keep their command within the joint
-                limits it implies; the classic law ignores it.
+                camera); given only to controllers whose :attr:`wants_arm` is True.
+                Controllers that predict keep their command within the joint limits it
+                implies; the classic law ignores it.
         """
 
     def set_applied(self, twist: ArrayLike) -> None:

@@ -1,0 +1,68 @@
+"""The controller protocol: what the closed loop, the benchmarks and the sweeps call.
+
+A controller is any object with
+
+* ``reset()``: forget every memory (previous command, warm starts) before an episode;
+* ``step(features, depths, desired) -> ControlOutput``: the camera twist for one control
+  period, from the measured features (4, 2) px in the order p1..p4, their depths (4,) m
+  and the desired features (4, 2) px (NaN features or depths: the measurement was lost;
+  the controller should decelerate), in the OpenCV camera frame (m/s, rad/s);
+
+built from ``(ControllerConfig, Intrinsics)`` (``cls(config, intrinsics)``). Optional
+members, read with defaults when absent:
+
+* ``wants_arm`` (bool, default False): True makes the loop call
+  ``step(features, depths, desired, arm=ArmState)`` with the arm's Jacobian, joint
+  velocities and limits (:class:`~ibvs_sim.control.arm.ArmState`); without it ``step``
+  gets three arguments;
+* ``name`` (str): the display name in tables, JSON, recordings and file names (default:
+  the class name);
+* ``set_applied(twist)``: told the twist (6,) the arm realized when the IK had to scale
+  the last command down (the next step's previous command); ``ibvs-sim bench`` also
+  uses it to give every controller the same previous command;
+* ``solves_online`` and ``set_solver_fault(hook)``: for the ``qp_failure`` fault.
+
+Subclassing :class:`~ibvs_sim.control.types.Controller` provides ``set_applied``, the
+speed and velocity-change bounds and the safe fallback.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol, runtime_checkable
+
+from numpy.typing import ArrayLike
+
+from ibvs_sim.control.types import ControlOutput
+
+
+@runtime_checkable
+class ServoController(Protocol):
+    """Structural type of a controller (see the module docstring)."""
+
+    def reset(self) -> None:
+        """Forget every memory before an episode."""
+
+    def step(self, features: ArrayLike, depths: ArrayLike, desired: ArrayLike) -> ControlOutput:
+        """The camera twist for one control period."""
+
+
+def is_controller(obj: Any) -> bool:
+    """Whether ``obj`` (a class or an instance) has callable ``reset`` and ``step``."""
+    return callable(getattr(obj, "reset", None)) and callable(getattr(obj, "step", None))
+
+
+def wants_arm(controller: Any) -> bool:
+    """Whether the loop passes the arm state to ``controller.step`` (its ``wants_arm``)."""
+    return bool(getattr(controller, "wants_arm", False))
+
+
+def display_name(controller: Any) -> str:
+    """The controller's ``name`` if it is a non-empty string, else its class name."""
+    name = getattr(controller, "name", None)
+    if isinstance(name, str) and name.strip() and name != "controller":
+        return name.strip()
+    cls = controller if isinstance(controller, type) else type(controller)
+    return cls.__name__
+
+
+__all__ = ["ServoController", "display_name", "is_controller", "wants_arm"]
