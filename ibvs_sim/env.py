@@ -45,6 +45,12 @@ the pose; :class:`~ibvs_sim.perturb.PoseNoise`); otherwise the scenario's
 (initial pose, sensor-noise seed) comes from the environment's ``np_random``, so
 ``reset(seed=s)`` reproduces an episode.
 
+**Controller** (optional ``controller=``, a spec or a controller instance, see
+:mod:`ibvs_sim.control.protocol`): the environment resets it with every episode, tells it
+the twist the arm realized when the IK scaled an action down (``set_applied``), as the
+closed-loop runner does, and :meth:`UR3ServoEnv.controller_action` returns its command for
+the current measurement as an action (with the arm's state when it ``wants_arm``).
+
 **Rendering** (``render_mode="rgb_array"``): the wrist camera (``render_camera="wrist"``)
 or a fixed camera looking at the arm (``"overview"``), (480, 640, 3) uint8.
 """
@@ -59,6 +65,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from ibvs_sim.control.protocol import ServoController, wants_arm
 from ibvs_sim.errors import ConfigError, ScenarioError
 from ibvs_sim.perturb import PoseNoise, sample_initial_features
 from ibvs_sim.runner import ServoLoop
@@ -112,6 +119,8 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
         max_steps: Steps before the environment truncates by itself (default: never; the
             ``TimeLimit`` that ``gym.make`` adds truncates at the registered length).
         reward_weights: Reward weights (default :class:`RewardWeights`).
+        controller: A controller spec or instance to act with (see the module docstring);
+            None: none (the loop holds the classic law, which it never calls).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
@@ -131,6 +140,7 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
         lost_steps: int = 3,
         max_steps: int | None = None,
         reward_weights: RewardWeights | None = None,
+        controller: str | ServoController | None = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(
@@ -160,8 +170,9 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
         self.max_steps = None if max_steps is None else int(max_steps)
         #: Velocity limits (6,) that scale a normalized action (m/s, rad/s).
         self.twist_scale = np.asarray(cfg.twist_max, dtype=np.float64).copy()
-        # the classic law is the cheapest controller to build; the environment never calls it
-        self.loop = ServoLoop(sc, "ibvs", oracle=bool(oracle))
+        # without a controller: the classic law, the cheapest to build, which is never called
+        self.has_controller = controller is not None
+        self.loop = ServoLoop(sc, "ibvs" if controller is None else controller, oracle=bool(oracle))
         self._K = sc.intrinsics
         self._desired = np.asarray(sc.desired_px, dtype=np.float64).reshape(4, 2)
         self._bounds = ((cfg.u_min_px, cfg.u_max_px), (cfg.v_min_px, cfg.v_max_px))
@@ -294,6 +305,40 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
             "features_true": f_true.reshape(8).copy(),
         }
         return self._obs(), reward, bool(success or lost), truncated, info
+
+    @property
+    def controller(self) -> ServoController | None:
+        """The controller given to the environment (None without one)."""
+        return self.loop.controller if self.has_controller else None
+
+    def controller_action(self) -> NDArray[np.float32]:
+        """The controller's command for the current measurement, as an action.
+
+        A measurement that is not "ok" is passed as NaN (the controller decelerates), as in
+        the closed-loop runner; the twist is scaled into the action space.
+
+        Raises:
+            ConfigError: The environment has no controller, or no episode started.
+        """
+        if not self.has_controller:
+            raise ConfigError("controller_action() needs UR3ServoEnv(controller=...)")
+        det = self.loop.last_measurement
+        if det is None:
+            raise ConfigError("controller_action() before reset()")
+        if det.status == "ok":
+            feats, deps = det.corners_px, det.depths
+        else:
+            feats, deps = np.full((4, 2), np.nan), np.full(4, np.nan)
+        ctrl = self.loop.controller
+        if wants_arm(ctrl):
+            out = ctrl.step(feats, deps, self._desired, arm=self.loop.arm_state())
+        else:
+            out = ctrl.step(feats, deps, self._desired)
+        twist = np.asarray(out.twist, dtype=np.float64).reshape(6)
+        a = twist if self.raw_action else twist / self.twist_scale
+        low = np.asarray(self.action_space.low, dtype=np.float64)
+        high = np.asarray(self.action_space.high, dtype=np.float64)
+        return np.clip(a, low, high).astype(np.float32)
 
     def render(self) -> NDArray[np.uint8] | None:
         """The wrist or overview view (H, W, 3) uint8 in "rgb_array" mode; None otherwise."""
