@@ -182,12 +182,6 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
-def _compare_default() -> tuple[str, ...]:
-    from ibvs_sim.jobs import COMPARE_CONTROLLERS
-
-    return COMPARE_CONTROLLERS
-
-
 def _cmd_scenarios(args: argparse.Namespace) -> int:
     from ibvs_sim.scenario import builtin_scenarios, load_scenario
 
@@ -257,7 +251,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("compare", help="run MPC-L, MPC-H, FAMPC and the classic law; Table 5")
     _add_episode_args(p)
-    cli_args.add_controller_set(p, _compare_default())
+    from ibvs_sim.jobs import COMPARE_CONTROLLERS
+
+    cli_args.add_controller_set(p, COMPARE_CONTROLLERS)
     p.set_defaults(func=_cmd_compare)
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
