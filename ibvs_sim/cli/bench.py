@@ -18,7 +18,12 @@ from ibvs_sim.experiment.scenario import load_scenario
 def _cmd_bench(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     res = run_bench(
-        scenario, args.n, oracle=not args.rendered, duration_s=args.duration, seed=args.seed
+        scenario,
+        args.n,
+        oracle=not args.rendered,
+        duration_s=args.duration,
+        seed=args.seed,
+        controller=args.controller,
     )
     summary = res.summary()
     if args.save:
@@ -42,6 +47,13 @@ def register(subparsers: Any) -> None:
         "bench", help="time FAMPC and NMPC on the same recorded problems (Sec. 4.4)"
     )
     p.add_argument("scenario", nargs="?", default="test1", help="run to record (default: test1)")
+    p.add_argument(
+        "--controller",
+        type=cli_args.controller_spec,
+        default="nmpc",
+        metavar="SPEC",
+        help="the controller timed against FAMPC (default: nmpc): " + cli_args.CONTROLLER_SPEC_HELP,
+    )
     p.add_argument(
         "--n", type=cli_args.positive_int, default=5000, help="solves per controller (default 5000)"
     )

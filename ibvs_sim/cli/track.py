@@ -17,9 +17,11 @@ from ibvs_sim.studies.tracking import tracking_metrics, tracking_window_start
 
 
 def _cmd_track(args: argparse.Namespace) -> int:
+    from ibvs_sim.control.resolve import check_controllers
     from ibvs_sim.studies.episode import run_job
 
     scenario = load_scenario(args.scenario)
+    check_controllers([args.controller], [(scenario.controller, scenario.intrinsics)])
     tr, summary = run_job(
         scenario,
         args.controller,
@@ -57,9 +59,10 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument(
         "--controller",
-        type=cli_args.controller_name,
+        type=cli_args.controller_spec,
         default="fampc",
-        help="fampc (default), mpc-l, mpc-h, ibvs or nmpc",
+        metavar="SPEC",
+        help=cli_args.CONTROLLER_SPEC_HELP + " (default: fampc)",
     )
     p.add_argument(
         "--oracle", action="store_true", help="exact projected features instead of rendering"
