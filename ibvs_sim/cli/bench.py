@@ -8,14 +8,15 @@ import json
 from pathlib import Path
 from typing import Any
 
-from ibvs_sim.bench.controllers import format_summary, run_bench
 from ibvs_sim.cli import args as cli_args
-from ibvs_sim.experiment.scenario import load_scenario
 
 # command line ------------------------------------------------------------------------
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
+    from ibvs_sim.bench.controllers import format_summary, run_bench
+    from ibvs_sim.experiment.scenario import load_scenario
+
     scenario = load_scenario(args.scenario)
     res = run_bench(
         scenario,

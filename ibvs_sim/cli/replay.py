@@ -10,11 +10,13 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ibvs_sim.cli import args as cli_args
 from ibvs_sim.core.errors import ConfigError
-from ibvs_sim.record.replay import RecordedEpisode, RecordingContents, read_recording
+
+if TYPE_CHECKING:
+    from ibvs_sim.record.replay import RecordedEpisode, RecordingContents
 
 
 def _display_available() -> bool:
@@ -69,6 +71,8 @@ def _alpha_fn(ep: RecordedEpisode) -> Any:
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """``ibvs-sim replay``: viewer, summary, figures or video of a recording."""
+    from ibvs_sim.record.replay import read_recording
+
     if args.video:
         from ibvs_sim.video.writer import check_video_path
 

@@ -9,16 +9,16 @@ from pathlib import Path
 from typing import Any
 
 from ibvs_sim.cli import args as cli_args
-from ibvs_sim.experiment.scenario import load_scenario
-from ibvs_sim.plots.tracking import save_tracking_plots
-from ibvs_sim.studies.tracking import tracking_metrics, tracking_window_start
 
 # command line ------------------------------------------------------------------------
 
 
 def _cmd_track(args: argparse.Namespace) -> int:
     from ibvs_sim.control.resolve import check_controllers
+    from ibvs_sim.experiment.scenario import load_scenario
+    from ibvs_sim.plots.tracking import save_tracking_plots
     from ibvs_sim.studies.episode import run_job
+    from ibvs_sim.studies.tracking import tracking_metrics, tracking_window_start
 
     scenario = load_scenario(args.scenario)
     check_controllers([args.controller], [(scenario.controller, scenario.intrinsics)])
