@@ -137,6 +137,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from ibvs_sim.jobs import COMPARE_CONTROLLERS, compare_summary, compare_table, run_job
     from ibvs_sim.scenario import load_scenario
 
+    if args.seeds is not None:
+        return _cmd_compare_seeds(args)
     _check_video(args.video)
     scenario = load_scenario(args.scenario)
     results = {}
@@ -171,6 +173,48 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             print(f"recording: {args.record}")
         if args.video:
             print(f"video: {args.video}")
+    return 0
+
+
+def _cmd_compare_seeds(args: argparse.Namespace) -> int:
+    """``compare --seeds N``: every controller on N noise seeds, with statistics."""
+    from ibvs_sim.errors import ConfigError
+    from ibvs_sim.jobs import COMPARE_CONTROLLERS
+    from ibvs_sim.progress import ProgressBar
+    from ibvs_sim.scenario import load_scenario
+    from ibvs_sim.seeded import run_seeds, seed_list, seeded_summary, seeded_table
+
+    for flag in ("record", "video", "plots"):
+        if getattr(args, flag):
+            raise ConfigError(f"--{flag} records one episode per controller; not with --seeds")
+    controllers = list(COMPARE_CONTROLLERS)
+    if args.reference not in controllers:
+        raise ConfigError(
+            f"--reference {args.reference!r} is not compared; choose one of "
+            f"{', '.join(controllers)}"
+        )
+    scenario = load_scenario(args.scenario)
+    seeds = seed_list(scenario.seed if args.seed is None else args.seed, args.seeds)
+    oracle = True if args.oracle else None
+    bar = ProgressBar(f"compare {scenario.name}", unit="episode")
+    try:
+        runs = run_seeds(
+            scenario,
+            controllers,
+            seeds,
+            oracle=oracle,
+            duration_s=args.duration,
+            workers=args.workers or (os.cpu_count() or 1),
+            progress=bar,
+        )
+    finally:
+        bar.close()
+    used_oracle = bool(args.oracle) or scenario.sensor.source == "oracle"
+    summary = seeded_summary(scenario.name, runs, seeds, args.reference, oracle=used_oracle)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(seeded_table(summary))
     return 0
 
 
@@ -242,6 +286,27 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("compare", help="run MPC-L, MPC-H, FAMPC and the classic law; Table 5")
     _add_episode_args(p)
+    p.add_argument(
+        "--seeds",
+        type=cli_args.positive_int,
+        default=None,
+        metavar="N",
+        help="run every controller on N noise seeds (from --seed or the scenario's) and "
+        "print each metric's mean and 95 %% interval and paired tests",
+    )
+    p.add_argument(
+        "--reference",
+        type=cli_args.controller_name,
+        default="fampc",
+        help="with --seeds: the controller the others are paired with (default: fampc)",
+    )
+    p.add_argument(
+        "--workers",
+        type=cli_args.positive_int,
+        default=None,
+        metavar="W",
+        help="with --seeds: episodes in a pool of W processes (default: the CPU count)",
+    )
     p.set_defaults(func=_cmd_compare)
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
