@@ -150,20 +150,31 @@ def run_task(
     save: str | None = None,
     duration_s: float | None = None,
     video: str | None = None,
+    seed_offset: int | None = None,
 ) -> dict[str, Any]:
-    """Run one task file with one controller and return its row (picklable arguments)."""
+    """Run one task file with one controller and return its row (picklable arguments).
+
+    With ``seed_offset`` the sensor-noise seed is the task's seed plus the offset (and the
+    row gets ``seed``); video, figures and trajectories are then not written.
+    """
     from ibvs_sim.runner import run_scenario
 
     sc = load_scenario(path)
     name = Path(path).stem
     orc = True if oracle else None
+    seed = None if seed_offset is None else sc.seed + seed_offset
     try:
-        if video:
+        if video and seed is None:
             tr = _filmed(sc, controller, orc, duration_s, Path(video) / f"{name}__{controller}.mp4")
         else:
-            tr = run_scenario(sc, controller, oracle=orc, duration_s=duration_s)
+            tr = run_scenario(sc, controller, oracle=orc, duration_s=duration_s, seed=seed)
     except IbvsSimError as exc:  # e.g. the start is out of the arm's reach: a failed row
-        return error_row(name, controller, str(exc))
+        row = error_row(name, controller, str(exc))
+        if seed is not None:
+            row["seed"] = seed
+        return row
+    if seed is not None:
+        return {**task_row(tr, sc, name), "seed": seed}
     if plots:
         from ibvs_sim.plots import save_run_plots
 
@@ -202,14 +213,19 @@ def run_suite(
     duration_s: float | None = None,
     progress: Progress | None = None,
     video: str | Path | None = None,
+    seeds: int | None = None,
 ) -> list[dict[str, Any]]:
-    """Every task with every controller: rows in task, then controller order.
+    """Every task with every controller: rows in task, then controller (then seed) order.
 
     Every file is loaded first, so an invalid task stops the suite before any run.
     With ``workers`` the runs go to a process pool of that size; otherwise they run here.
+    With ``seeds = N`` every task and controller runs on the noise seeds ``s, s + 1, ...,
+    s + N - 1`` (``s`` the task's own seed; every controller meets the same ones), one row
+    each with its ``seed``; no figures, videos or trajectories are written then.
     """
     for f in files:
         load_scenario(f)
+    offsets: list[int | None] = [None] if seeds is None else list(range(seeds))
     jobs = [
         (
             str(f),
@@ -219,9 +235,11 @@ def run_suite(
             None if save is None else str(save),
             duration_s,
             None if video is None else str(video),
+            k,
         )
         for f in files
         for c in controllers
+        for k in offsets
     ]
     rows: list[dict[str, Any]] = []
     if workers is None or workers <= 1:
@@ -237,6 +255,91 @@ def run_suite(
             if progress:
                 progress(i, len(jobs))
     return rows
+
+
+#: Row fields of a suite run that get statistics over seeds.
+SEEDED_SUITE_METRICS = (
+    "passed",
+    "converged",
+    "final_error_px",
+    "settle_s",
+    "visibility_violation_px",
+    "speed_ratio_linear",
+    "speed_ratio_angular",
+    "accel_ratio_linear",
+    "accel_ratio_angular",
+    "stalled",
+)
+
+
+def seeded_suite_summary(rows: Sequence[dict[str, Any]], reference: str) -> dict[str, Any]:
+    """Statistics of a suite run over seeds (rows from ``run_suite(..., seeds=N)``).
+
+    Returns ``stats``: one entry per task and controller (``task``, ``controller`` and the
+    flat ``METRIC_mean`` / ``METRIC_ci95`` / ``METRIC_n`` / ``METRIC_undefined`` of
+    :func:`ibvs_sim.stats.summarize_runs`), and ``paired``: per task, per other
+    controller, the :func:`ibvs_sim.stats.paired` objects against ``reference``, seed by
+    seed. Metrics as in :mod:`ibvs_sim.stats`.
+    """
+    from ibvs_sim.stats import paired_runs, summarize_runs
+
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault((r["task"], r["controller"]), []).append(r)
+    for g in groups.values():
+        g.sort(key=lambda r: r["seed"])
+    stats = [
+        {"task": t, "controller": c, **summarize_runs(g, SEEDED_SUITE_METRICS)}
+        for (t, c), g in groups.items()
+    ]
+    paired: dict[str, dict[str, Any]] = {}
+    for (t, c), g in groups.items():
+        ref = groups.get((t, reference))
+        if c == reference or ref is None:
+            continue
+        paired.setdefault(t, {})[c] = {
+            "reference": reference,
+            "other": c,
+            **paired_runs(ref, g, SEEDED_SUITE_METRICS),
+        }
+    return {"reference": reference, "stats": stats, "paired": paired}
+
+
+def format_seeded_suite(summary: dict[str, Any]) -> str:
+    """One line per task and controller (means ± 95 % half-widths), then ``passed``."""
+    head = (
+        f"{'task':<24} {'controller':<10} {'pass':>5} {'final px':>15} {'settle s':>17} "
+        f"{'viol px':>13} {'d settle vs ' + summary['reference']:>28}"
+    )
+    lines = [head, "-" * len(head)]
+    for s in summary["stats"]:
+        p = summary["paired"].get(s["task"], {}).get(s["controller"])
+        d = p["settle_s"] if p else None
+        diff = "-"
+        if d is not None and d["mean_diff"] is not None:
+            ci = "" if d["ci95"] is None else f" ± {d['ci95']:.2f}"
+            pv = d["p_ttest"]
+            diff = f"{d['mean_diff']:+.2f}{ci} p={'-' if pv is None else f'{pv:.3f}'}"
+        settle = _mean_ci(s, "settle_s", 2)
+        if s["settle_s_undefined"]:
+            settle += f" ({s['settle_s_n']})"
+        lines.append(
+            f"{s['task']:<24} {s['controller']:<10} "
+            f"{s['passed_count']:>2}/{s['seeds']:<2} {_mean_ci(s, 'final_error_px', 2):>15} "
+            f"{settle:>17} {_mean_ci(s, 'visibility_violation_px', 1):>13} {diff:>28}"
+        )
+    lines.append(
+        "mean ± 95 % t half-width over seeds; (n): seeds that settled below 1 px; "
+        "d settle: paired difference, p of the paired t-test"
+    )
+    return "\n".join(lines)
+
+
+def _mean_ci(s: dict[str, Any], m: str, nd: int) -> str:
+    mean, ci = s[f"{m}_mean"], s[f"{m}_ci95"]
+    if mean is None:
+        return "-"
+    return f"{mean:.{nd}f}" + ("" if ci is None else f" ± {ci:.{nd}f}")
 
 
 def _f(v: Any, fmt: str) -> str:

@@ -52,6 +52,20 @@ def register(subparsers: Any) -> None:
         metavar="N",
         help="run tasks in a pool of N processes (default: one after another here)",
     )
+    p.add_argument(
+        "--seeds",
+        type=cli_args.positive_int,
+        default=None,
+        metavar="N",
+        help="run every task and controller on N noise seeds (each task's seed and the "
+        "next N - 1) and print means, 95 %% intervals and paired tests",
+    )
+    p.add_argument(
+        "--reference",
+        type=cli_args.controller_name,
+        default="fampc",
+        help="with --seeds: the controller the others are paired with (default: fampc)",
+    )
     cli_args.add_json_and_plots(p, "run figures into DIR/TASK/C/")
     cli_args.add_output_dir(p, "--save", "trajectories into DIR/TASK__C.npz")
     cli_args.add_output_dir(
@@ -80,6 +94,17 @@ def _cmd_suite(args: argparse.Namespace) -> int:
                 f"unknown suite task(s) {', '.join(missing)}; known: {', '.join(known)}"
             )
         files = [known[t] for t in args.tasks]
+    if args.seeds is not None:
+        from ibvs_sim.errors import ConfigError
+
+        for flag in ("plots", "save", "video"):
+            if getattr(args, flag):
+                raise ConfigError(f"--{flag} writes one run per task; not with --seeds")
+        if args.reference not in args.controllers:
+            raise ConfigError(
+                f"--reference {args.reference!r} is not among --controllers "
+                f"{' '.join(args.controllers)}"
+            )
     rows = run_suite(
         files,
         args.controllers,
@@ -90,15 +115,28 @@ def _cmd_suite(args: argparse.Namespace) -> int:
         video=Path(args.video) if args.video else None,
         duration_s=args.duration,
         progress=ProgressBar("suite"),
+        seeds=args.seeds,
     )
     n = sum(1 for r in rows if r["passed"])
+    seeded = None
+    if args.seeds is not None:
+        from ibvs_sim.suite import seeded_suite_summary
+
+        seeded = seeded_suite_summary(rows, args.reference)
     if args.json:
-        out = {
+        out: dict[str, Any] = {
             "rows": [{k: _clean(v) for k, v in r.items()} for r in rows],
             "passed": n,
             "runs": len(rows),
         }
+        if seeded is not None:
+            out.update(seeds=args.seeds, **seeded)
         print(json.dumps(out))
+    elif seeded is not None:
+        from ibvs_sim.suite import format_seeded_suite
+
+        print(format_seeded_suite(seeded))
+        print(f"{n} of {len(rows)} runs pass")
     else:
         print(format_suite_table(rows))
     return 0
