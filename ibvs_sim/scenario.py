@@ -331,3 +331,16 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
 def loads_scenario(text: str, where: str = "<string>", default_name: str = "scenario") -> Scenario:
     """Parse and validate a scenario from TOML text."""
     return _parse(parse_toml(text, where, ScenarioError), where, default_name)
+
+
+def scenario_table(name_or_path: str | Path) -> tuple[dict[str, Any], Path]:
+    """The parsed TOML table of a scenario file (not yet validated) and its path."""
+    path = resolve_scenario_path(name_or_path)
+    return parse_toml(read_text(path, "scenario", ScenarioError), str(path), ScenarioError), path
+
+
+def scenario_from_table(
+    raw: dict[str, Any], where: str = "<table>", default_name: str = "scenario"
+) -> Scenario:
+    """Validate a scenario given as a parsed TOML table (the checks of :func:`load_scenario`)."""
+    return _parse(raw, where, default_name)

@@ -1,7 +1,9 @@
 """Monte Carlo sweeps on Dask: one task per episode, rows streamed into a table.
 
-**Episodes.** A :class:`~ibvs_sim.sweep_spec.SweepSpec` expands into scenarios x poses x
-seeds x controllers episodes, in that nesting order. Everything random in an episode is
+**Episodes.** A :class:`~ibvs_sim.sweep_spec.SweepSpec` expands into scenarios x grid
+cells x poses x seeds x controllers episodes, in that nesting order (a grid cell is one
+combination of the ``[grid]`` values, :mod:`ibvs_sim.sweep_grid`; its values become
+columns of the row). Everything random in an episode is
 derived from the spec, never from the worker or the time it runs:
 
 * the initial pose of pose ``i`` of scenario ``name`` is drawn by
@@ -11,9 +13,9 @@ derived from the spec, never from the worker or the time it runs:
   ``int(SeedSequence(spec.seed, spawn_key=(1, crc32(name), i, s)).generate_state(1)[0])``
   (``crc32`` of the UTF-8 name, :func:`zlib.crc32`).
 
-Every controller therefore meets the same initial poses and the same noise (common
-random numbers), and ``ibvs-sim run --seed <noise_seed>`` on a scenario with the row's
-``initial_px`` repeats an episode.
+Every controller, and every grid cell, therefore meets the same initial poses and the
+same noise (common random numbers), and ``ibvs-sim run --seed <noise_seed>`` on a
+scenario with the row's ``initial_px`` (and grid values) repeats an episode.
 
 **Execution.** Tasks run on a ``dask.distributed`` cluster: a ``LocalCluster`` of worker
 processes with one thread each (every episode builds its own MuJoCo model and, with
@@ -48,12 +50,14 @@ from ibvs_sim.errors import IbvsSimError
 from ibvs_sim.perturb import PoseNoise
 from ibvs_sim.progress import ProgressBar
 from ibvs_sim.scenario import Scenario
+from ibvs_sim.sweep_grid import column_value, grid_schema_fields
 from ibvs_sim.sweep_spec import SweepSpec
 from ibvs_sim.sweep_table import (
     SCHEMA,
     TABLE_FILE,
     finished_ids,
     read_parts,
+    spec_schema,
     write_part,
     write_table,
 )
@@ -62,7 +66,7 @@ if TYPE_CHECKING:
     from distributed import Client
 
 #: Bumped when the meaning of a row changes, so old parts are not reused.
-ROW_VERSION = 1
+ROW_VERSION = 2
 
 
 class SweepError(IbvsSimError, RuntimeError):
@@ -81,6 +85,8 @@ class Episode:
         noise_seed: Derived sensor-noise seed (see the module docstring).
         oracle: Exact projected features (True), rendered (False), the scenario's (None).
         duration_s: Simulated time (s), or None for the scenario's.
+        scenario: The scenario of the episode's grid cell.
+        params: The grid cell, ``(field, column value)`` pairs (empty without a grid).
     """
 
     episode_id: str
@@ -94,6 +100,7 @@ class Episode:
     oracle: bool | None = None
     duration_s: float | None = None
     pose_noise: PoseNoise = field(default_factory=PoseNoise)
+    params: tuple[tuple[str, Any], ...] = ()
 
 
 def name_key(name: str) -> int:
@@ -137,6 +144,7 @@ def _fingerprint(ep: Episode) -> str:
         "oracle": ep.oracle,
         "duration_s": ep.duration_s,
         "pose_noise": dataclasses.asdict(ep.pose_noise),
+        "params": list(ep.params),
     }
     text = json.dumps(cfg, sort_keys=True, default=_jsonable)
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:10]
@@ -146,29 +154,40 @@ def _safe(s: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.]+", "_", s)
 
 
+def row_schema(spec: SweepSpec) -> pa.Schema:
+    """The row schema of a spec: :data:`~ibvs_sim.sweep_table.SCHEMA` plus its grid columns."""
+    return spec_schema(grid_schema_fields(spec.grid))
+
+
 def plan_episodes(spec: SweepSpec) -> list[Episode]:
-    """Every episode of a spec, in the order scenarios > poses > seeds > controllers."""
+    """Every episode of a spec: scenarios > grid cells > poses > seeds > controllers."""
     oracle = None if spec.features is None else spec.features == "oracle"
+    types = {f.name: f.type for f in grid_schema_fields(spec.grid)}
     out = []
-    for sc in spec.scenarios:
-        for i in range(spec.poses):
-            for s in spec.seeds:
-                for c in spec.controllers:
-                    ep = Episode(
-                        episode_id="",
-                        sweep=spec.name,
-                        scenario=sc,
-                        controller=c,
-                        pose_index=i,
-                        seed=s,
-                        noise_seed=noise_seed(spec.seed, sc.name, i, s),
-                        master_seed=spec.seed,
-                        oracle=oracle,
-                        duration_s=spec.duration_s,
-                        pose_noise=spec.pose_noise,
-                    )
-                    eid = f"{_safe(sc.name)}-{_safe(c)}-p{i:03d}-s{s}-{_fingerprint(ep)}"
-                    out.append(dataclasses.replace(ep, episode_id=eid))
+    for k, base in enumerate(spec.scenarios):
+        for g, cell in enumerate(spec.cells):
+            sc = spec.variant(k, g)
+            params = tuple((f, column_value(v, types[f])) for f, v in cell.items())
+            tag = f"-g{g:03d}" if spec.grid else ""
+            for i in range(spec.poses):
+                for s in spec.seeds:
+                    for c in spec.controllers:
+                        ep = Episode(
+                            episode_id="",
+                            sweep=spec.name,
+                            scenario=sc,
+                            controller=c,
+                            pose_index=i,
+                            seed=s,
+                            noise_seed=noise_seed(spec.seed, base.name, i, s),
+                            master_seed=spec.seed,
+                            oracle=oracle,
+                            duration_s=spec.duration_s,
+                            pose_noise=spec.pose_noise,
+                            params=params,
+                        )
+                        eid = f"{_safe(base.name)}{tag}-{_safe(c)}-p{i:03d}-s{s}-{_fingerprint(ep)}"
+                        out.append(dataclasses.replace(ep, episode_id=eid))
     return out
 
 
@@ -192,6 +211,7 @@ def run_episode(ep: Episode) -> dict[str, Any]:
         oracle=(sc.sensor.source == "oracle") if ep.oracle is None else ep.oracle,
         duration_s=sc.duration_s if ep.duration_s is None else ep.duration_s,
     )
+    row.update(ep.params)
     try:
         start = perturbed_scenario(
             sc, pose_rng(ep.master_seed, sc.name, ep.pose_index), ep.pose_noise
@@ -212,6 +232,7 @@ def run_episode(ep: Episode) -> dict[str, Any]:
         row["error"] = str(exc)
         return row
     row.update(run_summary(tr))
+    row["settle_s"] = tr.metrics().as_dict()["settle_s"]
     return row
 
 
@@ -295,6 +316,7 @@ def _execute(
     bar: Callable[[int, int], None],
     done0: int,
     total: int,
+    schema: pa.Schema = SCHEMA,
 ) -> tuple[int, dict[str, str]]:
     from distributed import as_completed
 
@@ -308,7 +330,7 @@ def _execute(
                 failures[eid] = f"{type(exc).__name__}: {exc}"
             else:
                 row = fut.result()
-                write_part(out, row)
+                write_part(out, row, schema)
                 ran += 1
                 if on_row is not None:
                     on_row(row)
@@ -345,6 +367,7 @@ def run_sweep(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     episodes = plan_episodes(spec)
+    schema = row_schema(spec)
     done = finished_ids(out)
     pending = [e for e in episodes if e.episode_id not in done]
     skipped = len(episodes) - len(pending)
@@ -352,7 +375,7 @@ def run_sweep(
     bar(skipped, len(episodes))
     ran, failures = 0, {}
     if pending:
-        args = (pending, out, episode_fn, on_row, bar, skipped, len(episodes))
+        args = (pending, out, episode_fn, on_row, bar, skipped, len(episodes), schema)
         if client is not None:
             ran, failures = _execute(client, *args)
         else:
@@ -361,7 +384,7 @@ def run_sweep(
                 n = min(os.cpu_count() or 1, len(pending))
             with sweep_client(n, scheduler) as c:
                 ran, failures = _execute(c, *args)
-    table = read_parts(out, [e.episode_id for e in episodes])
+    table = read_parts(out, [e.episode_id for e in episodes], schema)
     path = write_table(table, out / TABLE_FILE)
     return SweepResult(table=table, path=path, ran=ran, skipped=skipped, failures=failures)
 
@@ -373,6 +396,7 @@ __all__ = [
     "noise_seed",
     "plan_episodes",
     "pose_rng",
+    "row_schema",
     "run_episode",
     "run_sweep",
     "sweep_client",

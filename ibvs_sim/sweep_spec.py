@@ -19,6 +19,13 @@ every combination is one episode::
     margin_px = 10.0                  # features start this far inside the output bounds
     max_tries = 100
 
+    [grid]                            # optional: scenario fields by dotted path, crossed
+    "controller.alpha_high" = [50, 100, 200]
+    "sensor.pixel_noise_px" = [0.0, 0.5]
+
+The grid (see :mod:`ibvs_sim.sweep_grid`) multiplies the episodes by its cells; every
+cell of every scenario is validated as a scenario file when the spec is loaded.
+
 Every problem raises :class:`~ibvs_sim.errors.ConfigError` (or, for a scenario the spec
 names, :class:`~ibvs_sim.errors.ScenarioError`) naming the file, the key, the value and
 what is allowed.
@@ -35,6 +42,7 @@ from ibvs_sim.errors import ConfigError, ScenarioError
 from ibvs_sim.perturb import PoseNoise
 from ibvs_sim.resources import scenarios_dir
 from ibvs_sim.scenario import FEATURE_SOURCES, Scenario, builtin_scenarios, load_scenario
+from ibvs_sim.sweep_grid import GridAxis, grid_cells, grid_variant, parse_grid
 from ibvs_sim.toml_files import builtin_tomls, parse_toml, read_text, resolve_toml
 
 _KEYS = (
@@ -48,6 +56,7 @@ _KEYS = (
     "duration_s",
     "features",
     "pose_noise",
+    "grid",
 )
 
 
@@ -58,6 +67,9 @@ class SweepSpec:
     Attributes:
         features: "oracle" or "rendered", or None for each scenario's own sensor source.
         duration_s: Simulated time per episode (s), or None for each scenario's.
+        grid: The ``[grid]`` axes (none: the scenarios as they are).
+        variants: Per scenario, its validated variant for each grid cell (in the order
+            of :attr:`cells`).
     """
 
     name: str
@@ -71,11 +83,30 @@ class SweepSpec:
     features: str | None = None
     pose_noise: PoseNoise = field(default_factory=PoseNoise)
     path: str = ""
+    grid: tuple[GridAxis, ...] = ()
+    variants: tuple[tuple[Scenario, ...], ...] = ()
+
+    @property
+    def cells(self) -> list[dict[str, Any]]:
+        """The grid cells, ``{field: value}`` each (one empty cell without a grid)."""
+        return grid_cells(self.grid)
+
+    def variant(self, scenario_index: int, cell_index: int) -> Scenario:
+        """The scenario of one grid cell (the scenario itself without a grid)."""
+        if not self.variants:
+            return self.scenarios[scenario_index]
+        return self.variants[scenario_index][cell_index]
 
     @property
     def n_episodes(self) -> int:
-        """Number of episodes: scenarios x poses x seeds x controllers."""
-        return len(self.scenarios) * self.poses * len(self.seeds) * len(self.controllers)
+        """Number of episodes: scenarios x grid cells x poses x seeds x controllers."""
+        return (
+            len(self.scenarios)
+            * len(self.cells)
+            * self.poses
+            * len(self.seeds)
+            * len(self.controllers)
+        )
 
 
 class _Ctx:
@@ -211,6 +242,13 @@ def _parse(raw: dict[str, Any], where: str, default_name: str, base_dir: Path | 
         if str(exc).startswith(where):
             raise
         raise ConfigError(f"{where}: [pose_noise] {exc}") from exc
+    from ibvs_sim.sweep_table import SCHEMA
+
+    grid = parse_grid(raw.get("grid", {}), where, {*SCHEMA.names, "name", "description"})
+    cells = grid_cells(grid)
+    variants = (
+        tuple(tuple(grid_variant(sc, c, where) for c in cells) for sc in scenarios) if grid else ()
+    )
     return SweepSpec(
         name=name,
         description=desc,
@@ -223,6 +261,8 @@ def _parse(raw: dict[str, Any], where: str, default_name: str, base_dir: Path | 
         features=features,
         pose_noise=noise,
         path=where,
+        grid=grid,
+        variants=variants,
     )
 
 

@@ -60,7 +60,9 @@ _METRIC_TYPES = {
     "controller": pa.string(),
 }
 _CONFIG_NAMES = {f.name for f in CONFIG_FIELDS}
-#: Schema of a row: configuration, then every ``run --json`` key not already there.
+#: Schema of a row: configuration, then every ``run --json`` key not already there, then
+#: the settling time below 1 px (``settle_s`` of ``compare``). A spec with a ``[grid]``
+#: appends one column per grid field (:func:`spec_schema`).
 SCHEMA = pa.schema(
     [
         *CONFIG_FIELDS,
@@ -69,8 +71,23 @@ SCHEMA = pa.schema(
             for k in RUN_KEYS
             if k not in _CONFIG_NAMES
         ),
+        pa.field("settle_s", pa.float64()),
     ]
 )
+
+
+def spec_schema(grid_fields: Sequence[pa.Field] = ()) -> pa.Schema:
+    """The row schema of a spec: :data:`SCHEMA` plus its grid columns (dotted names)."""
+    out = SCHEMA
+    for f in grid_fields:
+        out = out.append(f)
+    return out
+
+
+def grid_columns(table: pa.Table) -> list[str]:
+    """The grid columns of a results table (those beyond :data:`SCHEMA`), in order."""
+    base = set(SCHEMA.names)
+    return [n for n in table.schema.names if n not in base]
 
 
 def part_path(out: Path, episode_id: str) -> Path:
@@ -78,12 +95,12 @@ def part_path(out: Path, episode_id: str) -> Path:
     return Path(out) / PARTS_DIR / f"{episode_id}.parquet"
 
 
-def write_part(out: Path, row: dict[str, Any]) -> Path:
+def write_part(out: Path, row: dict[str, Any], schema: pa.Schema = SCHEMA) -> Path:
     """Write one row atomically (temporary file, then rename) and return its path."""
     path = part_path(out, row["episode_id"])
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    pq.write_table(pa.Table.from_pylist([row], schema=SCHEMA), tmp)
+    pq.write_table(pa.Table.from_pylist([row], schema=schema), tmp)
     os.replace(tmp, path)
     return path
 
@@ -96,11 +113,11 @@ def finished_ids(out: Path) -> set[str]:
     return {p.stem for p in folder.glob("*.parquet") if not p.name.startswith(".")}
 
 
-def read_parts(out: Path, ids: Sequence[str]) -> pa.Table:
+def read_parts(out: Path, ids: Sequence[str], schema: pa.Schema = SCHEMA) -> pa.Table:
     """The rows of the given episodes that are finished, in the given order."""
     done = finished_ids(out)
-    tables = [pq.read_table(part_path(out, i), schema=SCHEMA) for i in ids if i in done]
-    return pa.concat_tables(tables) if tables else SCHEMA.empty_table()
+    tables = [pq.read_table(part_path(out, i), schema=schema) for i in ids if i in done]
+    return pa.concat_tables(tables) if tables else schema.empty_table()
 
 
 def write_table(table: pa.Table, path: Path) -> Path:
@@ -123,9 +140,11 @@ __all__ = [
     "SCHEMA",
     "TABLE_FILE",
     "finished_ids",
+    "grid_columns",
     "part_path",
     "read_parts",
     "rows",
+    "spec_schema",
     "write_part",
     "write_table",
 ]
