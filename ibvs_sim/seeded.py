@@ -149,7 +149,7 @@ def _p(p: float | None) -> str:
     return "-" if p is None else (f"{p:.3f}" if p >= 1e-3 else f"{p:.1e}")
 
 
-TABLE_METRICS = (("rt_s", 2), ("settle_s", 2), ("itae", 1), ("mse", 2), ("final_error_px", 3))
+TABLE_METRICS = (("rt_s", 2), ("settle_s", 2), ("itae", 1), ("mse", 3), ("final_error_px", 3))
 
 
 def seeded_table(summary: dict[str, Any]) -> str:
@@ -175,7 +175,10 @@ def seeded_table(summary: dict[str, Any]) -> str:
         for m, nd in TABLE_METRICS:
             d = pr[m]
             if d["mean_diff"] is None:
-                lines.append(f"{c:<10} {m:<15} - (no seed where both are defined)")
+                lines.append(
+                    f"{c:<10} {m:<15} - (no seed where both are defined: undefined on "
+                    f"{d['undefined_reference']} {ref}, {d['undefined_other']} {c})"
+                )
                 continue
             ci = "" if d["ci95"] is None else f" ± {d['ci95']:.{nd}f}"
             lost = d["undefined_reference"] + d["undefined_other"]
@@ -184,10 +187,10 @@ def seeded_table(summary: dict[str, Any]) -> str:
                 if not lost
                 else f"  undefined: {d['undefined_reference']} {ref}, {d['undefined_other']} {c}"
             )
-            lines.append(
-                f"{c:<10} {m:<15} {d['mean_diff']:+.{nd}f}{ci} [{d['n']}] "
-                f"p={_p(d['p_ttest'])} p={_p(d['p_wilcoxon'])}{note}"
-            )
+            tests = f"p={_p(d['p_ttest'])} p={_p(d['p_wilcoxon'])}"
+            if d["p_ttest"] is None and d["n"] >= 2:
+                tests = "(the same difference on every seed: no test)"
+            lines.append(f"{c:<10} {m:<15} {d['mean_diff']:+.{nd}f}{ci} [{d['n']}] {tests}{note}")
     return "\n".join(lines)
 
 

@@ -188,3 +188,13 @@ def test_sweep_json_summary_carries_the_params(tmp_path: Path, capsys: Any) -> N
         {"controller.alpha_high": 50},
         {"controller.alpha_high": 150},
     ]
+
+
+def test_the_shipped_study_loads_with_every_cell_valid() -> None:
+    spec = load_sweep_spec("alpha_noise")
+    assert len(spec.cells) == 16 and spec.n_episodes == 16 * 3 * 3 * 3
+    assert spec.features == "oracle"
+    for g, cell in enumerate(spec.cells):
+        c = spec.variant(0, g).controller
+        assert c.alpha_high == c.alpha_max == cell["controller.alpha_high"]
+        assert spec.variant(0, g).sensor.pixel_noise_px == cell["sensor.pixel_noise_px"]
