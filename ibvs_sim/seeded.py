@@ -89,12 +89,18 @@ def run_seeds(
             if progress:
                 progress(i, len(jobs))
     else:
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as ex:
+        ex = ProcessPoolExecutor(max_workers=min(workers, len(jobs)))
+        try:
             futures = [ex.submit(run, scenario, c, oracle, s, duration_s, False) for c, s in jobs]
             for i, fut in enumerate(futures, 1):
                 results.append(fut.result())
                 if progress:
                     progress(i, len(jobs))
+        except BaseException:
+            # Ctrl-C, SIGTERM or a failed episode: drop the queued episodes, do not wait
+            ex.shutdown(wait=False, cancel_futures=True)
+            raise
+        ex.shutdown()
     for (c, _), r in zip(jobs, results, strict=True):
         out[c].append(r)
     return out

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pyarrow as pa
 import pytest
 
@@ -198,3 +199,36 @@ def test_the_shipped_study_loads_with_every_cell_valid() -> None:
         c = spec.variant(0, g).controller
         assert c.alpha_high == c.alpha_max == cell["controller.alpha_high"]
         assert spec.variant(0, g).sensor.pixel_noise_px == cell["sensor.pixel_noise_px"]
+
+
+def test_paired_cells_match_episodes_across_controllers() -> None:
+    from scipy import stats as sps
+
+    from ibvs_sim.sweep_paired import paired_cells
+    from ibvs_sim.sweep_table import spec_schema
+
+    schema = spec_schema([pa.field("controller.alpha_high", pa.int64())])
+    rows = []
+    settle = {  # (alpha, pose, seed) -> (fampc, mpc-h)
+        (50, 0, 0): (2.0, 2.1),
+        (50, 1, 0): (3.0, 3.0),
+        (50, 2, 0): (2.5, 2.7),
+        (400, 0, 0): (2.0, 5.0),
+        (400, 1, 0): (3.0, None),  # mpc-h did not settle
+        (400, 2, 0): (2.5, 6.5),
+        (400, 3, 0): (2.2, 5.9),
+    }
+    # rows in a shuffled order: the pairing must follow the keys, not the order
+    for (a, pose, seed), vals in reversed(list(settle.items())):
+        for c, v in zip(("fampc", "mpc-h"), vals, strict=True):
+            r = {n: None for n in schema.names}
+            r.update(controller=c, scenario="test1", pose_index=pose, seed=seed, settle_s=v)
+            r["controller.alpha_high"] = a
+            rows.append(r)
+    res = paired_cells(pa.Table.from_pylist(rows, schema=schema), "fampc", "mpc-h", "settle_s")
+    by = {c["params"]["controller.alpha_high"]: c for c in res}
+    assert by[50]["n"] == 3 and by[50]["undefined_other"] == 0
+    assert by[50]["mean_diff"] == pytest.approx(np.mean([0.1, 0.0, 0.2]))
+    hi = by[400]
+    assert hi["n"] == 3 and hi["undefined_other"] == 1 and hi["unmatched"] == 0
+    assert hi["p_ttest"] == pytest.approx(sps.ttest_rel([5.0, 6.5, 5.9], [2.0, 2.5, 2.2]).pvalue)
