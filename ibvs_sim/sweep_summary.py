@@ -184,16 +184,20 @@ def save_summary_figures(table: pa.Table, folder: Path, n_bins: int = 4) -> list
     by = {c: [r for r in g if r["error"] is None] for c, g in groups(table).items()}
     x = np.arange(len(names))
     paths = []
+    # many groups (a grid): wider figures, labels turned, room below for them
+    wide = len(names) > 4
+    w = max(1.0, 0.3 * len(names) / 4) if wide else 1.0
+    h = 3.5 + (0.09 * max(len(c) for c in names) if wide else 0.0)
 
-    fig, ax = plt.subplots(figsize=(5, 3.5))
+    fig, ax = plt.subplots(figsize=(5 * w, h))
     ax.bar(x, [100 * summary[c]["success_rate"] for c in names], color="tab:blue")
-    ax.set_xticks(x, names)
+    ax.set_xticks(x, names, rotation=90 if wide else 0)
     ax.set_ylim(0, 105)
     ax.set_ylabel("success rate (%)")
     ax.set_title("converged episodes per controller")
     paths.append(_save(fig, folder / FIGURES[0]))
 
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
+    fig, axes = plt.subplots(1, 2, figsize=(9 * w, h))
     for ax, key, label in zip(axes, ("rt_s", "itae"), ("RT (s)", "ITAE (px s^2)"), strict=True):
         data = [_values(by[c], key) for c in names]
         _dist(ax, data, names)
@@ -201,7 +205,7 @@ def save_summary_figures(table: pa.Table, folder: Path, n_bins: int = 4) -> list
         ax.set_title(f"{label.split()[0]} distribution")
     paths.append(_save(fig, folder / FIGURES[1]))
 
-    fig, ax = plt.subplots(figsize=(5, 3.5))
+    fig, ax = plt.subplots(figsize=(5 * w, h))
     vis = [_values(by[c], "visibility_violation_px") for c in names]
     _dist(ax, vis, names)
     for i, c in enumerate(names):
@@ -217,7 +221,8 @@ def save_summary_figures(table: pa.Table, folder: Path, n_bins: int = 4) -> list
     ax.set_title("beyond the output bounds (episodes / all)")
     paths.append(_save(fig, folder / FIGURES[2]))
 
-    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ncol = -(-len(names) // 16)
+    fig, ax = plt.subplots(figsize=(6 + (3.2 * ncol if wide else 0), 3.5 + (1.0 if wide else 0)))
     rng = np.random.default_rng(0)
     for k, c in enumerate(names):
         bins = summary[c]["success_vs_initial_error"]
@@ -232,7 +237,10 @@ def save_summary_figures(table: pa.Table, folder: Path, n_bins: int = 4) -> list
     ax.set_ylabel("success rate (%)")
     ax.set_ylim(-5, 105)
     ax.set_title("success vs initial error (ticks: single episodes)")
-    ax.legend()
+    if wide:
+        ax.legend(fontsize=6, ncol=ncol, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    else:
+        ax.legend()
     paths.append(_save(fig, folder / FIGURES[3]))
     if grid_columns(table):
         paths += save_grid_figures(table, folder)
@@ -325,7 +333,11 @@ def save_grid_figures(table: pa.Table, folder: Path) -> list[Path]:
         fin = med[np.isfinite(med)]
         vmin, vmax = (float(fin.min()), float(fin.max())) if fin.size else (0.0, 1.0)
         fig, axes = plt.subplots(
-            1, len(ctrls), figsize=(3.4 * len(ctrls) + 1.0, 3.6), squeeze=False
+            1,
+            len(ctrls),
+            figsize=(3.6 * len(ctrls) + 1.2, 3.8),
+            squeeze=False,
+            layout="constrained",
         )
         im = None
         for ax, c in zip(axes[0], ctrls, strict=True):
@@ -364,13 +376,13 @@ def _dist(ax: plt.Axes, data: list[np.ndarray], names: list[str]) -> None:
     rng = np.random.default_rng(0)
     for i, d in enumerate(data):
         ax.plot(i + rng.uniform(-0.12, 0.12, d.size), d, ".", color="tab:blue", alpha=0.6)
-    ax.set_xticks(range(len(names)), names)
+    ax.set_xticks(range(len(names)), names, rotation=90 if len(names) > 4 else 0)
     ax.set_xlim(-0.6, len(names) - 0.4)
 
 
 def _save(fig: plt.Figure, path: Path) -> Path:
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path
 

@@ -85,7 +85,9 @@ def main() -> None:
         im = ax.imshow(grid, origin="lower", cmap="RdBu_r", vmin=-lim, vmax=lim)
         for i in range(len(ys)):
             for j in range(len(xs)):
-                ax.text(j, i, text[i][j], ha="center", va="center", fontsize=7)
+                dark = np.isfinite(grid[i, j]) and abs(grid[i, j]) > 0.6 * lim
+                color = "w" if dark else "k"
+                ax.text(j, i, text[i][j], ha="center", va="center", fontsize=7, color=color)
         ax.set_xticks(range(len(xs)), [str(x) for x in xs])
         ax.set_yticks(range(len(ys)), [str(y) for y in ys])
         ax.set_xlabel(short[xk] + "".join(f" (= {short[q]})" for q in axes_[xk]))
