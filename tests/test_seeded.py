@@ -10,9 +10,9 @@ import pytest
 from scipy import stats as sps
 
 from ibvs_sim.cli import main
-from ibvs_sim.runner import run_scenario
-from ibvs_sim.scenario import load_scenario
-from ibvs_sim.seeded import SEEDED_METRICS, run_seeds, seed_list, seeded_summary
+from ibvs_sim.experiment.runner import run_scenario
+from ibvs_sim.experiment.scenario import load_scenario
+from ibvs_sim.studies.seeded import SEEDED_METRICS, run_seeds, seed_list, seeded_summary
 
 DUR = "0.4"
 
@@ -102,13 +102,13 @@ def test_seeded_summary_refuses_an_unknown_reference() -> None:
 def test_compare_seeds_bad_input_is_one_line(
     extra: list[str], needle: str, tmp_path: Any, monkeypatch: pytest.MonkeyPatch, capsys: Any
 ) -> None:
-    import ibvs_sim.seeded
+    import ibvs_sim.studies.seeded
 
     def forbidden(*a: object, **k: object) -> None:
         raise AssertionError("work started")
 
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(ibvs_sim.seeded, "run_seeds", forbidden)
+    monkeypatch.setattr(ibvs_sim.studies.seeded, "run_seeds", forbidden)
     try:
         code = main(["compare", "test1", "--oracle", *extra])
     except SystemExit as exc:

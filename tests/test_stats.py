@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from ibvs_sim.stats import describe, paired, summarize_runs, t_half_width, wilson_interval
+from ibvs_sim.utils.stats import describe, paired, summarize_runs, t_half_width, wilson_interval
 
 
 def test_t_half_width_matches_a_hand_computed_interval() -> None:

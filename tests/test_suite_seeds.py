@@ -11,7 +11,7 @@ import pytest
 from scipy import stats as sps
 
 from ibvs_sim.cli import main
-from ibvs_sim.suite import SEEDED_SUITE_METRICS
+from ibvs_sim.studies.suite import SEEDED_SUITE_METRICS
 
 
 def test_suite_seeds_json(capsys: pytest.CaptureFixture[str]) -> None:
@@ -57,13 +57,13 @@ def test_suite_seeds_json(capsys: pytest.CaptureFixture[str]) -> None:
 def test_suite_seeds_bad_input_is_one_line(
     extra: list[str], needle: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: Any
 ) -> None:
-    import ibvs_sim.suite
+    import ibvs_sim.studies.suite
 
     def forbidden(*a: object, **k: object) -> None:
         raise AssertionError("work started")
 
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(ibvs_sim.suite, "run_suite", forbidden)
+    monkeypatch.setattr(ibvs_sim.studies.suite, "run_suite", forbidden)
     try:
         code = main(["suite", "--oracle", "--controllers", "fampc", "mpc-l", *extra])
     except SystemExit as exc:

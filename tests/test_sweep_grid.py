@@ -12,12 +12,12 @@ import pyarrow as pa
 import pytest
 
 from ibvs_sim.cli import main
-from ibvs_sim.errors import ConfigError
-from ibvs_sim.runner import run_scenario
-from ibvs_sim.sweep import plan_episodes, row_schema, run_sweep
-from ibvs_sim.sweep_spec import load_sweep_spec, loads_sweep_spec
-from ibvs_sim.sweep_summary import figure_axes, format_summary, save_grid_figures, summarize
-from ibvs_sim.sweep_table import SCHEMA, grid_columns
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.experiment.runner import run_scenario
+from ibvs_sim.sweep.run import plan_episodes, row_schema, run_sweep
+from ibvs_sim.sweep.spec import load_sweep_spec, loads_sweep_spec
+from ibvs_sim.sweep.summary import figure_axes, format_summary, save_grid_figures, summarize
+from ibvs_sim.sweep.table import SCHEMA, grid_columns
 
 BASE = """
 name = "g"
@@ -106,12 +106,12 @@ def test_a_bad_grid_is_one_clear_error(grid: str, words: list[str]) -> None:
 def test_grid_error_on_the_command_line_before_any_work(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import ibvs_sim.sweep
+    import ibvs_sim.sweep.run
 
     def forbidden(*a: object, **k: object) -> None:
         raise AssertionError("work started")
 
-    monkeypatch.setattr(ibvs_sim.sweep, "run_sweep", forbidden)
+    monkeypatch.setattr(ibvs_sim.sweep.run, "run_sweep", forbidden)
     spec = tmp_path / "bad.toml"
     spec.write_text(BASE + '[grid]\n"controller.Np" = [3.5]\n')
     assert main(["sweep", str(spec), "--out", str(tmp_path / "o")]) == 2
@@ -204,8 +204,8 @@ def test_the_shipped_study_loads_with_every_cell_valid() -> None:
 def test_paired_cells_match_episodes_across_controllers() -> None:
     from scipy import stats as sps
 
-    from ibvs_sim.sweep_paired import paired_cells
-    from ibvs_sim.sweep_table import spec_schema
+    from ibvs_sim.sweep.paired import paired_cells
+    from ibvs_sim.sweep.table import spec_schema
 
     schema = spec_schema([pa.field("controller.alpha_high", pa.int64())])
     rows = []

@@ -23,9 +23,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pyarrow.parquet as pq
 
-from ibvs_sim.sweep_paired import paired_cells
-from ibvs_sim.sweep_summary import figure_axes, short_names
-from ibvs_sim.sweep_table import grid_columns
+from ibvs_sim.sweep.paired import paired_cells
+from ibvs_sim.sweep.summary import figure_axes, short_names
+from ibvs_sim.sweep.table import grid_columns
 
 DEFAULT = ("mpc-h-fampc:settle_s", "mpc-l-fampc:settle_s", "mpc-l-fampc:mse")
 UNITS = {"settle_s": "s", "rt_s": "s", "mse": "px^2", "itae": "px s^2"}

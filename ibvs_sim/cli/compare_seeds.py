@@ -1,0 +1,77 @@
+"""``ibvs-sim compare SCENARIO --seeds N``: every controller on N noise seeds, with each
+metric's mean and 95 % interval and paired tests against a reference controller (see
+:mod:`ibvs_sim.studies.seeded` and :mod:`ibvs_sim.utils.stats`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+from ibvs_sim.cli import args as cli_args
+
+
+def add_seed_args(p: argparse.ArgumentParser) -> None:
+    """Add ``--seeds``, ``--reference`` and ``--workers`` to the ``compare`` parser."""
+    p.add_argument(
+        "--seeds",
+        type=cli_args.positive_int,
+        default=None,
+        metavar="N",
+        help="run every controller on N noise seeds (from --seed or the scenario's) and "
+        "print each metric's mean and 95 %% interval and paired tests",
+    )
+    p.add_argument(
+        "--reference",
+        type=cli_args.controller_name,
+        default="fampc",
+        help="with --seeds: the controller the others are paired with (default: fampc)",
+    )
+    p.add_argument(
+        "--workers",
+        type=cli_args.positive_int,
+        default=None,
+        metavar="W",
+        help="with --seeds: episodes in a pool of W processes (default: the CPU count)",
+    )
+
+
+def cmd_compare_seeds(args: argparse.Namespace) -> int:
+    """Run ``compare --seeds N`` and print its table or its JSON object."""
+    from ibvs_sim.core.errors import ConfigError
+    from ibvs_sim.experiment.scenario import load_scenario
+    from ibvs_sim.studies.episode import COMPARE_CONTROLLERS
+    from ibvs_sim.studies.seeded import run_seeds, seed_list, seeded_summary, seeded_table
+    from ibvs_sim.utils.progress import ProgressBar
+
+    for flag in ("record", "video", "plots"):
+        if getattr(args, flag):
+            raise ConfigError(f"--{flag} records one episode per controller; not with --seeds")
+    controllers = list(COMPARE_CONTROLLERS)
+    if args.reference not in controllers:
+        raise ConfigError(
+            f"--reference {args.reference!r} is not compared; choose one of "
+            f"{', '.join(controllers)}"
+        )
+    scenario = load_scenario(args.scenario)
+    seeds = seed_list(scenario.seed if args.seed is None else args.seed, args.seeds)
+    bar = ProgressBar(f"compare {scenario.name}", unit="episode")
+    try:
+        runs = run_seeds(
+            scenario,
+            controllers,
+            seeds,
+            oracle=True if args.oracle else None,
+            duration_s=args.duration,
+            workers=args.workers or (os.cpu_count() or 1),
+            progress=bar,
+        )
+    finally:
+        bar.close()
+    used_oracle = bool(args.oracle) or scenario.sensor.source == "oracle"
+    summary = seeded_summary(scenario.name, runs, seeds, args.reference, oracle=used_oracle)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(seeded_table(summary))
+    return 0
