@@ -374,6 +374,40 @@ def test_compare_adds_pbvs_and_runs_the_same_episode_as_run(
     assert cmp["pbvs"]["final_error_px"] < 1.0
 
 
+def test_compare_seeds_pairs_pbvs_with_the_reference(
+    on_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``compare --seeds`` with an outside controller, in worker processes that import it."""
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(EXAMPLES), str(on_path)]))
+    argv = ["compare", "test2", "--oracle", "--duration", "3", "--seeds", "2", "--workers", "2"]
+    argv += ["--controllers", "ibvs", "pbvs:PBVS", "--reference", "pbvs:PBVS", "--json"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["reference"] == "pbvs" and set(out["controllers"]) == {"ibvs", "pbvs"}
+    assert set(out["paired"]) == {"ibvs"}
+    # the same two episodes as two single runs with those seeds
+    for k, seed in enumerate(out["seeds"]):
+        assert (
+            main(
+                [
+                    "run",
+                    "test2",
+                    "--oracle",
+                    "--duration",
+                    "3",
+                    "--seed",
+                    str(seed),
+                    "--controller",
+                    "pbvs:PBVS",
+                    "--json",
+                ]
+            )
+            == 0
+        )
+        single = json.loads(capsys.readouterr().out)
+        assert out["runs"]["pbvs"][k]["itae"] == single["itae"]
+
+
 def test_suite_runs_pbvs_and_names_files_after_it(
     on_path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -86,6 +86,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from ibvs_sim.experiment.summary import compare_summary
     from ibvs_sim.studies.episode import compare_table, run_job
 
+    if args.seeds is not None:
+        from ibvs_sim.cli.compare_seeds import cmd_compare_seeds
+
+        return cmd_compare_seeds(args)
     _check_video(args.video)
     scenario = load_scenario(args.scenario)
     ctrls = check_controllers(
@@ -182,7 +186,9 @@ def register(sub: Any) -> None:
 
     p = sub.add_parser("compare", help="run MPC-L, MPC-H, FAMPC and the classic law; Table 5")
     _add_episode_args(p)
+    from ibvs_sim.cli.compare_seeds import add_seed_args
     from ibvs_sim.studies.episode import COMPARE_CONTROLLERS
 
     cli_args.add_controller_set(p, COMPARE_CONTROLLERS)
+    add_seed_args(p)
     p.set_defaults(func=_cmd_compare)
