@@ -7,7 +7,9 @@ One control step k (time ``t = k Ts``):
 2. the controller gets the measurement taken ``latency_steps`` periods earlier (the
    oldest one during the first steps); a lost or invalid one is passed as NaN, so the
    controller decelerates its previous command to zero within the velocity-change bounds
-   and resumes servoing when the tag is seen again;
+   and resumes servoing when the tag is seen again. With feed-forward on (a moving
+   target by default), the controller's estimator
+   (:mod:`ibvs_sim.control.target_motion_estimator`) knows that latency;
    Controllers that predict also get the arm's state (camera Jacobian, joint velocities
    and limits, :class:`~ibvs_sim.control.arm.ArmState`) and keep their command within
    the joint limits;
@@ -35,6 +37,7 @@ from numpy.typing import NDArray
 
 from ibvs_sim.control import make_controller
 from ibvs_sim.control.arm import ArmState, accepts_arm, limiting_joint, lookahead_time
+from ibvs_sim.control.config import feedforward_enabled
 from ibvs_sim.errors import ConfigError
 from ibvs_sim.frames import T_world_cv_from_mjcam, body_twist_between
 from ibvs_sim.ik import CameraTwistIK, site_body_jacobian
@@ -96,6 +99,13 @@ class ServoLoop:
         self.scenario = scenario
         self.controller_name = controller
         self.controller = make_controller(controller, scenario.controller, scenario.intrinsics)
+        #: Whether the controller feeds the target's estimated image motion forward
+        #: (``controller.feedforward``; "auto": when the scenario's target moves).
+        self.feedforward = feedforward_enabled(scenario.controller, scenario.target.motion.moving)
+        if self.feedforward:
+            self.controller.enable_feedforward(scenario.sensor.latency_steps)
+        else:
+            self.controller.disable_feedforward()
         self.oracle = scenario.sensor.source == "oracle" if oracle is None else bool(oracle)
         self.seed = scenario.seed if seed is None else int(seed)
         self.rng = np.random.default_rng(self.seed)
@@ -450,6 +460,7 @@ class ServoLoop:
             "a_lin_max": cfg.a_lin_max,
             "a_ang_max": cfg.a_ang_max,
             "latency_steps": sc.sensor.latency_steps,
+            "feedforward": self.feedforward,
             "sensor": asdict(sc.sensor),
         }
 

@@ -17,6 +17,10 @@ from ibvs_sim.errors import ConfigError
 
 #: Interaction matrices the classic law can use.
 IBVS_MATRICES = ("current", "desired", "mean")
+#: Values of :attr:`ControllerConfig.feedforward`.
+FEEDFORWARD_SWITCH = ("auto", True, False)
+#: Models of the target's image motion (see ibvs_sim.control.target_motion_estimator).
+FEEDFORWARD_MODELS = ("velocity", "acceleration")
 
 
 @dataclass(frozen=True)
@@ -81,6 +85,18 @@ class ControllerConfig:
         ibvs_desired_depth_m: Depth of every desired feature for the "desired"/"mean"
             matrices (m); 0.32 m is the depth at which a 0.10 m tag spans the 120 px
             desired square with fx = 383.57 px.
+        feedforward: Estimate the target's image motion and feed it forward (every
+            controller): True, False, or "auto" (on when the scenario's target moves,
+            see :func:`feedforward_enabled`).
+        feedforward_model: "velocity" (constant velocity) or "acceleration" (constant
+            acceleration) model of the target-induced feature motion.
+        feedforward_noise_px: Measurement noise per feature coordinate the filter
+            assumes (px).
+        feedforward_accel_px_s2: Growth per second of the filter's random walk (px/s
+            for the velocity model, px/s^2 for the acceleration model).
+        feedforward_max_missing: Missing frames in a row the filter bridges by
+            prediction before it restarts (the tag counts as lost).
+        feedforward_gate_px: Innovation (px) above which the filter restarts.
     """
 
     Ts: float = 0.04
@@ -120,6 +136,12 @@ class ControllerConfig:
     ibvs_matrix: str = "current"
     ibvs_limit_accel: bool = True
     ibvs_desired_depth_m: float = 0.32
+    feedforward: bool | str = "auto"
+    feedforward_model: str = "velocity"
+    feedforward_noise_px: float = 0.3
+    feedforward_accel_px_s2: float = 20.0
+    feedforward_max_missing: int = 5
+    feedforward_gate_px: float = 10.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -133,7 +155,27 @@ class ControllerConfig:
         for name in ("propagate_depth", "ibvs_adaptive", "ibvs_limit_accel"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"ControllerConfig.{name}={getattr(self, name)!r} must be a bool")
-        for name in ("Np", "Nc", "osqp_max_iter", "fuzzy_table_size", "fuzzy_universe_points"):
+        ff = self.feedforward
+        if not (isinstance(ff, bool) or ff == "auto"):
+            raise ConfigError(f'ControllerConfig.feedforward={ff!r}; allowed: "auto", true, false')
+        if self.feedforward_model not in FEEDFORWARD_MODELS:
+            raise ConfigError(
+                f"ControllerConfig.feedforward_model={self.feedforward_model!r}; allowed: "
+                f"{', '.join(FEEDFORWARD_MODELS)}"
+            )
+        if self.feedforward_max_missing < 0:
+            raise ConfigError(
+                "ControllerConfig.feedforward_max_missing="
+                f"{self.feedforward_max_missing!r} must be >= 0"
+            )
+        for name in (
+            "Np",
+            "Nc",
+            "osqp_max_iter",
+            "fuzzy_table_size",
+            "fuzzy_universe_points",
+            "feedforward_max_missing",
+        ):
             v = getattr(self, name)
             if isinstance(v, bool) or int(v) != v:
                 raise ConfigError(f"ControllerConfig.{name}={v!r} must be an integer")
@@ -152,6 +194,9 @@ class ControllerConfig:
             "fuzzy_m_time_s",
             "ibvs_gain",
             "ibvs_desired_depth_m",
+            "feedforward_noise_px",
+            "feedforward_accel_px_s2",
+            "feedforward_gate_px",
         )
         for name in positive:
             if getattr(self, name) <= 0:
@@ -229,3 +274,9 @@ class ControllerConfig:
         lo = np.tile([self.u_min_px, self.v_min_px], n_points)
         hi = np.tile([self.u_max_px, self.v_max_px], n_points)
         return lo, hi
+
+
+def feedforward_enabled(config: ControllerConfig, target_moves: bool) -> bool:
+    """Whether feed-forward is on: ``config.feedforward``, or ``target_moves`` for "auto"."""
+    ff = config.feedforward
+    return bool(target_moves) if ff == "auto" else bool(ff)

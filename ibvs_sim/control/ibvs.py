@@ -3,8 +3,10 @@
 The error is ``e = s - s*`` in pixels with the pixel interaction matrix, so the law is
 the same as in normalized coordinates when ``fx = fy``. The gain is constant or adaptive,
 ``lambda(x) = (l0 - linf) exp(-l0' x / (l0 - linf)) + linf`` with ``x = ||e||_inf`` (px).
-The twist is scaled (direction kept) into the speed bounds and, optionally, its change
-into the velocity-change bounds.
+With feed-forward on, the law acts on the estimated current features and compensates
+the target's estimated image motion ``d``: ``v = -lambda L^+ e - L^+ d`` (the ``de/dt``
+term of a moving target). The twist is scaled (direction kept) into the speed bounds
+and, optionally, its change into the velocity-change bounds.
 """
 
 from __future__ import annotations
@@ -77,6 +79,7 @@ class ClassicIBVS(Controller):
         """Set the previous command (zero by default) and forget the previous ``S``."""
         self._u_prev = self._initial_command(u_prev)
         self._s_prev = math.nan
+        self._reset_feedforward()
 
     def gain(self, e_inf_px: float) -> float:
         """Gain (1/s) at the error's largest absolute component (px)."""
@@ -96,6 +99,7 @@ class ClassicIBVS(Controller):
         t0 = time.perf_counter()
         c = self.config
         p, Z, ref, usable = self._parse(features, depths, desired, c.Np)
+        p, d = self._feedforward_step(p, Z)
         if not usable:
             return self._fallback_output(
                 t0,
@@ -117,7 +121,11 @@ class ClassicIBVS(Controller):
             else:
                 L = 0.5 * (interaction_matrix(p, Z, self.intrinsics) + Ld)
         lam = self.gain(float(np.abs(e).max()))
-        v = _scale_into(-lam * (np.linalg.pinv(L) @ e), self._twist_max)
+        Lp = np.linalg.pinv(L)
+        v = -lam * (Lp @ e)
+        if d is not None:
+            v -= Lp @ d  # the target's estimated image motion, compensated
+        v = _scale_into(v, self._twist_max)
         if c.ibvs_limit_accel:
             v = self._u_prev + _scale_into(v - self._u_prev, self._du_max)
         u, clip = (
@@ -130,6 +138,8 @@ class ClassicIBVS(Controller):
         )
         G, Y0 = self.predictor.predict(p, Z, self._u_prev)
         predicted = Y0 + G @ (u - self._u_prev)
+        if d is not None:
+            predicted += (c.Ts * np.arange(1, c.Np + 1))[:, None] * d
         S = float(np.abs(ref - predicted).sum()) / c.Np
         M = 0.0 if math.isnan(self._s_prev) else abs(S - self._s_prev) / c.Ts
         self._s_prev = S

@@ -10,6 +10,12 @@ At each step, with ``Y`` the stacked predictions and ``U`` the stacked velocity 
                 joint speed and acceleration bounds (with an arm: ibvs_sim.control.arm)
                 eps >= 0
 
+With feed-forward on (:meth:`~ibvs_sim.control.types.Controller.enable_feedforward`),
+the prediction starts from the estimated current features and the free response ``Y0``
+carries the estimated target-induced feature velocity ``d`` over the horizon,
+``y(k+i|k) += i Ts d`` (constant velocity): the cost and the output bounds then apply to
+the predicted moving features.
+
 The single slack ``eps`` (px) softens the output bounds so the QP always has a solution.
 Its linear penalty ``rho1`` is exact (zero slack whenever the hard problem is feasible)
 only while ``rho1`` exceeds the sum of the bound multipliers, which nearly infeasible
@@ -163,6 +169,7 @@ class LinearMPC(Controller):
         self._y_hi = np.tile(hi - _OUTPUT_MARGIN_PX, self.Np)
         self._w = float(c.output_weight)
         self._D = np.tile(self._du_max, self.Nc)  # (6 Nc,) scale of z
+        self._horizon_times = c.Ts * np.arange(1, self.Np + 1)  # (Np,) s
         # Two QPs of the same variables: with the arm's joint rows (used while one of them
         # can bind) and without (the free-flying camera, and the arm far from its limits),
         # so that loose joint rows cost the solver nothing.
@@ -385,6 +392,7 @@ class LinearMPC(Controller):
         """Set the previous command (zero by default); clear the weight's memory and warm start."""
         self._u_prev = self._initial_command(u_prev)
         self.alpha_policy.reset()
+        self._reset_feedforward()
         self._restart_solver()
 
     def _restart_solver(self) -> None:
@@ -404,12 +412,16 @@ class LinearMPC(Controller):
         """One MPC step (see :meth:`Controller.step`)."""
         t0 = time.perf_counter()
         p, Z, ref, usable = self._parse(features, depths, desired, self.Np)
+        p, d = self._feedforward_step(p, Z)
         if not usable:
             return self._fallback(
                 t0, "invalid measurement", None, None, math.nan, math.nan, math.nan
             )
         up = self._u_prev
         G, Y0 = self.predictor.predict(p, Z, up)  # (Np, ny, 6), (Np, ny)
+        if d is not None:
+            # the target's estimated image motion, held over the horizon
+            Y0 = Y0 + self._horizon_times[:, None] * d
         S = float(np.abs(ref - Y0).sum()) / self.Np
         alpha, M = self.alpha_policy(S)
         if self._solver_fault_active():

@@ -17,6 +17,10 @@ Each period of Ts is integrated by explicit RK4 in ``substeps`` steps, with the 
 variables are ``z = du / (a Ts)`` (dimensionless, in [-1, 1], as in the linear MPC) and
 the slack ``eps`` (px); the output bounds sit the same 0.1 px inside the nominal ones.
 
+With feed-forward on, the horizon starts from the estimated current features and adds
+the estimated target-induced feature velocity each period, ``x(k+j+1) += Ts [d; 0]``
+(constant velocity on the pixel coordinates; the depths keep their camera-only rate).
+
 The slack's linear penalty is exact only while it exceeds the sum of the bound
 multipliers; so, as in the linear MPC, a solution with a positive slack triggers a
 second NLP that finds the least slack any admissible command achieves, and the problem
@@ -168,15 +172,18 @@ class NonlinearMPC(Controller):
 
     # problem construction -----------------------------------------------------------
 
-    def _horizon(self, x0: ca.SX, up: ca.SX, z: ca.SX) -> ca.SX:
-        """Stacked outputs ``y(k+1) .. y(k+Np)`` (ny Np,) for the scaled changes ``z``."""
+    def _horizon(self, x0: ca.SX, up: ca.SX, z: ca.SX, d: ca.SX) -> ca.SX:
+        """Stacked outputs ``y(k+1) .. y(k+Np)`` (ny Np,) for the scaled changes ``z``,
+        with the target-induced feature velocity ``d`` (ny,) px/s added each period."""
         c, n, o = self.config, self.n_points, self.options
         D = ca.DM(self._du_max)
+        # d on the pixel entries of the state (the depths keep their camera-only rate)
+        dx = ca.vertcat(*[e for i in range(n) for e in (d[2 * i], d[2 * i + 1], 0.0)])
         x, u, ys = x0, up, []
         for j in range(self.Np):
             if j < self.Nc:
                 u = u + D * z[6 * j : 6 * (j + 1)]
-            x = rk4_period(x, u, self.intrinsics, n, c.Ts, o.substeps)
+            x = rk4_period(x, u, self.intrinsics, n, c.Ts, o.substeps) + c.Ts * dx
             ys.append(ca.vertcat(*[x[3 * i + r] for i in range(n) for r in (0, 1)]))
         return ca.vertcat(*ys)
 
@@ -189,12 +196,13 @@ class NonlinearMPC(Controller):
         up = ca.SX.sym("up", 6)
         ref = ca.SX.sym("ref", ny * Np)
         alpha = ca.SX.sym("alpha")
+        d = ca.SX.sym("d", ny)  # target-induced feature velocity (px/s), zero without
         # joint-limit rows on z (ibvs_sim.control.arm), zero and loose without an arm
         self._n_arm = n_joint_rows(6, Nc)
         A_arm = ca.SX.sym("A_arm", self._n_arm, nu)
         w = ca.SX.sym("w", nu + 1)
         z, eps = w[:nu], w[nu]
-        Y = self._horizon(x0, up, z)
+        Y = self._horizon(x0, up, z, d)
         U = ca.DM(self._D) * z
         e = Y - ref
         J = c.output_weight * ca.dot(e, e) + alpha**2 * ca.dot(U, U)
@@ -204,7 +212,7 @@ class NonlinearMPC(Controller):
         for j in range(1, Nc):
             g.append(ca.DM(self._du_max) * sum(z[6 * i : 6 * (i + 1)] for i in range(j + 1)))
         g.append(ca.mtimes(A_arm, z))
-        P = ca.vertcat(x0, up, ref, alpha, ca.vec(A_arm))
+        P = ca.vertcat(x0, up, ref, alpha, ca.vec(A_arm), d)
         nlp = {"x": w, "p": P, "f": J, "g": ca.vertcat(*g)}
         self._ng = 2 * ny * Np + 6 * (Nc - 1) + self._n_arm
         self._r_arm = self._ng - self._n_arm
@@ -230,9 +238,9 @@ class NonlinearMPC(Controller):
         cold = {k: v for k, v in opts.items() if "warm_start" not in k and "mu_init" not in k}
         self._slack_solver = ca.nlpsol("nmpc_slack", "ipopt", slack_nlp, cold)
         # the free response (du = 0) for S(k), the prediction under a given z, the cost
-        self._predict = ca.Function("predict", [x0, up, z], [Y])
+        self._predict = ca.Function("predict", [x0, up, z, d], [Y])
         J_track = c.output_weight * ca.dot(e, e) + alpha**2 * ca.dot(U, U)
-        self._cost = ca.Function("cost", [x0, up, ref, alpha, z], [J_track])
+        self._cost = ca.Function("cost", [x0, up, ref, alpha, z, d], [J_track])
         # constant bounds of g
         lbg = np.full(self._ng, -_INF)
         ubg = np.full(self._ng, _INF)
@@ -249,6 +257,8 @@ class NonlinearMPC(Controller):
         warm start."""
         self._u_prev = self._initial_command(u_prev)
         self.alpha_policy.reset()
+        self._reset_feedforward()
+        self._d = np.zeros(self._ny)
         self._w0 = np.zeros(self._nw)
         self._lam_x0 = np.zeros(self._nw)
         self._lam_g0 = np.zeros(self._ng)
@@ -268,7 +278,12 @@ class NonlinearMPC(Controller):
         return np.column_stack([p, Z]).reshape(-1)
 
     def predict(
-        self, features: ArrayLike, depths: ArrayLike, u_prev: ArrayLike, du: ArrayLike
+        self,
+        features: ArrayLike,
+        depths: ArrayLike,
+        u_prev: ArrayLike,
+        du: ArrayLike,
+        target_velocity: ArrayLike | None = None,
     ) -> NDArray[np.float64]:
         """Nonlinear prediction (Np, 2N), px, of the features under the changes ``du``.
 
@@ -277,11 +292,13 @@ class NonlinearMPC(Controller):
             depths: Current depths (N,), m.
             u_prev: Previous twist (6,).
             du: Velocity changes (Nc, 6) (or (6,) when Nc = 1), m/s and rad/s.
+            target_velocity: Target-induced feature velocity (N, 2), px/s (zero if None).
         """
         p = np.asarray(features, dtype=float).reshape(self.n_points, 2)
         Z = np.asarray(depths, dtype=float).reshape(self.n_points)
         z = np.asarray(du, dtype=float).reshape(-1) / self._D
-        Y = self._predict(self._state(p, Z), np.asarray(u_prev, dtype=float), z)
+        d = self._velocity(target_velocity)
+        Y = self._predict(self._state(p, Z), np.asarray(u_prev, dtype=float), z, d)
         return np.asarray(Y).reshape(self.Np, self._ny)
 
     def objective(
@@ -305,7 +322,16 @@ class NonlinearMPC(Controller):
         up = np.asarray(u_prev, dtype=float).reshape(6)
         z[:6] = (np.asarray(twist, dtype=float).reshape(6) - up) / self._du_max
         r = np.ascontiguousarray(ref).reshape(-1)
-        return float(self._cost(self._state(p, Z), up, r, float(alpha), z))
+        return float(self._cost(self._state(p, Z), up, r, float(alpha), z, np.zeros(self._ny)))
+
+    def _velocity(self, d: ArrayLike | None) -> NDArray[np.float64]:
+        """Target-induced feature velocity as the NLP parameter (2N,), zero for None."""
+        if d is None:
+            return np.zeros(self._ny)
+        v = np.asarray(d, dtype=float).reshape(-1)
+        if v.shape != (self._ny,) or not np.isfinite(v).all():
+            raise ConfigError(f"target_velocity must be {self._ny} finite numbers (px/s)")
+        return v
 
     def step(
         self,
@@ -317,11 +343,14 @@ class NonlinearMPC(Controller):
         """One NMPC step (see :meth:`Controller.step`)."""
         t0 = time.perf_counter()
         p, Z, ref, usable = self._parse(features, depths, desired, self.Np)
+        p, d_ff = self._feedforward_step(p, Z)
         if not usable:
             return self._fallback(t0, "invalid measurement", None, math.nan, math.nan, math.nan)
         up = self._u_prev
         x0 = self._state(p, Z)
-        Y0 = np.asarray(self._predict(x0, up, np.zeros(self._nu))).reshape(self.Np, self._ny)
+        d = self._velocity(d_ff)
+        self._d = d
+        Y0 = np.asarray(self._predict(x0, up, np.zeros(self._nu), d)).reshape(self.Np, self._ny)
         S = float(np.abs(ref - Y0).sum()) / self.Np
         alpha, M = self.alpha_policy(S)
         if self._solver_fault_active():
@@ -334,7 +363,14 @@ class NonlinearMPC(Controller):
                 arm, up, self._du_max, self.config.Ts, self.Nc, twist_max=self._twist_max
             )
         par = np.concatenate(
-            [x0, up, np.ascontiguousarray(ref).reshape(-1), [alpha], A_arm.reshape(-1, order="F")]
+            [
+                x0,
+                up,
+                np.ascontiguousarray(ref).reshape(-1),
+                [alpha],
+                A_arm.reshape(-1, order="F"),
+                d,
+            ]
         )
         nu = self._nu
         lbx, ubx = self._lbx.copy(), self._ubx.copy()
@@ -383,7 +419,7 @@ class NonlinearMPC(Controller):
         u_cmd, clip = self._clip_command(up + self._du_max * w[:6])
         z = w[:nu].copy()
         z[:6] = (u_cmd - up) / self._du_max
-        predicted = np.asarray(self._predict(x0, up, z)).reshape(self.Np, self._ny)
+        predicted = np.asarray(self._predict(x0, up, z, d)).reshape(self.Np, self._ny)
         return self._commit(u_cmd, "solved", t0, predicted, alpha, S, M, slack, status, iters, clip)
 
     def _fallback(
@@ -401,7 +437,7 @@ class NonlinearMPC(Controller):
         def predict(u: NDArray[np.float64]) -> NDArray[np.float64]:
             z = np.zeros(self._nu)
             z[:6] = (u - up) / self._du_max
-            return np.asarray(self._predict(x0, up, z)).reshape(self.Np, self._ny)
+            return np.asarray(self._predict(x0, up, z, self._d)).reshape(self.Np, self._ny)
 
         return self._fallback_output(
             t0,

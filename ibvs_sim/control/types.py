@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 from ibvs_sim.camera import Intrinsics
 from ibvs_sim.control.arm import ArmState
 from ibvs_sim.control.config import ControllerConfig
+from ibvs_sim.control.target_motion_estimator import TargetMotionEstimate, TargetMotionEstimator
 from ibvs_sim.errors import ConfigError
 
 #: Values of :attr:`ControlOutput.status`.
@@ -78,6 +79,10 @@ class Controller(abc.ABC):
     #: such controllers take :meth:`set_solver_fault`.
     solves_online: bool = False
     _solver_fault: Callable[[], bool] | None = None
+    #: The target-motion estimator while feed-forward is on (see :meth:`enable_feedforward`).
+    feedforward: TargetMotionEstimator | None = None
+    #: The estimate of the latest step (None while feed-forward is off).
+    last_feedforward: TargetMotionEstimate | None = None
 
     def __init__(self, config: ControllerConfig, intrinsics: Intrinsics, n_points: int = 4) -> None:
         if not isinstance(config, ControllerConfig):
@@ -92,6 +97,48 @@ class Controller(abc.ABC):
         self._twist_max = config.twist_max
         self._du_max = config.du_max
         self._u_prev = np.zeros(6)
+        if config.feedforward is True:
+            self.enable_feedforward(0)
+
+    def enable_feedforward(self, latency_steps: int = 0) -> None:
+        """Estimate the target's image motion and feed it forward from now on.
+
+        Args:
+            latency_steps: Age (control periods) of the features given to :meth:`step`;
+                the estimate is carried forward to the current step.
+        """
+        self.feedforward = TargetMotionEstimator.from_config(
+            self.config, self.intrinsics, latency_steps, self.n_points
+        )
+        self.last_feedforward = None
+
+    def disable_feedforward(self) -> None:
+        """Model the target as static again (no estimator)."""
+        self.feedforward = None
+        self.last_feedforward = None
+
+    def _reset_feedforward(self) -> None:
+        """Forget the estimator's state (part of every :meth:`reset`)."""
+        if self.feedforward is not None:
+            self.feedforward.reset()
+        self.last_feedforward = None
+
+    def _feedforward_step(
+        self, p: NDArray[np.float64], Z: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+        """Current features (N, 2) and target-induced velocity (2N,) px/s, or ``(p, None)``.
+
+        Advances the estimator (when feed-forward is on) with this step's measurement
+        and the twist applied over the last period (``u_prev``); without a valid
+        estimate the measured features are returned unchanged.
+        """
+        if self.feedforward is None:
+            return p, None
+        est = self.feedforward.step(p, Z, self._u_prev)
+        self.last_feedforward = est
+        if not est.valid:
+            return p, None
+        return est.features, est.velocity.reshape(-1)
 
     @property
     def u_prev(self) -> NDArray[np.float64]:
