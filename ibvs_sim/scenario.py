@@ -280,9 +280,12 @@ def _parse(raw: dict[str, Any], where: str, default_name: str) -> Scenario:
     if sensor.detector not in BACKENDS:
         raise ctx.fail("sensor.detector", sensor.detector, f"allowed: {', '.join(BACKENDS)}")
     robot = _dataclass_from(ctx, "robot", RobotConfig, _table(ctx, "robot", raw.get("robot", {})))
-    controller = _dataclass_from(
-        ctx, "controller", ControllerConfig, _table(ctx, "controller", raw.get("controller", {}))
-    )
+    controller_raw = dict(_table(ctx, "controller", raw.get("controller", {})))
+    feedforward = controller_raw.pop("feedforward", "auto")
+    if not (isinstance(feedforward, bool) or feedforward == "auto"):
+        raise ctx.fail("controller.feedforward", feedforward, 'expected "auto", true or false')
+    controller = _dataclass_from(ctx, "controller", ControllerConfig, controller_raw)
+    controller = dataclasses.replace(controller, feedforward=feedforward)
     ik = _dataclass_from(ctx, "ik", IkConfig, _table(ctx, "ik", raw.get("ik", {})))
     stall = _dataclass_from(ctx, "stall", StallConfig, _table(ctx, "stall", raw.get("stall", {})))
     if duration < controller.Ts:

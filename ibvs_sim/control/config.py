@@ -97,6 +97,9 @@ class ControllerConfig:
         feedforward_max_missing: Missing frames in a row the filter bridges by
             prediction before it restarts (the tag counts as lost).
         feedforward_gate_px: Innovation (px) above which the filter restarts.
+        feedforward_significance: Shrinkage of the velocity estimate toward zero while
+            it is within its own noise (0: none; see
+            :class:`~ibvs_sim.control.target_motion_estimator.TargetMotionEstimator`).
     """
 
     Ts: float = 0.04
@@ -138,10 +141,11 @@ class ControllerConfig:
     ibvs_desired_depth_m: float = 0.32
     feedforward: bool | str = "auto"
     feedforward_model: str = "velocity"
-    feedforward_noise_px: float = 0.3
-    feedforward_accel_px_s2: float = 20.0
+    feedforward_noise_px: float = 0.1
+    feedforward_accel_px_s2: float = 10.0
     feedforward_max_missing: int = 5
     feedforward_gate_px: float = 10.0
+    feedforward_significance: float = 1.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -162,6 +166,11 @@ class ControllerConfig:
             raise ConfigError(
                 f"ControllerConfig.feedforward_model={self.feedforward_model!r}; allowed: "
                 f"{', '.join(FEEDFORWARD_MODELS)}"
+            )
+        if self.feedforward_significance < 0:
+            raise ConfigError(
+                "ControllerConfig.feedforward_significance="
+                f"{self.feedforward_significance!r} must be >= 0"
             )
         if self.feedforward_max_missing < 0:
             raise ConfigError(

@@ -62,6 +62,8 @@ class TargetMotionEstimate:
         velocity: Estimated target-induced feature velocity ``d`` (N, 2), px/s.
         measured: Whether a new frame was used this step.
         missing: Missing frames in a row so far.
+        shrink: Factor in [0, 1] applied to the filter's velocity (the significance
+            shrinkage; 0 while the motion is within the estimate's noise).
     """
 
     valid: bool
@@ -69,6 +71,7 @@ class TargetMotionEstimate:
     velocity: NDArray[np.float64]
     measured: bool
     missing: int
+    shrink: float = 0.0
 
 
 class TargetMotionEstimator:
@@ -83,6 +86,10 @@ class TargetMotionEstimator:
         max_missing: Missing frames in a row that still only predict (>= 0).
         gate_px: Innovation (px) above which the filter restarts (> 0).
         model: One of :data:`FEEDFORWARD_MODELS`.
+        significance: Shrinkage level (>= 0, 0: none): the velocity estimate ``d`` (2N,)
+            is scaled by ``max(0, 1 - significance tr(P_d) / ||d||^2)`` with ``P_d`` its
+            covariance (positive-part James-Stein), so a static target gets no
+            feed-forward from the filter's noise.
         n_points: Number of feature points.
     """
 
@@ -92,11 +99,12 @@ class TargetMotionEstimator:
         Ts: float,
         latency_steps: int = 0,
         *,
-        noise_px: float = 0.3,
-        accel_px_s2: float = 20.0,
+        noise_px: float = 0.1,
+        accel_px_s2: float = 10.0,
         max_missing: int = 5,
         gate_px: float = 10.0,
         model: str = "velocity",
+        significance: float = 1.0,
         n_points: int = 4,
     ) -> None:
         if not (math.isfinite(Ts) and Ts > 0):
@@ -107,6 +115,9 @@ class TargetMotionEstimator:
         for name, v in (("noise_px", noise_px), ("accel_px_s2", accel_px_s2), ("gate_px", gate_px)):
             if not (math.isfinite(v) and v > 0):
                 raise ConfigError(f"{name}={v!r} must be a positive number")
+        if not (math.isfinite(significance) and significance >= 0):
+            raise ConfigError(f"significance={significance!r} must be a number >= 0")
+        self.significance = float(significance)
         if model not in FEEDFORWARD_MODELS:
             raise ConfigError(f"model={model!r}; allowed: {', '.join(FEEDFORWARD_MODELS)}")
         self.intrinsics = intrinsics
@@ -149,6 +160,7 @@ class TargetMotionEstimator:
             max_missing=config.feedforward_max_missing,
             gate_px=config.feedforward_gate_px,
             model=config.feedforward_model,
+            significance=config.feedforward_significance,
             n_points=n_points,
         )
 
@@ -249,12 +261,19 @@ class TargetMotionEstimator:
         X = self._X
         for j in range(self._t, k):
             X = self._propagate(X, j, self._Z, None)
+        d = X[:, 1]
+        # positive-part James-Stein shrinkage toward a static target: an estimate within
+        # its own noise (||d||^2 <= significance * trace of its covariance) is zero
+        power = float(d @ d)
+        noise = self.significance * d.size * float(self._P[1, 1])
+        shrink = max(0.0, 1.0 - noise / power) if power > 0.0 else 0.0
         return TargetMotionEstimate(
             True,
             X[:, 0].reshape(n, 2).copy(),
-            X[:, 1].reshape(n, 2).copy(),
+            (shrink * d).reshape(n, 2),
             measured,
             self._missing,
+            shrink,
         )
 
     def _init(self, y: NDArray[np.float64], frame: int) -> None:
