@@ -9,6 +9,12 @@ component, so a ratio is the largest component over its bound).
 A run *passes* when it converged (final mean error below 1 px), never left the output
 bounds (violation 0 px), and its measured speed stays within :data:`SPEED_TOLERANCE`
 and its acceleration within :data:`ACCEL_TOLERANCE` times the bounds.
+
+A task whose target moves (``[target.motion]``) is judged on tracking instead of
+convergence: its row adds the tracking indices of :mod:`ibvs_sim.tracking` from the
+start of the motion, and it passes when the mean tracking error is at most
+:data:`TRACKING_MEAN_PX`, the tag stayed in view and detected over the whole run, and the
+bounds held as above.
 """
 
 from __future__ import annotations
@@ -29,6 +35,8 @@ SUITE_CONTROLLERS = ("fampc", "mpc-l", "mpc-h", "nmpc")
 SPEED_TOLERANCE = 1.02
 #: Largest measured acceleration / bound of a passing run (per component).
 ACCEL_TOLERANCE = 1.15
+#: Largest mean tracking error (px) of a passing run on a moving target.
+TRACKING_MEAN_PX = 2.0
 
 Progress = Callable[[int, int], None]
 
@@ -59,7 +67,7 @@ def task_row(tr: Trajectory, scenario: Scenario, task: str) -> dict[str, Any]:
     """One suite row of a finished run (see the module docstring)."""
     m = tr.metrics()
     c = scenario.controller
-    return row_from_metrics(
+    row = row_from_metrics(
         task=task,
         controller=str(tr.meta["controller"]),
         final_error_px=m.final_error_px,
@@ -71,6 +79,18 @@ def task_row(tr: Trajectory, scenario: Scenario, task: str) -> dict[str, Any]:
         stall=tr.stalled,
         converged_px=1.0,
     )
+    if scenario.target.motion.moving:
+        from ibvs_sim.tracking import tracking_metrics, tracking_window_start
+
+        k = scenario.intrinsics
+        tm = tracking_metrics(tr, tracking_window_start(scenario), (k.width, k.height))
+        row["tracking_mean_px"] = tm.mean_error_px
+        row["tracking_p95_px"] = tm.p95_error_px
+        row["tracking_max_px"] = tm.max_error_px
+        row["in_view"] = tm.in_view
+        row["feedforward"] = bool(tr.meta.get("feedforward", False))
+        row["passed"] = passes(row)
+    return row
 
 
 def row_from_metrics(
@@ -132,8 +152,12 @@ def error_row(task: str, controller: str, message: str) -> dict[str, Any]:
 
 def passes(row: dict[str, Any]) -> bool:
     """The pass rule of the module docstring on one row."""
+    if "tracking_mean_px" in row:  # a moving target: tracking in place of convergence
+        reached = bool(row["tracking_mean_px"] <= TRACKING_MEAN_PX and row["in_view"])
+    else:
+        reached = bool(row["converged"])
     return bool(
-        row["converged"]
+        reached
         and row["visibility_violation_px"] == 0.0
         and row["speed_ratio_linear"] <= SPEED_TOLERANCE
         and row["speed_ratio_angular"] <= SPEED_TOLERANCE

@@ -69,6 +69,8 @@ class Task:
     sensor: dict[str, float | int] = field(default_factory=dict)
     duration_s: float | None = None
     features_from: str | None = None
+    #: The ``[target.motion]`` table (a moving target; empty: static).
+    motion: dict[str, object] = field(default_factory=dict)
 
     @property
     def duration(self) -> float:
@@ -183,9 +185,33 @@ def task_toml(task: Task) -> str:
         "[target]",
         f"side_m = {SIDE_M}",
     ]
+    if task.motion:
+        lines += ["", "[target.motion]"] + [f"{k} = {_toml(v)}" for k, v in task.motion.items()]
     if task.sensor:
         lines += ["", "[sensor]"] + [f"{k} = {v}" for k, v in task.sensor.items()]
     return "\n".join(lines) + "\n"
+
+
+def _toml(v: object) -> str:
+    """A TOML value: a string, a number or a list of numbers."""
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(str(x) for x in v) + "]"
+    return str(v)
+
+
+def moving(**motion: object) -> dict[str, object]:
+    """A ``[target.motion]`` table: the paper-like kind from 3 s, nothing moving unless set."""
+    table: dict[str, object] = {
+        "kind": "paper_like",
+        "start_s": 3.0,
+        "lift_m": 0.0,
+        "velocity_m_s": [0.0, 0.0, 0.0],
+        "yaw_deg": 0.0,
+    }
+    table.update(motion)
+    return table
 
 
 def builtin_task_toml(name: str) -> str:
@@ -289,6 +315,61 @@ TASKS: tuple[Task, ...] = (
         View(),
         sensor=HEAVY,
         features_from="test1",
+    ),
+    # moving targets (the servo starts from Test 2's features; the motion starts at 3 s)
+    Task(
+        "move_fast_diagonal",
+        "slides 1.8 cm/s diagonally, lifts 1.5 cm, turns 12 deg",
+        View(),
+        duration_s=15.0,
+        features_from="test2",
+        motion=moving(
+            velocity_m_s=[0.015, -0.01, 0.0],
+            linear_duration_s=8.0,
+            lift_m=0.015,
+            lift_period_s=5.0,
+            yaw_deg=12.0,
+            yaw_period_s=7.0,
+        ),
+    ),
+    Task(
+        "move_turn_only",
+        "only turns about its normal, 20 deg and back every 6 s",
+        View(),
+        duration_s=15.0,
+        features_from="test2",
+        motion=moving(yaw_deg=20.0, yaw_period_s=6.0),
+    ),
+    Task(
+        "move_lift_only",
+        "only lifts 3 cm and falls back every 5 s",
+        View(),
+        duration_s=15.0,
+        features_from="test2",
+        motion=moving(lift_m=0.03, lift_period_s=5.0),
+    ),
+    Task(
+        "move_sudden_stop",
+        "slides 2 cm/s sideways for 3 s and stops at once",
+        View(),
+        duration_s=12.0,
+        features_from="test2",
+        motion=moving(velocity_m_s=[0.0, 0.02, 0.0], linear_duration_s=3.0),
+    ),
+    Task(
+        "move_slow_back",
+        "slides 0.8 cm/s backwards, lifts 1 cm, turns 6 deg",
+        View(),
+        duration_s=15.0,
+        features_from="test2",
+        motion=moving(
+            velocity_m_s=[-0.008, 0.0, 0.0],
+            linear_duration_s=10.0,
+            lift_m=0.01,
+            lift_period_s=8.0,
+            yaw_deg=6.0,
+            yaw_period_s=10.0,
+        ),
     ),
 )
 BUILTIN = ("test1", "test2", "visibility")
