@@ -8,6 +8,11 @@ leaves them is drawn again). Then run them like the suite:
 
     python tools/random_tasks.py --n 16 --seed 1 --out /tmp/holdout
     ibvs-sim suite /tmp/holdout --oracle --workers 2
+
+With ``--moving`` the tasks are moving-target profiles of the suite's moving kinds
+instead (slide, lift and turn together; turning only; lifting only; a slide that stops
+at once), each from Test 2's features with the motion starting at 3 s; the suite then
+judges them on tracking (see :mod:`ibvs_sim.suite`).
 """
 
 from __future__ import annotations
@@ -20,9 +25,53 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from make_suite_task import Task, View, task_toml
+from make_suite_task import Task, View, moving, task_toml
 
 CATEGORIES = ("rotation", "scale", "near", "offcentre", "perspective", "tilt", "noise")
+#: Kinds of random moving-target profiles (``--moving``).
+MOVING_CATEGORIES = ("mixed", "turn", "lift", "stop")
+
+
+def draw_moving(rng: np.random.Generator, k: int) -> Task:
+    """Moving-target task ``k`` (kinds in turn, parameters random; see the module docstring).
+
+    Slides of 0.5 to 2 cm/s in a random direction of the table plane, lifts of 0.5 to
+    3 cm every 4 to 10 s, turns of 5 to 20 deg every 5 to 10 s; a stop after 1.5 to 4 s of
+    a 1 to 2.5 cm/s slide.
+    """
+    cat = MOVING_CATEGORIES[k % len(MOVING_CATEGORIES)]
+    name = f"rand_move_{k:02d}_{cat}"
+    heading = float(rng.uniform(0.0, 2.0 * np.pi))
+    direction = [float(np.cos(heading)), float(np.sin(heading)), 0.0]
+    if cat == "mixed":
+        speed = float(rng.uniform(0.005, 0.02))
+        lift, yaw = float(rng.uniform(0.005, 0.03)), float(rng.uniform(5.0, 20.0))
+        motion = moving(
+            velocity_m_s=[round(speed * c, 5) for c in direction],
+            linear_duration_s=round(float(rng.uniform(4.0, 10.0)), 2),
+            lift_m=round(lift, 4),
+            lift_period_s=round(float(rng.uniform(4.0, 10.0)), 2),
+            yaw_deg=round(yaw, 2),
+            yaw_period_s=round(float(rng.uniform(5.0, 10.0)), 2),
+        )
+        desc = f"slides {100 * speed:.1f} cm/s, lifts {100 * lift:.1f} cm, turns {yaw:.0f} deg"
+    elif cat == "turn":
+        yaw = float(rng.uniform(5.0, 20.0))
+        period = float(rng.uniform(5.0, 10.0))
+        motion = moving(yaw_deg=round(yaw, 2), yaw_period_s=round(period, 2))
+        desc = f"turns {yaw:.0f} deg and back every {period:.1f} s"
+    elif cat == "lift":
+        lift, period = float(rng.uniform(0.005, 0.03)), float(rng.uniform(4.0, 10.0))
+        motion = moving(lift_m=round(lift, 4), lift_period_s=round(period, 2))
+        desc = f"lifts {100 * lift:.1f} cm every {period:.1f} s"
+    else:
+        speed, dur = float(rng.uniform(0.01, 0.025)), float(rng.uniform(1.5, 4.0))
+        motion = moving(
+            velocity_m_s=[round(speed * c, 5) for c in direction],
+            linear_duration_s=round(dur, 2),
+        )
+        desc = f"slides {100 * speed:.1f} cm/s for {dur:.1f} s and stops"
+    return Task(name, desc, View(), duration_s=15.0, features_from="test2", motion=motion)
 
 
 def draw(rng: np.random.Generator, k: int) -> Task:
@@ -68,13 +117,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n", type=int, default=14, help="number of tasks (default 14)")
     ap.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     ap.add_argument("--out", required=True, help="folder to write the task files into")
+    ap.add_argument(
+        "--moving", action="store_true", help="moving-target profiles instead of image tasks"
+    )
     args = ap.parse_args(argv)
+    make = draw_moving if args.moving else draw
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(args.seed)
     for k in range(args.n):
         for _ in range(100):
-            task = draw(rng, k)
+            task = make(rng, k)
             try:
                 text = task_toml(task)
             except (ValueError, SystemExit):  # a corner outside the bounds: draw again
