@@ -164,10 +164,96 @@ def save_tracking_plots(tr: Trajectory, start_s: float, out_dir: str | Path) -> 
 # command line ------------------------------------------------------------------------
 
 
+def with_feedforward(scenario: Scenario, on: bool | str) -> Scenario:
+    """The scenario with ``controller.feedforward`` set to ``on`` (True, False or "auto")."""
+    import dataclasses
+
+    return dataclasses.replace(
+        scenario, controller=dataclasses.replace(scenario.controller, feedforward=on)
+    )
+
+
+#: Rows of the ``--compare-feedforward`` table: (key of the result, label).
+_COMPARE_ROWS = (
+    ("mean_error_px", "mean error px"),
+    ("median_error_px", "median error px"),
+    ("p95_error_px", "p95 error px"),
+    ("max_error_px", "max error px"),
+    ("in_view", "in view"),
+    ("min_image_margin_px", "min margin px"),
+    ("final_error_px", "final error px"),
+    ("speed_ratio_linear", "v / v_max"),
+    ("speed_ratio_angular", "w / w_max"),
+    ("accel_ratio_linear", "a / a_max"),
+    ("accel_ratio_angular", "al / al_max"),
+)
+
+
+def _compare_entry(summary: dict[str, Any], tm: TrackingMetrics, scenario: Scenario) -> dict:
+    """One column of the comparison: the run summary, its tracking and the bound ratios."""
+    c = scenario.controller
+    return {
+        **summary,
+        "tracking": tm.as_dict(),
+        "speed_ratio_linear": summary["max_linear_speed"] / c.v_max,
+        "speed_ratio_angular": summary["max_angular_speed"] / c.w_max,
+        "accel_ratio_linear": summary["max_linear_accel"] / c.a_lin_max,
+        "accel_ratio_angular": summary["max_angular_accel"] / c.a_ang_max,
+    }
+
+
+def format_feedforward_table(without: dict[str, Any], with_: dict[str, Any]) -> str:
+    """Side-by-side text table of two :func:`_compare_entry` results."""
+
+    def val(entry: dict[str, Any], key: str) -> str:
+        v = entry["tracking"].get(key, entry.get(key))
+        if isinstance(v, bool):
+            return "yes" if v else "no"
+        return f"{v:.3f}" if isinstance(v, float) else str(v)
+
+    lines = [f"{'':<16} {'without':>10} {'with':>10}", "-" * 38]
+    for key, label in _COMPARE_ROWS:
+        lines.append(f"{label:<16} {val(without, key):>10} {val(with_, key):>10}")
+    return "\n".join(lines)
+
+
+def _cmd_compare_feedforward(args: argparse.Namespace, scenario: Scenario) -> int:
+    from ibvs_sim.jobs import run_job
+
+    start = tracking_window_start(scenario) if args.start is None else args.start
+    size = (scenario.intrinsics.width, scenario.intrinsics.height)
+    out: dict[str, Any] = {"scenario": scenario.name, "controller": args.controller}
+    for label, on in (("without", False), ("with", True)):
+        sc = with_feedforward(scenario, on)
+        plots = Path(args.plots) / f"{label}_feedforward" if args.plots else None
+        tr, summary = run_job(
+            sc,
+            args.controller,
+            oracle=True if args.oracle else None,
+            seed=args.seed,
+            duration_s=args.duration,
+            plots=plots,
+        )
+        tm = tracking_metrics(tr, start, size)
+        if plots is not None:
+            save_tracking_plots(tr, start, plots)
+        out[label] = _compare_entry(summary, tm, sc)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"{scenario.name} / {args.controller}: tracking from t = {start:g} s")
+        print(format_feedforward_table(out["without"], out["with"]))
+        if args.plots:
+            print(f"plots: {args.plots}")
+    return 0
+
+
 def _cmd_track(args: argparse.Namespace) -> int:
     from ibvs_sim.jobs import run_job
 
     scenario = load_scenario(args.scenario)
+    if args.compare_feedforward:
+        return _cmd_compare_feedforward(args, scenario)
     tr, summary = run_job(
         scenario,
         args.controller,
@@ -222,15 +308,22 @@ def register(subparsers: Any) -> None:
         default=None,
         help="start of the tracking window, s (default: when the target starts to move)",
     )
+    p.add_argument(
+        "--compare-feedforward",
+        action="store_true",
+        help="run without and with the target-motion feed-forward and print both side by side",
+    )
     cli_args.add_json_and_plots(p, "write PNG figures into DIR")
     p.set_defaults(func=_cmd_track)
 
 
 __all__ = [
     "TrackingMetrics",
+    "format_feedforward_table",
     "plot_tracking",
     "register",
     "save_tracking_plots",
     "tracking_metrics",
     "tracking_window_start",
+    "with_feedforward",
 ]
