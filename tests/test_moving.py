@@ -118,6 +118,19 @@ def test_fampc_keeps_the_moving_tag_in_view_and_tracks_it(tracked) -> None:
     assert np.linalg.norm(tag[-1, :2] - tag[k, :2]) > 0.08
 
 
+def test_fampc_tracks_the_moving_tag_without_lag(tracked) -> None:
+    # the tracking goal, rendered and detected: the target's image motion fed forward
+    tr, start = tracked
+    assert tr.meta["feedforward"] is True  # on by default: the scenario's target moves
+    m = tracking_metrics(tr, start)
+    assert m.mean_error_px <= 1.5 and m.p95_error_px <= 2.5 and m.in_view
+    # within the bounds: measured speed <= 1.02x and acceleration <= 1.15x (per component)
+    r = tr.metrics()
+    c = load_scenario("moving").controller
+    assert max(r.max_linear_speed / c.v_max, r.max_angular_speed / c.w_max) <= 1.02
+    assert max(r.max_linear_accel / c.a_lin_max, r.max_angular_accel / c.a_ang_max) <= 1.15
+
+
 def _synthetic(t: np.ndarray, offset: np.ndarray) -> Trajectory:
     K = len(t)
     desired = np.array([[380.0, 300.0], [380.0, 180.0], [260.0, 180.0], [260.0, 300.0]])

@@ -67,6 +67,18 @@ def test_rendering_ahead_gives_the_sequential_trajectory_bit_for_bit(latency: in
     assert state_ahead == state_seq  # the generator was drawn the same number of times
 
 
+def test_rendering_ahead_with_the_feedforward_on_a_moving_target_is_bit_for_bit() -> None:
+    sc = load_scenario("moving")
+    sensor = dataclasses.replace(sc.sensor, latency_steps=2, drop_probability=0.15)
+    sc = sc.replace(sensor=sensor)
+    ahead, state_ahead, used_ahead = _run(sc, True, 4.0)
+    seq, state_seq, used_seq = _run(sc, False, 4.0)
+    assert used_ahead and not used_seq
+    assert ahead.meta["feedforward"] and "dropped" in list(seq.detection_status)
+    _assert_same(ahead, seq)
+    assert state_ahead == state_seq
+
+
 def test_latency_zero_runs_sequentially_and_converges() -> None:
     sc = _scenario(0, drop=0.0)
     with ServoLoop(sc, "fampc") as loop:

@@ -18,8 +18,8 @@ variables are ``z = du / (a Ts)`` (dimensionless, in [-1, 1], as in the linear M
 the slack ``eps`` (px); the output bounds sit the same 0.1 px inside the nominal ones.
 
 With feed-forward on, the horizon starts from the estimated current features and adds
-the estimated target-induced feature velocity each period, ``x(k+j+1) += Ts [d; 0]``
-(constant velocity on the pixel coordinates; the depths keep their camera-only rate).
+the estimated target-induced feature velocity to the pixel rates, ``pdot = L_p u + d``
+(constant over the horizon; the depths keep their camera-only rate).
 
 The slack's linear penalty is exact only while it exceeds the sum of the bound
 multipliers; so, as in the linear MPC, a solution with a positive slack triggers a
@@ -117,14 +117,30 @@ def point_rates(x: ca.SX, u: ca.SX, k: Intrinsics, n: int) -> ca.SX:
     return ca.vertcat(*out)
 
 
-def rk4_period(x: ca.SX, u: ca.SX, k: Intrinsics, n: int, Ts: float, substeps: int) -> ca.SX:
-    """State after one period ``Ts`` with the twist held, by ``substeps`` RK4 steps."""
+def rk4_period(
+    x: ca.SX,
+    u: ca.SX,
+    k: Intrinsics,
+    n: int,
+    Ts: float,
+    substeps: int,
+    extra: ca.SX | None = None,
+) -> ca.SX:
+    """State after one period ``Ts`` with the twist held, by ``substeps`` RK4 steps.
+
+    ``extra`` (3N,) is a constant rate added to the state's (the target-induced motion).
+    """
     h = Ts / substeps
+
+    def rates(y: ca.SX) -> ca.SX:
+        r = point_rates(y, u, k, n)
+        return r if extra is None else r + extra
+
     for _ in range(substeps):
-        k1 = point_rates(x, u, k, n)
-        k2 = point_rates(x + 0.5 * h * k1, u, k, n)
-        k3 = point_rates(x + 0.5 * h * k2, u, k, n)
-        k4 = point_rates(x + h * k3, u, k, n)
+        k1 = rates(x)
+        k2 = rates(x + 0.5 * h * k1)
+        k3 = rates(x + 0.5 * h * k2)
+        k4 = rates(x + h * k3)
         x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     return x
 
@@ -183,7 +199,7 @@ class NonlinearMPC(Controller):
         for j in range(self.Np):
             if j < self.Nc:
                 u = u + D * z[6 * j : 6 * (j + 1)]
-            x = rk4_period(x, u, self.intrinsics, n, c.Ts, o.substeps) + c.Ts * dx
+            x = rk4_period(x, u, self.intrinsics, n, c.Ts, o.substeps, dx)
             ys.append(ca.vertcat(*[x[3 * i + r] for i in range(n) for r in (0, 1)]))
         return ca.vertcat(*ys)
 
