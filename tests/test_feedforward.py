@@ -43,7 +43,8 @@ class KnownMotion:
         pass
 
     def step(self, p, Z, u) -> TargetMotionEstimate:
-        return TargetMotionEstimate(True, np.asarray(p, float).reshape(4, 2), self.d, True, 0, 1.0)
+        p = np.asarray(p, float).reshape(4, 2)
+        return TargetMotionEstimate(True, p, self.d, True, 0, np.asarray(Z, float), 1.0)
 
 
 def _rollout(p, Z, u, d, Ts: float, Np: int, depth: bool = False) -> np.ndarray:

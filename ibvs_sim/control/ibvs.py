@@ -99,7 +99,7 @@ class ClassicIBVS(Controller):
         t0 = time.perf_counter()
         c = self.config
         p, Z, ref, usable = self._parse(features, depths, desired, c.Np)
-        p, d = self._feedforward_step(p, Z)
+        p, Z, d, usable = self._feedforward_step(p, Z, ref, usable)
         if not usable:
             return self._fallback_output(
                 t0,

@@ -412,7 +412,7 @@ class LinearMPC(Controller):
         """One MPC step (see :meth:`Controller.step`)."""
         t0 = time.perf_counter()
         p, Z, ref, usable = self._parse(features, depths, desired, self.Np)
-        p, d = self._feedforward_step(p, Z)
+        p, Z, d, usable = self._feedforward_step(p, Z, ref, usable)
         if not usable:
             return self._fallback(
                 t0, "invalid measurement", None, None, math.nan, math.nan, math.nan

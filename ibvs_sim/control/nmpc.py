@@ -359,7 +359,7 @@ class NonlinearMPC(Controller):
         """One NMPC step (see :meth:`Controller.step`)."""
         t0 = time.perf_counter()
         p, Z, ref, usable = self._parse(features, depths, desired, self.Np)
-        p, d_ff = self._feedforward_step(p, Z)
+        p, Z, d_ff, usable = self._feedforward_step(p, Z, ref, usable)
         if not usable:
             return self._fallback(t0, "invalid measurement", None, math.nan, math.nan, math.nan)
         up = self._u_prev

@@ -25,7 +25,8 @@ runs at the frames' own times; its state is then carried forward to step ``k`` w
 twists applied since and the estimated ``d``, which gives the current features as well
 (delay compensation).
 
-A missing frame (NaN features, a dropped or lost detection) only predicts. After more
+A missing frame (NaN features, a dropped or lost detection) only predicts (and the
+controllers servo on the predicted features, with the last measured depths). After more
 than ``max_missing`` missing frames in a row (the tag is lost) or an innovation above
 ``gate_px`` (the detection jumped), the filter restarts from the next frame with
 ``d = 0``; until it has one, the estimate is invalid and the controller servoes on the
@@ -62,6 +63,7 @@ class TargetMotionEstimate:
         velocity: Estimated target-induced feature velocity ``d`` (N, 2), px/s.
         measured: Whether a new frame was used this step.
         missing: Missing frames in a row so far.
+        depths: Depths (N,) of the latest frame used, m (the measured ones while invalid).
         shrink: Factor in [0, 1] applied to the filter's velocity (the significance
             shrinkage; 0 while the motion is within the estimate's noise).
     """
@@ -71,6 +73,7 @@ class TargetMotionEstimate:
     velocity: NDArray[np.float64]
     measured: bool
     missing: int
+    depths: NDArray[np.float64]
     shrink: float = 0.0
 
 
@@ -257,7 +260,7 @@ class TargetMotionEstimator:
                 if self._missing > self.max_missing:
                     self._restart()
         if self._X is None:
-            return TargetMotionEstimate(False, p, np.zeros((n, 2)), measured, self._missing)
+            return TargetMotionEstimate(False, p, np.zeros((n, 2)), measured, self._missing, Z)
         X = self._X
         for j in range(self._t, k):
             X = self._propagate(X, j, self._Z, None)
@@ -273,6 +276,7 @@ class TargetMotionEstimator:
             (shrink * d).reshape(n, 2),
             measured,
             self._missing,
+            self._Z.copy(),
             shrink,
         )
 

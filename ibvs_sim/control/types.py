@@ -124,21 +124,28 @@ class Controller(abc.ABC):
         self.last_feedforward = None
 
     def _feedforward_step(
-        self, p: NDArray[np.float64], Z: NDArray[np.float64]
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
-        """Current features (N, 2) and target-induced velocity (2N,) px/s, or ``(p, None)``.
+        self,
+        p: NDArray[np.float64],
+        Z: NDArray[np.float64],
+        ref: NDArray[np.float64],
+        usable: bool,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None, bool]:
+        """Features (N, 2), depths (N,), target-induced velocity (2N,) px/s and usability.
 
         Advances the estimator (when feed-forward is on) with this step's measurement
-        and the twist applied over the last period (``u_prev``); without a valid
-        estimate the measured features are returned unchanged.
+        and the twist applied over the last period (``u_prev``). With a valid estimate the
+        features are the estimated current ones, and a missing frame (``usable`` False)
+        is bridged by the prediction (the estimator restarts after
+        ``feedforward_max_missing`` of them); otherwise ``(p, Z, None, usable)``.
         """
         if self.feedforward is None:
-            return p, None
+            return p, Z, None, usable
         est = self.feedforward.step(p, Z, self._u_prev)
         self.last_feedforward = est
         if not est.valid:
-            return p, None
-        return est.features, est.velocity.reshape(-1)
+            return p, Z, None, usable
+        bridged = usable or bool(np.isfinite(ref).all())  # the reference must still be valid
+        return est.features, est.depths, est.velocity.reshape(-1), bridged
 
     @property
     def u_prev(self) -> NDArray[np.float64]:
