@@ -100,9 +100,12 @@ def test_suite_has_the_tasks_and_every_task_is_a_square_inside_the_bounds() -> N
         a, b = load_scenario(name), load_scenario(builtin_suite_dir() / f"{name}.toml")
         assert np.array_equal(a.initial_px, b.initial_px), name
         assert np.array_equal(a.desired_px, b.desired_px), name
+    paper = [load_scenario(n) for n in ("test1", "test2", "visibility")]
     for f in files:
         sc = load_scenario(f)
         c, K = sc.controller, sc.intrinsics
+        # tasks on a built-in scenario's features (the paper's, to 1 px)
+        on_paper = any(np.array_equal(sc.initial_px, p.initial_px) for p in paper)
         obj = corners_in_tag(sc.target.side_m)
         for px in (sc.initial_px, sc.desired_px):
             assert np.all((px[:, 0] >= c.u_min_px) & (px[:, 0] <= c.u_max_px)), f.stem
@@ -110,7 +113,7 @@ def test_suite_has_the_tasks_and_every_task_is_a_square_inside_the_bounds() -> N
             T_cam_tag = pose_from_features(px, obj, K)
             reproj = K.project((T_cam_tag[:3, :3] @ obj.T).T + T_cam_tag[:3, 3])
             # generated tasks are written to 0.01 px, the paper's to 1 px
-            tol = 1.5 if f.stem in ("test1", "test2", "visibility", "noise_test1") else 0.02
+            tol = 1.5 if on_paper else 0.02
             assert np.abs(reproj - px).max() < tol, f.stem
 
 
