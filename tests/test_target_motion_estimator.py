@@ -110,6 +110,21 @@ def test_estimate_follows_the_true_target_velocity(latency: int) -> None:
         assert feat < 0.15 + 0.05 * latency, (t0, feat)
 
 
+def test_the_acceleration_model_follows_the_true_velocity_too() -> None:
+    est = TargetMotionEstimator(K, TS, 1, model="acceleration")
+    rng = np.random.default_rng(1)
+    frames, errs, true = [], [], []
+    for k in range(150):
+        p, Z = _pixels(k * TS, k * TS)
+        frames.append((p + rng.normal(0.0, 0.1, p.shape), Z))
+        e = est.step(*frames[max(0, k - 1)], XI)
+        if 2.0 <= k * TS < 5.9:
+            d = _true_velocity(k * TS)
+            errs.append(e.velocity - d)
+            true.append(d)
+    assert np.sqrt(np.mean(np.square(errs))) < 0.2 * np.sqrt(np.mean(np.square(true)))
+
+
 def test_delay_compensation_beats_the_stale_frame() -> None:
     latency = 3
     out = _run(latency)
