@@ -9,7 +9,9 @@ One control step k (time ``t = k Ts``):
    controller decelerates its previous command to zero within the velocity-change bounds
    and resumes servoing when the tag is seen again. With feed-forward on (a moving
    target by default), the controller's estimator
-   (:mod:`ibvs_sim.control.target_motion_estimator`) knows that latency;
+   (:mod:`ibvs_sim.control.target_motion_estimator`) knows that latency, and a few
+   missing frames in a row (``controller.feedforward_max_missing``) are bridged by its
+   prediction before the controller decelerates;
    Controllers that predict also get the arm's state (camera Jacobian, joint velocities
    and limits, :class:`~ibvs_sim.control.arm.ArmState`) and keep their command within
    the joint limits;
