@@ -217,3 +217,32 @@ def test_suite_judges_a_moving_task_on_tracking() -> None:
     assert not passes({**base, "tracking_mean_px": 2.5, "in_view": True})
     assert not passes({**base, "tracking_mean_px": 1.2, "in_view": False})
     assert not passes({**base, "tracking_mean_px": 1.2, "in_view": True, "accel_ratio_linear": 1.2})
+
+
+def test_the_loops_estimate_matches_the_simulated_targets_image_motion() -> None:
+    from ibvs_sim.frames import inv_T, transform_points
+    from ibvs_sim.tag_geometry import corners_in_tag
+
+    sc = load_scenario("moving").replace(duration_s=9.0)
+    est: list[np.ndarray] = []
+    with ServoLoop(sc, "fampc", oracle=True) as loop:
+        tr = loop.run(None, None, lambda lp, k: est.append(lp.controller.last_feedforward))
+        motion = loop.target_motion
+    corners = corners_in_tag(sc.target.side_m)
+
+    def pixels(k: int, t_tag: float) -> np.ndarray:
+        P = transform_points(inv_T(tr.T_world_cam[k]) @ motion(t_tag), corners)
+        return K.project(P)
+
+    # the corner model reproduces the simulator's exact features
+    assert np.abs(pixels(100, tr.t[100]) - tr.features_true[100]).max() < 1e-6
+    err, true = [], []
+    for k in range(len(tr.t)):
+        if 4.0 <= tr.t[k] < 8.5:  # after the estimator's start-up in the motion
+            h = 1e-5
+            d = (pixels(k, tr.t[k] + h) - pixels(k, tr.t[k] - h)) / (2 * h)
+            err.append(est[k].velocity - d)
+            true.append(d)
+    rms_true = np.sqrt(np.mean(np.square(true)))
+    assert rms_true > 10.0  # px/s
+    assert np.sqrt(np.mean(np.square(err))) < 0.2 * rms_true
