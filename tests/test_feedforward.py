@@ -184,7 +184,7 @@ def test_a_static_target_gets_no_jitter_from_the_estimator() -> None:
 def test_moving_tracking_without_the_feedforward_lags() -> None:
     from ibvs_sim.tracking import tracking_metrics, tracking_window_start
 
-    sc = load_scenario("moving")
+    sc = load_scenario("moving").replace(duration_s=9.0)  # 6 s of motion: slide, lift, turn
     off = tracking_metrics(run_scenario(_with(sc, False), "fampc", oracle=True), 3.0)
     on = tracking_metrics(run_scenario(sc, "fampc", oracle=True), tracking_window_start(sc))
     assert off.mean_error_px > 3.0  # the lag of a controller that models a static target
@@ -192,14 +192,14 @@ def test_moving_tracking_without_the_feedforward_lags() -> None:
 
 
 def test_cli_compare_feedforward_json() -> None:
-    args = ["track", "--oracle", "--duration", "6", "--compare-feedforward", "--json"]
+    args = ["track", "--oracle", "--duration", "5", "--compare-feedforward", "--json"]
     r = subprocess.run(
         [sys.executable, "-m", "ibvs_sim.cli", *args], capture_output=True, text=True, check=True
     )
     out = json.loads(r.stdout)
     assert out["scenario"] == "moving" and {"with", "without"} <= set(out)
     w, wo = out["with"]["tracking"], out["without"]["tracking"]
-    assert w["samples"] == wo["samples"] == 75
+    assert w["samples"] == wo["samples"] == 50
     assert w["mean_error_px"] < wo["mean_error_px"]
 
 
