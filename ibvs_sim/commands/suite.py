@@ -16,8 +16,9 @@ each controller, and print one row per task and controller: converged (< 1 px), 
 time below 1 px, visibility violation (px), the measured camera speed and acceleration as
 a ratio of their bounds (largest component; linear and angular separately), whether it
 stalled ('-' when the trajectory has no stall field) and whether it passes (converged,
-no violation, speed <= 1.02x and acceleration <= 1.15x the bounds). The last line is
-"N of M runs pass"."""
+no violation, speed <= 1.02x and acceleration <= 1.15x the bounds; a task whose target
+moves passes on tracking instead of convergence: mean error <= 2 px from the motion's
+start, the tag in view). The last line is "N of M runs pass"."""
 
 
 def register(subparsers: Any) -> None:
