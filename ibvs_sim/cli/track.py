@@ -13,6 +13,48 @@ from ibvs_sim.cli import args as cli_args
 # command line ------------------------------------------------------------------------
 
 
+def _cmd_compare_feedforward(args: argparse.Namespace, scenario: Any) -> int:
+    from ibvs_sim.plots.tracking import save_tracking_plots
+    from ibvs_sim.studies.episode import run_job
+    from ibvs_sim.studies.tracking import (
+        compare_entry,
+        format_feedforward_table,
+        tracking_metrics,
+        tracking_window_start,
+        with_feedforward,
+    )
+
+    start = tracking_window_start(scenario) if args.start is None else args.start
+    size = (scenario.intrinsics.width, scenario.intrinsics.height)
+    from ibvs_sim.control.resolve import resolve_controller
+
+    name = resolve_controller(args.controller).name
+    out: dict[str, Any] = {"scenario": scenario.name, "controller": name}
+    for label, on in (("without", False), ("with", True)):
+        sc = with_feedforward(scenario, on)
+        plots = Path(args.plots) / f"{label}_feedforward" if args.plots else None
+        tr, summary = run_job(
+            sc,
+            args.controller,
+            oracle=True if args.oracle else None,
+            seed=args.seed,
+            duration_s=args.duration,
+            plots=plots,
+        )
+        tm = tracking_metrics(tr, start, size)
+        if plots is not None:
+            save_tracking_plots(tr, start, plots)
+        out[label] = compare_entry(summary, tm, sc)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"{scenario.name} / {name}: tracking from t = {start:g} s")
+        print(format_feedforward_table(out["without"], out["with"]))
+        if args.plots:
+            print(f"plots: {args.plots}")
+    return 0
+
+
 def _cmd_track(args: argparse.Namespace) -> int:
     from ibvs_sim.control.resolve import check_controllers
     from ibvs_sim.experiment.scenario import load_scenario
@@ -22,6 +64,8 @@ def _cmd_track(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario)
     check_controllers([args.controller], [(scenario.controller, scenario.intrinsics)])
+    if args.compare_feedforward:
+        return _cmd_compare_feedforward(args, scenario)
     tr, summary = run_job(
         scenario,
         args.controller,
@@ -76,6 +120,11 @@ def register(subparsers: Any) -> None:
         type=cli_args.nonneg_float,
         default=None,
         help="start of the tracking window, s (default: when the target starts to move)",
+    )
+    p.add_argument(
+        "--compare-feedforward",
+        action="store_true",
+        help="run without and with the target-motion feed-forward and print both side by side",
     )
     cli_args.add_json_and_plots(p, "write PNG figures into DIR")
     p.set_defaults(func=_cmd_track)

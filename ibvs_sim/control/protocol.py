@@ -21,6 +21,10 @@ members, read with defaults when absent:
   the last command down (the next step's previous command); ``ibvs-sim bench`` also
   uses it to give every controller the same previous command;
 * ``solves_online`` and ``set_solver_fault(hook)``: for the ``qp_failure`` fault.
+* ``enable_feedforward(latency_steps)`` and ``disable_feedforward()``: switch the
+  feed-forward of a moving target's image motion on (``controller.feedforward``; the
+  loop passes the sensor latency in periods) or off; a controller without them runs
+  without feed-forward.
 
 Subclassing :class:`~ibvs_sim.control.types.Controller` provides ``set_applied``, the
 speed and velocity-change bounds and the safe fallback.

@@ -7,11 +7,14 @@ One control step k (time ``t = k Ts``):
 2. the controller gets the measurement taken ``latency_steps`` periods earlier (the
    oldest one during the first steps); a lost or invalid one is passed as NaN, so the
    controller decelerates its previous command to zero within the velocity-change bounds
-   and resumes servoing when the tag is seen again;
-   Controllers whose ``wants_arm`` is True (the predictive ones) also get the arm's
-   state (camera Jacobian, joint velocities and limits,
-   :class:`~ibvs_sim.control.arm.ArmState`) and keep their command within the joint
-   limits;
+   and resumes servoing when the tag is seen again. With feed-forward on (a moving
+   target by default), the controller's estimator
+   (:mod:`ibvs_sim.control.target_motion_estimator`) knows that latency, and a few
+   missing frames in a row (``controller.feedforward_max_missing``) are bridged by its
+   prediction before the controller decelerates;
+   Controllers that predict also get the arm's state (camera Jacobian, joint velocities
+   and limits, :class:`~ibvs_sim.control.arm.ArmState`) and keep their command within
+   the joint limits;
 3. the IK turns the camera twist into joint velocities, scaling the twist uniformly when
    the joint speed or acceleration limits cannot realize it (the realized twist then
    becomes the controller's previous command);
@@ -35,6 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ibvs_sim.control.arm import ArmState, limiting_joint, lookahead_time
+from ibvs_sim.control.config import feedforward_enabled
 from ibvs_sim.control.protocol import ServoController, wants_arm
 from ibvs_sim.control.resolve import build_controller
 from ibvs_sim.control.types import ControlOutput
@@ -97,6 +101,16 @@ class ServoLoop:
         self.controller, self.controller_name = build_controller(
             controller, scenario.controller, scenario.intrinsics
         )
+        #: Whether the controller feeds the target's estimated image motion forward
+        #: (``controller.feedforward``; "auto": when the scenario's target moves; only
+        #: controllers with ``enable_feedforward``, as every built-in one has).
+        self.feedforward = feedforward_enabled(
+            scenario.controller, scenario.target.motion.moving
+        ) and hasattr(self.controller, "enable_feedforward")
+        if self.feedforward:
+            self.controller.enable_feedforward(scenario.sensor.latency_steps)
+        elif hasattr(self.controller, "disable_feedforward"):
+            self.controller.disable_feedforward()
         self.oracle = scenario.sensor.source == "oracle" if oracle is None else bool(oracle)
         self.seed = scenario.seed if seed is None else int(seed)
         self.rng = np.random.default_rng(self.seed)
@@ -458,6 +472,7 @@ class ServoLoop:
             "a_lin_max": cfg.a_lin_max,
             "a_ang_max": cfg.a_ang_max,
             "latency_steps": sc.sensor.latency_steps,
+            "feedforward": self.feedforward,
             "sensor": asdict(sc.sensor),
         }
 

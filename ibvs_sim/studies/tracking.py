@@ -89,8 +89,64 @@ def tracking_metrics(
     )
 
 
+def with_feedforward(scenario: Scenario, on: bool | str) -> Scenario:
+    """The scenario with ``controller.feedforward`` set to ``on`` (True, False or "auto")."""
+    import dataclasses
+
+    return dataclasses.replace(
+        scenario, controller=dataclasses.replace(scenario.controller, feedforward=on)
+    )
+
+
+#: Rows of the ``--compare-feedforward`` table: (key of the result, label).
+_COMPARE_ROWS = (
+    ("mean_error_px", "mean error px"),
+    ("median_error_px", "median error px"),
+    ("p95_error_px", "p95 error px"),
+    ("max_error_px", "max error px"),
+    ("in_view", "in view"),
+    ("min_image_margin_px", "min margin px"),
+    ("final_error_px", "final error px"),
+    ("speed_ratio_linear", "v / v_max"),
+    ("speed_ratio_angular", "w / w_max"),
+    ("accel_ratio_linear", "a / a_max"),
+    ("accel_ratio_angular", "al / al_max"),
+)
+
+
+def compare_entry(summary: dict[str, Any], tm: TrackingMetrics, scenario: Scenario) -> dict:
+    """One column of the comparison: the run summary, its tracking and the bound ratios."""
+    c = scenario.controller
+    return {
+        **summary,
+        "tracking": tm.as_dict(),
+        "speed_ratio_linear": summary["max_linear_speed"] / c.v_max,
+        "speed_ratio_angular": summary["max_angular_speed"] / c.w_max,
+        "accel_ratio_linear": summary["max_linear_accel"] / c.a_lin_max,
+        "accel_ratio_angular": summary["max_angular_accel"] / c.a_ang_max,
+    }
+
+
+def format_feedforward_table(without: dict[str, Any], with_: dict[str, Any]) -> str:
+    """Side-by-side text table of two :func:`compare_entry` results."""
+
+    def val(entry: dict[str, Any], key: str) -> str:
+        v = entry["tracking"].get(key, entry.get(key))
+        if isinstance(v, bool):
+            return "yes" if v else "no"
+        return f"{v:.3f}" if isinstance(v, float) else str(v)
+
+    lines = [f"{'':<16} {'without':>10} {'with':>10}", "-" * 38]
+    for key, label in _COMPARE_ROWS:
+        lines.append(f"{label:<16} {val(without, key):>10} {val(with_, key):>10}")
+    return "\n".join(lines)
+
+
 __all__ = [
     "TrackingMetrics",
+    "compare_entry",
+    "format_feedforward_table",
     "tracking_metrics",
     "tracking_window_start",
+    "with_feedforward",
 ]
