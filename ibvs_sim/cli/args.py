@@ -169,6 +169,18 @@ def add_output_dir(parser: argparse.ArgumentParser, flag: str, help: str) -> Non
     parser.add_argument(flag, type=output_dir, default=None, metavar="DIR", help=help)
 
 
+def add_seeds_and_reference(parser: argparse.ArgumentParser, seeds_help: str) -> None:
+    """Add ``--seeds N`` and ``--reference SPEC`` (the paired tests' reference controller)."""
+    parser.add_argument("--seeds", type=positive_int, default=None, metavar="N", help=seeds_help)
+    parser.add_argument(
+        "--reference",
+        type=controller_spec,
+        default="fampc",
+        metavar="SPEC",
+        help="with --seeds: the controller the others are paired with (default: fampc)",
+    )
+
+
 def add_json_and_plots(
     parser: argparse.ArgumentParser,
     plots_help: str,

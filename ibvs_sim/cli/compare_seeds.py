@@ -13,20 +13,10 @@ from ibvs_sim.cli import args as cli_args
 
 def add_seed_args(p: argparse.ArgumentParser) -> None:
     """Add ``--seeds``, ``--reference`` and ``--workers`` to the ``compare`` parser."""
-    p.add_argument(
-        "--seeds",
-        type=cli_args.positive_int,
-        default=None,
-        metavar="N",
-        help="run every controller on N noise seeds (from --seed or the scenario's) and "
-        "print each metric's mean and 95 %% interval and paired tests",
-    )
-    p.add_argument(
-        "--reference",
-        type=cli_args.controller_spec,
-        default="fampc",
-        metavar="SPEC",
-        help="with --seeds: the controller the others are paired with (default: fampc)",
+    cli_args.add_seeds_and_reference(
+        p,
+        "run every controller on N noise seeds (from --seed or the scenario's) and print "
+        "each metric's mean and 95 %% interval and paired tests",
     )
     p.add_argument(
         "--workers",

@@ -47,20 +47,10 @@ def register(subparsers: Any) -> None:
         metavar="N",
         help="run tasks in a pool of N processes (default: one after another here)",
     )
-    p.add_argument(
-        "--seeds",
-        type=cli_args.positive_int,
-        default=None,
-        metavar="N",
-        help="run every task and controller on N noise seeds (each task's seed and the "
-        "next N - 1) and print means, 95 %% intervals and paired tests",
-    )
-    p.add_argument(
-        "--reference",
-        type=cli_args.controller_spec,
-        default="fampc",
-        metavar="SPEC",
-        help="with --seeds: the controller the others are paired with (default: fampc)",
+    cli_args.add_seeds_and_reference(
+        p,
+        "run every task and controller on N noise seeds (each task's seed and the next "
+        "N - 1) and print means, 95 %% intervals and paired tests",
     )
     cli_args.add_json_and_plots(p, "run figures into DIR/TASK/C/")
     cli_args.add_output_dir(p, "--save", "trajectories into DIR/TASK__C.npz")
