@@ -24,7 +24,8 @@ EXIT_USAGE = 2
 #: ``register(subparsers)``, which adds its parser and sets ``func`` (taking the parsed
 #: namespace, returning the exit status).
 COMMANDS: tuple[str, ...] = (
-    "ibvs_sim.cli.episode",
+    "ibvs_sim.cli.run",
+    "ibvs_sim.cli.compare",
     "ibvs_sim.cli.scenarios",
     "ibvs_sim.cli.sweep",
     "ibvs_sim.cli.replay",

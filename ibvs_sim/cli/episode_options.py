@@ -1,0 +1,71 @@
+"""Options and outputs shared by ``ibvs-sim run`` and ``ibvs-sim compare``: the episode
+arguments, the ``--record`` file and the ``--video`` file."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from contextlib import AbstractContextManager, nullcontext
+from typing import Any
+
+from ibvs_sim.cli import args as cli_args
+
+
+def recording(path: str | None, controllers: Sequence[str]) -> AbstractContextManager[Any]:
+    """The ``--record`` file for these controllers' episodes (a no-op context without one)."""
+    if not path:
+        return nullcontext()
+    from ibvs_sim.record.recording import Recording
+
+    return Recording(path, controllers)
+
+
+def check_video(path: str | None) -> None:
+    """Refuse a ``--video`` file that cannot be written, before anything runs."""
+    if path:
+        from ibvs_sim.video.writer import check_video_path
+
+        check_video_path(path)
+
+
+def video_file(
+    path: str | None, controllers: Sequence[str], scenario: Any
+) -> AbstractContextManager[Any]:
+    """The ``--video`` file for these controllers' episodes (a no-op context without one)."""
+    if not path:
+        return nullcontext()
+    from ibvs_sim.video.writer import VideoComposer
+
+    return VideoComposer(path, controllers, fps=1.0 / scenario.controller.Ts)
+
+
+def add_episode_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "scenario", nargs="?", default="test1", help="built-in name or TOML path (default: test1)"
+    )
+    p.add_argument(
+        "--oracle", action="store_true", help="exact projected features instead of rendering"
+    )
+    p.add_argument(
+        "--seed",
+        type=cli_args.seed,
+        default=None,
+        help="sensor-noise seed (default: the scenario's)",
+    )
+    p.add_argument(
+        "--duration", type=cli_args.positive_float, default=None, help="simulated seconds"
+    )
+    cli_args.add_json_and_plots(p, "write PNG figures into DIR")
+    p.add_argument(
+        "--record",
+        type=cli_args.output_rrd,
+        default=None,
+        metavar="FILE.rrd",
+        help="record every step for the rerun viewer (see 'ibvs-sim replay')",
+    )
+    p.add_argument(
+        "--video",
+        default=None,
+        metavar="FILE.mp4",
+        help="write a video: the wrist image with the features beside the overview camera",
+    )

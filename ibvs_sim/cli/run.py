@@ -1,0 +1,71 @@
+"""``ibvs-sim run``: one closed-loop episode and its metrics (the default job)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from ibvs_sim.cli import args as cli_args
+from ibvs_sim.cli.episode_options import add_episode_args, check_video, recording, video_file
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from ibvs_sim.control.resolve import check_controllers
+    from ibvs_sim.experiment.scenario import load_scenario
+    from ibvs_sim.studies.episode import run_job
+
+    check_video(args.video)
+    scenario = load_scenario(args.scenario)
+    (ctrl,) = check_controllers([args.controller], [(scenario.controller, scenario.intrinsics)])
+    plots = Path(args.plots) if args.plots else None
+    with (
+        recording(args.record, [ctrl.name]) as rec,
+        video_file(args.video, [ctrl.name], scenario) as video,
+    ):
+        tr, summary = run_job(
+            scenario,
+            ctrl.spec,
+            oracle=True if args.oracle else None,
+            seed=args.seed,
+            duration_s=args.duration,
+            plots=plots,
+            recording=rec,
+            video=video,
+        )
+    if args.save:
+        tr.save(args.save)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        for k, v in summary.items():
+            print(f"{k:>24}: {v}")
+        if plots:
+            print(f"{'plots':>24}: {plots}")
+        if args.record:
+            print(f"{'recording':>24}: {args.record}")
+        if args.video:
+            print(f"{'video':>24}: {args.video}")
+    return 0
+
+
+def register(sub: Any) -> None:
+    """Add ``run`` to the ``ibvs-sim`` subcommands."""
+    p = sub.add_parser("run", help="run one scenario with one controller (the default job)")
+    add_episode_args(p)
+    p.add_argument(
+        "--controller",
+        type=cli_args.controller_spec,
+        default="fampc",
+        metavar="SPEC",
+        help=cli_args.CONTROLLER_SPEC_HELP + " (default: fampc)",
+    )
+    p.add_argument(
+        "--save",
+        type=cli_args.output_npz,
+        default=None,
+        metavar="FILE.npz",
+        help="save the trajectory",
+    )
+    p.set_defaults(func=_cmd_run)
