@@ -187,6 +187,19 @@ def test_tracking_metrics_on_known_errors() -> None:
     assert m.visibility_violation_px == pytest.approx(50.0) and not m.in_view
 
 
+def test_dropped_frames_do_not_take_the_tag_out_of_view() -> None:
+    """A frame the sensor dropped says nothing about the tag; a frame that missed it does."""
+    t = 0.04 * np.arange(100)
+    tr = _synthetic(t, np.zeros((100, 2)))
+    status = np.array(["ok"] * 100, dtype="<U16")
+    status[::7] = "dropped"
+    tr.detection_status = status
+    assert tracking_metrics(tr, 0.0).in_view
+    for missed in ("partial", "not_found"):
+        status[50] = missed
+        assert not tracking_metrics(tr, 0.0).in_view, missed
+
+
 def test_cli_track_json() -> None:
     args = ["track", "--oracle", "--duration", "5", "--json"]
     r = subprocess.run(

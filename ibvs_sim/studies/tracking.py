@@ -7,9 +7,10 @@ Indices of a run, computed from the exact projections of the tag corners:
 * **mean / median / p95 / max error** (px): statistics over the window of the mean pixel
   error ``e(t)`` of :mod:`ibvs_sim.experiment.metrics` (mean over the four points of the distance
   to the desired point);
-* **in view**: every corner inside the image and every detection "ok" over the whole
-  run (not only the window); **min image margin**: the smallest distance of any corner
-  to the image border over the run (px);
+* **in view**: every corner inside the image and every delivered frame's detection "ok"
+  over the whole run (not only the window; a frame the sensor dropped does not count);
+  **min image margin**: the smallest distance of any corner to the image border over the
+  run (px);
 * **visibility violation** (px): as in :mod:`ibvs_sim.experiment.metrics`, over the whole run.
 """
 
@@ -81,7 +82,8 @@ def tracking_metrics(
         median_error_px=float(np.median(ew)),
         p95_error_px=float(np.percentile(ew, 95)),
         max_error_px=float(np.max(ew)),
-        in_view=bool(np.all(tr.detection_status == "ok") and min_margin > 0),
+        # a frame the sensor dropped says nothing about where the tag was
+        in_view=bool(np.isin(tr.detection_status, ("ok", "dropped")).all() and min_margin > 0),
         min_image_margin_px=min_margin,
         visibility_violation_px=violation_px(
             f, (m["u_min_px"], m["u_max_px"]), (m["v_min_px"], m["v_max_px"])
