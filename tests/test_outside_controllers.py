@@ -374,6 +374,14 @@ def test_compare_adds_pbvs_and_runs_the_same_episode_as_run(
     assert cmp["pbvs"]["final_error_px"] < 1.0
 
 
+def test_compare_feedforward_refuses_a_controller_without_it(
+    on_path: Path, no_work: None, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """PBVS has no feed-forward: comparing without and with it would compare a run to itself."""
+    line = _refused(["track", "--controller", "pbvs:PBVS", "--compare-feedforward"], capsys)
+    assert "'pbvs' has no feed-forward" in line
+
+
 def test_compare_seeds_pairs_pbvs_with_the_reference(
     on_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -14,6 +14,9 @@ from ibvs_sim.cli import args as cli_args
 
 
 def _cmd_compare_feedforward(args: argparse.Namespace, scenario: Any) -> int:
+    from ibvs_sim.control.protocol import uses_feedforward
+    from ibvs_sim.control.resolve import resolve_controller
+    from ibvs_sim.core.errors import ConfigError
     from ibvs_sim.plots.tracking import save_tracking_plots
     from ibvs_sim.studies.episode import run_job
     from ibvs_sim.studies.tracking import (
@@ -24,11 +27,15 @@ def _cmd_compare_feedforward(args: argparse.Namespace, scenario: Any) -> int:
         with_feedforward,
     )
 
+    factory = resolve_controller(args.controller)
+    name = factory.name
+    if not uses_feedforward(factory.build(scenario.controller, scenario.intrinsics)):
+        raise ConfigError(
+            f"controller {name!r} has no feed-forward to compare (see uses_feedforward in "
+            "'Your own controller')"
+        )
     start = tracking_window_start(scenario) if args.start is None else args.start
     size = (scenario.intrinsics.width, scenario.intrinsics.height)
-    from ibvs_sim.control.resolve import resolve_controller
-
-    name = resolve_controller(args.controller).name
     out: dict[str, Any] = {"scenario": scenario.name, "controller": name}
     for label, on in (("without", False), ("with", True)):
         sc = with_feedforward(scenario, on)

@@ -52,6 +52,8 @@ class ClassicIBVS(Controller):
             "mean" matrices; ``config.ibvs_desired_depth_m`` for every point when None.
     """
 
+    uses_feedforward = True
+
     name = "ibvs"
 
     def __init__(

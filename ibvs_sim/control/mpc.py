@@ -147,6 +147,7 @@ class LinearMPC(Controller):
     name = "mpc"
     solves_online = True
     wants_arm = True
+    uses_feedforward = True
 
     def __init__(
         self,

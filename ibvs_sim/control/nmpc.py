@@ -159,6 +159,7 @@ class NonlinearMPC(Controller):
     name = "nmpc"
     solves_online = True
     wants_arm = True
+    uses_feedforward = True
 
     def __init__(
         self,

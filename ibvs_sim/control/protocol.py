@@ -21,9 +21,11 @@ members, read with defaults when absent:
   the last command down (the next step's previous command); ``ibvs-sim bench`` also
   uses it to give every controller the same previous command;
 * ``solves_online`` and ``set_solver_fault(hook)``: for the ``qp_failure`` fault.
-* ``enable_feedforward(latency_steps)`` and ``disable_feedforward()``: switch the
-  feed-forward of a moving target's image motion on (``controller.feedforward``; the
-  loop passes the sensor latency in periods) or off; a controller without them runs
+* ``uses_feedforward = True`` with ``enable_feedforward(latency_steps)`` and
+  ``disable_feedforward()``: the loop switches the feed-forward of a moving target's
+  image motion on (``controller.feedforward``; it passes the sensor latency in periods)
+  or off; a :class:`~ibvs_sim.control.types.Controller` subclass has both methods and
+  calls ``_feedforward_step`` in its ``step``. A controller without the flag runs
   without feed-forward.
 
 Subclassing :class:`~ibvs_sim.control.types.Controller` provides ``set_applied``, the
@@ -60,6 +62,13 @@ def wants_arm(controller: Any) -> bool:
     return bool(getattr(controller, "wants_arm", False))
 
 
+def uses_feedforward(controller: Any) -> bool:
+    """Whether the loop may switch on the controller's feed-forward (``uses_feedforward``)."""
+    return bool(getattr(controller, "uses_feedforward", False)) and callable(
+        getattr(controller, "enable_feedforward", None)
+    )
+
+
 def display_name(controller: Any) -> str:
     """The controller's ``name`` if it is a non-empty string, else its class name."""
     name = getattr(controller, "name", None)
@@ -69,4 +78,4 @@ def display_name(controller: Any) -> str:
     return cls.__name__
 
 
-__all__ = ["ServoController", "display_name", "is_controller", "wants_arm"]
+__all__ = ["ServoController", "display_name", "is_controller", "uses_feedforward", "wants_arm"]

@@ -78,6 +78,10 @@ class Controller(abc.ABC):
     #: Whether :meth:`step` takes the arm's state: the loop passes ``arm=ArmState`` only
     #: to controllers that set this (see :mod:`ibvs_sim.control.protocol`).
     wants_arm: bool = False
+    #: Whether :meth:`step` feeds a moving target's estimated image motion forward (it
+    #: calls :meth:`_feedforward_step`); the loop switches the feed-forward on only for
+    #: such controllers (see :mod:`ibvs_sim.control.protocol`).
+    uses_feedforward: bool = False
     #: Whether each step solves an optimization problem (QP, NLP) that can fail; only
     #: such controllers take :meth:`set_solver_fault`.
     solves_online: bool = False

@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 
 from ibvs_sim.control.arm import ArmState, limiting_joint, lookahead_time
 from ibvs_sim.control.config import feedforward_enabled
-from ibvs_sim.control.protocol import ServoController, wants_arm
+from ibvs_sim.control.protocol import ServoController, uses_feedforward, wants_arm
 from ibvs_sim.control.resolve import build_controller
 from ibvs_sim.control.types import ControlOutput
 from ibvs_sim.core.errors import ConfigError
@@ -103,10 +103,10 @@ class ServoLoop:
         )
         #: Whether the controller feeds the target's estimated image motion forward
         #: (``controller.feedforward``; "auto": when the scenario's target moves; only
-        #: controllers with ``enable_feedforward``, as every built-in one has).
+        #: controllers with ``uses_feedforward``, as every built-in one has).
         self.feedforward = feedforward_enabled(
             scenario.controller, scenario.target.motion.moving
-        ) and hasattr(self.controller, "enable_feedforward")
+        ) and uses_feedforward(self.controller)
         if self.feedforward:
             self.controller.enable_feedforward(scenario.sensor.latency_steps)
         elif hasattr(self.controller, "disable_feedforward"):
