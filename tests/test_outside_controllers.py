@@ -213,6 +213,17 @@ def test_every_bad_spec_is_one_line_and_status_2_before_work(
     assert phrase in line, line
 
 
+def test_an_entry_point_name_two_packages_register_is_refused(on_path: Path) -> None:
+    dist = on_path / "other_controllers-0.2.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: other-controllers\nVersion: 0.2\n")
+    (dist / "entry_points.txt").write_text("[ibvs_sim.controllers]\npbvs-ep = badctl:OtherPBVS\n")
+    with pytest.raises(
+        ConfigError, match=r"registered more than once \(badctl:OtherPBVS, pbvs:PBVS\)"
+    ):
+        resolve_controller("pbvs-ep")
+
+
 def test_the_unknown_name_error_lists_the_entry_points(on_path: Path) -> None:
     with pytest.raises(ConfigError, match=r"entry points: .*pbvs-ep"):
         resolve_controller("nothing-like-this")

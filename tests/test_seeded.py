@@ -97,6 +97,7 @@ def test_seeded_summary_refuses_an_unknown_reference() -> None:
         (["--seeds", "2", "--workers", "0"], "--workers"),
         (["--seeds", "2", "--record", "x.rrd"], "not with --seeds"),
         (["--seeds", "2", "--video", "x.mp4"], "not with --seeds"),
+        (["--workers", "2"], "give --seeds N too"),
     ],
 )
 def test_compare_seeds_bad_input_is_one_line(

@@ -71,3 +71,31 @@ def test_suite_seeds_bad_input_is_one_line(
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("ibvs-sim: error: ") and needle in err[0], err
+
+
+def test_ctrl_c_drops_the_queued_suite_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    """An interrupt while waiting for a run cancels the queued ones instead of running them."""
+    import ibvs_sim.studies.suite as suite
+
+    calls: list[tuple[bool, bool]] = []
+
+    class Interrupted:
+        def result(self) -> None:
+            raise KeyboardInterrupt
+
+    class Pool:
+        def __init__(self, max_workers: int) -> None:
+            self.n = 0
+
+        def submit(self, fn: object, *args: object) -> Interrupted:
+            self.n += 1
+            return Interrupted()
+
+        def shutdown(self, wait: bool = True, cancel_futures: bool = False) -> None:
+            calls.append((wait, cancel_futures))
+
+    monkeypatch.setattr(suite, "ProcessPoolExecutor", Pool)
+    files = suite.suite_files()[:2]
+    with pytest.raises(KeyboardInterrupt):
+        suite.run_suite(files, ["fampc", "mpc-l"], oracle=True, workers=2)
+    assert calls == [(False, True)]

@@ -17,12 +17,15 @@ from ibvs_sim.cli.episode_options import add_episode_args, check_video, recordin
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from ibvs_sim.control.resolve import check_controllers
+    from ibvs_sim.core.errors import ConfigError
     from ibvs_sim.experiment.scenario import load_scenario
     from ibvs_sim.experiment.summary import compare_summary
     from ibvs_sim.studies.episode import compare_table, run_job
 
     if args.seeds is not None:
         return _cmd_compare_seeds(args)
+    if args.workers is not None:
+        raise ConfigError("--workers runs the seeds of --seeds in parallel; give --seeds N too")
     check_video(args.video)
     scenario = load_scenario(args.scenario)
     ctrls = check_controllers(

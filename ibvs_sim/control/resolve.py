@@ -196,6 +196,12 @@ def resolve_controller(spec: str) -> ControllerFactory:
     if ":" in s:
         return _from_module(s)
     eps = [ep for ep in metadata.entry_points(group=ENTRY_POINT_GROUP) if ep.name == s]
+    targets = sorted({ep.value for ep in eps})
+    if len(targets) > 1:  # two installed packages claim the name: no silent pick
+        raise ConfigError(
+            f"controller {spec!r}: the entry point name is registered more than once "
+            f"({', '.join(targets)}); name one of them as package.module:ClassName"
+        )
     if eps:
         return _from_entry_point(s, eps[0])
     raise ConfigError(f"unknown controller {spec!r}; valid: {_valid_names()}")

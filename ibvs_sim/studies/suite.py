@@ -283,12 +283,18 @@ def run_suite(
             if progress:
                 progress(i, len(jobs))
         return rows
-    with ProcessPoolExecutor(max_workers=workers) as ex:
+    ex = ProcessPoolExecutor(max_workers=workers)
+    try:
         futures = [ex.submit(run_task, *j) for j in jobs]
         for i, fut in enumerate(futures, 1):
             rows.append(fut.result())
             if progress:
                 progress(i, len(jobs))
+    except BaseException:
+        # Ctrl-C or SIGTERM: drop the queued runs instead of waiting for them
+        ex.shutdown(wait=False, cancel_futures=True)
+        raise
+    ex.shutdown()
     return rows
 
 
