@@ -17,7 +17,8 @@ import time
 
 import numpy as np
 
-from ibvs_sim.control import CONTROLLER_NAMES, ControllerConfig, make_controller
+from ibvs_sim.cli.args import controller_spec
+from ibvs_sim.control import ControllerConfig, make_controller
 from ibvs_sim.experiment.freeflyer import DESIRED_FEATURES, paper_scenario, simulate
 
 
@@ -68,7 +69,12 @@ def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=5000, help="timed steps (default 5000)")
-    ap.add_argument("--controller", default="fampc", choices=CONTROLLER_NAMES)
+    ap.add_argument(
+        "--controller",
+        default="fampc",
+        type=controller_spec,
+        help="a built-in name, package.module:Class or an entry point (default: fampc)",
+    )
     ap.add_argument("--duration", type=float, default=10.0, help="recorded run length (s)")
     ap.add_argument("--propagate-depth", action="store_true", help="predict the depths too")
     ap.add_argument("--json", action="store_true", help="print one JSON object instead")
