@@ -347,3 +347,60 @@ def test_cli_errors_are_one_line_with_status_2(tmp_path, capsys) -> None:
     assert exc.value.code == 2
     assert main(["sweep", "no_such_sweep"]) == 2
     assert "example" in capsys.readouterr().err
+
+
+def test_a_row_lost_with_its_worker_is_computed_again(spec_path, tmp_path, monkeypatch) -> None:
+    """A finished episode whose row died with its worker before the client gathered it
+    (Dask reports the future "lost") runs again under a new key; no row is lost."""
+    import distributed
+
+    import ibvs_sim.sweep.run as sweep_run
+
+    class Fut:
+        def __init__(self, key: str, status: str, row: dict) -> None:
+            self.key, self.status, self._row = key, status, row
+
+        def result(self) -> dict:
+            return self._row
+
+        def exception(self) -> None:
+            return None
+
+        def release(self) -> None:
+            pass
+
+    class Stream:
+        def __init__(self, futures: list) -> None:
+            self.queue = list(futures)
+
+        def add(self, fut: Fut) -> None:
+            self.queue.append(fut)
+
+        def __iter__(self):
+            while self.queue:
+                yield self.queue.pop(0)
+
+    submitted: list[str] = []
+
+    class Client:
+        def submit(self, fn, ep, key: str) -> Fut:
+            submitted.append(key)
+            lost = len(submitted) == 1  # the first episode's first try loses its row
+            return Fut(key, "lost" if lost else "finished", {"episode_id": ep.episode_id})
+
+        def cancel(self, futures) -> None:
+            pass
+
+    written: list[str] = []
+    monkeypatch.setattr(distributed, "as_completed", Stream)
+    monkeypatch.setattr(
+        sweep_run, "write_part", lambda out, row, schema: written.append(row["episode_id"])
+    )
+    pending = sweep_run.plan_episodes(load_sweep_spec(spec_path))[:3]
+    ran, failures = sweep_run._execute(
+        Client(), pending, tmp_path, lambda ep: None, None, lambda i, n: None, 0, len(pending)
+    )
+    first = pending[0].episode_id
+    assert failures == {} and ran == 3
+    assert sorted(written) == sorted(e.episode_id for e in pending)
+    assert submitted.count(f"episode-{first}-try2") == 1

@@ -293,6 +293,11 @@ def sweep_client(
         yield client
 
 
+#: Runs of an episode whose row a dying worker lost before it was gathered (the scheduler
+#: reruns tasks that a worker was running when it died by itself).
+MAX_TRIES = 3
+
+
 @dataclass(frozen=True)
 class SweepResult:
     """Outcome of :func:`run_sweep`.
@@ -325,11 +330,26 @@ def _execute(
 ) -> tuple[int, dict[str, str]]:
     from distributed import as_completed
 
-    futures = [client.submit(episode_fn, ep, key=f"episode-{ep.episode_id}") for ep in pending]
+    by_key = {f"episode-{ep.episode_id}": ep for ep in pending}
+    futures = [client.submit(episode_fn, ep, key=key) for key, ep in by_key.items()]
+    tries = dict.fromkeys(by_key, 1)
     ran, failures = 0, {}
+    stream = as_completed(futures)
     try:
-        for fut in as_completed(futures):
-            eid = str(fut.key).removeprefix("episode-")
+        for fut in stream:
+            key = str(fut.key)
+            ep = by_key[key]
+            eid = ep.episode_id
+            if fut.status == "lost" and tries[key] < MAX_TRIES:
+                # the row was computed on a worker that died before it was gathered: run
+                # the episode again (under a new key: the scheduler has dropped the old one)
+                fut.release()
+                retry = f"episode-{eid}-try{tries[key] + 1}"
+                by_key[retry], tries[retry] = ep, tries[key] + 1
+                new = client.submit(episode_fn, ep, key=retry)
+                futures.append(new)
+                stream.add(new)
+                continue
             if fut.status != "finished":
                 exc = fut.exception() if fut.status == "error" else fut.status
                 failures[eid] = f"{type(exc).__name__}: {exc}"
