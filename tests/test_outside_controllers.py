@@ -530,3 +530,52 @@ def test_the_env_acts_with_a_controller_instance(on_path: Path) -> None:
             bare.controller_action()
     finally:
         bare.close()
+
+
+HERE_MODULE = """
+import numpy as np
+from ibvs_sim.control import ControlOutput
+
+
+class Still:
+    name = "still"
+
+    def __init__(self, config, intrinsics):
+        pass
+
+    def reset(self):
+        pass
+
+    def step(self, features, depths, desired):
+        return ControlOutput(twist=np.zeros(6), status="ok")
+"""
+
+
+def test_a_module_in_the_current_folder_is_found(tmp_path: Path) -> None:
+    """``ibvs-sim`` run where the module is, with no PYTHONPATH: the folder is searched too."""
+    (tmp_path / "still_here.py").write_text(HERE_MODULE)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    script = Path(sys.executable).with_name("ibvs-sim")  # not -m: that puts the folder first
+    if not script.exists():
+        pytest.skip("the ibvs-sim console script is not installed beside this Python")
+    cmd = [str(script), "run", "test2", "--oracle", "--duration", "0.4"]
+    out = subprocess.run(
+        [*cmd, "--controller", "still_here:Still", "--json"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stderr
+    res = json.loads(out.stdout)
+    assert res["controller"] == "still" and res["max_linear_speed"] < 1e-6
+    elsewhere = subprocess.run(
+        [*cmd, "--controller", "still_here:Still"],
+        cwd=tmp_path.parent,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert elsewhere.returncode == 2 and "no module 'still_here'" in elsewhere.stderr

@@ -4,8 +4,9 @@ A *spec* is a string, so it travels to sweep workers and subprocesses as it is:
 
 * a built-in name (:data:`BUILTIN_NAMES`, case-insensitive): ``fampc``, ``mpc-l``, ...;
 * ``package.module:ClassName`` (``ClassName`` may be dotted, ``Outer.Inner``): the module
-  is imported (it must be importable where the controller runs: installed, or on
-  ``PYTHONPATH``) and the attribute is the controller class or factory;
+  is imported (it must be importable where the controller runs: installed, on
+  ``PYTHONPATH``, or in the current folder) and the attribute is the controller class or
+  factory;
 * a name registered by an installed package in the entry-point group
   :data:`ENTRY_POINT_GROUP` (``ibvs_sim.controllers``), whose object is the class or
   factory. A built-in name wins over an entry point of the same name.
@@ -20,7 +21,9 @@ protocol (:mod:`ibvs_sim.control.protocol`). Every problem raises
 from __future__ import annotations
 
 import importlib
+import os
 import re
+import sys
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from importlib import metadata
@@ -134,6 +137,25 @@ def _checked(spec: str, obj: Any, what: str) -> Factory:
     )
 
 
+def _import_here_too(mod_name: str) -> Any:
+    """Import ``mod_name``; when its top-level package is nowhere on ``sys.path``, look in
+    the current folder too (as ``python -m`` would; the folder goes last, so it shadows
+    nothing installed)."""
+    try:
+        return importlib.import_module(mod_name)
+    except ModuleNotFoundError as exc:
+        here = os.getcwd()
+        top = mod_name.split(".")[0]
+        if exc.name != top or here in sys.path or "" in sys.path:
+            raise
+        sys.path.append(here)
+        try:
+            return importlib.import_module(mod_name)
+        except ModuleNotFoundError:
+            sys.path.remove(here)
+            raise
+
+
 def _from_module(spec: str) -> ControllerFactory:
     parts = spec.split(":")
     mod_name, attr = [*parts, ""][:2]
@@ -148,11 +170,11 @@ def _from_module(spec: str) -> ControllerFactory:
             "(Python identifiers, one colon) or a name"
         )
     try:
-        module = importlib.import_module(mod_name)
+        module = _import_here_too(mod_name)
     except ModuleNotFoundError as exc:
         raise ConfigError(
-            f"controller {spec!r}: no module {exc.name or mod_name!r} (is it installed or on "
-            "PYTHONPATH?)"
+            f"controller {spec!r}: no module {exc.name or mod_name!r} (is it installed, on "
+            "PYTHONPATH or in the current folder?)"
         ) from exc
     except Exception as exc:
         raise ConfigError(
