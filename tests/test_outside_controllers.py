@@ -556,8 +556,7 @@ def test_a_module_in_the_current_folder_is_found(tmp_path: Path) -> None:
     (tmp_path / "still_here.py").write_text(HERE_MODULE)
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     script = Path(sys.executable).with_name("ibvs-sim")  # not -m: that puts the folder first
-    if not script.exists():
-        pytest.skip("the ibvs-sim console script is not installed beside this Python")
+    assert script.exists(), "the package installs the ibvs-sim console script beside Python"
     cmd = [str(script), "run", "test2", "--oracle", "--duration", "0.4"]
     out = subprocess.run(
         [*cmd, "--controller", "still_here:Still", "--json"],

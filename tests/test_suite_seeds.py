@@ -76,6 +76,7 @@ def test_suite_seeds_bad_input_is_one_line(
 def test_ctrl_c_drops_the_queued_suite_runs(monkeypatch: pytest.MonkeyPatch) -> None:
     """An interrupt while waiting for a run cancels the queued ones instead of running them."""
     import ibvs_sim.studies.suite as suite
+    import ibvs_sim.utils.process_pool as pool
 
     calls: list[tuple[bool, bool]] = []
 
@@ -94,7 +95,7 @@ def test_ctrl_c_drops_the_queued_suite_runs(monkeypatch: pytest.MonkeyPatch) -> 
         def shutdown(self, wait: bool = True, cancel_futures: bool = False) -> None:
             calls.append((wait, cancel_futures))
 
-    monkeypatch.setattr(suite, "ProcessPoolExecutor", Pool)
+    monkeypatch.setattr(pool, "ProcessPoolExecutor", Pool)
     files = suite.suite_files()[:2]
     with pytest.raises(KeyboardInterrupt):
         suite.run_suite(files, ["fampc", "mpc-l"], oracle=True, workers=2)

@@ -12,7 +12,13 @@ from pathlib import Path
 from typing import Any
 
 from ibvs_sim.cli import args as cli_args
-from ibvs_sim.cli.episode_options import add_episode_args, check_video, recording, video_file
+from ibvs_sim.cli.episode_options import (
+    add_episode_args,
+    check_video,
+    recording,
+    run_options,
+    video_file,
+)
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -44,9 +50,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             tr, _ = run_job(
                 scenario,
                 ctrl.spec,
-                oracle=True if args.oracle else None,
-                seed=args.seed,
-                duration_s=args.duration,
+                **run_options(args),
                 plots=plots,
                 recording=rec,
                 video=video,

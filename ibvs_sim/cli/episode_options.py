@@ -11,6 +11,15 @@ from typing import Any
 from ibvs_sim.cli import args as cli_args
 
 
+def run_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The ``run_job`` keywords of ``--oracle``, ``--seed`` and ``--duration``."""
+    return {
+        "oracle": True if args.oracle else None,
+        "seed": args.seed,
+        "duration_s": args.duration,
+    }
+
+
 def recording(path: str | None, controllers: Sequence[str]) -> AbstractContextManager[Any]:
     """The ``--record`` file for these controllers' episodes (a no-op context without one)."""
     if not path:

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from ibvs_sim.cli import args as cli_args
+from ibvs_sim.cli.episode_options import run_options
 
 # command line ------------------------------------------------------------------------
 
@@ -43,9 +44,7 @@ def _cmd_compare_feedforward(args: argparse.Namespace, scenario: Any) -> int:
         tr, summary = run_job(
             sc,
             args.controller,
-            oracle=True if args.oracle else None,
-            seed=args.seed,
-            duration_s=args.duration,
+            **run_options(args),
             plots=plots,
         )
         tm = tracking_metrics(tr, start, size)
@@ -76,9 +75,7 @@ def _cmd_track(args: argparse.Namespace) -> int:
     tr, summary = run_job(
         scenario,
         args.controller,
-        oracle=True if args.oracle else None,
-        seed=args.seed,
-        duration_s=args.duration,
+        **run_options(args),
         plots=Path(args.plots) if args.plots else None,
     )
     start = tracking_window_start(scenario) if args.start is None else args.start

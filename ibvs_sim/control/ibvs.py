@@ -139,9 +139,7 @@ class ClassicIBVS(Controller):
             )
         )
         G, Y0 = self.predictor.predict(p, Z, self._u_prev)
-        predicted = Y0 + G @ (u - self._u_prev)
-        if d is not None:
-            predicted += (c.Ts * np.arange(1, c.Np + 1))[:, None] * d
+        predicted = self._with_target_motion(Y0 + G @ (u - self._u_prev), d)
         S = float(np.abs(ref - predicted).sum()) / c.Np
         M = 0.0 if math.isnan(self._s_prev) else abs(S - self._s_prev) / c.Ts
         self._s_prev = S

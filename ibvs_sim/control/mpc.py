@@ -173,7 +173,6 @@ class LinearMPC(Controller):
         self._y_hi = np.tile(hi - _OUTPUT_MARGIN_PX, self.Np)
         self._w = float(c.output_weight)
         self._D = np.tile(self._du_max, self.Nc)  # (6 Nc,) scale of z
-        self._horizon_times = c.Ts * np.arange(1, self.Np + 1)  # (Np,) s
         # Two QPs of the same variables: with the arm's joint rows (used while one of them
         # can bind) and without (the free-flying camera, and the arm far from its limits),
         # so that loose joint rows cost the solver nothing.
@@ -423,9 +422,7 @@ class LinearMPC(Controller):
             )
         up = self._u_prev
         G, Y0 = self.predictor.predict(p, Z, up)  # (Np, ny, 6), (Np, ny)
-        if d is not None:
-            # the target's estimated image motion, held over the horizon
-            Y0 = Y0 + self._horizon_times[:, None] * d
+        Y0 = self._with_target_motion(Y0, d)  # the target's estimated image motion
         S = float(np.abs(ref - Y0).sum()) / self.Np
         alpha, M = self.alpha_policy(S)
         if self._solver_fault_active():

@@ -154,6 +154,15 @@ class Controller(abc.ABC):
         bridged = usable or bool(np.isfinite(ref).all())  # the reference must still be valid
         return est.features, est.depths, est.velocity.reshape(-1), bridged
 
+    def _with_target_motion(
+        self, Y: NDArray[np.float64], d: NDArray[np.float64] | None
+    ) -> NDArray[np.float64]:
+        """Predicted features ``Y`` (Np, 2N), px, moved by the target's velocity ``d`` (2N,)
+        px/s held over the horizon, ``Y[i] + (i + 1) Ts d`` (``Y`` itself when ``d`` is None)."""
+        if d is None:
+            return Y
+        return Y + (self.config.Ts * np.arange(1, Y.shape[0] + 1))[:, None] * d
+
     @property
     def u_prev(self) -> NDArray[np.float64]:
         """The last command (6,) (zero after :meth:`reset`)."""

@@ -27,17 +27,27 @@ RUN_KEYS = (
 )
 
 
-def run_summary(tr: Trajectory) -> dict[str, Any]:
-    """The ``run --json`` object of a trajectory."""
-    m = tr.metrics().as_dict()
-    out = {"scenario": tr.meta["scenario"], "controller": tr.meta["controller"], **m}
+#: Keys of a ``compare --json`` entry: the ``run`` keys and the settling time.
+COMPARE_KEYS = (*RUN_KEYS, "settle_s")
+#: Keys that name the episode or describe it in words, not measure it.
+LABEL_KEYS = ("scenario", "controller", "stall_limit", "sim_time_s")
+
+
+def _summary(tr: Trajectory, keys: tuple[str, ...]) -> dict[str, Any]:
+    out = {"scenario": tr.meta["scenario"], "controller": tr.meta["controller"]}
+    out.update(tr.metrics().as_dict())
     out["stalled"] = tr.stalled
     out["stall_limit"] = tr.stall_limit()
     out["sim_time_s"] = tr.meta["sim_time_s"]
     out["wall_time_s"] = round(tr.meta["wall_time_s"], 4)
-    return {k: out[k] for k in RUN_KEYS}
+    return {k: out[k] for k in keys}
+
+
+def run_summary(tr: Trajectory) -> dict[str, Any]:
+    """The ``run --json`` object of a trajectory."""
+    return _summary(tr, RUN_KEYS)
 
 
 def compare_summary(tr: Trajectory) -> dict[str, Any]:
     """One controller's entry of ``compare --json``: the ``run`` fields plus ``settle_s``."""
-    return {**run_summary(tr), "settle_s": tr.metrics().as_dict()["settle_s"]}
+    return _summary(tr, COMPARE_KEYS)

@@ -10,30 +10,15 @@ a reference controller (see :mod:`ibvs_sim.utils.stats` for the intervals and te
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 from ibvs_sim.experiment.scenario import Scenario
+from ibvs_sim.experiment.summary import COMPARE_KEYS, LABEL_KEYS
+from ibvs_sim.utils.process_pool import Progress, run_jobs
 from ibvs_sim.utils.stats import paired_runs, summarize_runs
 
 #: Metrics of a ``compare`` entry that get statistics (numbers and booleans).
-SEEDED_METRICS = (
-    "converged",
-    "rt_s",
-    "settle_s",
-    "itae",
-    "mse",
-    "final_error_px",
-    "visibility_violation_px",
-    "max_linear_speed",
-    "max_angular_speed",
-    "max_linear_accel",
-    "max_angular_accel",
-    "stalled",
-    "wall_time_s",
-)
-
-Progress = Callable[[int, int], None]
+SEEDED_METRICS = tuple(k for k in COMPARE_KEYS if k not in LABEL_KEYS)
 
 
 def seed_list(base: int, n: int) -> list[int]:
@@ -80,28 +65,13 @@ def run_seeds(
     With ``workers > 1`` the episodes run in a pool of that many processes (each renders
     in its own process, so no rendering ahead); otherwise one after another here.
     """
-    jobs = [(c, s) for s in seeds for c in controllers]
+    pairs = [(c, s) for s in seeds for c in controllers]
+    # each pool process renders alone: no rendering ahead there
+    ahead = () if workers <= 1 else (False,)
+    jobs = [(scenario, c, oracle, s, duration_s, *ahead) for c, s in pairs]
+    results = run_jobs(run, jobs, workers, progress)
     out: dict[str, list[dict[str, Any]]] = {c: [] for c in controllers}
-    results: list[dict[str, Any]] = []
-    if workers <= 1:
-        for i, (c, s) in enumerate(jobs, 1):
-            results.append(run(scenario, c, oracle, s, duration_s))
-            if progress:
-                progress(i, len(jobs))
-    else:
-        ex = ProcessPoolExecutor(max_workers=min(workers, len(jobs)))
-        try:
-            futures = [ex.submit(run, scenario, c, oracle, s, duration_s, False) for c, s in jobs]
-            for i, fut in enumerate(futures, 1):
-                results.append(fut.result())
-                if progress:
-                    progress(i, len(jobs))
-        except BaseException:
-            # Ctrl-C, SIGTERM or a failed episode: drop the queued episodes, do not wait
-            ex.shutdown(wait=False, cancel_futures=True)
-            raise
-        ex.shutdown()
-    for (c, _), r in zip(jobs, results, strict=True):
+    for (c, _), r in zip(pairs, results, strict=True):
         out[c].append(r)
     return out
 

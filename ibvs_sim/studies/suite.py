@@ -20,14 +20,14 @@ bounds held as above.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
 from ibvs_sim.core.errors import IbvsSimError, ScenarioError
 from ibvs_sim.experiment.scenario import Scenario, load_scenario
 from ibvs_sim.experiment.trajectory import Trajectory
+from ibvs_sim.utils.process_pool import Progress, run_jobs
 
 #: Controllers of a suite run unless others are named.
 SUITE_CONTROLLERS = ("fampc", "mpc-l", "mpc-h", "nmpc")
@@ -37,8 +37,6 @@ SPEED_TOLERANCE = 1.02
 ACCEL_TOLERANCE = 1.15
 #: Largest mean tracking error (px) of a passing run on a moving target.
 TRACKING_MEAN_PX = 2.0
-
-Progress = Callable[[int, int], None]
 
 
 def builtin_suite_dir() -> Path:
@@ -276,26 +274,7 @@ def run_suite(
         for c in controllers
         for k in offsets
     ]
-    rows: list[dict[str, Any]] = []
-    if workers is None or workers <= 1:
-        for i, j in enumerate(jobs, 1):
-            rows.append(run_task(*j))
-            if progress:
-                progress(i, len(jobs))
-        return rows
-    ex = ProcessPoolExecutor(max_workers=workers)
-    try:
-        futures = [ex.submit(run_task, *j) for j in jobs]
-        for i, fut in enumerate(futures, 1):
-            rows.append(fut.result())
-            if progress:
-                progress(i, len(jobs))
-    except BaseException:
-        # Ctrl-C or SIGTERM: drop the queued runs instead of waiting for them
-        ex.shutdown(wait=False, cancel_futures=True)
-        raise
-    ex.shutdown()
-    return rows
+    return run_jobs(run_task, jobs, workers, progress)
 
 
 #: Row fields of a suite run that get statistics over seeds.
