@@ -95,11 +95,23 @@ def test_bad_output_paths_are_refused_before_any_work(
     )
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root may write anywhere")
-def test_unwritable_folder_is_refused(tmp_path: Path, no_work: None, capsys) -> None:
+def test_unwritable_folder_is_refused(
+    tmp_path: Path, no_work: None, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
     ro = tmp_path / "ro"
     ro.mkdir()
     ro.chmod(0o500)
+    if os.geteuid() == 0:  # root writes through the mode bits: answer as the OS would
+        import ibvs_sim.cli.args as cli_args
+
+        real = cli_args.tempfile.TemporaryFile
+
+        def denied(*args: object, dir: object = None, **kwargs: object) -> object:
+            if dir is not None and Path(str(dir)) == ro:
+                raise PermissionError(13, "Permission denied", str(dir))
+            return real(*args, dir=dir, **kwargs)
+
+        monkeypatch.setattr(cli_args.tempfile, "TemporaryFile", denied)
     try:
         assert "cannot write in" in _refused(["run", "--plots", str(ro / "p")], capsys)
     finally:
