@@ -29,6 +29,8 @@ def test_osqp_status_value_of_an_interrupted_solve():
 def test_signal_inside_the_block_is_delivered_after_it():
     seen = []
     old = signal.signal(signal.SIGTERM, lambda s, f: seen.append(s))
+    # Python's own Ctrl-C handler, also under a parent that ignores SIGINT (a background job)
+    old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         with signals_after_solve():
             os.kill(os.getpid(), signal.SIGTERM)
@@ -36,10 +38,11 @@ def test_signal_inside_the_block_is_delivered_after_it():
             assert seen == []  # held while the "solver" runs
         assert seen == [signal.SIGTERM]  # the first one, to the handler that was there
         assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        with pytest.raises(KeyboardInterrupt), signals_after_solve():
+            os.kill(os.getpid(), signal.SIGINT)
     finally:
         signal.signal(signal.SIGTERM, old)
-    with pytest.raises(KeyboardInterrupt), signals_after_solve():
-        os.kill(os.getpid(), signal.SIGINT)
+        signal.signal(signal.SIGINT, old_int)
 
 
 def test_mpc_raises_when_osqp_caught_ctrl_c(monkeypatch):

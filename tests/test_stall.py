@@ -57,8 +57,53 @@ def test_limited_fraction_matters() -> None:
     assert _run(np.full(n, 40.0), lim, limited_fraction=0.2).any()
 
 
+def _moving_run(errors: np.ndarray, moving: np.ndarray, noise_px: float = 0.0, **cfg: float):
+    det = StallDetector(StallConfig(**cfg), noise_px=noise_px)
+    out, reasons = [], []
+    for k, (e, m) in enumerate(zip(errors, moving, strict=True)):
+        out.append(det.update(k * TS, e, False, bool(m)))
+        reasons.append(det.reason)
+    return np.array(out), reasons
+
+
+def test_a_cycle_near_the_goal_while_moving_is_a_no_progress_stall() -> None:
+    # the error wanders between 1.6 and 2.8 px (a limit cycle) and the camera keeps moving
+    t = np.arange(300) * TS
+    e = 2.2 + 0.6 * np.sin(2 * np.pi * t / 0.9)
+    out, reasons = _moving_run(e, np.ones_like(e, bool), no_progress_window_s=3.0)
+    first = int(np.argmax(out))
+    assert out.any() and 6.0 - TS <= first * TS <= 7.0  # after two windows of history
+    assert out[first:].mean() > 0.8 and reasons[first] == "no_progress"
+
+
+def test_a_slow_approach_or_a_camera_at_rest_is_no_no_progress_stall() -> None:
+    t = np.arange(400) * TS
+    slow = 3.0 * np.exp(-t / 10.0)  # -26 % in 3 s: slow, but progress
+    assert not _moving_run(slow, np.ones_like(t, bool))[0].any()
+    flat = np.full_like(t, 2.0)
+    assert not _moving_run(flat, np.zeros_like(t, bool))[0].any()  # not moving
+    assert _moving_run(flat, np.ones_like(t, bool))[0].any()
+
+
+def test_noise_alone_above_one_pixel_is_no_stall() -> None:
+    # 1 px noise per coordinate on a converged run: the measured mean error sits near 1.25 px
+    rng = np.random.default_rng(0)
+    e = np.abs(rng.normal(0.0, 1.0, (400, 4)) + 1j * rng.normal(0.0, 1.0, (400, 4))).mean(axis=1)
+    assert np.median(e) > 1.0
+    moving = np.ones(400, bool)
+    assert not _moving_run(e, moving, noise_px=1.0)[0].any()
+    assert _moving_run(e, moving, noise_px=0.0)[0].any()  # without knowing the noise
+
+
 @pytest.mark.parametrize(
-    "kw", [{"window_s": 0.0}, {"min_progress": 1.0}, {"limited_fraction": 0.0}]
+    "kw",
+    [
+        {"window_s": 0.0},
+        {"min_progress": 1.0},
+        {"limited_fraction": 0.0},
+        {"no_progress_window_s": -1.0},
+        {"moving_fraction": 1.5},
+    ],
 )
 def test_config_is_validated(kw: dict[str, float]) -> None:
     with pytest.raises(ConfigError, match="stall"):
@@ -108,4 +153,20 @@ def test_limit_names_are_the_robots_joints_then_the_damper() -> None:
     from ibvs_sim.experiment.trajectory import LIMIT_NAMES
     from ibvs_sim.sim.ur3 import JOINT_NAMES
 
-    assert (*JOINT_NAMES, "manipulability") == LIMIT_NAMES
+    assert (*JOINT_NAMES, "manipulability", "no_progress") == LIMIT_NAMES
+
+
+def test_a_controller_that_ignores_its_latency_is_reported_as_no_progress() -> None:
+    """MPC-L with Nc = 3 and the delay compensation off cycles near the goal on test1 (the
+    control-horizon bug): nothing limits the arm, so only the no-progress test sees it."""
+    import dataclasses
+
+    from ibvs_sim.experiment.runner import run_scenario
+    from ibvs_sim.experiment.scenario import load_scenario
+
+    base = load_scenario("test1")
+    off = dataclasses.replace(base.controller, Nc=3, delay_compensation=False, qp_solver="osqp")
+    tr = run_scenario(base.replace(controller=off), "mpc-l", oracle=True)
+    assert tr.stalled and tr.stall_limit() == "no_progress"
+    on = dataclasses.replace(off, delay_compensation=True)
+    assert not run_scenario(base.replace(controller=on), "mpc-l", oracle=True).stalled

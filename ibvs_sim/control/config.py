@@ -17,6 +17,8 @@ from ibvs_sim.core.errors import ConfigError
 
 #: Interaction matrices the classic law can use.
 IBVS_MATRICES = ("current", "desired", "mean")
+#: QP solvers of the linear MPCs (see :mod:`ibvs_sim.control.mpc`).
+QP_SOLVERS = ("auto", "osqp", "daqp")
 #: Values of :attr:`ControllerConfig.feedforward`.
 FEEDFORWARD_SWITCH = ("auto", True, False)
 #: Models of the target's image motion (see ibvs_sim.control.target_motion_estimator).
@@ -60,6 +62,16 @@ class ControllerConfig:
         slack_tol_px: Slack above this is reported as status "soft" (px).
         osqp_eps_abs: OSQP absolute tolerance.
         osqp_eps_rel: OSQP relative tolerance.
+        qp_solver: The linear MPCs' QP solver: "osqp" (ADMM, warm started), "daqp" (a
+            dense dual active-set method solved from scratch each step: exact to its
+            tolerances, and faster on these small dense QPs), or "auto": OSQP for
+            ``Nc = 1`` (the paper's setting and solver), DAQP for ``Nc >= 2``, where ADMM
+            can need thousands of iterations on nearly degenerate geometry or stop at its
+            limit and leave the command to the least-violation LP. Both solve the same
+            QP; their first moves agree to 1e-6 where OSQP converges.
+        osqp_polishing: Let OSQP polish each solution (one solve of the KKT system on the
+            active set it found): a solution accurate to about machine precision where
+            the polish succeeds, for about twice the solve time; off by default.
         osqp_max_iter: OSQP iteration limit; beyond it the least-violation LP supplies
             the command (and the fallback, should that fail too).
         fuzzy_s_centers: Cores of the sets C1, C2, C3 on the normalized ``S`` axis [0, 1]
@@ -75,6 +87,11 @@ class ControllerConfig:
         fuzzy_table_size: Grid points per axis of the precomputed fuzzy table.
         fuzzy_universe_points: Samples of the output universe used for the centroid.
         propagate_depth: Predict the depths over the horizon instead of holding them.
+        delay_compensation: Carry the sensor's late features forward to the current step
+            through the twists applied since, before predicting (the MPCs and the NMPC;
+            see :mod:`ibvs_sim.control.delay_compensator`). Off, they plan from features
+            ``sensor.latency_steps`` periods old as if they were current, which with a
+            control horizon ``Nc >= 2`` ends in a limit cycle near the goal.
         ibvs_gain: Constant gain ``lambda`` of the classic law (1/s).
         ibvs_adaptive: Use the adaptive gain ``lambda(|e|_inf)`` instead of the constant.
         ibvs_gain_zero: Adaptive gain at zero error ``lambda_0`` (1/s).
@@ -124,6 +141,8 @@ class ControllerConfig:
     osqp_eps_abs: float = 1.0e-6
     osqp_eps_rel: float = 1.0e-6
     osqp_max_iter: int = 4000
+    osqp_polishing: bool = False
+    qp_solver: str = "auto"
     fuzzy_s_centers: tuple[float, float, float] = (0.0, 0.003, 0.03)
     fuzzy_m_centers: tuple[float, float, float] = (0.0, 0.1, 1.0)
     fuzzy_s_floor_px: float = 200.0
@@ -131,6 +150,7 @@ class ControllerConfig:
     fuzzy_table_size: int = 101
     fuzzy_universe_points: int = 401
     propagate_depth: bool = False
+    delay_compensation: bool = True
     ibvs_gain: float = 1.0
     ibvs_adaptive: bool = False
     ibvs_gain_zero: float = 2.0
@@ -147,6 +167,13 @@ class ControllerConfig:
     feedforward_gate_px: float = 10.0
     feedforward_significance: float = 1.0
 
+    @property
+    def qp_backend(self) -> str:
+        """The QP solver the linear MPCs use: :attr:`qp_solver` with "auto" resolved."""
+        if self.qp_solver == "auto":
+            return "osqp" if self.Nc == 1 else "daqp"
+        return self.qp_solver
+
     def __post_init__(self) -> None:
         for f in fields(self):
             val = getattr(self, f.name)
@@ -156,7 +183,13 @@ class ControllerConfig:
             for v in vals:
                 if not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
                     raise ConfigError(f"ControllerConfig.{f.name}={val!r} must be finite numbers")
-        for name in ("propagate_depth", "ibvs_adaptive", "ibvs_limit_accel"):
+        for name in (
+            "propagate_depth",
+            "delay_compensation",
+            "osqp_polishing",
+            "ibvs_adaptive",
+            "ibvs_limit_accel",
+        ):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"ControllerConfig.{name}={getattr(self, name)!r} must be a bool")
         ff = self.feedforward
@@ -253,6 +286,10 @@ class ControllerConfig:
             raise ConfigError(
                 "ControllerConfig.fuzzy_universe_points="
                 f"{self.fuzzy_universe_points!r} must be >= 11"
+            )
+        if self.qp_solver not in QP_SOLVERS:
+            raise ConfigError(
+                f"ControllerConfig.qp_solver={self.qp_solver!r}; allowed: {', '.join(QP_SOLVERS)}"
             )
         if self.ibvs_matrix not in IBVS_MATRICES:
             raise ConfigError(

@@ -42,8 +42,9 @@ from __future__ import annotations
 import abc
 import math
 import time
-from typing import Any
+from dataclasses import dataclass
 
+import daqp
 import numpy as np
 import osqp
 import scipy.sparse as spa
@@ -59,6 +60,18 @@ from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.core.errors import ConfigError
 
 _OSQP_OK = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+#: DAQP's exit flags of a solution: optimal, optimal with soft constraints violated.
+_DAQP_OK = (1, 2)
+_DAQP_STATUS = {
+    1: "solved",
+    2: "solved (soft)",
+    -1: "primal infeasible",
+    -2: "cycling detected",
+    -3: "unbounded",
+    -4: "iteration limit",
+    -5: "nonconvex",
+    -6: "overdetermined initial active set",
+}
 _INF = 1.0e30
 _OUTPUT_MARGIN_PX = 0.1
 _RHO0 = 0.1  # OSQP's default initial ADMM step size
@@ -90,6 +103,16 @@ _LAYOUT_ATTRS = (
     "_reach_margin",
     "_solver",
 )
+
+
+@dataclass(frozen=True)
+class _QPResult:
+    """One QP solve: the solution ``[z; eps]``, whether it is usable, the solver's words."""
+
+    x: NDArray[np.float64]
+    ok: bool
+    status: str
+    iterations: int
 
 
 class AlphaPolicy(abc.ABC):
@@ -148,6 +171,7 @@ class LinearMPC(Controller):
     solves_online = True
     wants_arm = True
     uses_feedforward = True
+    compensates_latency = True
 
     def __init__(
         self,
@@ -173,6 +197,7 @@ class LinearMPC(Controller):
         self._y_hi = np.tile(hi - _OUTPUT_MARGIN_PX, self.Np)
         self._w = float(c.output_weight)
         self._D = np.tile(self._du_max, self.Nc)  # (6 Nc,) scale of z
+        self._backend = c.qp_backend
         # Two QPs of the same variables: with the arm's joint rows (used while one of them
         # can bind) and without (the free-flying camera, and the arm far from its limits),
         # so that loose joint rows cost the solver nothing.
@@ -270,6 +295,9 @@ class LinearMPC(Controller):
             0.5 * (c.alpha_low + c.alpha_high),
             self._velocity_box(),
         )
+        if self._backend == "daqp":
+            self._solver = None  # DAQP solves the dense arrays from scratch every step
+            return
         P0 = spa.csc_matrix((self._P[self._p_rows, self._p_cols], *self._p_ind), shape=(nz, nz))
         A0 = spa.csc_matrix((self._A[self._a_rows, self._a_cols], *self._a_ind), shape=(m, nz))
         self._solver = osqp.OSQP()
@@ -284,7 +312,7 @@ class LinearMPC(Controller):
             eps_rel=c.osqp_eps_rel,
             max_iter=int(c.osqp_max_iter),
             rho=_RHO0,
-            polishing=False,
+            polishing=bool(c.osqp_polishing),
             warm_starting=True,
             # z is already normalized by the velocity-change bounds; OSQP's equilibration,
             # frozen at setup while P and A change every step, slowed convergence
@@ -402,6 +430,8 @@ class LinearMPC(Controller):
         """Initial step size and a zero warm start, so a run does not depend on the last one."""
         for layout in self._layouts.values():
             solver = layout["_solver"]
+            if solver is None:
+                continue
             solver.update_settings(rho=_RHO0)  # type: ignore[attr-defined]
             solver.warm_start(x=np.zeros(self._nz), y=np.zeros(int(layout["_m"])))  # type: ignore[attr-defined]
 
@@ -432,23 +462,12 @@ class LinearMPC(Controller):
         arm_rows = self._arm_rows(arm, box)
         self._use_layout(arm_rows is not None)
         Phis = self._fill(G, Y0, ref, alpha, box, arm_rows)
-        solver = self._solver
-        solver.update(
-            q=self._q,
-            l=self._l,
-            u=self._u,
-            Px=self._P[self._p_rows, self._p_cols],
-            Ax=self._A[self._a_rows, self._a_cols],
-        )
-        res = self._solve(solver)
-        info = res.info
-        iterations = int(info.iter)
+        res = self._solve_qp(update=True)
+        iterations = res.iterations
         nu = self._nu
-        ok = info.status_val in _OSQP_OK and np.isfinite(res.x).all()
-        z = res.x
-        solver_status = info.status
-        if not ok or z[nu] > _OUTPUT_MARGIN_PX:
-            # Either the penalty was too weak for this state or ADMM stalled (nearly
+        z, solver_status = res.x, res.status
+        if not res.ok or z[nu] > _OUTPUT_MARGIN_PX:
+            # Either the penalty was too weak for this state or the solver stalled (nearly
             # degenerate geometry). Cap the slack at the least violation any admissible
             # command achieves and solve again: lexicographic soft bounds.
             lp = self._least_violation()
@@ -456,18 +475,14 @@ class LinearMPC(Controller):
                 self._restart_solver()
                 return self._fallback(t0, solver_status, G, Y0, alpha, S, M, iterations)
             self._u[self._rs] = lp[nu] + _SLACK_CAP_PX
-            solver.update(u=self._u)
-            if not ok:
-                self._restart_solver()
-                solver.warm_start(x=lp)
-            res = self._solve(solver)
-            iterations += int(res.info.iter)
-            if res.info.status_val in _OSQP_OK and np.isfinite(res.x).all():
-                z, solver_status = res.x, res.info.status
+            res = self._solve_qp(update=False, cap_only=True, restart_from=None if res.ok else lp)
+            iterations += res.iterations
+            if res.ok:
+                z, solver_status = res.x, res.status
             else:
                 # thin feasible sets can stall ADMM: the LP's command is admissible too
                 self._restart_solver()
-                z, solver_status = lp, f"least-violation LP ({res.info.status})"
+                z, solver_status = lp, f"least-violation LP ({res.status})"
         # violation of the nominal bounds (the QP's bounds sit the margin inside them)
         slack = max(0.0, float(z[nu]) - _OUTPUT_MARGIN_PX)
         u_raw = up + self._D[:6] * z[:6]
@@ -479,12 +494,46 @@ class LinearMPC(Controller):
             u_cmd, "solved", t0, predicted, alpha, S, M, slack, solver_status, iterations, clip
         )
 
-    @staticmethod
-    def _solve(solver: Any) -> Any:
-        """One OSQP solve; a Ctrl-C that OSQP caught during it is raised again."""
+    def _solve_qp(
+        self,
+        *,
+        update: bool,
+        cap_only: bool = False,
+        restart_from: NDArray[np.float64] | None = None,
+    ) -> _QPResult:
+        """Solve the current QP with the configured solver.
+
+        Args:
+            update: Pass this step's whole QP data to the solver first.
+            cap_only: Only the slack's upper bound changed since the last solve.
+            restart_from: Restart the solver and warm start it from this point (OSQP).
+        """
+        if self._backend == "daqp":
+            # dense active set, from scratch: exact to its tolerances, no warm start needed
+            x, _, flag, info = daqp.solve(self._P, self._q, self._A, self._u, self._l)
+            x = np.asarray(x, dtype=float)
+            ok = flag in _DAQP_OK and bool(np.isfinite(x).all())
+            status = _DAQP_STATUS.get(int(flag), f"exit flag {flag}")
+            return _QPResult(x, ok, status, int(info["iterations"]))
+        solver = self._solver
+        if update:
+            solver.update(
+                q=self._q,
+                l=self._l,
+                u=self._u,
+                Px=self._P[self._p_rows, self._p_cols],
+                Ax=self._A[self._a_rows, self._a_cols],
+            )
+        elif cap_only:
+            solver.update(u=self._u)
+        if restart_from is not None:
+            self._restart_solver()
+            solver.warm_start(x=restart_from)
         res = solver.solve(raise_error=False)
-        raise_if_interrupted(res)
-        return res
+        raise_if_interrupted(res)  # a Ctrl-C that OSQP caught during the solve
+        x = np.asarray(res.x, dtype=float)
+        ok = res.info.status_val in _OSQP_OK and bool(np.isfinite(x).all())
+        return _QPResult(x, ok, res.info.status, int(res.info.iter))
 
     def _least_violation(self) -> NDArray[np.float64] | None:
         """``[z; eps]`` of least slack (px) that the current constraints admit (LP, HiGHS)."""

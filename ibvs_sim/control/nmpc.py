@@ -160,6 +160,7 @@ class NonlinearMPC(Controller):
     solves_online = True
     wants_arm = True
     uses_feedforward = True
+    compensates_latency = True
 
     def __init__(
         self,

@@ -27,6 +27,10 @@ members, read with defaults when absent:
   or off; a :class:`~ibvs_sim.control.types.Controller` subclass has both methods and
   calls ``_feedforward_step`` in its ``step``. A controller without the flag runs
   without feed-forward.
+* ``compensates_latency = True`` with ``set_latency(latency_steps)``: the loop tells the
+  controller the sensor's latency in periods before an episode, so that it can carry the
+  late features forward to the current step (delay compensation; the built-in MPCs and
+  the NMPC do, through ``_feedforward_step``).
 
 Subclassing :class:`~ibvs_sim.control.types.Controller` provides ``set_applied``, the
 speed and velocity-change bounds and the safe fallback.
@@ -57,6 +61,13 @@ def is_controller(obj: Any) -> bool:
     return callable(getattr(obj, "reset", None)) and callable(getattr(obj, "step", None))
 
 
+def compensates_latency(controller: Any) -> bool:
+    """Whether the loop tells the controller the sensor latency (``compensates_latency``)."""
+    return bool(getattr(controller, "compensates_latency", False)) and callable(
+        getattr(controller, "set_latency", None)
+    )
+
+
 def wants_arm(controller: Any) -> bool:
     """Whether the loop passes the arm state to ``controller.step`` (its ``wants_arm``)."""
     return bool(getattr(controller, "wants_arm", False))
@@ -78,4 +89,11 @@ def display_name(controller: Any) -> str:
     return cls.__name__
 
 
-__all__ = ["ServoController", "display_name", "is_controller", "uses_feedforward", "wants_arm"]
+__all__ = [
+    "ServoController",
+    "compensates_latency",
+    "display_name",
+    "is_controller",
+    "uses_feedforward",
+    "wants_arm",
+]

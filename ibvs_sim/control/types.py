@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ibvs_sim.control.arm import ArmState
 from ibvs_sim.control.config import ControllerConfig
+from ibvs_sim.control.delay_compensator import DelayCompensator
 from ibvs_sim.control.target_motion_estimator import TargetMotionEstimate, TargetMotionEstimator
 from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.core.errors import ConfigError
@@ -85,6 +86,11 @@ class Controller(abc.ABC):
     #: Whether each step solves an optimization problem (QP, NLP) that can fail; only
     #: such controllers take :meth:`set_solver_fault`.
     solves_online: bool = False
+    #: Whether :meth:`step` carries a late measurement forward to the current step when
+    #: told the sensor's latency (:meth:`set_latency`; it calls :meth:`_feedforward_step`).
+    compensates_latency: bool = False
+    #: The delay compensation while on (see :meth:`set_latency`).
+    delay_compensator: DelayCompensator | None = None
     _solver_fault: Callable[[], bool] | None = None
     #: The target-motion estimator while feed-forward is on (see :meth:`enable_feedforward`).
     feedforward: TargetMotionEstimator | None = None
@@ -119,15 +125,35 @@ class Controller(abc.ABC):
         )
         self.last_feedforward = None
 
+    def set_latency(self, latency_steps: int) -> None:
+        """Tell the controller the age of the features given to :meth:`step` (periods).
+
+        A controller with :attr:`compensates_latency` then predicts the current features
+        from the late ones through the twists applied since
+        (:class:`~ibvs_sim.control.delay_compensator.DelayCompensator`), unless the
+        configuration's ``delay_compensation`` is off; with feed-forward on, the
+        target-motion estimator's own delay compensation takes precedence while it has a
+        state.
+        """
+        if self.compensates_latency and self.config.delay_compensation and latency_steps:
+            self.delay_compensator = DelayCompensator(
+                self.intrinsics, self.config.Ts, latency_steps
+            )
+        else:
+            self.delay_compensator = None
+
     def disable_feedforward(self) -> None:
         """Model the target as static again (no estimator)."""
         self.feedforward = None
         self.last_feedforward = None
 
     def _reset_feedforward(self) -> None:
-        """Forget the estimator's state (part of every :meth:`reset`)."""
+        """Forget the estimators' state: feed-forward and delay compensation (part of
+        every :meth:`reset`)."""
         if self.feedforward is not None:
             self.feedforward.reset()
+        if self.delay_compensator is not None:
+            self.delay_compensator.reset()
         self.last_feedforward = None
 
     def _feedforward_step(
@@ -139,18 +165,24 @@ class Controller(abc.ABC):
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None, bool]:
         """Features (N, 2), depths (N,), target-induced velocity (2N,) px/s and usability.
 
-        Advances the estimator (when feed-forward is on) with this step's measurement
-        and the twist applied over the last period (``u_prev``). With a valid estimate the
-        features are the estimated current ones, and a missing frame (``usable`` False)
+        Advances the estimators with this step's measurement and the twist applied over
+        the last period (``u_prev``): the delay compensation (when the latency is known,
+        :meth:`set_latency`) and the feed-forward (when on). With a valid feed-forward
+        estimate the features are its estimated current ones, and a missing frame (``usable`` False)
         is bridged by the prediction (the estimator restarts after
-        ``feedforward_max_missing`` of them); otherwise ``(p, Z, None, usable)``.
+        ``feedforward_max_missing`` of them); otherwise the delay-compensated features
+        (the measured ones without latency) with ``d = None``.
         """
+        if self.delay_compensator is not None:
+            p_now, Z_now = self.delay_compensator.step(p, Z, self._u_prev)
+        else:
+            p_now, Z_now = p, Z
         if self.feedforward is None:
-            return p, Z, None, usable
+            return p_now, Z_now, None, usable
         est = self.feedforward.step(p, Z, self._u_prev)
         self.last_feedforward = est
         if not est.valid:
-            return p, Z, None, usable
+            return p_now, Z_now, None, usable
         bridged = usable or bool(np.isfinite(ref).all())  # the reference must still be valid
         return est.features, est.depths, est.velocity.reshape(-1), bridged
 

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ibvs_sim.control.protocol import compensates_latency
 from ibvs_sim.control.types import Controller, ControlOutput
 from ibvs_sim.core.camera import PAPER_INTRINSICS, Intrinsics
 from ibvs_sim.core.errors import ConfigError
@@ -137,12 +138,16 @@ def simulate(
     *,
     noise_px: float = 0.0,
     rng: np.random.Generator | None = None,
+    latency_steps: int = 0,
 ) -> FreeFlyerRun:
     """Close the loop between a controller and a free-flying camera.
 
     The controller is reset first; the camera is moved in place. At each period the
     controller sees the features (plus Gaussian noise of ``noise_px`` standard deviation
-    when > 0, drawn from ``rng``) and the true depths; its twist is then held for Ts.
+    when > 0, drawn from ``rng``) and the true depths taken ``latency_steps`` periods
+    earlier (the first ones during the first steps, as in the simulated loop; a
+    controller with ``compensates_latency`` is told the latency); its twist is then held
+    for Ts.
     """
     Ts = controller.config.Ts
     n = round(float(duration_s) / Ts)
@@ -150,16 +155,21 @@ def simulate(
         raise ConfigError(f"duration_s={duration_s!r} must cover at least one period ({Ts} s)")
     if noise_px > 0 and rng is None:
         raise ConfigError("noise_px > 0 needs an rng (numpy.random.Generator)")
+    if isinstance(latency_steps, bool) or int(latency_steps) != latency_steps or latency_steps < 0:
+        raise ConfigError(f"latency_steps={latency_steps!r} must be an integer >= 0")
+    if compensates_latency(controller):
+        controller.set_latency(int(latency_steps))
     controller.reset()
     feats = [camera.features()]
     deps = [camera.depths()]
     twists = []
     outs = []
-    for _ in range(n):
-        f = feats[-1]
+    for k in range(n):
+        seen = max(0, k - int(latency_steps))
+        f = feats[seen]
         if noise_px > 0:
             f = f + rng.normal(0.0, noise_px, f.shape)  # type: ignore[union-attr]
-        out = controller.step(f, deps[-1], desired)
+        out = controller.step(f, deps[seen], desired)
         camera.step(out.twist, Ts)
         twists.append(out.twist)
         outs.append(out)

@@ -39,7 +39,12 @@ from numpy.typing import NDArray
 
 from ibvs_sim.control.arm import ArmState, limiting_joint, lookahead_time
 from ibvs_sim.control.config import feedforward_enabled
-from ibvs_sim.control.protocol import ServoController, uses_feedforward, wants_arm
+from ibvs_sim.control.protocol import (
+    ServoController,
+    compensates_latency,
+    uses_feedforward,
+    wants_arm,
+)
 from ibvs_sim.control.resolve import build_controller
 from ibvs_sim.control.types import ControlOutput
 from ibvs_sim.core.errors import ConfigError
@@ -50,7 +55,7 @@ from ibvs_sim.experiment.scenario import Scenario
 from ibvs_sim.experiment.setup_pose import initial_state
 from ibvs_sim.experiment.stall import StallDetector
 from ibvs_sim.experiment.target_motion import motion_function
-from ibvs_sim.experiment.trajectory import STEP_FIELDS, Trajectory
+from ibvs_sim.experiment.trajectory import LIMIT_NAMES, STEP_FIELDS, Trajectory
 from ibvs_sim.sim.ik import CameraTwistIK, site_body_jacobian
 from ibvs_sim.sim.render import RgbdRenderer
 from ibvs_sim.sim.scene import CAMERA, build_scene, set_joint_positions, set_tag_pose, tag_pose
@@ -65,6 +70,8 @@ from ibvs_sim.sim.ur3 import (
 )
 from ibvs_sim.vision import DetectorOptions, NoiseConfig, TagDetection
 
+#: The ``limiting_joint`` code of a no-progress stall's steps.
+NO_PROGRESS = LIMIT_NAMES.index("no_progress")
 #: Called after every step with (step index, number of steps).
 ProgressFn = Callable[[int, int], None]
 #: Target motion: time (s) -> ``T_world_tag`` (4, 4), or None for a fixed target.
@@ -111,6 +118,9 @@ class ServoLoop:
             self.controller.enable_feedforward(scenario.sensor.latency_steps)
         elif hasattr(self.controller, "disable_feedforward"):
             self.controller.disable_feedforward()
+        if compensates_latency(self.controller):
+            # the controller carries the late features forward to the current step
+            self.controller.set_latency(scenario.sensor.latency_steps)
         self.oracle = scenario.sensor.source == "oracle" if oracle is None else bool(oracle)
         self.seed = scenario.seed if seed is None else int(seed)
         self.rng = np.random.default_rng(self.seed)
@@ -143,7 +153,8 @@ class ServoLoop:
         self._lookahead_s = lookahead_time(c.v_max, c.w_max, c.a_lin_max, c.a_ang_max)
         self._site_id = self.model.site(CAMERA_SITE).id
         self._dof = np.array([self.model.joint(j).dofadr[0] for j in JOINT_NAMES])
-        self.stall = StallDetector(scenario.stall)
+        self.stall = StallDetector(scenario.stall, noise_px=scenario.sensor.pixel_noise_px)
+        self._moving_fraction = scenario.stall.moving_fraction
         self._takes_arm = wants_arm(self.controller)
         s = scenario.sensor
         noise = NoiseConfig(s.pixel_noise_px, s.depth_noise_k_per_m, s.drop_probability)
@@ -416,8 +427,16 @@ class ServoLoop:
             limited = self.ik.scaled or joint >= 0
             err = float(mean_pixel_error(feats[None], desired)[0])
             arm_status = "limited" if limited else "ok"
-            if self.stall.update(t, err, limited):
+            # a static goal has a best error to beat: the no-progress test applies
+            moving = (
+                bool(np.max(np.abs(out.twist) / sc.controller.twist_max) > self._moving_fraction)
+                if self.target_motion is None
+                else None
+            )
+            if self.stall.update(t, err, limited, moving):
                 arm_status = "stalled"
+                if self.stall.reason == "no_progress" and joint < 0:
+                    joint = NO_PROGRESS
             pred = out.predicted if out.predicted is not None else np.full((Np, 8), np.nan)
             row = {
                 "t": t,

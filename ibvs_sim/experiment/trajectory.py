@@ -13,7 +13,8 @@ from ibvs_sim.experiment.metrics import MetricSettings, RunMetrics, compute_metr
 
 #: Names of the values of :attr:`Trajectory.limiting_joint`: the UR3's joints (as
 #: :data:`ibvs_sim.sim.ur3.JOINT_NAMES`, spelled out so this module needs no MuJoCo), then
-#: the controllers' manipulability damper.
+#: the controllers' manipulability damper, then "no_progress": nothing held the step
+#: back, but the run made no progress while moving (a no-progress stall).
 LIMIT_NAMES: tuple[str, ...] = (
     "shoulder_pan",
     "shoulder_lift",
@@ -22,6 +23,7 @@ LIMIT_NAMES: tuple[str, ...] = (
     "wrist_2",
     "wrist_3",
     "manipulability",
+    "no_progress",
 )
 
 
@@ -49,8 +51,8 @@ class Trajectory:
             ``J(q) qdot`` in the OpenCV camera frame.
         ik_scale: Uniform scale the IK applied to the command (K,); 1 when realized.
         limiting_joint: What held the command back (K,): a joint index (its speed or
-            acceleration limit), 6 for the manipulability damper (:data:`LIMIT_NAMES`),
-            -1 when nothing did.
+            acceleration limit), 6 for the manipulability damper, 7 at the steps of a
+            no-progress stall (:data:`LIMIT_NAMES`), -1 when nothing did.
         arm_status: "ok", "limited" (scaled, or planned at a joint's limit) or "stalled"
             (see :mod:`ibvs_sim.experiment.stall`) (K,).
         manipulability: Manipulability of the camera Jacobian at ``t`` (K,).
@@ -92,7 +94,8 @@ class Trajectory:
         return bool(np.any(self.arm_status == "stalled"))
 
     def stall_limit(self) -> str | None:
-        """What held the first stalled step back (a joint name or "manipulability"), or None."""
+        """What held the first stalled step back (a joint name, "manipulability", or
+        "no_progress" when nothing did but the run stopped getting closer), or None."""
         k = np.flatnonzero(self.arm_status == "stalled")
         if not k.size:
             return None

@@ -1,0 +1,105 @@
+"""Delay compensation: carry a late measurement forward to the current control step.
+
+A sensor with a latency of ``L`` periods delivers at step ``k`` the frame taken at step
+``k - L`` (the oldest frame during the first ``L`` steps, as
+:class:`~ibvs_sim.experiment.runner.ServoLoop` queues them). Since that frame was taken,
+the camera has moved with the twists ``u(k - L) .. u(k - 1)``, which the controller
+commanded (or the arm realized in their place), so the current features are predictable:
+each point is lifted to 3D with its depth, ``P = Z K^-1 [u, v, 1]`` (OpenCV camera
+frame), moved into the camera frame one period later by the rigid motion of the twist
+held over ``Ts``, ``P' = exp(-Ts [u]^) P``, and projected again. For a static target and
+a twist the arm realizes exactly, this is the exact feature motion of the interaction
+model (no linearization, the depths move too).
+
+Without it a predictive controller plans from features that are ``L`` periods old as if
+they were current. With a control horizon ``Nc >= 2`` the controller can plan to stop
+short within the horizon, and the unmodelled delay closes a limit cycle around the goal
+(the velocity-change bounds keep it bounded): the error wanders at a pixel or two, for
+ever. Delay compensation removes that loop delay from the model.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ibvs_sim.core.camera import Intrinsics
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.frames import inv_T, se3_exp
+
+
+class DelayCompensator:
+    """Predicts the current features from a frame ``latency_steps`` periods old.
+
+    Call :meth:`step` once per control step with the delivered frame and the twist applied
+    over the last period; it keeps the twists the latency spans.
+
+    Args:
+        intrinsics: Camera intrinsics (the ones the controller believes).
+        Ts: Control period (s).
+        latency_steps: Age of the delivered frame, in periods (>= 0; 0 compensates nothing).
+    """
+
+    def __init__(self, intrinsics: Intrinsics, Ts: float, latency_steps: int) -> None:
+        if isinstance(latency_steps, bool) or int(latency_steps) != latency_steps:
+            raise ConfigError(f"latency_steps={latency_steps!r} must be an integer >= 0")
+        if latency_steps < 0:
+            raise ConfigError(f"latency_steps={latency_steps!r} must be an integer >= 0")
+        if not (np.isfinite(Ts) and Ts > 0):
+            raise ConfigError(f"Ts={Ts!r} must be a positive number of seconds")
+        self.intrinsics = intrinsics
+        self.Ts = float(Ts)
+        self.latency_steps = int(latency_steps)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the twist history (a new run)."""
+        self._k = 0
+        # (step index j, camera motion over [j, j + 1]: T_cam(j+1)_cam(j)) of the last L periods
+        self._motions: deque[tuple[int, NDArray[np.float64]]] = deque(maxlen=self.latency_steps)
+
+    def step(
+        self, features: ArrayLike, depths: ArrayLike, twist_applied: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The delivered frame carried forward to now.
+
+        Args:
+            features: Delivered features (N, 2), px (NaN when the frame is missing).
+            depths: Their depths (N,), m.
+            twist_applied: Camera twist (6,) applied over the last period, OpenCV camera
+                frame (m/s, rad/s); ignored at the first step.
+
+        Returns:
+            ``(features, depths)`` predicted for the current step, (N, 2) px and (N,) m; the
+            input itself when there is nothing to compensate, NaN features stay NaN. A
+            point the prediction puts behind the camera keeps the delivered values.
+        """
+        k = self._k
+        self._k += 1
+        p = np.asarray(features, dtype=float)
+        Z = np.asarray(depths, dtype=float)
+        if self.latency_steps == 0:
+            return p, Z
+        if k > 0:
+            u = np.asarray(twist_applied, dtype=float).reshape(6)
+            # the camera frame at j + 1 is the one at j moved by exp(Ts u^)
+            self._motions.append((k - 1, inv_T(se3_exp(u * self.Ts))))
+        frame = max(0, k - self.latency_steps)
+        steps = [T for j, T in self._motions if j >= frame]
+        if not steps:
+            return p, Z
+        T = steps[0]
+        for T_next in steps[1:]:
+            T = T_next @ T
+        P = self.intrinsics.unproject(p, Z)  # (N, 3) in the frame's camera
+        P_now = P @ T[:3, :3].T + T[:3, 3]
+        Z_now = P_now[:, 2]
+        ahead = Z_now > 1e-6
+        p_now = p.copy()
+        p_now[ahead] = self.intrinsics.project(P_now[ahead])
+        return p_now, np.where(ahead, Z_now, Z)
+
+
+__all__ = ["DelayCompensator"]
