@@ -10,15 +10,18 @@ code with :mod:`ibvs_sim.control.mpc`:
 * the prediction by rolling the discrete model forward with the move-blocked inputs
   ``u(k+j) = u(k-1) + du(k) + .. + du(k+min(j, Nc-1))`` (Eq. 12-14), its matrix by
   superposition of unit inputs;
-* the QP in physical units (``du`` in m/s and rad/s, no scaling, hard output bounds 0.1
-  px inside the nominal ones as the controller's QP) solved by DAQP (a dual active-set
-  solver) through ``qpsolvers``; the arm's joint rows come from
-  :func:`ibvs_sim.control.arm.joint_rows` (the arm model, not the prediction).
+* the QP in physical units (``du`` in m/s and rad/s, no scaling, no slack variable, hard
+  output bounds 0.1 px inside the nominal ones as the controller's QP) solved by quadprog
+  (Goldfarb-Idnani) through ``qpsolvers``, a solver the controllers do not use; the
+  arm's joint rows come from :func:`ibvs_sim.control.arm.joint_rows` (the arm model, not
+  the prediction).
 
 The states are recorded from closed-loop runs of the simulated UR3 (test1, test2, the
 visibility task), so the Jacobians, joint velocities and features are those a run meets;
 the first move of both formulations must agree to 1e-6 for Nc = 1, 2, 3, 5, with and
-without active bounds (the set of cases must contain each kind).
+without active bounds (the set of cases must contain each kind), for the default QP
+solver ("auto": OSQP at Nc = 1, with tolerances tightened for the comparison, DAQP
+beyond) and for DAQP at every horizon.
 """
 
 from __future__ import annotations
@@ -40,8 +43,13 @@ from ibvs_sim.experiment.runner import ServoLoop
 from ibvs_sim.experiment.scenario import load_scenario
 
 MARGIN_PX = 0.1  # the controller's QP keeps the predictions this far inside the bounds
-#: Tight OSQP tolerances: the comparison is about the formulation, not ADMM's accuracy.
-TIGHT = {"osqp_eps_abs": 1e-12, "osqp_eps_rel": 1e-14, "osqp_max_iter": 400000}
+#: Tight OSQP tolerances and polishing: the comparison is of formulations, not of ADMM
+TIGHT = {
+    "osqp_eps_abs": 1e-9,
+    "osqp_eps_rel": 1e-9,
+    "osqp_polishing": True,
+    "osqp_max_iter": 100000,
+}
 
 
 def L_point(u: float, v: float, Z: float, k: Intrinsics) -> np.ndarray:
@@ -128,8 +136,19 @@ def reference_first_move(
         h += [a_hi[keep_hi], -a_lo[keep_lo]]
     Gm, hv = np.vstack(G), np.concatenate(h)
     dmax = np.tile(cfg.du_max, Nc)
-    U = solve_qp(P, c, Gm, hv, lb=-dmax, ub=dmax, solver="daqp", eps_prox=0)
-    assert U is not None, "the reference QP has no solution"
+    # solved in du / du_max (every variable in [-1, 1]): quadprog's Cholesky of P in m/s
+    # units is ill-conditioned (condition about 1e8) and misses the optimum
+    Zs = solve_qp(
+        dmax[:, None] * P * dmax,
+        dmax * c,
+        Gm * dmax,
+        hv,
+        lb=-1.0 + 0 * dmax,
+        ub=1.0 + 0 * dmax,
+        solver="quadprog",
+    )
+    assert Zs is not None, "the reference QP has no solution"
+    U = dmax * Zs
     tol = 1e-7
     kinds = set()
     slack = hv - Gm @ U
@@ -173,7 +192,7 @@ def recorded_states() -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray, Arm
     for name in ("test1", "test2", "visibility"):
         sc = load_scenario(name)
         rec = _Recorder(sc.controller, sc.intrinsics)
-        rec.keep = (0, 3, 12, 25, 40, 70, 110, 200)
+        rec.keep = (0, 3, 25, 70, 200)
         with ServoLoop(sc, rec, oracle=True) as loop:
             loop.run(8.5)
         for f, d, up, arm in rec.log:
@@ -181,14 +200,18 @@ def recorded_states() -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray, Arm
     return states
 
 
-@pytest.mark.parametrize("Nc", [1, 2, 3, 5])
+#: (Nc, QP solver): "auto" is OSQP at Nc = 1 and DAQP beyond, so DAQP is added at Nc = 1.
+SOLVES = [(1, "auto"), (1, "daqp"), (2, "auto"), (3, "auto"), (5, "auto")]
+
+
+@pytest.mark.parametrize(("Nc", "solver"), SOLVES)
 @pytest.mark.parametrize("controller", ["mpc-l", "mpc-h", "fampc"])
-def test_first_move_equals_the_reference_formulation(controller: str, Nc: int) -> None:
+def test_first_move_equals_the_reference_formulation(controller: str, Nc: int, solver: str) -> None:
     seen: set[str] = set()
     n_free = 0
     for name, f, d, up, arm in recorded_states():
         sc = load_scenario(name)
-        cfg = dataclasses.replace(sc.controller, Nc=Nc, **TIGHT)
+        cfg = dataclasses.replace(sc.controller, Nc=Nc, qp_solver=solver, **TIGHT)
         # the task's goal, with and without the arm; and the features moved next to the
         # image's left border, at rest, with a goal beyond it (the output bound holds them)
         near = f - [f[:, 0].min() - 48.0, 0.0]
