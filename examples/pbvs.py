@@ -2,7 +2,8 @@
 
 This module is not part of the package: it shows the controller protocol
 (:mod:`ibvs_sim.control.protocol`) on a baseline a visual-servoing study compares
-against. Run it through any command with the examples folder on ``PYTHONPATH``::
+against, with the package's public API only (no base class). Run it through any command
+with the examples folder on ``PYTHONPATH``::
 
     PYTHONPATH=examples ibvs-sim run test1 --controller pbvs:PBVS
     PYTHONPATH=examples ibvs-sim compare test1 --controller pbvs:PBVS
@@ -26,9 +27,10 @@ with ``theta u`` the rotation vector of ``c*R_c`` the twist (OpenCV camera frame
 
 which moves the camera's origin along the straight line to its goal (in the goal's
 frame ``d/dt c*t_c = -lambda c*t_c``). The gain is ``config.ibvs_gain`` and the twist is
-saturated as the classic IBVS law's is (:mod:`ibvs_sim.control.ibvs`): scaled uniformly
-into the speed bounds (direction kept), then its change scaled into the velocity-change
-bounds when ``config.ibvs_limit_accel``. A lost measurement decelerates the last command.
+saturated as the classic IBVS law's is (:func:`ibvs_sim.control.limits.limit_twist`):
+scaled uniformly into the speed bounds (direction kept), then its change scaled into the
+velocity-change bounds when ``config.ibvs_limit_accel``. A lost measurement decelerates
+the last command toward a stop within the velocity-change bounds (status "fallback").
 PBVS knows no output bounds: the tag may leave the image on large rotations.
 """
 
@@ -42,7 +44,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
-from ibvs_sim.control import Controller, ControllerConfig, ControlOutput
+from ibvs_sim.control import ControllerConfig, ControlOutput
+from ibvs_sim.control.limits import limit_twist, scale_into
 from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.core.errors import ConfigError
 
@@ -50,15 +53,6 @@ from ibvs_sim.core.errors import ConfigError
 _UNIT = np.array([[0.5, -0.5, 0.0], [0.5, 0.5, 0.0], [-0.5, 0.5, 0.0], [-0.5, -0.5, 0.0]])
 #: IPPE_SQUARE wants the corners as (-,+), (+,+), (+,-), (-,-): p3, p2, p1, p4.
 _IPPE_ORDER = [2, 1, 0, 3]
-
-
-def _scale_into(v: NDArray[np.float64], bound: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``v`` scaled down uniformly so that ``|v_j| <= bound_j`` for every component."""
-    a = np.abs(v)
-    over = a > bound
-    if not over.any():
-        return v
-    return v * float(np.min(bound[over] / a[over]))
 
 
 def square_poses(
@@ -80,7 +74,7 @@ def square_poses(
     return out
 
 
-class PBVS(Controller):
+class PBVS:
     """Position-based visual servoing from the tag's PnP pose (see the module docstring).
 
     Args:
@@ -96,18 +90,28 @@ class PBVS(Controller):
     def __init__(
         self, config: ControllerConfig, intrinsics: Intrinsics, *, tag_side_m: float | None = None
     ) -> None:
-        super().__init__(config, intrinsics, n_points=4)
         if tag_side_m is not None and not (math.isfinite(tag_side_m) and tag_side_m > 0):
             raise ConfigError(f"tag_side_m={tag_side_m!r} must be a positive length (m)")
+        self.config = config
+        self.intrinsics = intrinsics
         self.tag_side_m = tag_side_m
         self._K = np.asarray(intrinsics.K, dtype=np.float64)
         self.reset()
 
-    def reset(self, u_prev: ArrayLike | None = None) -> None:
-        """Start from ``u_prev`` (zero by default)."""
-        self._u_prev = self._initial_command(u_prev)
+    def reset(self) -> None:
+        """Forget the last command (zero) and the last pose error."""
+        #: The last command (6,), m/s and rad/s: the next step's previous command.
+        self.u_prev = np.zeros(6)
         #: The last pose error ``(c*t_c (m), theta u (rad))`` (6,), for inspection.
         self.last_error = np.full(6, np.nan)
+
+    def set_applied(self, twist: ArrayLike) -> None:
+        """The twist (6,) the arm realized in place of the last command (it could not
+        follow): the previous command of the next step, clipped into the speed bounds."""
+        u = np.asarray(twist, dtype=float).reshape(-1)
+        if u.shape != (6,) or not np.isfinite(u).all():
+            raise ConfigError(f"twist must be 6 finite numbers, got {u.tolist()}")
+        self.u_prev = np.clip(u, -self.config.twist_max, self.config.twist_max)
 
     def _current_pose(
         self, p: NDArray[np.float64], Z: NDArray[np.float64]
@@ -126,6 +130,16 @@ class PBVS(Controller):
             raise ValueError("no pose")
         return R, mp - side * R @ mq, side
 
+    def _stop(self, t0: float, reason: str) -> ControlOutput:
+        """Decelerate the last command toward zero (a lost measurement, no pose)."""
+        self.u_prev = limit_twist(np.zeros(6), self.u_prev, self.config)
+        return ControlOutput(
+            twist=self.u_prev.copy(),
+            status="fallback",
+            solver_status=reason,
+            solve_time_s=time.perf_counter() - t0,
+        )
+
     def step(
         self,
         features: ArrayLike,
@@ -136,19 +150,16 @@ class PBVS(Controller):
         """One PBVS step (see the module docstring); ``arm`` is ignored."""
         t0 = time.perf_counter()
         c = self.config
-        p, Z, ref, usable = self._parse(features, depths, desired, 1)
-        nan_pred = (c.Np, 8)
-        if not usable:
-            return self._fallback_output(
-                t0, "invalid measurement", None, nan_pred, math.nan, math.nan, math.nan
-            )
+        p = np.asarray(features, dtype=float).reshape(4, 2)
+        Z = np.asarray(depths, dtype=float).reshape(4)
+        goal_px = np.asarray(desired, dtype=float).reshape(4, 2)
+        if not (np.isfinite(p).all() and np.isfinite(Z).all() and (Z > 0).all()):
+            return self._stop(t0, "invalid measurement")
         try:
             R, t, side = self._current_pose(p, Z)
-            goal = square_poses(ref[0].reshape(4, 2), self._K)
+            goal = square_poses(goal_px, self._K)
         except (cv2.error, ValueError):
-            return self._fallback_output(
-                t0, "no pose", None, nan_pred, math.nan, math.nan, math.nan
-            )
+            return self._stop(t0, "no pose")
         R_d, t_d_unit, _ = min(goal, key=lambda g: g[2])
         t_d = side * t_d_unit
         R_e = R_d @ R.T  # c*R_c
@@ -156,13 +167,16 @@ class PBVS(Controller):
         theta_u = Rotation.from_matrix(R_e).as_rotvec()
         self.last_error = np.concatenate([t_e, theta_u])
         lam = c.ibvs_gain
-        v = _scale_into(np.concatenate([-lam * (R_e.T @ t_e), -lam * theta_u]), self._twist_max)
+        v = scale_into(np.concatenate([-lam * (R_e.T @ t_e), -lam * theta_u]), c.twist_max)
         if c.ibvs_limit_accel:
-            v = self._u_prev + _scale_into(v - self._u_prev, self._du_max)
-            u, clip = self._clip_command(v)
+            self.u_prev = limit_twist(v, self.u_prev, c)
         else:
-            u, clip = np.clip(v, -self._twist_max, self._twist_max), 0.0
-        return self._commit(u, "ok", t0, None, solver_status="closed form", clip=clip)
+            self.u_prev = np.clip(v, -c.twist_max, c.twist_max)
+        return ControlOutput(
+            twist=self.u_prev.copy(),
+            solver_status="closed form",
+            solve_time_s=time.perf_counter() - t0,
+        )
 
 
 __all__ = ["PBVS", "square_poses"]

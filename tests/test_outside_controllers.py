@@ -310,7 +310,11 @@ def test_the_arm_goes_only_to_controllers_that_want_it(on_path: Path) -> None:
 def test_a_step_that_returns_no_control_output_is_an_error(on_path: Path) -> None:
     with (
         ServoLoop(load_scenario("test1"), "badctl:Garbage", oracle=True) as loop,
-        pytest.raises(ConfigError, match=r"'garbage': step\(\) returned .* not a ControlOutput"),
+        pytest.raises(
+            ConfigError,
+            match=r"'garbage' \(badctl:Garbage\): step\(\) returned list of 6 items, expected a "
+            r"ControlOutput$",
+        ),
     ):
         loop.run(0.08)
 

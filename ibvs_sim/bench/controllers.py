@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 
 from ibvs_sim.control import ControllerConfig, NonlinearMPC, ServoController
 from ibvs_sim.control.arm import ArmState
+from ibvs_sim.control.guard import call_failed, check_output, checked_reset, is_outside
 from ibvs_sim.control.protocol import wants_arm
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.experiment.paper import SOLVE_TIME_MS
@@ -258,18 +259,24 @@ def solve_sequence(
         alphas = np.empty(n)
         for i, j in enumerate(index):
             if j == 0:
-                ctrl.reset()
+                checked_reset(ctrl, name)
             # the same previous command for every controller (reset() would also clear
             # the warm start and the fuzzy memory, which must follow the sequence)
             ctrl.set_applied(states.u_prev[j])  # type: ignore[attr-defined]
             args = (states.features[j], states.depths[j], states.desired)
-            if give_arm:
-                t0 = time.perf_counter()
-                out = ctrl.step(*args, arm=states.arms[j])
-            else:
-                t0 = time.perf_counter()
-                out = ctrl.step(*args)
-            times[i] = time.perf_counter() - t0
+            try:  # only the call itself is timed; its result is checked after
+                if give_arm:
+                    t0 = time.perf_counter()
+                    out = ctrl.step(*args, arm=states.arms[j])
+                else:
+                    t0 = time.perf_counter()
+                    out = ctrl.step(*args)
+                times[i] = time.perf_counter() - t0
+            except Exception as exc:
+                if not is_outside(ctrl):
+                    raise
+                raise call_failed(ctrl, name, "step()", exc) from exc
+            out = check_output(out, ctrl, name)
             twists[i] = out.twist
             alphas[i] = out.alpha
             statuses.append(out.status)

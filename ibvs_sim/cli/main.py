@@ -1,7 +1,10 @@
 """The ``ibvs-sim`` command line.
 
 Every failure a user can cause (a bad flag, an unknown name, an invalid scenario, no GL
-backend) ends with one line on stderr, ``ibvs-sim: error: ...``, and exit status 2.
+backend, an exception in an outside controller) ends with one line on stderr,
+``ibvs-sim: error: ...``, and exit status 2. ``--traceback`` (before or after the
+subcommand) or the environment variable ``IBVS_SIM_TRACEBACK=1`` prints the Python
+traceback above that line: for an outside controller's exception, the controller's own.
 Ctrl-C ends a command with status 130, SIGTERM (``timeout``, batch schedulers) with 143;
 both close open recordings with their status "interrupted".
 """
@@ -12,6 +15,7 @@ import argparse
 import importlib
 import os
 import sys
+import traceback
 from collections.abc import Callable, Sequence
 
 from ibvs_sim import __version__
@@ -19,6 +23,12 @@ from ibvs_sim.core.errors import IbvsSimError
 from ibvs_sim.utils.signals import EXIT_SIGTERM, Terminated, sigterm_as_interrupt
 
 EXIT_USAGE = 2
+#: Environment variable that turns ``--traceback`` on ("1", "true", "yes").
+TRACEBACK_ENV = "IBVS_SIM_TRACEBACK"
+_TRACEBACK_HELP = (
+    "on an error, also print the Python traceback (an outside controller's own); "
+    f"or set {TRACEBACK_ENV}=1"
+)
 
 #: The subcommand modules, in the order ``--help`` lists them: each has
 #: ``register(subparsers)``, which adds its parser and sets ``func`` (taking the parsed
@@ -52,12 +62,29 @@ def build_parser() -> argparse.ArgumentParser:
         description="Image-based visual servoing of a simulated UR3 with fuzzy adaptive MPC.",
     )
     parser.add_argument("--version", action="version", version=f"ibvs-sim {__version__}")
+    parser.add_argument("--traceback", action="store_true", help=_TRACEBACK_HELP)
     sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
 
     for name in COMMANDS:
         importlib.import_module(name).register(sub)
+    for p in sub.choices.values():  # also after the subcommand; unset, it keeps the global
+        p.add_argument(
+            "--traceback", action="store_true", default=argparse.SUPPRESS, help=_TRACEBACK_HELP
+        )
 
     return parser
+
+
+def _wants_traceback(args: argparse.Namespace | None) -> bool:
+    """Whether ``--traceback`` was given or :data:`TRACEBACK_ENV` is set to a true value."""
+    env = os.environ.get(TRACEBACK_ENV, "").strip().lower()
+    return bool(getattr(args, "traceback", False)) or env in ("1", "true", "yes", "on")
+
+
+def _print_traceback(exc: BaseException) -> None:
+    """The traceback behind an error: its cause's (e.g. a controller's own) when it has one."""
+    cause = exc.__cause__ if exc.__cause__ is not None else exc
+    traceback.print_exception(cause, file=sys.stderr)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -67,16 +94,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         importlib.import_module("ibvs_sim.sim").backend.check_backend()
         parser = build_parser()
     except IbvsSimError as exc:
+        if _wants_traceback(None):
+            _print_traceback(exc)
         sys.stderr.write(f"ibvs-sim: error: {exc}\n")
         return EXIT_USAGE
     args = parser.parse_args(argv)
-    if args.command is None:
-        args = parser.parse_args(["run"])
+    if args.command is None:  # the default job, with the global flags given
+        args = parser.parse_args([*(sys.argv[1:] if argv is None else argv), "run"])
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         with sigterm_as_interrupt():
             return func(args)
     except IbvsSimError as exc:
+        if _wants_traceback(args):
+            _print_traceback(exc)
         sys.stderr.write(f"ibvs-sim: error: {exc}\n")
         return EXIT_USAGE
     except Terminated:

@@ -30,9 +30,10 @@ from importlib import metadata
 from typing import Any
 
 from ibvs_sim.control.config import ControllerConfig
+from ibvs_sim.control.guard import TRACEBACK_HINT, exception_text
 from ibvs_sim.control.protocol import ServoController, display_name, is_controller
 from ibvs_sim.core.camera import Intrinsics
-from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.errors import ConfigError, ControllerError
 
 #: Entry-point group in which installed packages register controller names.
 ENTRY_POINT_GROUP = "ibvs_sim.controllers"
@@ -93,8 +94,9 @@ class ControllerFactory:
         try:
             ctrl = self.factory(config, intrinsics)
         except Exception as exc:  # a user's constructor: any failure is one line
-            raise ConfigError(
-                f"controller {self.spec!r}: its constructor failed: {type(exc).__name__}: {exc}"
+            raise ControllerError(
+                f"controller {self.spec!r}: its constructor failed: {exception_text(exc)} "
+                f"({TRACEBACK_HINT})"
             ) from exc
         if not is_controller(ctrl):
             raise ConfigError(
@@ -177,8 +179,9 @@ def _from_module(spec: str) -> ControllerFactory:
             "PYTHONPATH or in the current folder?)"
         ) from exc
     except Exception as exc:
-        raise ConfigError(
-            f"controller {spec!r}: importing {mod_name!r} failed: {type(exc).__name__}: {exc}"
+        raise ControllerError(
+            f"controller {spec!r}: importing {mod_name!r} failed: {exception_text(exc)} "
+            f"({TRACEBACK_HINT})"
         ) from exc
     obj: Any = module
     for part in attr.split("."):

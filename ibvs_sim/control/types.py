@@ -34,9 +34,10 @@ class ControlOutput:
 
     Attributes:
         twist: Commanded camera twist (6,), OpenCV camera frame, m/s and rad/s.
-        status: "ok" (solved, output bounds held), "soft" (solved with a positive
-            output-bound slack) or "fallback" (no usable solution: the previous command
-            was decelerated toward zero within the velocity-change bounds).
+        status: One of :data:`STATUSES`: "ok" (the default: solved, output bounds held),
+            "soft" (solved with a positive output-bound slack) or "fallback" (no usable
+            solution: the previous command was decelerated toward zero within the
+            velocity-change bounds). Any other value raises :class:`ConfigError`.
         alpha: Input weight used this step (nan for controllers without one).
         S: Predicted error level of Eq. 22 (px), nan where not computed.
         M: Its rate ``|S(k) - S(k-1)| / Ts`` (px/s), nan where not computed.
@@ -52,7 +53,7 @@ class ControlOutput:
     """
 
     twist: NDArray[np.float64]
-    status: str
+    status: str = "ok"
     alpha: float = math.nan
     S: float = math.nan
     M: float = math.nan
@@ -62,6 +63,12 @@ class ControlOutput:
     solver_status: str = ""
     iterations: int = 0
     clip: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.status, str) and self.status in STATUSES):
+            raise ConfigError(
+                f"ControlOutput status {self.status!r} is not one of {', '.join(STATUSES)}"
+            )
 
 
 class Controller(abc.ABC):

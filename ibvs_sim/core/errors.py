@@ -15,5 +15,11 @@ class ScenarioError(ConfigError):
     """A scenario file is missing, unreadable or invalid."""
 
 
+class ControllerError(ConfigError):
+    """A controller from outside the package failed: its constructor, ``reset`` or
+    ``step`` raised, or ``step`` returned something that is not a usable command. The
+    message names the controller; the original exception is the ``__cause__``."""
+
+
 class RenderBackendError(IbvsSimError, RuntimeError):
     """No usable OpenGL backend for offscreen rendering."""

@@ -39,9 +39,9 @@ from numpy.typing import NDArray
 
 from ibvs_sim.control.arm import ArmState, limiting_joint, lookahead_time
 from ibvs_sim.control.config import feedforward_enabled
+from ibvs_sim.control.guard import checked_reset, checked_step
 from ibvs_sim.control.protocol import ServoController, uses_feedforward, wants_arm
 from ibvs_sim.control.resolve import build_controller
-from ibvs_sim.control.types import ControlOutput
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.frames import T_world_cv_from_mjcam, body_twist_between
 from ibvs_sim.experiment.feature_sources import Frame, OracleFeatureSource, RenderedFeatureSource
@@ -188,7 +188,7 @@ class ServoLoop:
         set_joint_positions(self.model, self.data, self.q0 if q0 is None else q0)
         if self.target_motion is not None:
             set_tag_pose(self.model, self.data, self.target_motion(0.0))
-        self.controller.reset()
+        checked_reset(self.controller, self.controller_name)
         self.ik.reset()
         self.stall.reset()
         self._drop_inflight()
@@ -393,15 +393,14 @@ class ServoLoop:
             else:
                 feats, deps = np.full((4, 2), np.nan), np.full(4, np.nan)
             arm = self.last_arm = self.arm_state()
-            if self._takes_arm:
-                out = self.controller.step(feats, deps, desired, arm=arm)
-            else:
-                out = self.controller.step(feats, deps, desired)
-            if not (isinstance(out, ControlOutput) and _finite_twist(out.twist)):
-                raise ConfigError(
-                    f"controller {self.controller_name!r}: step() returned {out!r:.80}, not a "
-                    "ControlOutput with a finite twist of 6 numbers"
-                )
+            out = checked_step(
+                self.controller,
+                self.controller_name,
+                feats,
+                deps,
+                desired,
+                arm if self._takes_arm else None,
+            )
             self.last_output = out
             q = self.servo.q.copy()
             T0 = self.camera_pose()
@@ -478,15 +477,6 @@ class ServoLoop:
 
 
 _FIELDS = STEP_FIELDS
-
-
-def _finite_twist(twist: object) -> bool:
-    """Whether ``twist`` is 6 finite numbers."""
-    try:
-        u = np.asarray(twist, dtype=float)
-    except (TypeError, ValueError):
-        return False
-    return u.shape == (6,) and bool(np.isfinite(u).all())
 
 
 def run_scenario(

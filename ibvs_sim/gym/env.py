@@ -65,6 +65,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from ibvs_sim.control.guard import checked_step
 from ibvs_sim.control.protocol import ServoController, wants_arm
 from ibvs_sim.core.errors import ConfigError, ScenarioError
 from ibvs_sim.experiment.perturb import PoseNoise, sample_initial_features
@@ -330,10 +331,8 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
         else:
             feats, deps = np.full((4, 2), np.nan), np.full(4, np.nan)
         ctrl = self.loop.controller
-        if wants_arm(ctrl):
-            out = ctrl.step(feats, deps, self._desired, arm=self.loop.arm_state())
-        else:
-            out = ctrl.step(feats, deps, self._desired)
+        arm = self.loop.arm_state() if wants_arm(ctrl) else None
+        out = checked_step(ctrl, self.loop.controller_name, feats, deps, self._desired, arm)
         twist = np.asarray(out.twist, dtype=np.float64).reshape(6)
         a = twist if self.raw_action else twist / self.twist_scale
         low = np.asarray(self.action_space.low, dtype=np.float64)
