@@ -268,10 +268,10 @@ def test_replay_plots_redraw_the_runs_figures(tmp_path: Path, capsys) -> None:
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
 
 
-def test_replay_without_a_display_says_so_and_exits_cleanly(
+def test_replay_without_a_display_prints_the_metrics_and_how_to_view(
     oracle_run, monkeypatch, capsys
 ) -> None:
-    path = oracle_run[0]
+    path, _, summary = oracle_run
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     import ibvs_sim.cli.replay as replay
@@ -281,7 +281,13 @@ def test_replay_without_a_display_says_so_and_exits_cleanly(
 
     monkeypatch.setattr(replay.subprocess, "call", no_viewer)
     assert main(["replay", str(path)]) == 0
-    assert "no display" in capsys.readouterr().err
+    out, err = capsys.readouterr()
+    assert "no display" in err and f"run 'rerun {path}' where there is a display" in err
+    assert "fampc: completed, 100 steps" in out  # the metrics, as --summary prints them
+    rt = next(line for line in out.splitlines() if line.startswith("response time RT"))
+    assert rt.split()[3] == f"{summary['rt_s']:.2f}"
+    assert main(["replay", str(path), "--summary"]) == 0
+    assert capsys.readouterr().out == out
     launched = []
     monkeypatch.setenv("DISPLAY", ":0")
     monkeypatch.setattr(replay.subprocess, "call", lambda cmd: launched.append(cmd) or 0)

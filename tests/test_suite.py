@@ -21,6 +21,7 @@ from ibvs_sim.experiment.scenario import load_scenario
 from ibvs_sim.studies.suite import (
     ACCEL_TOLERANCE,
     SPEED_TOLERANCE,
+    SUITE_LEGEND,
     builtin_suite_dir,
     error_row,
     format_suite_table,
@@ -87,9 +88,19 @@ def test_table_prints_one_line_per_run_and_the_pass_count() -> None:
     rows = [_row(task="a"), _row(task="b", violation_px=3.0), _row(task="c", stall=False)]
     text = format_suite_table(rows).splitlines()
     assert text[-1] == "2 of 3 runs pass"
-    assert len(text) == 2 + 3 + 1
+    assert len(text) == 2 + 3 + 2
     assert text[2].split()[-2] == "-" and text[4].split()[-2] == "no"
     assert text[3].split()[-1] == "no"
+
+
+def test_every_column_is_explained_in_the_legend_under_the_table() -> None:
+    text = format_suite_table([_row(task="a")]).splitlines()
+    assert text[-2] == SUITE_LEGEND
+    head = text[0]
+    for col in ("conv", "settle s", "viol px", "v/max", "w/max", "a/max", "al/max", "stall"):
+        assert f" {col} " in f" {head} ", col
+        assert f"{col}:" in SUITE_LEGEND or f"{col}," in SUITE_LEGEND, col
+    assert f"{SPEED_TOLERANCE:g}" in SUITE_LEGEND and f"{ACCEL_TOLERANCE:g}" in SUITE_LEGEND
 
 
 def test_suite_has_the_tasks_and_every_task_is_a_square_inside_the_bounds() -> None:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +27,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from ibvs_sim.core.errors import ConfigError
     from ibvs_sim.experiment.scenario import load_scenario
     from ibvs_sim.experiment.summary import compare_summary
-    from ibvs_sim.studies.episode import compare_table, run_job
+    from ibvs_sim.studies.episode import compare_table, run_job, window_warnings
 
     if args.seeds is not None:
         return _cmd_compare_seeds(args)
@@ -57,6 +58,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             )
             results[name] = compare_summary(tr)
             trajectories[name] = tr
+    for line in window_warnings(trajectories):
+        sys.stderr.write(f"ibvs-sim: {line}\n")
     if args.plots:
         from ibvs_sim.plots.compare import save_compare_plots
 

@@ -51,6 +51,22 @@ def _summaries(contents: RecordingContents) -> dict[str, dict[str, Any]]:
     return out
 
 
+def _print_summary(contents: RecordingContents) -> None:
+    """Each recorded episode's status and its table of metrics (as ``ibvs-sim run``)."""
+    from ibvs_sim.experiment.summary import run_summary
+    from ibvs_sim.studies.episode import run_table
+
+    if contents.name:
+        print(f"recording: {contents.name}")
+    for c, ep in contents.episodes.items():
+        why = f" ({ep.detail})" if ep.detail else ""
+        print(f"{c}: {ep.status}, {ep.n_steps} steps{why}")
+        if ep.trajectory is not None:
+            print(run_table(ep.trajectory, run_summary(ep.trajectory)))
+    if contents.truncated:
+        print("(the file ends mid-message: the writer was killed)")
+
+
 def _alpha_fn(ep: RecordedEpisode) -> Any:
     """The fuzzy weight table of a recorded FAMPC episode (None if it cannot be rebuilt)."""
     if ep.controller != "fampc":
@@ -84,21 +100,21 @@ def cmd_replay(args: argparse.Namespace) -> int:
             f"{args.file!r} holds no recorded step ({ended or 'no episode started'}); "
             "the run stopped before its first control step, so there is nothing to replay"
         )
-    if args.summary or args.json:
+    viewer = not (args.summary or args.json or args.plots or args.video)
+    if viewer and not _display_available():
+        # nothing to show the viewer on: the metrics, and how to open the viewer elsewhere
+        _print_summary(contents)
+        sys.stderr.write(
+            "ibvs-sim: no display (DISPLAY and WAYLAND_DISPLAY are unset), so no viewer: "
+            f"the metrics above come from the recording; run 'rerun {args.file}' where "
+            "there is a display, or use --plots DIR or --video FILE.mp4 here\n"
+        )
+        return 0
+    if args.json:
         summaries = _summaries(contents)
-        if args.json:
-            print(json.dumps(summaries if len(summaries) != 1 else next(iter(summaries.values()))))
-        else:
-            if contents.name:
-                print(f"recording: {contents.name}")
-            for c, ep in contents.episodes.items():
-                why = f" ({ep.detail})" if ep.detail else ""
-                print(f"{c}: {ep.status}, {ep.n_steps} steps{why}")
-                for k, v in summaries.get(c, {}).items():
-                    if k not in ("status", "steps"):
-                        print(f"{k:>24}: {v}")
-            if contents.truncated:
-                print("(the file ends mid-message: the writer was killed)")
+        print(json.dumps(summaries if len(summaries) != 1 else next(iter(summaries.values()))))
+    elif args.summary:
+        _print_summary(contents)
     if args.plots:
         from ibvs_sim.plots.episode import save_run_plots
 
@@ -114,13 +130,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         n = write_replay_video(contents, args.video)
         if not args.json:
             print(f"{'video':>24}: {args.video} ({n} frames)")
-    if args.summary or args.json or args.plots or args.video:
-        return 0
-    if not _display_available():
-        sys.stderr.write(
-            "ibvs-sim: no display (DISPLAY and WAYLAND_DISPLAY are unset), so no viewer; "
-            f"use --summary or --plots DIR, or run 'rerun {args.file}' on a machine with one\n"
-        )
+    if not viewer:
         return 0
     return subprocess.call(_viewer_command(Path(args.file)))
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +21,8 @@ from ibvs_sim.cli.episode_options import (
 def _cmd_run(args: argparse.Namespace) -> int:
     from ibvs_sim.control.resolve import check_controllers
     from ibvs_sim.experiment.scenario import load_scenario
-    from ibvs_sim.studies.episode import run_job
+    from ibvs_sim.experiment.summary import WINDOWS_CUT_KEY, windows_cut
+    from ibvs_sim.studies.episode import run_job, run_table, window_warnings
 
     check_video(args.video)
     scenario = load_scenario(args.scenario)
@@ -40,17 +42,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
         )
     if args.save:
         tr.save(args.save)
+    for line in window_warnings({ctrl.name: tr}):
+        sys.stderr.write(f"ibvs-sim: {line}\n")
     if args.json:
-        print(json.dumps(summary))
+        print(json.dumps({**summary, WINDOWS_CUT_KEY: list(windows_cut(tr))}))
     else:
-        for k, v in summary.items():
-            print(f"{k:>24}: {v}")
-        if plots:
-            print(f"{'plots':>24}: {plots}")
-        if args.record:
-            print(f"{'recording':>24}: {args.record}")
-        if args.video:
-            print(f"{'video':>24}: {args.video}")
+        print(run_table(tr, summary))
+        for label, path in (("plots", plots), ("recording", args.record), ("video", args.video)):
+            if path:
+                print(f"{label}: {path}")
+        if args.save:
+            print(f"trajectory: {args.save}")
     return 0
 
 

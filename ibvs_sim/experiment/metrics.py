@@ -20,10 +20,14 @@ All indices are computed on the control-rate samples of a trajectory:
 * **largest speed / acceleration**: the largest absolute component of the measured
   camera twist (linear m/s, angular rad/s; the bounds are per component) and of its
   finite-difference rate (m/s^2, rad/s^2).
+
+A run that ends before a window does (ITAE's 10 s, MSE's 5 s after RT) gives an index
+over the shorter span: :func:`cut_windows` names those indices.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -168,3 +172,26 @@ def compute_metrics(
         max_linear_accel=_absmax(acc[:, :3]),
         max_angular_accel=_absmax(acc[:, 3:]),
     )
+
+
+def cut_windows(
+    sim_time_s: float, rt_s: float, settings: MetricSettings = MetricSettings()
+) -> dict[str, float]:
+    """The indices whose window ends after the run does, with the time the window ends.
+
+    Args:
+        sim_time_s: Simulated length of the run (s): the number of steps times Ts.
+        rt_s: The run's RT (s), nan when it did not settle (MSE is then undefined, not cut).
+        settings: Windows and thresholds.
+
+    Returns:
+        ``{"itae": end_s, "mse": end_s}`` (s from the start), only the cut ones, in that
+        order; empty when the run covers every window.
+    """
+    out: dict[str, float] = {}
+    tol = 1e-9
+    if sim_time_s + tol < settings.itae_window_s:
+        out["itae"] = settings.itae_window_s
+    if math.isfinite(rt_s) and sim_time_s + tol < rt_s + settings.mse_window_s:
+        out["mse"] = rt_s + settings.mse_window_s
+    return out

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from ibvs_sim.experiment.metrics import cut_windows
 from ibvs_sim.experiment.trajectory import Trajectory
 
 #: Keys of ``ibvs-sim run --json``, in order.
@@ -26,6 +27,10 @@ RUN_KEYS = (
     "wall_time_s",
 )
 
+
+#: The key ``ibvs-sim run --json`` adds after :data:`RUN_KEYS`: the indices whose window
+#: the run cut short (see :func:`windows_cut`).
+WINDOWS_CUT_KEY = "windows_cut"
 
 #: Keys of a ``compare --json`` entry: the ``run`` keys and the settling time.
 COMPARE_KEYS = (*RUN_KEYS, "settle_s")
@@ -51,3 +56,9 @@ def run_summary(tr: Trajectory) -> dict[str, Any]:
 def compare_summary(tr: Trajectory) -> dict[str, Any]:
     """One controller's entry of ``compare --json``: the ``run`` fields plus ``settle_s``."""
     return _summary(tr, COMPARE_KEYS)
+
+
+def windows_cut(tr: Trajectory) -> dict[str, float]:
+    """The indices (``"itae"``, ``"mse"``) whose window ends after the run, with the time
+    (s) that window ends (see :func:`ibvs_sim.experiment.metrics.cut_windows`)."""
+    return cut_windows(float(tr.meta["sim_time_s"]), tr.metrics().rt_s)

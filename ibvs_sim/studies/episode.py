@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ibvs_sim.experiment.metrics import MetricSettings
 from ibvs_sim.experiment.paper import TABLE5
 from ibvs_sim.experiment.scenario import Scenario
-from ibvs_sim.experiment.summary import run_summary
+from ibvs_sim.experiment.summary import run_summary, windows_cut
 from ibvs_sim.experiment.trajectory import Trajectory
 from ibvs_sim.utils.progress import ProgressBar
 
@@ -109,3 +111,88 @@ def compare_table(scenario_name: str, results: dict[str, dict[str, Any]]) -> str
         "ITAE over 10 s (px s^2);\nMSE over 5 s after RT (px^2). Paper: real UR3 (Table 5)."
     )
     return "\n".join(lines)
+
+
+#: Rows of :func:`run_table`: summary key, label, unit, decimals.
+RUN_ROWS: tuple[tuple[str, str, str, int], ...] = (
+    ("rt_s", "response time RT", "s", 2),
+    ("settle_s", "settling time (< 1 px)", "s", 2),
+    ("itae", "ITAE (first 10 s)", "px s^2", 1),
+    ("mse", "MSE (5 s after RT)", "px^2", 2),
+    ("final_error_px", "final error", "px", 3),
+    ("visibility_violation_px", "visibility violation", "px", 1),
+    ("max_linear_speed", "largest linear speed", "m/s", 3),
+    ("max_angular_speed", "largest angular speed", "rad/s", 3),
+    ("max_linear_accel", "largest linear accel.", "m/s^2", 3),
+    ("max_angular_accel", "largest angular accel.", "rad/s^2", 3),
+)
+#: The bound each speed and acceleration row is shown beside (a trajectory meta key).
+_BOUNDS = {
+    "max_linear_speed": "v_max",
+    "max_angular_speed": "w_max",
+    "max_linear_accel": "a_lin_max",
+    "max_angular_accel": "a_ang_max",
+}
+#: The one-line legend under :func:`run_table`.
+RUN_LEGEND = (
+    "e(t) = mean corner error (px); RT: e stays within 5 % of e(0) from then on; "
+    "settling: e stays < 1 px; ITAE = integral of t e dt; MSE: mean squared coordinate "
+    "error; speeds: largest twist component; paper: real UR3 (Table 5)"
+)
+
+
+def run_table(tr: Trajectory, summary: dict[str, Any]) -> str:
+    """The text report of one episode: a header line, one row per index with its unit
+    (beside the paper's Table 5 value or the bound it must keep), a legend."""
+    m = tr.meta
+    paper = TABLE5.get(str(summary["scenario"]), {}).get(str(summary["controller"]), {})
+    values = {**summary, "settle_s": tr.metrics().settle_s}
+    src = "oracle features" if m.get("oracle") else "rendered features"
+    head = (
+        f"{summary['scenario']} / {summary['controller']}: {src}, "
+        f"{_fmt(summary['sim_time_s'], 2)} s simulated in {_fmt(summary['wall_time_s'], 1)} s; "
+        f"converged (final < 1 px): {_fmt(summary['converged'])}"
+    )
+    rows = [head, f"{'':<26} {'value':>9}  {'unit':<8} {'paper / bound':>13}"]
+    for key, label, unit, nd in RUN_ROWS:
+        v = values.get(key)
+        if isinstance(v, float) and v != v:  # nan: never reached
+            v = None
+        ref = "-"
+        if key in paper:
+            ref = _fmt(paper[key], 3)
+        elif key in _BOUNDS and _BOUNDS[key] in m:
+            ref = f"<= {_fmt(float(m[_BOUNDS[key]]), 2)}"
+        rows.append(f"{label:<26} {_fmt(v, nd):>9}  {unit:<8} {ref:>13}")
+    stall = "no" if not summary["stalled"] else f"yes ({summary['stall_limit'] or 'arm limits'})"
+    rows.append(f"{'stalled':<26} {stall:>9}")
+    rows.append(RUN_LEGEND)
+    return "\n".join(rows)
+
+
+def window_warnings(trajectories: dict[str, Trajectory]) -> list[str]:
+    """One line per index whose window some run ends before: the window, the run's
+    length, the controllers concerned (when several ran) and a duration that covers it."""
+    settings = MetricSettings()
+    cut: dict[str, tuple[list[str], float]] = {}
+    for name, tr in trajectories.items():
+        for key, end in windows_cut(tr).items():
+            names, need = cut.get(key, ([], 0.0))
+            cut[key] = ([*names, name], max(need, end))
+    lines = []
+    for key, (names, need) in cut.items():
+        first = trajectories[names[0]]
+        if key == "itae":
+            what = f"ITAE's window is the first {settings.itae_window_s:g} s"
+        else:
+            rt = first.metrics().rt_s
+            what = f"MSE's window is the {settings.mse_window_s:g} s after RT, to {need:.2f} s"
+            if len(names) == 1:
+                what = f"MSE's window is the {settings.mse_window_s:g} s after RT = {rt:.2f} s"
+        who = "" if len(trajectories) == 1 else f" ({', '.join(names)})"
+        lines.append(
+            f"warning: the run lasts {float(first.meta['sim_time_s']):g} s but {what}{who}, "
+            f"so {key.upper()} covers only part of it (--duration {math.ceil(need):d} or "
+            "more covers it)"
+        )
+    return lines

@@ -372,6 +372,17 @@ def _yn(v: bool | None) -> str:
     return "-" if v is None else ("yes" if v else "no")
 
 
+#: The column legend printed under :func:`format_suite_table`.
+SUITE_LEGEND = (
+    "conv: final error < 1 px; settle s: from then on < 1 px; viol px: largest excursion "
+    "beyond the output bounds; v/max, w/max: largest linear, angular speed over its bound; "
+    f"a/max, al/max: the same for the linear, angular acceleration; pass: conv, no "
+    f"violation, speeds <= {SPEED_TOLERANCE:g} and accelerations <= {ACCEL_TOLERANCE:g} "
+    "times their bounds (a moving target: tracking instead of conv); stall: the error "
+    "stopped shrinking while the arm's limits held the command back"
+)
+
+
 def format_suite_table(rows: Sequence[dict[str, Any]]) -> str:
     """One line per row, then ``N of M runs pass``."""
     head = (
@@ -394,5 +405,6 @@ def format_suite_table(rows: Sequence[dict[str, Any]]) -> str:
             f"{_yn(r['passed']):>4}"
         )
     n = sum(1 for r in rows if r["passed"])
+    lines.append(SUITE_LEGEND)
     lines.append(f"{n} of {len(rows)} runs pass")
     return "\n".join(lines)
