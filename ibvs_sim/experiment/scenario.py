@@ -311,14 +311,58 @@ def _parse(raw: dict[str, Any], where: str, default_name: str) -> Scenario:
     )
 
 
+#: Folder of the generality suite's tasks, under the scenarios folder; also the prefix
+#: of their qualified names (``suite/rot_p045``).
+SUITE_FOLDER = "suite"
+
+
 def builtin_scenarios() -> dict[str, Path]:
-    """Names and paths of the scenarios shipped with the package."""
+    """Names and paths of the scenarios shipped with the package (not the suite's tasks)."""
     return builtin_tomls(scenarios_dir())
 
 
+def suite_scenarios() -> dict[str, Path]:
+    """Names (file stems) and paths of the generality suite's tasks."""
+    return builtin_tomls(scenarios_dir() / SUITE_FOLDER)
+
+
+def named_scenarios() -> dict[str, Path]:
+    """Every scenario that runs by name: the built-in ones, then the suite's tasks.
+
+    A suite task is named ``suite/NAME``, and plain ``NAME`` too unless a built-in
+    scenario has that name (the suite's ``test1``, ``test2`` and ``visibility`` are its
+    own versions of them: ``test1`` is the built-in one, ``suite/test1`` the suite's).
+    """
+    out = dict(builtin_scenarios())
+    for name, path in suite_scenarios().items():
+        out.setdefault(name, path)
+    for name, path in suite_scenarios().items():
+        out[f"{SUITE_FOLDER}/{name}"] = path
+    return out
+
+
+def scenario_listing() -> list[tuple[str, Path, str]]:
+    """``(name, path, group)`` of every scenario, each once under its shortest name: the
+    built-in ones (group "scenario"), then the suite's tasks (group "suite"; ``suite/NAME``
+    where a built-in scenario has the plain name)."""
+    top = builtin_scenarios()
+    out = [(name, path, "scenario") for name, path in top.items()]
+    for name, path in suite_scenarios().items():
+        out.append((f"{SUITE_FOLDER}/{name}" if name in top else name, path, "suite"))
+    return out
+
+
 def resolve_scenario_path(name_or_path: str | Path) -> Path:
-    """Path of a scenario given by built-in name (``"test1"``) or by a file path."""
-    return resolve_toml(name_or_path, builtin_scenarios(), "scenario", ScenarioError)
+    """Path of a scenario given by name (``"test1"``, ``"rot_p045"``, ``"suite/test1"``;
+    see :func:`named_scenarios`) or by a file path."""
+    return resolve_toml(
+        name_or_path,
+        named_scenarios(),
+        "scenario",
+        ScenarioError,
+        list_hint="; 'ibvs-sim scenarios' lists them",
+        shown=[name for name, _, _ in scenario_listing()],
+    )
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:

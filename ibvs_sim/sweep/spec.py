@@ -43,7 +43,7 @@ from typing import Any
 
 from ibvs_sim.core.errors import ConfigError, ScenarioError
 from ibvs_sim.experiment.perturb import PoseNoise
-from ibvs_sim.experiment.scenario import FEATURE_SOURCES, Scenario, builtin_scenarios, load_scenario
+from ibvs_sim.experiment.scenario import FEATURE_SOURCES, Scenario, load_scenario, named_scenarios
 from ibvs_sim.sweep.grid import GridAxis, grid_cells, grid_variant, parse_grid
 from ibvs_sim.utils.resources import scenarios_dir
 from ibvs_sim.utils.toml_files import builtin_tomls, parse_toml, read_text, resolve_toml
@@ -147,7 +147,7 @@ def _scenario(ctx: _Ctx, key: str, ref: str, base_dir: Path | None) -> Scenario:
     path_like = ref.endswith(".toml") or "/" in ref
     # a path is relative to the spec's folder; a bare unknown name lists the built-ins
     if (
-        ref not in builtin_scenarios()
+        ref not in named_scenarios()
         and base_dir is not None
         and not Path(ref).is_absolute()
         and (path_like or (base_dir / ref).exists())

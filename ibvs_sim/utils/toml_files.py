@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import difflib
 import tomllib
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from ibvs_sim.core.errors import ConfigError
+
+#: Built-in names an "unknown name" message lists before it cuts the list short.
+MAX_LISTED = 8
 
 
 def builtin_tomls(folder: Path) -> dict[str, Path]:
@@ -15,7 +20,12 @@ def builtin_tomls(folder: Path) -> dict[str, Path]:
 
 
 def resolve_toml(
-    name_or_path: str | Path, builtin: dict[str, Path], what: str, error: type[ConfigError]
+    name_or_path: str | Path,
+    builtin: dict[str, Path],
+    what: str,
+    error: type[ConfigError],
+    list_hint: str = "",
+    shown: Sequence[str] | None = None,
 ) -> Path:
     """Path of a file given by built-in name or by path.
 
@@ -25,6 +35,10 @@ def resolve_toml(
         builtin: Built-in names and their paths.
         what: What the file is, for messages ("scenario", "sweep spec").
         error: Exception class to raise.
+        list_hint: Where the full list is, said when the message lists only the first
+            :data:`MAX_LISTED` names (e.g. "; 'ibvs-sim scenarios' lists them").
+        shown: The names an "unknown name" message lists (default: every key of
+            ``builtin``; e.g. without aliases).
     """
     s = str(name_or_path)
     if s in builtin:
@@ -36,9 +50,13 @@ def resolve_toml(
         if not p.is_file():
             raise error(f"{p}: {what} file not found")
         return p
-    raise error(
-        f"unknown {what} {s!r}; built-in: {', '.join(builtin) or 'none'} (or give a .toml path)"
-    )
+    names = list(builtin) if shown is None else list(shown)
+    close = difflib.get_close_matches(s, names, n=3, cutoff=0.7)
+    hint = f" (did you mean {' or '.join(close)}?)" if close else ""
+    listed = ", ".join(names) or "none"
+    if len(names) > MAX_LISTED:
+        listed = f"{', '.join(names[:MAX_LISTED])}, ... ({len(names)} in all{list_hint})"
+    raise error(f"unknown {what} {s!r}{hint}; built-in: {listed} (or give a .toml path)")
 
 
 def read_text(path: Path, what: str, error: type[ConfigError]) -> str:
