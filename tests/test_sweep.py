@@ -10,6 +10,7 @@ import shutil
 import signal
 import sys
 import time
+import tomllib
 import zlib
 from pathlib import Path
 
@@ -143,11 +144,54 @@ def test_a_finished_sweep_needs_no_cluster(finished, spec_path, monkeypatch, cap
 
     monkeypatch.setattr("ibvs_sim.sweep.run.sweep_client", no_cluster)
     assert main(["sweep", str(spec_path), "--out", str(out), "--json"]) == 0
-    info = json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    info = json.loads(captured.out)
     assert (info["rows"], info["ran"], info["skipped"], info["failed"]) == (8, 0, 8, 0)
+    assert captured.err.splitlines()[0] == (
+        f"ibvs-sim: sweep t: 8 episodes, 8 finished already, 0 to run; rows into {out}/"
+    )
     assert set(info["summary"]) == set(CONTROLLERS)
     assert sorted(Path(f).name for f in info["figures"]) == sorted(FIGURES)
     assert all(Path(f).stat().st_size > 1000 for f in info["figures"])
+
+
+def test_a_sweep_says_what_it_starts_and_reports_progress_off_a_terminal(
+    spec_path, client, monkeypatch, capsys, tmp_path
+) -> None:
+    """The first line: episodes, workers and the folder it creates; then, stderr being no
+    terminal, a progress line per tenth of the episodes (here: each of the 8)."""
+    from contextlib import contextmanager
+
+    asked = []
+
+    @contextmanager
+    def given_client(n, scheduler):
+        asked.append((n, scheduler))
+        yield client
+
+    monkeypatch.setattr("ibvs_sim.sweep.run.sweep_client", given_client)
+    out = tmp_path / "new" / "folder"
+    assert main(["sweep", str(spec_path), "--out", str(out), "--workers", "3", "--json"]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert asked == [(3, None)]
+    assert err[0] == (
+        f"ibvs-sim: sweep t: 8 episodes on 3 workers (local Dask cluster); rows into {out}/ "
+        "(created)"
+    )
+    progress = [ln for ln in err[1:] if ln.startswith("sweep t: ")]
+    assert [ln.split()[2] for ln in progress] == [f"{k}/8" for k in range(1, 9)]
+    assert progress[-1].startswith("sweep t: 8/8 episodes (100 %), ")
+    assert "left" in progress[0] and "left" not in progress[-1]
+
+
+def test_sweep_help_lists_every_builtin_spec(capsys) -> None:
+    with pytest.raises(SystemExit):
+        main(["sweep", "--help"])
+    text = capsys.readouterr().out
+    for name, path in builtin_sweeps().items():
+        desc = tomllib.loads(path.read_text())["description"]
+        assert f"  {name}  " in text and desc in " ".join(text.split()), name
+    assert set(builtin_sweeps()) >= {"example", "alpha_noise"}
 
 
 def _slow_episode(log: str, ep: Episode) -> dict:
@@ -215,8 +259,11 @@ def test_the_example_spec_ships_and_is_not_a_scenario(capsys) -> None:
     assert spec.controllers == ("fampc", "mpc-l") and spec.poses == 4
     assert spec.features == "oracle" and [s.name for s in spec.scenarios] == ["test1"]
     assert len(plan_episodes(spec)) == spec.n_episodes == 8
-    assert main(["scenarios"]) == 0
-    assert "example" not in capsys.readouterr().out
+    assert main(["scenarios", "--json"]) == 0
+    listed = {e["name"]: e["group"] for e in json.loads(capsys.readouterr().out)}
+    assert listed["example"] == "sweep"  # listed as a sweep spec, not as a scenario
+    assert main(["run", "example", "--oracle"]) == 2
+    assert "unknown scenario 'example'" in capsys.readouterr().err
 
 
 def test_episode_ids_are_unique_stable_and_follow_the_configuration() -> None:

@@ -97,7 +97,7 @@ def _cmd_compare_seeds(args: argparse.Namespace) -> int:
             f"--reference {args.reference!r} is not compared; choose one of {', '.join(names)}"
         )
     seeds = seed_list(scenario.seed if args.seed is None else args.seed, args.seeds)
-    bar = ProgressBar(f"compare {scenario.name}", unit="episode")
+    bar = ProgressBar(f"compare {scenario.name}", unit="episode", lines=True)
     try:
         runs = run_seeds(
             scenario,

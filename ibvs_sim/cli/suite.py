@@ -102,7 +102,7 @@ def _cmd_suite(args: argparse.Namespace) -> int:
         save=Path(args.save) if args.save else None,
         video=Path(args.video) if args.video else None,
         duration_s=args.duration,
-        progress=ProgressBar("suite"),
+        progress=ProgressBar("suite", unit="run", lines=True),
         seeds=args.seeds,
     )
     n = sum(1 for r in rows if r["passed"])

@@ -14,10 +14,32 @@ from ibvs_sim.core.errors import ConfigError
 
 HELP = """\
 Run every episode of a sweep spec (scenarios x random initial poses x noise seeds x
-controllers) on dask.distributed, one task per episode. Rows stream into OUT/episodes/
-as episodes finish; a rerun skips finished ones. At the end OUT/results.parquet holds
-every row, a summary is printed and its figures are written to OUT/figures/.
-SPEC is a TOML file or a built-in name (example)."""
+controllers) on dask.distributed, one task per episode. A first line on stderr says how
+many episodes run on how many workers; progress follows (a bar on a terminal, a line per
+tenth of the episodes otherwise). Rows stream into OUT/episodes/ as episodes finish; a
+rerun skips finished ones. At the end OUT/results.parquet holds every row, a summary is
+printed and its figures are written to OUT/figures/.
+SPEC is a TOML file or a built-in name ('ibvs-sim scenarios --show NAME' prints one):"""
+
+
+def _builtin_specs() -> str:
+    """The built-in specs, one ``  name  description`` line each (read without importing
+    the sweep machinery)."""
+    from ibvs_sim.core.errors import ConfigError
+    from ibvs_sim.utils.resources import scenarios_dir
+    from ibvs_sim.utils.toml_files import builtin_tomls, parse_toml, read_text
+
+    lines = []
+    specs = builtin_tomls(scenarios_dir() / "sweeps")
+    width = max((len(n) for n in specs), default=0)
+    for name, path in specs.items():
+        try:
+            raw = parse_toml(read_text(path, "sweep spec", ConfigError), str(path), ConfigError)
+            desc = str(raw.get("description", ""))
+        except ConfigError:
+            desc = ""
+        lines.append(f"  {name:<{width}}  {desc}".rstrip())
+    return "\n".join(lines)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -25,9 +47,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "sweep", help="Monte Carlo study on Dask (scenarios x poses x seeds x controllers)"
     )
-    p.description = HELP
+    p.description = f"{HELP}\n{_builtin_specs()}"
     p.formatter_class = argparse.RawDescriptionHelpFormatter
-    p.add_argument("spec", metavar="SPEC", help="sweep spec TOML or built-in name (example)")
+    p.add_argument("spec", metavar="SPEC", help="sweep spec TOML or built-in name (see above)")
     where = p.add_mutually_exclusive_group()
     where.add_argument(
         "--workers",
@@ -70,7 +92,13 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             cli_args.output_dir(str(out))
         except argparse.ArgumentTypeError as exc:
             raise ConfigError(f"default results folder: {exc} (give --out DIR)") from None
-    res = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler)
+    res = run_sweep(
+        spec,
+        out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        announce=lambda line: sys.stderr.write(f"ibvs-sim: {line}\n"),
+    )
     summary = summarize(res.table)
     figures = (
         []

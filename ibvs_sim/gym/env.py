@@ -9,6 +9,13 @@ Ts of physics), then takes the next measurement.
 w_max, w_max)``; with ``raw_action=True`` the twist itself (m/s, rad/s) within those
 limits. Actions outside the space are clipped into it.
 
+**Defaults** differ from the command line's: the environment measures the features by
+the exact projection of the tag corners (``oracle=True``; fast, with the scenario's
+sensor noise and latency on top), where ``ibvs-sim run`` renders the wrist camera and
+detects the tag unless given ``--oracle``. ``oracle=False`` renders and detects here too
+(several times slower per step). The start is drawn around the scenario's
+(``random_start=True``), where ``ibvs-sim run`` starts from the scenario's own pose.
+
 **Observation** (dict, float32): ``features`` (8,) the measured corners
 ``[u1 v1 .. u4 v4]`` (px) the controller may use now (taken ``latency_steps`` periods
 earlier, as in the runner), ``desired`` (8,) px, ``depths`` (4,) m, ``held`` (1,) int8
@@ -16,6 +23,14 @@ earlier, as in the runner), ``desired`` (8,) px, ``depths`` (4,) m, ``held`` (1,
 or invalid), so ``features`` and ``depths`` hold their last valid values (stale), 0 when
 they are this step's; with ``image_obs=True`` also ``image`` (H, W, 3) uint8, the wrist
 image of this step. ``info["detection_status"]`` says why a measurement was held.
+
+With ``flat_obs=True`` the observation is instead one ``Box`` (21,) float32, for
+policies that take a vector (stable-baselines3's ``MlpPolicy``; a ``Dict`` needs its
+``MultiInputPolicy``): the ``Dict`` flattened as gymnasium's ``FlattenObservation`` does
+it, keys in sorted order, ``depths`` (4) m, ``desired`` (8) px, ``features`` (8) px,
+``held`` (1); :attr:`UR3ServoEnv.flat_slices` gives each key's slice. It excludes
+``image_obs``. ``gymnasium.wrappers.FlattenObservation`` over the ``Dict`` environment
+gives the same vectors.
 
 **Reward**: the sum of the terms reported in ``info["reward_terms"]`` (weights
 :class:`RewardWeights`), with ``e`` the mean pixel distance of the exact corners to the
@@ -28,9 +43,11 @@ desired ones after the step, ``a`` the twist divided by the velocity limits:
 * ``success = +w_success`` on the step that succeeds, ``lost = -w_lost`` on the step the
   target is declared lost.
 
-**Termination**: success when ``e < success_px``; target loss when the measurement is
-not "ok" for ``lost_steps`` consecutive steps. **Truncation**: ``gym.make`` wraps the
-environment in ``TimeLimit`` with the registered
+**Termination**: success at the first step with ``e < success_px`` (1 px by default,
+the threshold of the command line's "converged" and settling time, which run on for the
+scenario's whole duration instead); target loss when the measurement is not "ok" for
+``lost_steps`` (3) consecutive steps.
+**Truncation**: ``gym.make`` wraps the environment in ``TimeLimit`` with the registered
 :data:`~ibvs_sim.gym.registration.MAX_EPISODE_STEPS` (300 steps, 12 s; ``gym.make(...,
 max_episode_steps=N)`` to change it); the environment itself truncates only with an
 explicit ``max_steps``.
@@ -102,7 +119,7 @@ class RewardWeights:
             raise ConfigError(f"RewardWeights.error_scale_px={self.error_scale_px!r} must be > 0")
 
 
-class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
+class UR3ServoEnv(gym.Env[Any, NDArray[np.float32]]):
     """Image-based visual servoing of the simulated UR3 as a gymnasium environment.
 
     Args:
@@ -122,6 +139,8 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
         reward_weights: Reward weights (default :class:`RewardWeights`).
         controller: A controller spec or instance to act with (see the module docstring);
             None: none (the loop holds the classic law, which it never calls).
+        flat_obs: The observation as one flat ``Box`` vector instead of the ``Dict``
+            (see the module docstring); not with ``image_obs``.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
@@ -142,7 +161,13 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
         max_steps: int | None = None,
         reward_weights: RewardWeights | None = None,
         controller: str | ServoController | None = None,
+        flat_obs: bool = False,
     ) -> None:
+        if flat_obs and image_obs:
+            raise ConfigError(
+                "flat_obs=True flattens the vector observation; it cannot hold the image "
+                "(image_obs=True): use the Dict observation for images"
+            )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(
                 f"render_mode={render_mode!r}; valid: None, {self.metadata['render_modes']}"
@@ -190,7 +215,18 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
         }
         if self.image_obs:
             obs["image"] = spaces.Box(0, 255, shape=(H, W, 3), dtype=np.uint8)
-        self.observation_space = spaces.Dict(obs)
+        self.dict_space = spaces.Dict(obs)
+        self.flat_obs = bool(flat_obs)
+        #: Each key's slice of the flat observation (``flat_obs=True``), in its order.
+        self.flat_slices: dict[str, slice] = {}
+        at = 0
+        for key, space in self.dict_space.spaces.items():
+            n = spaces.flatdim(space)
+            self.flat_slices[key] = slice(at, at + n)
+            at += n
+        self.observation_space: spaces.Space[Any] = (
+            spaces.flatten_space(self.dict_space) if self.flat_obs else self.dict_space
+        )
         if self.raw_action:
             s = self.twist_scale.astype(np.float32)
             self.action_space = spaces.Box(-s, s, dtype=np.float32)
@@ -208,7 +244,7 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
+    ) -> tuple[Any, dict[str, Any]]:
         """Start an episode (see the module docstring for the initial pose)."""
         super().reset(seed=seed)
         options = dict(options or {})
@@ -255,9 +291,7 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
         }
         return self._obs(), info
 
-    def step(
-        self, action: NDArray[np.float32]
-    ) -> tuple[dict[str, NDArray[Any]], float, bool, bool, dict[str, Any]]:
+    def step(self, action: NDArray[np.float32]) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """Apply the camera twist for one period and measure again."""
         a = np.asarray(action, dtype=np.float64).reshape(-1)
         if a.shape != (6,) or not np.all(np.isfinite(a)):
@@ -389,7 +423,11 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
             r = self._renderers[camera] = RgbdRenderer(self.loop.model, camera)
         return r.render(self.loop.data)[0]
 
-    def _obs(self) -> dict[str, NDArray[Any]]:
+    def _obs(self) -> Any:
+        obs = self._dict_obs()
+        return spaces.flatten(self.dict_space, obs) if self.flat_obs else obs
+
+    def _dict_obs(self) -> dict[str, NDArray[Any]]:
         obs: dict[str, NDArray[Any]] = {
             "features": np.clip(self._features, self._obs_lo, self._obs_hi).astype(np.float32),
             "desired": np.clip(self._desired.reshape(8), self._obs_lo, self._obs_hi).astype(

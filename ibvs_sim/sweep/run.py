@@ -367,6 +367,32 @@ def _execute(
     return ran, failures
 
 
+def _plan_line(
+    name: str,
+    total: int,
+    pending: int,
+    workers: int | None,
+    client: Client | None,
+    scheduler: str | None,
+    out: Path,
+    created: bool,
+) -> str:
+    """``sweep NAME: 432 episodes on 2 workers, rows into DIR (created)`` and the like."""
+    count = f"{total} episode{'s' if total != 1 else ''}"
+    if pending < total:
+        count += f", {total - pending} finished already, {pending} to run"
+    if pending == 0:
+        where = ""
+    elif client is not None:
+        where = " on the given Dask client"
+    elif scheduler is not None:
+        where = f" on the Dask cluster at {scheduler}"
+    else:
+        where = f" on {workers} worker{'s' if workers != 1 else ''} (local Dask cluster)"
+    folder = f"{out}{'/' if not str(out).endswith('/') else ''}"
+    return f"sweep {name}: {count}{where}; rows into {folder}{' (created)' if created else ''}"
+
+
 def run_sweep(
     spec: SweepSpec,
     out: Path,
@@ -377,6 +403,7 @@ def run_sweep(
     progress: bool | None = None,
     on_row: RowFn | None = None,
     episode_fn: EpisodeFn = run_episode,
+    announce: Callable[[str], None] | None = None,
 ) -> SweepResult:
     """Run the unfinished episodes of a spec and write the combined table.
 
@@ -385,18 +412,29 @@ def run_sweep(
         out: Output folder (part files and ``results.parquet``).
         client: A Dask client to use; otherwise one is made by :func:`sweep_client` from
             ``workers`` / ``scheduler`` (only when some episode is unfinished).
-        progress: Progress bar on stderr (default: only on a terminal).
+        progress: Progress bar on stderr (default: only on a terminal; off a terminal, a
+            line at every tenth of the episodes, see :class:`ProgressBar`).
         on_row: Called on the client with each new row, after its part is written.
         episode_fn: The task (default :func:`run_episode`).
+        announce: Called once before any episode runs with one line saying how many
+            episodes run where (and whether ``out`` was created), e.g. to print it.
     """
     out = Path(out)
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     episodes = plan_episodes(spec)
     schema = row_schema(spec)
     done = finished_ids(out)
     pending = [e for e in episodes if e.episode_id not in done]
     skipped = len(episodes) - len(pending)
-    bar = ProgressBar(f"sweep {spec.name}", enabled=progress, unit="episode")
+    n = None if workers is None else min(workers, len(pending))
+    if client is None and scheduler is None and n is None:
+        n = min(os.cpu_count() or 1, len(pending))
+    if announce is not None:
+        announce(
+            _plan_line(spec.name, len(episodes), len(pending), n, client, scheduler, out, created)
+        )
+    bar = ProgressBar(f"sweep {spec.name}", enabled=progress, unit="episode", lines=True)
     bar(skipped, len(episodes))
     ran, failures = 0, {}
     if pending:
@@ -404,9 +442,6 @@ def run_sweep(
         if client is not None:
             ran, failures = _execute(client, *args)
         else:
-            n = None if workers is None else min(workers, len(pending))
-            if scheduler is None and n is None:
-                n = min(os.cpu_count() or 1, len(pending))
             with sweep_client(n, scheduler) as c:
                 ran, failures = _execute(c, *args)
     table = read_parts(out, [e.episode_id for e in episodes], schema)

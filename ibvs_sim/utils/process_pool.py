@@ -27,6 +27,8 @@ def run_jobs(
     drops the queued jobs at once instead of waiting for them, and is raised again.
     """
     out: list[Any] = []
+    if progress:
+        progress(0, len(jobs))  # the start: the rate and time left count from here
     if workers is None or workers <= 1 or len(jobs) <= 1:
         for i, job in enumerate(jobs, 1):
             out.append(fn(*job))
