@@ -76,6 +76,20 @@ def positive_float(value: str) -> float:
     return v
 
 
+def duration(value: str) -> float:
+    """A run length in seconds: > 0 and at most an hour of simulated time
+    (:data:`ibvs_sim.experiment.scenario.MAX_DURATION_S`)."""
+    from ibvs_sim.experiment.scenario import MAX_DURATION_S
+
+    v = positive_float(value)
+    if v > MAX_DURATION_S:
+        raise argparse.ArgumentTypeError(
+            f"{value!r} s is longer than the longest run, {MAX_DURATION_S:g} s (the "
+            "trajectory is kept in memory)"
+        )
+    return v
+
+
 def nonneg_float(value: str) -> float:
     """A finite number >= 0 (e.g. a start time in seconds)."""
     v = _number(value, float)

@@ -67,7 +67,7 @@ def register(subparsers: Any) -> None:
         help="save the per-solve records",
     )
     p.add_argument(
-        "--duration", type=cli_args.positive_float, default=None, help="recorded run length (s)"
+        "--duration", type=cli_args.duration, default=None, help="recorded run length (s)"
     )
     p.add_argument(
         "--rendered", action="store_true", help="record from rendered features (default: exact)"

@@ -61,9 +61,7 @@ def add_episode_args(p: argparse.ArgumentParser) -> None:
         default=None,
         help="sensor-noise seed (default: the scenario's)",
     )
-    p.add_argument(
-        "--duration", type=cli_args.positive_float, default=None, help="simulated seconds"
-    )
+    p.add_argument("--duration", type=cli_args.duration, default=None, help="simulated seconds")
     cli_args.add_json_and_plots(p, "write PNG figures into DIR")
     p.add_argument(
         "--record",

@@ -37,9 +37,7 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--oracle", action="store_true", help="exact projected features instead of rendering"
     )
-    p.add_argument(
-        "--duration", type=cli_args.positive_float, default=None, help="simulated seconds"
-    )
+    p.add_argument("--duration", type=cli_args.duration, default=None, help="simulated seconds")
     p.add_argument(
         "--workers",
         type=cli_args.positive_int,

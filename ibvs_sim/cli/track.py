@@ -116,9 +116,7 @@ def register(subparsers: Any) -> None:
         "--oracle", action="store_true", help="exact projected features instead of rendering"
     )
     p.add_argument("--seed", type=cli_args.seed, default=None, help="sensor-noise seed")
-    p.add_argument(
-        "--duration", type=cli_args.positive_float, default=None, help="simulated seconds"
-    )
+    p.add_argument("--duration", type=cli_args.duration, default=None, help="simulated seconds")
     p.add_argument(
         "--start",
         type=cli_args.nonneg_float,

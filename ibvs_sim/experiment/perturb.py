@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from ibvs_sim.core.errors import ConfigError, ScenarioError
 from ibvs_sim.core.frames import inv_T, se3_exp, transform_points
 from ibvs_sim.core.tag_geometry import corners_in_tag
+from ibvs_sim.experiment.arm_bounds import camera_reach_m
 from ibvs_sim.experiment.scenario import Scenario
 from ibvs_sim.experiment.setup_pose import camera_pose_for_features, solve_joint_angles, target_pose
 
@@ -45,6 +46,17 @@ class PoseNoise:
                 raise ConfigError(f"PoseNoise.{name}={v!r} must be a finite number >= 0")
         if int(self.max_tries) != self.max_tries or self.max_tries < 1:
             raise ConfigError(f"PoseNoise.max_tries={self.max_tries!r} must be a positive integer")
+        reach = camera_reach_m()
+        if self.sigma_t_m > reach:
+            raise ConfigError(
+                f"PoseNoise.sigma_t_m={self.sigma_t_m!r} m exceeds the UR3's whole reach "
+                f"({reach:.2f} m): nearly every draw would put the camera out of it"
+            )
+        if self.sigma_r_deg > 180.0:
+            raise ConfigError(
+                f"PoseNoise.sigma_r_deg={self.sigma_r_deg!r} must be <= 180 (a rotation "
+                "turns by at most 180 deg)"
+            )
 
 
 def sample_initial_features(

@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.core.camera import PAPER_INTRINSICS, Intrinsics
 from ibvs_sim.core.errors import ConfigError, ScenarioError
+from ibvs_sim.experiment.arm_bounds import camera_speed_limits
 from ibvs_sim.experiment.stall import StallConfig
 from ibvs_sim.experiment.target_motion import TargetMotionConfig
 from ibvs_sim.experiment.task_check import check_task
@@ -35,6 +36,14 @@ from ibvs_sim.utils.toml_files import builtin_tomls, parse_toml, read_text, reso
 from ibvs_sim.vision.backends import BACKENDS
 
 FEATURE_SOURCES = ("rendered", "oracle")
+#: Largest magnitude of any number in a scenario file. About the reciprocal of float64's
+#: precision (2.2e-16): a setting beyond it swamps every quantity it is added to (a weight
+#: of 1e308 overflows the QP's matrices), and no length, time, pixel or weight of a
+#: scenario comes near it.
+MAX_MAGNITUDE = 1e15
+#: Longest run (s) of simulated time. The trajectory stays in memory, about 1.5 kB per
+#: control step: an hour at 25 Hz is about 130 MB; a servoing task lasts seconds.
+MAX_DURATION_S = 3600.0
 
 
 @dataclass(frozen=True)
@@ -110,9 +119,11 @@ class Scenario:
     path: str = ""
 
     def __post_init__(self) -> None:
-        """Refuse an ill-posed task (see :mod:`ibvs_sim.experiment.task_check`), however it
-        was built."""
+        """Refuse an ill-posed task (see :mod:`ibvs_sim.experiment.task_check`) and speed
+        bounds the arm can never reach (see :mod:`ibvs_sim.experiment.arm_bounds`), however
+        it was built."""
         c = self.controller
+        _check_speed_bounds(c, self.path)
         check_task(
             self.initial_px,
             self.desired_px,
@@ -125,6 +136,23 @@ class Scenario:
     def replace(self, **changes: Any) -> Scenario:
         """A copy with some fields changed (nested configs are replaced whole)."""
         return dataclasses.replace(self, **changes)
+
+
+def _check_speed_bounds(c: ControllerConfig, where: str) -> None:
+    """Refuse a speed bound above the largest camera speed the UR3 can produce."""
+    v_cap, w_cap = camera_speed_limits()
+    for key, value, cap, unit in (
+        ("controller.v_max", c.v_max, v_cap, "m/s"),
+        ("controller.w_max", c.w_max, w_cap, "rad/s"),
+    ):
+        if value > cap:
+            prefix = f"{where}: " if where else ""
+            raise ScenarioError(
+                f"{prefix}{key} = {value!r} is invalid: the UR3 cannot move its camera "
+                f"faster than {cap:.3g} {unit} in any configuration (every joint at its "
+                f"speed limit, every lever arm at its longest); {key.split('.')[1]} bounds "
+                f"each component of the camera twist, in {unit}"
+            )
 
 
 # ----------------------------------------------------------------------------- loading
@@ -170,6 +198,8 @@ def _number(
         raise ctx.fail(key, v, "expected an integer")
     if not math.isfinite(v):
         raise ctx.fail(key, v, "expected a finite number")
+    if abs(v) > MAX_MAGNITUDE:
+        raise ctx.fail(key, v, f"expected a number of magnitude at most {MAX_MAGNITUDE:g}")
     if lo is not None and (v <= lo if lo_open else v < lo):
         raise ctx.fail(key, v, f"must be {'>' if lo_open else '>='} {lo}")
     if hi is not None and v > hi:
@@ -248,7 +278,11 @@ def _parse(raw: dict[str, Any], where: str, default_name: str) -> Scenario:
     desc = raw.get("description", "")
     if not isinstance(desc, str):
         raise ctx.fail("description", desc, "expected a string")
-    duration = float(_number(ctx, "duration_s", raw.get("duration_s", 12.0), lo=0.0, lo_open=True))
+    duration = float(
+        _number(
+            ctx, "duration_s", raw.get("duration_s", 12.0), lo=0.0, lo_open=True, hi=MAX_DURATION_S
+        )
+    )
     seed = int(_number(ctx, "seed", raw.get("seed", 0), lo=0, integer=True))
 
     if "features" not in raw:

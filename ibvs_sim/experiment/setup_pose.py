@@ -17,6 +17,7 @@ from ibvs_sim.core.errors import ScenarioError
 from ibvs_sim.core.frames import inv_T, make_T, se3_log
 from ibvs_sim.core.pose import pose_from_features
 from ibvs_sim.core.tag_geometry import corners_in_tag
+from ibvs_sim.experiment.arm_bounds import camera_reach_m
 from ibvs_sim.experiment.scenario import Scenario, TargetConfig
 from ibvs_sim.sim.ur3_dh import fk_camera
 
@@ -87,6 +88,27 @@ def initial_state(scenario: Scenario) -> tuple[NDArray[np.float64], NDArray[np.f
     the middle of the joint ranges (:func:`centre_revolutions`).
     """
     T_world_tag = target_pose(scenario.target)
-    T_world_cam = T_world_tag @ camera_pose_for_features(scenario, scenario.initial_px)
-    q0 = solve_joint_angles(T_world_cam, np.asarray(scenario.robot.q_seed))
+    T_tag_cam = camera_pose_for_features(scenario, scenario.initial_px)
+    T_world_cam = T_world_tag @ T_tag_cam
+    try:
+        q0 = solve_joint_angles(T_world_cam, np.asarray(scenario.robot.q_seed))
+    except ScenarioError as exc:
+        raise ScenarioError(_unreachable(scenario, T_tag_cam, str(exc))) from exc
     return T_world_tag, centre_revolutions(q0)
+
+
+def _unreachable(scenario: Scenario, T_tag_cam: NDArray[np.float64], why: str) -> str:
+    """The reach error of a scenario's start, with its file, blaming ``target.side_m``
+    when the tag's size alone puts the camera beyond the arm's whole reach."""
+    where = f"{scenario.path}: " if scenario.path else ""
+    distance = float(np.linalg.norm(T_tag_cam[:3, 3]))
+    reach = camera_reach_m()
+    side = scenario.target.side_m
+    if distance > reach:
+        return (
+            f"{where}target.side_m = {side!r} is invalid: to see a tag of that side at "
+            f"features.initial_px the camera must be {distance:.2f} m from it, farther than "
+            f"the UR3 reaches ({reach:.2f} m from its shoulder); side_m is the side of the "
+            "tag's black square in metres"
+        )
+    return f"{where}{why}"

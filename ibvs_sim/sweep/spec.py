@@ -43,7 +43,13 @@ from typing import Any
 
 from ibvs_sim.core.errors import ConfigError, ScenarioError
 from ibvs_sim.experiment.perturb import PoseNoise
-from ibvs_sim.experiment.scenario import FEATURE_SOURCES, Scenario, load_scenario, named_scenarios
+from ibvs_sim.experiment.scenario import (
+    FEATURE_SOURCES,
+    MAX_DURATION_S,
+    Scenario,
+    load_scenario,
+    named_scenarios,
+)
 from ibvs_sim.sweep.grid import GridAxis, grid_cells, grid_variant, parse_grid
 from ibvs_sim.utils.resources import scenarios_dir
 from ibvs_sim.utils.toml_files import builtin_tomls, parse_toml, read_text, resolve_toml
@@ -244,6 +250,8 @@ def _parse(raw: dict[str, Any], where: str, default_name: str, base_dir: Path | 
         Ts = max(sc.controller.Ts for sc in scenarios)
         if not math.isfinite(duration) or duration < Ts:
             raise ctx.fail("duration_s", duration, f"must be finite and cover one period ({Ts} s)")
+        if duration > MAX_DURATION_S:
+            raise ctx.fail("duration_s", duration, f"must be at most {MAX_DURATION_S:g} s")
         duration = float(duration)
     features = raw.get("features")
     if features is not None and features not in FEATURE_SOURCES:
