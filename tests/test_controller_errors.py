@@ -157,6 +157,24 @@ def test_traceback_shows_the_users_own_frame_then_the_line(
     assert err[-1].startswith("ibvs-sim: error: controller 'good' (faulty:Divides): step()")
 
 
+def test_a_module_that_fails_to_import_is_one_line_and_traceback_shows_where(
+    faulty: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (faulty / "broken_import.py").write_text("import numpy\n\nGAIN = undefined_gain\n")
+    sys.modules.pop("broken_import", None)
+    with pytest.raises(SystemExit) as exc:
+        main([*RUN, "--controller", "broken_import:Servo"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "importing 'broken_import' failed: NameError" in err[0]
+    sys.modules.pop("broken_import", None)
+    with pytest.raises(SystemExit):
+        main(["--traceback", *RUN, "--controller", "broken_import:Servo"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert f'File "{faulty / "broken_import.py"}", line 3, in <module>' in "\n".join(err)
+    assert err[-2].startswith("NameError: name 'undefined_gain'") and len(err) > 3
+
+
 def test_an_exception_in_reset_is_one_line(
     faulty: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

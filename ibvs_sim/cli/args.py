@@ -16,6 +16,11 @@ CONTROLLER_SPEC_HELP = (
 )
 
 
+#: The errors of outside controllers met while the command line was read (their module
+#: failed to import), for ``--traceback`` (argparse keeps only the message).
+PARSE_FAILURES: list[BaseException] = []
+
+
 def controller_spec(value: str) -> str:
     """A controller spec (:func:`ibvs_sim.control.resolve_controller`) in canonical form.
 
@@ -23,11 +28,13 @@ def controller_spec(value: str) -> str:
     spec fails before any work; the spec string itself is what the jobs get.
     """
     from ibvs_sim.control import resolve_controller
-    from ibvs_sim.core.errors import ConfigError
+    from ibvs_sim.core.errors import ConfigError, ControllerError
 
     try:
         return resolve_controller(value).spec
     except ConfigError as exc:
+        if isinstance(exc, ControllerError):
+            PARSE_FAILURES.append(exc)
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 

@@ -50,7 +50,14 @@ COMMANDS: tuple[str, ...] = (
 class _Parser(argparse.ArgumentParser):
     """Argument parser whose errors are one line (no usage dump) and exit status 2."""
 
+    #: Whether ``--traceback`` is on for this command line (set by :func:`main`).
+    traceback_wanted = False
+
     def error(self, message: str) -> None:  # type: ignore[override]
+        from ibvs_sim.cli.args import PARSE_FAILURES
+
+        if self.traceback_wanted and PARSE_FAILURES:  # an outside module failed to import
+            _print_traceback(PARSE_FAILURES[-1])
         sys.stderr.write(f"ibvs-sim: error: {message} (see 'ibvs-sim --help')\n")
         raise SystemExit(EXIT_USAGE)
 
@@ -98,9 +105,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             _print_traceback(exc)
         sys.stderr.write(f"ibvs-sim: error: {exc}\n")
         return EXIT_USAGE
+    from ibvs_sim.cli.args import PARSE_FAILURES
+
+    PARSE_FAILURES.clear()
+    words = sys.argv[1:] if argv is None else list(argv)
+    _Parser.traceback_wanted = "--traceback" in words or _wants_traceback(None)
     args = parser.parse_args(argv)
     if args.command is None:  # the default job, with the global flags given
-        args = parser.parse_args([*(sys.argv[1:] if argv is None else argv), "run"])
+        args = parser.parse_args([*words, "run"])
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         with sigterm_as_interrupt():
