@@ -154,3 +154,14 @@ def test_a_pose_spread_beyond_the_arms_reach_is_refused_in_the_sweep_spec(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"{spec}: [pose_noise] PoseNoise.sigma_t_m=2.0 m exceeds" in err[0]
     assert f"({camera_reach_m():.2f} m)" in err[0]
+
+
+def test_a_pose_noise_built_in_code_is_held_to_the_same_limits() -> None:
+    from ibvs_sim.core.errors import ConfigError
+    from ibvs_sim.experiment.perturb import PoseNoise
+
+    assert PoseNoise(sigma_t_m=0.5, sigma_r_deg=90.0).sigma_r_deg == 90.0
+    with pytest.raises(ConfigError, match=r"sigma_r_deg=200\.0 must be <= 180"):
+        PoseNoise(sigma_r_deg=200.0)
+    with pytest.raises(ConfigError, match=r"sigma_t_m=1\.0 m exceeds the UR3's whole reach"):
+        PoseNoise(sigma_t_m=1.0)

@@ -222,6 +222,23 @@ def test_a_builtin_controllers_exception_is_not_disguised(
         run_scenario(load_scenario("test1"), "ibvs", oracle=True, duration_s=0.08)
 
 
+def test_the_bench_names_a_controller_whose_step_raises(faulty: Path) -> None:
+    import faulty as mod
+
+    from ibvs_sim.bench.controllers import record_states, solve_sequence
+    from ibvs_sim.control import make_controller
+
+    class Settable(mod.Divides):
+        def set_applied(self, twist):
+            pass
+
+    sc = load_scenario("test1")
+    states = record_states(sc, duration_s=0.2)
+    ctrls = {"fampc": make_controller("fampc"), "good": Settable(sc.controller, sc.intrinsics)}
+    with pytest.raises(ControllerError, match=r"'good' \(.*Settable\): step\(\) raised Zero"):
+        solve_sequence(states, 10, ctrls, sc.controller)
+
+
 # the template --------------------------------------------------------------------------
 
 

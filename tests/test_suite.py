@@ -196,3 +196,15 @@ def test_cli_suite_on_a_subset(tmp_path) -> None:
     )
     assert text.returncode == 2 and "unknown suite task" in text.stderr
     assert len(text.stderr.strip().splitlines()) == 1
+
+
+def test_a_suite_off_a_terminal_reports_its_progress_in_lines(capsys) -> None:
+    from ibvs_sim.cli import main
+
+    argv = ["suite", "--oracle", "--tasks", "rot_p045", "scale_160", "--controllers", "ibvs"]
+    assert main([*argv, "--duration", "0.08", "--json"]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert [ln.split(", ")[0] for ln in err if ln.startswith("suite: ")] == [
+        "suite: 1/2 runs (50 %)",
+        "suite: 2/2 runs (100 %)",
+    ]

@@ -19,6 +19,7 @@ import traceback
 from collections.abc import Callable, Sequence
 
 from ibvs_sim import __version__
+from ibvs_sim.cli.args import PARSE_FAILURES
 from ibvs_sim.core.errors import IbvsSimError
 from ibvs_sim.utils.signals import EXIT_SIGTERM, Terminated, sigterm_as_interrupt
 
@@ -54,8 +55,6 @@ class _Parser(argparse.ArgumentParser):
     traceback_wanted = False
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        from ibvs_sim.cli.args import PARSE_FAILURES
-
         if self.traceback_wanted and PARSE_FAILURES:  # an outside module failed to import
             _print_traceback(PARSE_FAILURES[-1])
         sys.stderr.write(f"ibvs-sim: error: {message} (see 'ibvs-sim --help')\n")
@@ -105,8 +104,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             _print_traceback(exc)
         sys.stderr.write(f"ibvs-sim: error: {exc}\n")
         return EXIT_USAGE
-    from ibvs_sim.cli.args import PARSE_FAILURES
-
     PARSE_FAILURES.clear()
     words = sys.argv[1:] if argv is None else list(argv)
     _Parser.traceback_wanted = "--traceback" in words or _wants_traceback(None)
