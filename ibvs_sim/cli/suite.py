@@ -37,9 +37,7 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--oracle", action="store_true", help="exact projected features instead of rendering"
     )
-    p.add_argument(
-        "--duration", type=cli_args.positive_float, default=None, help="simulated seconds"
-    )
+    p.add_argument("--duration", type=cli_args.duration, default=None, help="simulated seconds")
     p.add_argument(
         "--workers",
         type=cli_args.positive_int,
@@ -102,7 +100,7 @@ def _cmd_suite(args: argparse.Namespace) -> int:
         save=Path(args.save) if args.save else None,
         video=Path(args.video) if args.video else None,
         duration_s=args.duration,
-        progress=ProgressBar("suite"),
+        progress=ProgressBar("suite", unit="run", lines=True),
         seeds=args.seeds,
     )
     n = sum(1 for r in rows if r["passed"])
