@@ -42,7 +42,6 @@ import math
 import time
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -54,6 +53,9 @@ from ibvs_sim.control.mpc import AlphaPolicy, FixedAlpha
 from ibvs_sim.control.types import INJECTED_FAILURE, Controller, ControlOutput
 from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.extras import optional_module
+
+ca = optional_module("casadi", "nmpc", "the nmpc controller")
 
 #: Sources of the input weight.
 NMPC_ALPHAS = ("fuzzy", "low", "high")

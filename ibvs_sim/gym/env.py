@@ -60,19 +60,21 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from numpy.typing import NDArray
 
 from ibvs_sim.control.protocol import ServoController, wants_arm
 from ibvs_sim.core.errors import ConfigError, ScenarioError
+from ibvs_sim.core.extras import require_extra
 from ibvs_sim.experiment.perturb import PoseNoise, sample_initial_features
 from ibvs_sim.experiment.runner import ServoLoop
 from ibvs_sim.experiment.scenario import Scenario, load_scenario
 from ibvs_sim.experiment.setup_pose import initial_state
 from ibvs_sim.sim.render import RgbdRenderer
 from ibvs_sim.sim.scene import CAMERA, VIEW_CAMERAS
+
+gym = require_extra("gymnasium", "gym")
+spaces = require_extra("gymnasium.spaces", "gym")
 
 #: Id under which :func:`ibvs_sim.gym.registration.register_envs` registers the environment.
 ENV_ID = "ibvs_sim/UR3Servo-v0"

@@ -18,7 +18,10 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-import rerun as rr
+
+from ibvs_sim.core.extras import require_extra
+
+rr = require_extra("rerun", "record")
 
 #: Items of one step: entity path -> (kind, value).
 StepItems = dict[str, tuple[str, Any]]

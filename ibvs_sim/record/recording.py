@@ -64,14 +64,16 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import rerun as rr
-import rerun.blueprint as rrb
 from numpy.typing import NDArray
 
 from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.extras import require_extra
 from ibvs_sim.core.frames import quat_wxyz_to_xyzw
 from ibvs_sim.experiment.trajectory import STEP_FIELDS, TEXT_STEP_FIELDS
 from ibvs_sim.record.columns import StepBuffer
+
+rr = require_extra("rerun", "record")
+rrb = require_extra("rerun.blueprint", "record")
 
 if TYPE_CHECKING:
     from ibvs_sim.experiment.runner import ProgressFn, ServoLoop

@@ -162,9 +162,10 @@ def read_recording(path: str | Path) -> RecordingContents:
     Raises:
         ConfigError: The file is missing, not an ``.rrd`` recording, or not one of ours.
     """
-    import rerun as rr
-
+    from ibvs_sim.core.extras import require_extra
     from ibvs_sim.record.recording import APP_ID
+
+    rr = require_extra("rerun", "record")
 
     path = Path(path)
     if not path.is_file():

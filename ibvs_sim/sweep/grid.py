@@ -30,10 +30,11 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
-import pyarrow as pa
-
 from ibvs_sim.core.errors import ConfigError, ScenarioError
+from ibvs_sim.core.extras import require_extra
 from ibvs_sim.experiment.scenario import Scenario, scenario_from_table, scenario_table
+
+pa = require_extra("pyarrow", "sweep")
 
 
 @dataclass(frozen=True)

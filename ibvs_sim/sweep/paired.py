@@ -11,10 +11,11 @@ from __future__ import annotations
 
 from typing import Any
 
-import pyarrow as pa
-
+from ibvs_sim.core.extras import require_extra
 from ibvs_sim.sweep.table import grid_columns
 from ibvs_sim.utils.stats import paired
+
+pa = require_extra("pyarrow", "sweep")
 
 #: Columns that identify one episode across controllers, within a cell.
 EPISODE_KEYS = ("scenario", "pose_index", "seed")

@@ -44,9 +44,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pyarrow as pa
 
 from ibvs_sim.core.errors import IbvsSimError
+from ibvs_sim.core.extras import require_extra
 from ibvs_sim.experiment.perturb import PoseNoise
 from ibvs_sim.experiment.scenario import Scenario
 from ibvs_sim.sweep.grid import column_value, grid_schema_fields
@@ -61,6 +61,9 @@ from ibvs_sim.sweep.table import (
     write_table,
 )
 from ibvs_sim.utils.progress import ProgressBar
+
+pa = require_extra("pyarrow", "sweep")
+require_extra("distributed", "sweep")  # the sweep's Dask client and cluster
 
 if TYPE_CHECKING:
     from distributed import Client

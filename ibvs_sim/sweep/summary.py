@@ -33,9 +33,11 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-import pyarrow as pa
 
+from ibvs_sim.core.extras import require_extra
 from ibvs_sim.sweep.table import grid_columns
+
+pa = require_extra("pyarrow", "sweep")
 
 _STYLES = ("o-", "s--", "^-.", "D:")
 FIGURES = ("success_rate.png", "rt_itae.png", "visibility.png", "success_vs_initial_error.png")

@@ -29,10 +29,11 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-import pyarrow as pa
-import pyarrow.parquet as pq
-
+from ibvs_sim.core.extras import require_extra
 from ibvs_sim.experiment.summary import RUN_KEYS
+
+pa = require_extra("pyarrow", "sweep")
+pq = require_extra("pyarrow.parquet", "sweep")
 
 PARTS_DIR = "episodes"
 TABLE_FILE = "results.parquet"

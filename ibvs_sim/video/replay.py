@@ -34,8 +34,9 @@ def recorded_frames(
     path: str | Path, controller: str
 ) -> tuple[dict[int, bytes], dict[int, np.ndarray]]:
     """The JPEG wrist image and the detected corners (n, 2) px of each step, by step."""
-    import rerun as rr
+    from ibvs_sim.core.extras import require_extra
 
+    rr = require_extra("rerun", "record")
     img = f"/{rr.escape_entity_path_part(controller)}/world/camera/image"
     jpegs: dict[int, bytes] = {}
     detected: dict[int, np.ndarray] = {}

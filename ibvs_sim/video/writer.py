@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.extras import require_extra
 
 if TYPE_CHECKING:
     from ibvs_sim.experiment.runner import ServoLoop
@@ -53,11 +54,11 @@ def check_video_path(path: str | Path) -> Path:
         raise ConfigError(f"video file {str(p)!r} is a folder")
     if not p.parent.is_dir():
         raise ConfigError(f"video file {str(p)!r}: folder {str(p.parent)!r} does not exist")
+    require_extra("imageio", "video")
+    imageio_ffmpeg = require_extra("imageio_ffmpeg", "video")
     try:
-        import imageio_ffmpeg
-
         imageio_ffmpeg.get_ffmpeg_exe()
-    except Exception as exc:  # no binary for this platform, or the package is missing
+    except Exception as exc:  # no binary for this platform
         raise ConfigError(f"no ffmpeg for writing {str(p)!r} ({exc})") from None
     return p
 
@@ -216,8 +217,7 @@ class VideoComposer:
 
     def _write(self, frame: NDArray[np.uint8]) -> None:
         if self._writer is None:
-            import imageio.v2 as iio
-
+            iio = require_extra("imageio.v2", "video")
             self._writer = iio.get_writer(
                 str(self.path),
                 format="FFMPEG",

@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.extras import require_extra
 
 #: Detector backends (``DetectorOptions.backend``), with what each is.
 BACKENDS: dict[str, str] = {
@@ -50,8 +50,6 @@ _OPENCV_NATIVE_ORDER = np.array([3, 2, 1, 0])
 _APRILTAG_NATIVE_ORDER = np.array([0, 1, 2, 3])
 #: AprilTag's pixel centres are at +0.5 px against OpenCV's.
 APRILTAG_PIXEL_OFFSET = 0.5
-
-INSTALL_HINT = "pip install 'ibvs_sim[apriltag]'"
 
 
 class QuadFinder(Protocol):
@@ -173,13 +171,7 @@ class OpenCvFinder:
 
 
 def _import_pupil_apriltags() -> Any:
-    try:
-        import pupil_apriltags
-    except ImportError as exc:
-        raise ConfigError(
-            f"detector backend 'apriltag3' needs the pupil-apriltags package ({INSTALL_HINT})"
-        ) from exc
-    return pupil_apriltags
+    return require_extra("pupil_apriltags", "apriltag", "detector backend 'apriltag3'")
 
 
 class AprilTag3Finder:
