@@ -18,7 +18,7 @@ from ibvs_sim.plots.compare import (
     plot_compare_velocities,
     save_compare_plots,
 )
-from ibvs_sim.plots.episode import plot_velocities, save_run_plots
+from ibvs_sim.plots.episode import plot_alpha, plot_image_plane, plot_velocities, save_run_plots
 
 
 @pytest.fixture(scope="module")
@@ -47,6 +47,45 @@ def test_velocities_tell_commanded_from_measured(runs) -> None:
                 # distinguishable where they coincide: different width and opacity
                 assert meas.get_linewidth() > 2 * cmd.get_linewidth()
                 assert meas.get_alpha() < cmd.get_alpha()
+    finally:
+        plt.close(fig)
+
+
+def test_image_plane_legend_names_the_start_and_goal_markers(runs) -> None:
+    tr = runs["fampc"]
+    fig = plot_image_plane(tr)
+    try:
+        ax = fig.axes[0]
+        legend = ax.get_legend()
+        texts = [t.get_text() for t in legend.get_texts()]
+        entries = dict(zip(texts, legend.legend_handles, strict=True))
+        assert {"p1", "p2", "p3", "p4", "output bounds"} <= set(entries)
+        (start,) = [k for k in entries if k.startswith("start")]
+        (goal,) = [k for k in entries if k.startswith("goal")]
+        # the legend's markers are the ones drawn at the features' start and desired points
+        assert entries[start].get_marker() == "x" and entries[goal].get_marker() == "o"
+        starts = [ln for ln in ax.get_lines() if ln.get_marker() == "x" and len(ln.get_xdata())]
+        goals = [ln for ln in ax.get_lines() if ln.get_marker() == "o" and len(ln.get_xdata())]
+        np.testing.assert_allclose(
+            [(ln.get_xdata()[0], ln.get_ydata()[0]) for ln in starts], tr.features_true[0]
+        )
+        np.testing.assert_allclose(
+            [(ln.get_xdata()[0], ln.get_ydata()[0]) for ln in goals], tr.desired
+        )
+    finally:
+        plt.close(fig)
+
+
+def test_alpha_figure_gives_units_and_defines_s_and_m(runs) -> None:
+    tr = runs["fampc"]
+    fig = plot_alpha(tr)
+    try:
+        labels = [ax.get_ylabel() for ax in fig.axes]
+        assert "(px)" in labels[1] and labels[1].startswith("S")
+        assert "(px/s)" in labels[2] and labels[2].startswith("M")
+        np.testing.assert_array_equal(fig.axes[1].get_lines()[0].get_ydata(), tr.S)
+        caption = " ".join(t.get_text() for t in fig.texts)
+        assert "S:" in caption and "M = |S(k) - S(k-1)| / Ts" in caption
     finally:
         plt.close(fig)
 

@@ -13,7 +13,7 @@ import pytest
 from ibvs_sim.cli import main
 from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.experiment.scenario import load_scenario
-from ibvs_sim.plots.snapshot import depth_figure, depth_range_m
+from ibvs_sim.plots.snapshot import depth_figure, depth_log_scale, depth_range_m
 from ibvs_sim.vision import detect_tag
 
 
@@ -49,18 +49,62 @@ def test_depth_figure_has_a_colour_bar_in_metres() -> None:
     depth = rng.uniform(0.3, 0.9, (48, 64)).astype(np.float32)
     depth[:5] = np.inf  # no surface
     lo, hi = depth_range_m(depth)
-    finite = depth[np.isfinite(depth)]
-    assert lo == pytest.approx(np.percentile(finite, 1)) and hi == pytest.approx(
-        np.percentile(finite, 99)
-    )
     fig = depth_figure(depth)
     try:
         (bar_ax,) = [ax for ax in fig.axes if ax.get_label() == "<colorbar>"]
-        assert bar_ax.get_ylabel() == "depth (m)"
+        assert bar_ax.get_ylabel().startswith("depth (m)")
         assert bar_ax.get_ylim() == pytest.approx((lo, hi))
         img = fig.axes[0].get_images()[0]
         assert img.get_clim() == pytest.approx((lo, hi))
         assert np.ma.is_masked(img.get_array()[:5])  # drawn in the "bad" colour
+    finally:
+        plt.close(fig)
+
+
+def _default_view_depths() -> np.ndarray:
+    """The default wrist view's surfaces, as shares of a 640 x 480 image: the table at
+    0.324 m (91.5 %), the tag's face at 0.320 m (7.3 %), the robot's base plate at 0.314 m
+    (0.8 %) and the rim of its housing from 0.306 to 0.314 m (0.1 %)."""
+    n = 640 * 480
+    parts = [
+        np.full(int(0.915 * n), 0.324),
+        np.full(int(0.073 * n), 0.320),
+        np.full(int(0.008 * n), 0.314),
+        np.linspace(0.306, 0.314, int(0.001 * n)),
+    ]
+    d = np.concatenate(parts)
+    return np.concatenate([d, np.full(n - d.size, np.inf)]).reshape(480, 640)
+
+
+def test_depth_scale_clips_no_surface_of_the_view() -> None:
+    depth = _default_view_depths()
+    lo, hi = depth_range_m(depth)
+    # every surface, the far table and the near base plate included, lies strictly inside
+    assert lo < 0.314 and hi > 0.324
+    valid = depth[np.isfinite(depth)]
+    assert np.mean((valid < lo) | (valid > hi)) <= 2e-4  # at most a sliver of the rim
+    assert hi - lo < 0.05  # and the scale still resolves the 4 mm between tag and table
+    assert not depth_log_scale(lo, hi)
+
+
+def test_depth_scale_ignores_stray_pixels_and_goes_log_over_a_wide_range() -> None:
+    depth = _default_view_depths()
+    depth[0, :3] = 25.0  # three stray far pixels
+    lo, hi = depth_range_m(depth)
+    assert hi < 0.33  # they do not stretch the scale ...
+    fig = depth_figure(depth)
+    try:
+        # ... and the bar's far end is an arrow: something lies beyond it
+        assert fig.axes[0].get_images()[0].colorbar.extend in ("max", "both")
+    finally:
+        plt.close(fig)
+    # the table seen from 0.1 m with the floor 4 m behind it: both ends inside, log scale
+    wide = np.concatenate([np.linspace(0.1, 0.5, 9000), np.linspace(1.0, 4.0, 1000)])
+    lo, hi = depth_range_m(wide.reshape(100, 100))
+    assert lo < 0.1 and hi > 4.0 and depth_log_scale(lo, hi)
+    fig = depth_figure(wide.reshape(100, 100))
+    try:
+        assert "log" in fig.axes[0].get_images()[0].norm.__class__.__name__.lower()
     finally:
         plt.close(fig)
 

@@ -1,11 +1,12 @@
 """Figures of a run (PNG, matplotlib, no display needed).
 
 * ``image_plane.png``: feature trajectories in the image with the output bounds, start
-  (x) and goal (o) markers (cf. the paper's Figs. 5 and 9);
+  (x) and goal (o) markers, all in the legend (cf. the paper's Figs. 5 and 9);
 * ``feature_errors.png``: per-coordinate errors over time (Figs. 6 and 10);
 * ``velocities.png``: commanded (thin) and measured (wide, translucent) linear and angular
   camera velocities, with their bounds (Figs. 7-8 and 11-12);
-* ``alpha.png``: the input weight, S and M over time (only for controllers with one);
+* ``alpha.png``: the input weight alpha and the fuzzy inputs S (px) and M (px/s) over
+  time, with a caption defining S and M (only for controllers with an input weight);
 * ``alpha_surface.png``: the fuzzy weight alpha(S, M) as a surface (Fig. 3d).
 """
 
@@ -24,9 +25,15 @@ from ibvs_sim.experiment.trajectory import Trajectory
 _COLORS = ("tab:red", "tab:green", "tab:blue", "tab:orange")
 
 
+#: Markers of :func:`plot_image_plane`: each feature's start and its desired position.
+START_MARKER = {"marker": "x", "ls": "none", "ms": 8}
+GOAL_MARKER = {"marker": "o", "ls": "none", "ms": 9, "mfc": "none"}
+
+
 def plot_image_plane(tr: Trajectory, ax: plt.Axes | None = None) -> plt.Figure:
-    """Feature trajectories in the image plane with the output bounds."""
-    fig = ax.figure if ax is not None else plt.figure(figsize=(6.4, 4.8))
+    """Feature trajectories in the image plane (px) with the output bounds, each feature's
+    start (x) and goal (o); the legend names the features, the bounds and both markers."""
+    fig = ax.figure if ax is not None else plt.figure(figsize=(7.6, 4.8))
     ax = ax or fig.add_subplot()
     m = tr.meta
     W, H = 640, 480
@@ -46,15 +53,20 @@ def plot_image_plane(tr: Trajectory, ax: plt.Axes | None = None) -> plt.Figure:
     f = tr.features_true
     for i in range(4):
         ax.plot(f[:, i, 0], f[:, i, 1], color=_COLORS[i], lw=1.2, label=f"p{i + 1}")
-        ax.plot(f[0, i, 0], f[0, i, 1], "x", color=_COLORS[i], ms=8)
-        ax.plot(tr.desired[i, 0], tr.desired[i, 1], "o", mfc="none", color=_COLORS[i], ms=9)
+        ax.plot(f[0, i, 0], f[0, i, 1], color=_COLORS[i], **START_MARKER)
+        ax.plot(tr.desired[i, 0], tr.desired[i, 1], color=_COLORS[i], **GOAL_MARKER)
+    # the markers' legend entries, in grey: their colour is the feature's
+    ax.plot([], [], color="0.3", label="start (t = 0)", **START_MARKER)
+    ax.plot([], [], color="0.3", label="goal (desired)", **GOAL_MARKER)
     ax.set_xlim(-10, W + 10)
     ax.set_ylim(H + 10, -10)
     ax.set_aspect("equal")
     ax.set_xlabel("u (px)")
     ax.set_ylabel("v (px)")
     ax.set_title(f"{m['scenario']} / {m['controller']}: image plane")
-    ax.legend(loc="upper right", fontsize=7)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, borderaxespad=0)
+    if ax is fig.axes[0] and len(fig.axes) == 1:
+        fig.tight_layout()
     return fig
 
 
@@ -137,17 +149,34 @@ def plot_velocities(tr: Trajectory) -> plt.Figure:
     return fig
 
 
+#: Axis labels of :func:`plot_alpha` and the caption under it.
+ALPHA_LABELS = ("alpha\n(input weight)", "S (px)\nerror level", "M (px/s)\nits rate")
+ALPHA_CAPTION = (
+    "S: error level of the free response (the prediction with u(k-1) held): the summed\n"
+    "|s* - y| of the 8 feature coordinates, averaged over the Np horizon steps (Eq. 22).\n"
+    "M = |S(k) - S(k-1)| / Ts. FAMPC's fuzzy rules (Table 1) map S and M, normalized by\n"
+    "the largest S so far, to alpha; MPC-L and MPC-H keep alpha fixed."
+)
+
+
 def plot_alpha(tr: Trajectory) -> plt.Figure:
-    """Input weight alpha with the fuzzy inputs S and M over time."""
-    fig, axs = plt.subplots(3, 1, figsize=(7, 5), sharex=True)
-    for ax, y, lab in zip(
-        axs, (tr.alpha, tr.S, tr.M), ("alpha", "S (px)", "M (px/s)"), strict=True
-    ):
+    """Input weight alpha with the fuzzy inputs S (px) and M (px/s) over time.
+
+    S and M are drawn on log scales (the fuzzy sets act at a few tenths of a percent of
+    the largest S); a caption under the panels defines them.
+    """
+    fig, axs = plt.subplots(3, 1, figsize=(7, 6.2), sharex=True)
+    for ax, y, lab in zip(axs, (tr.alpha, tr.S, tr.M), ALPHA_LABELS, strict=True):
         ax.plot(tr.t, y, lw=1)
-        ax.set_ylabel(lab)
-    axs[0].set_title(f"{tr.meta['scenario']} / {tr.meta['controller']}: adaptive weight")
+        ax.set_ylabel(lab, fontsize=9)
+    for ax in axs[1:]:
+        ax.set_yscale("log", nonpositive="mask")
+    axs[0].set_title(
+        f"{tr.meta['scenario']} / {tr.meta['controller']}: input weight and fuzzy inputs"
+    )
     axs[-1].set_xlabel("t (s)")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.13, 1, 1))
+    fig.text(0.02, 0.01, ALPHA_CAPTION, fontsize=7.5, va="bottom", ha="left")
     return fig
 
 

@@ -35,32 +35,82 @@ if TYPE_CHECKING:
     from ibvs_sim.experiment.scenario import Scenario
 
 
+#: Share of the valid pixels :func:`depth_range_m` may leave outside the scale at each end.
+DEPTH_OUTLIER_SHARE = 1e-4
+#: Margin added beyond the robust extremes, as a share of their span (of their log span
+#: on a log scale).
+DEPTH_MARGIN = 0.03
+#: Smallest span of the scale (m), for a view of one flat surface.
+DEPTH_MIN_SPAN_M = 0.002
+#: Above this ratio of the farthest to the nearest depth the scale is logarithmic.
+DEPTH_LOG_RATIO = 2.0
+_LOG_TICKS_M = tuple(m * 10.0**e for e in range(-2, 3) for m in (1, 2, 3, 5))
+
+
 def depth_range_m(depth: np.ndarray) -> tuple[float, float]:
-    """Colour-scale limits of a depth map: its 1st and 99th percentiles (m)."""
-    finite = depth[np.isfinite(depth)]
-    if finite.size == 0:
+    """Colour-scale limits of a depth map (m) that clip none of its surfaces.
+
+    Over the valid pixels (finite, > 0): from the 0.01th to the 99.99th percentile, so a
+    few stray pixels do not stretch the scale, widened by 3 % of that span at both ends
+    (of the log span where :func:`depth_log_scale` holds) and to at least 2 mm, so the
+    nearest and the farthest surface keep their colour instead of sitting at the scale's
+    end. Every surface covering more than 0.01 % of the image lies inside the scale.
+    """
+    valid = depth[np.isfinite(depth) & (depth > 0)]
+    if valid.size == 0:
         return 0.0, 1.0
-    lo, hi = (float(x) for x in np.percentile(finite, [1, 99]))
-    return lo, max(hi, lo + 1e-3)
+    lo, hi = (float(x) for x in np.quantile(valid, [DEPTH_OUTLIER_SHARE, 1 - DEPTH_OUTLIER_SHARE]))
+    if hi / lo > DEPTH_LOG_RATIO:
+        f = (hi / lo) ** DEPTH_MARGIN
+        return lo / f, hi * f
+    pad = DEPTH_MARGIN * (hi - lo)
+    lo, hi = lo - pad, hi + pad
+    if hi - lo < DEPTH_MIN_SPAN_M:
+        mid = 0.5 * (lo + hi)
+        lo, hi = mid - DEPTH_MIN_SPAN_M / 2, mid + DEPTH_MIN_SPAN_M / 2
+    return max(lo, 0.0), hi
+
+
+def depth_log_scale(lo: float, hi: float) -> bool:
+    """Whether a depth scale from ``lo`` to ``hi`` (m) is drawn logarithmically: where the
+    farthest surface is more than :data:`DEPTH_LOG_RATIO` times as far as the nearest (a
+    view of the table with the floor behind it), so the near surfaces keep their contrast.
+    """
+    return lo > 0 and hi / lo > DEPTH_LOG_RATIO
 
 
 def depth_figure(depth: np.ndarray, title: str = "") -> matplotlib.figure.Figure:
-    """The depth map (m) in colour (near = warm, no surface = black) with a colour bar in m."""
+    """The depth map (m) in colour (near = warm, no surface = black) with a colour bar in m.
+
+    The scale is :func:`depth_range_m`, logarithmic where :func:`depth_log_scale` says so;
+    the bar's ends are arrows when stray pixels lie beyond it.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm, Normalize
 
     lo, hi = depth_range_m(depth)
+    norm = LogNorm(lo, hi) if depth_log_scale(lo, hi) else Normalize(lo, hi)
     h, w = depth.shape
     fig, ax = plt.subplots(figsize=(w / 100 + 1.4, h / 100 + 0.5), dpi=100)
     cmap = matplotlib.colormaps["turbo_r"].with_extremes(bad="black")
-    im = ax.imshow(np.ma.masked_invalid(depth), cmap=cmap, vmin=lo, vmax=hi)
+    im = ax.imshow(np.ma.masked_invalid(depth), cmap=cmap, norm=norm)
     ax.set_axis_off()
     if title:
         ax.set_title(title, fontsize=9)
-    bar = fig.colorbar(im, ax=ax, fraction=0.05, pad=0.02)
-    bar.set_label("depth (m)")
+    valid = depth[np.isfinite(depth) & (depth > 0)]
+    below, above = bool(np.any(valid < lo)), bool(np.any(valid > hi))
+    extend = {(False, False): "neither", (True, False): "min", (False, True): "max"}
+    bar = fig.colorbar(
+        im, ax=ax, fraction=0.05, pad=0.02, extend=extend.get((below, above), "both")
+    )
+    bar.set_label("depth (m)" + (", log scale" if isinstance(norm, LogNorm) else ""))
+    if isinstance(norm, LogNorm):  # ticks in plain metres: 0.1, 0.2, 0.5, 1, ...
+        ticks = [t for t in _LOG_TICKS_M if lo <= t <= hi]
+        bar.ax.minorticks_off()
+        bar.set_ticks(ticks, labels=[f"{t:g}" for t in ticks])
     fig.tight_layout()
     return fig
 
