@@ -123,7 +123,7 @@ def test_paper_findings_on_test1(runs: dict) -> None:
 
     RT (5 % of the initial error) is set by the velocity and acceleration bounds for all
     three MPCs, so the comparison uses the settling time below 1 px. The paper's third
-    finding, MSE(FAMPC) < MSE(MPC-L), does not reproduce here (see the README).
+    finding, MSE(FAMPC) < MSE(MPC-L), does not reproduce here (see docs/experiments.md).
     """
     m = {c: runs[("test1", c)].metrics() for c in ("mpc-l", "mpc-h", "fampc")}
     assert m["fampc"].settle_s <= 1.15 * m["mpc-l"].settle_s

@@ -1,12 +1,12 @@
-"""Make the README's pictures: one frame of a run's video and the comparison figures.
+"""Make the README's and the docs' pictures: one frame of a run's video and the comparison figures.
 
 Runs ``ibvs-sim run test1 --video`` (FAMPC, rendered features) and keeps the frame at
-``--at`` seconds as ``docs/video_frame.png`` (downscaled to ``--width`` px); runs
+``--at`` seconds as ``docs/img/video_frame.png`` (downscaled to ``--width`` px); runs
 ``ibvs-sim compare test1 --plots`` and copies ``compare_errors.png`` and
-``compare_indices.png`` into ``docs/``.
+``compare_indices.png`` into ``docs/img/``.
 
 Usage:
-    python tools/readme_figures.py [--out docs] [--at 1.0] [--width 960]
+    python tools/readme_figures.py [--out docs/img] [--at 1.0] [--width 960]
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ def _ibvs_sim(*args: str) -> None:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--out", default="docs", help="folder of the pictures (default: docs)")
+    p.add_argument("--out", default="docs/img", help="folder of the pictures (default: docs/img)")
     p.add_argument("--at", type=float, default=1.0, help="time of the video frame, s")
     p.add_argument("--width", type=int, default=960, help="width of the saved frame, px")
     args = p.parse_args()

@@ -1,4 +1,4 @@
-"""Paired-difference heatmaps of a two-field grid sweep (the README's parameter study).
+"""Paired-difference heatmaps of a two-field grid sweep (docs/experiments.md, "Parameter study").
 
 Reads ``DIR/results.parquet`` of a sweep whose grid has two axes (e.g. ``ibvs-sim sweep
 alpha_noise --out DIR``) and draws, per comparison ``OTHER-REF:METRIC``, the mean paired
@@ -7,7 +7,7 @@ its 95 % t half-width, ``*`` where the paired t-test gives p < 0.05, and the epi
 where the metric is undefined (did not settle). Prints the same numbers as a table.
 
 Usage:
-    python tools/study_figures.py DIR [--out docs/alpha_noise.png]
+    python tools/study_figures.py DIR [--out docs/img/alpha_noise_paired.png]
         [--compare mpc-h-fampc:settle_s fampc-mpc-l:settle_s fampc-mpc-l:mse]
 """
 
@@ -42,7 +42,7 @@ def _split(spec: str, controllers: list[str]) -> tuple[str, str, str]:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("folder", type=Path, help="sweep output folder (with results.parquet)")
-    p.add_argument("--out", type=Path, default=Path("docs/alpha_noise.png"))
+    p.add_argument("--out", type=Path, default=Path("docs/img/alpha_noise_paired.png"))
     p.add_argument("--compare", nargs="+", default=list(DEFAULT), metavar="OTHER-REF:METRIC")
     args = p.parse_args()
     table = pq.read_table(args.folder / "results.parquet")

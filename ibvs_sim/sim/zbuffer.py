@@ -34,7 +34,8 @@ class ZBufferDepth:
     Args:
         zbuf: The window-depth buffer as read from GL (bottom row first), float32 (H, W),
             kept, not copied; or None to read it back through ``reader`` where needed.
-        c, d: The renderer's reverse-Z constants: depth = d / (z + c).
+        c: The renderer's reverse-Z constant c of depth = d / (z + c).
+        d: The renderer's reverse-Z constant d of depth = d / (z + c) (m).
         shape: ``(H, W)`` of the image (needed without ``zbuf``).
         reader: Reads back the buffer of a box (needed without ``zbuf``); valid until
             :meth:`detach` (the renderer calls it before it draws its next frame).

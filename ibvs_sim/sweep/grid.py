@@ -14,7 +14,7 @@ whose values are lists with one value per field, so those fields change together
 input weight and the bound it must stay under).
 
 A field is a key of the scenario file by its path of tables (``sensor.pixel_noise_px`` is
-``pixel_noise_px`` of ``[sensor]``; see the README's scenario schema). Every cell of the
+``pixel_noise_px`` of ``[sensor]``; see docs/scenarios.md). Every cell of the
 grid, for every scenario of the spec, is written into the scenario's TOML table and goes
 through the scenario file's own validation when the spec is loaded, so an unknown field,
 a wrong type or an out-of-range combination stops the spec before any episode runs.

@@ -76,8 +76,10 @@ class OpenCvFinder:
     Args:
         tag_id: Id to look for.
         refinement: A key of :data:`OPENCV_REFINEMENTS`.
-        win_size, relative_win_size, max_iterations, min_accuracy: OpenCV's
-            ``cornerRefinement*`` parameters.
+        win_size: OpenCV's ``cornerRefinementWinSize`` (px).
+        relative_win_size: OpenCV's ``relativeCornerRefinmentWinSize``.
+        max_iterations: OpenCV's ``cornerRefinementMaxIterations``.
+        min_accuracy: OpenCV's ``cornerRefinementMinAccuracy`` (px).
     """
 
     def __init__(
