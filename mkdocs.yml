@@ -26,6 +26,9 @@ theme:
         icon: material/brightness-4
         name: Light mode
 
+extra_css:
+  - css/extra.css
+
 validation:
   omitted_files: warn
   absolute_links: warn

@@ -157,13 +157,21 @@ def _unit(key: str, text: str) -> str:
 
 
 def _md(text: str) -> str:
-    """Docstring text as a table cell: reST literals to code, no table-breaking pipes."""
+    """Docstring text as a table cell: reST literals to code, no table-breaking pipes.
+
+    A code span with a pipe becomes an HTML ``<code>`` element (a table would split the
+    span there, and an escaped pipe inside a span shows its backslash).
+    """
     text = re.sub(r":(?:func|class|mod|data|attr|meth):`~?([^`]+)`", r"`\1`", text)
-    text = text.replace("``", "`").replace("|", "\\|")
-    parts = text.split("`")
-    for i in range(0, len(parts), 2):  # outside code spans
-        parts[i] = html.escape(parts[i], quote=False).replace("*", "\\*")
-    return "`".join(parts)
+    parts = text.replace("``", "`").split("`")
+    for i, part in enumerate(parts):
+        if i % 2 == 0:  # outside code spans
+            parts[i] = html.escape(part, quote=False).replace("*", "\\*").replace("|", "\\|")
+        elif "|" in part:
+            parts[i] = "<code>" + html.escape(part, quote=False).replace("|", "&#124;") + "</code>"
+        else:
+            parts[i] = f"`{part}`"
+    return "".join(parts)
 
 
 #: The keys outside the config dataclasses: (key, type, default, unit, meaning).
