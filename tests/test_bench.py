@@ -17,7 +17,7 @@ import pytest
 
 from ibvs_sim.bench.controllers import RecordedStates, solve_sequence, time_stats
 from ibvs_sim.control import ControllerConfig, ControlOutput, make_controller
-from ibvs_sim.control.types import Controller
+from ibvs_sim.control.base import Controller
 from ibvs_sim.core.camera import PAPER_INTRINSICS
 from ibvs_sim.experiment.freeflyer import DESIRED_FEATURES, paper_scenario, simulate
 

@@ -22,6 +22,7 @@ from ibvs_sim.control import (
     LinearMPC,
     make_controller,
 )
+from ibvs_sim.control.condensed_qp import CondensedQP
 from ibvs_sim.control.prediction import prediction_matrices
 from ibvs_sim.core.camera import PAPER_INTRINSICS
 from ibvs_sim.core.errors import ConfigError
@@ -187,7 +188,7 @@ def test_solver_failure_uses_the_lp_then_the_fallback(monkeypatch: pytest.Monkey
     assert np.all(np.abs(out.twist) <= CFG.twist_max + TOL)
     assert np.all(np.abs(out.twist - u_prev) <= CFG.du_max + TOL)
     # and when that fails too, the previous twist is decelerated
-    monkeypatch.setattr(LinearMPC, "_least_violation", lambda self: None)
+    monkeypatch.setattr(CondensedQP, "least_violation", lambda self: None)
     ctrl.reset(u_prev)
     out = ctrl.step(p, np.full(4, 0.4), DESIRED_FEATURES)
     assert out.status == "fallback"

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ibvs_sim.control import ControllerConfig, make_controller
-from ibvs_sim.control.types import INJECTED_FAILURE
+from ibvs_sim.control.output import INJECTED_FAILURE
 from ibvs_sim.core.camera import PAPER_INTRINSICS
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.experiment.faults import Fault, inject_faults

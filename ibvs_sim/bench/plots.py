@@ -15,17 +15,15 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from ibvs_sim.bench.controllers import BenchResult
-
-_COLORS = {"fampc": "tab:blue", "nmpc": "tab:red"}
-_LABELS = {"fampc": "FAMPC", "nmpc": "NMPC"}
+from ibvs_sim.control.registry import controller_style
 
 
 def _color(name: str) -> str:
-    return _COLORS.get(name, "tab:green")
+    return controller_style(name)[1]
 
 
 def _label(name: str) -> str:
-    return _LABELS.get(name, name)
+    return controller_style(name)[0]
 
 
 def plot_solve_times(res: BenchResult) -> plt.Figure:

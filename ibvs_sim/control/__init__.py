@@ -1,7 +1,7 @@
 """Visual-servo controllers: linear MPC (fixed or fuzzy weight), nonlinear MPC and the
 classic IBVS law.
 
-All controllers share :class:`~ibvs_sim.control.types.Controller`'s interface
+All controllers share :class:`~ibvs_sim.control.base.Controller`'s interface
 (``reset()``, ``step(features, depths, desired) -> ControlOutput``), take every parameter
 from one :class:`~ibvs_sim.control.config.ControllerConfig`, work in the OpenCV camera
 frame and never import MuJoCo. Controllers from outside the package follow the protocol
@@ -11,11 +11,13 @@ of :mod:`ibvs_sim.control.protocol` and are named by the specs of
 
 from __future__ import annotations
 
+from ibvs_sim.control.base import Controller
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.fampc import FuzzyAdaptiveMPC
 from ibvs_sim.control.ibvs import ClassicIBVS
 from ibvs_sim.control.mpc import FixedAlpha, LinearMPC
 from ibvs_sim.control.nmpc import NMPCOptions, NonlinearMPC
+from ibvs_sim.control.output import STATUSES, ControlOutput
 from ibvs_sim.control.protocol import ServoController
 from ibvs_sim.control.resolve import (
     BUILTIN_NAMES,
@@ -23,7 +25,6 @@ from ibvs_sim.control.resolve import (
     ControllerFactory,
     resolve_controller,
 )
-from ibvs_sim.control.types import STATUSES, Controller, ControlOutput
 from ibvs_sim.core.camera import Intrinsics
 
 #: The built-in names accepted by :func:`make_controller` (besides outside specs).

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+from ibvs_sim.control.alpha_policy import AlphaPolicy, FixedAlpha
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.fuzzy import FuzzyAlphaTable, FuzzyScheduler
-from ibvs_sim.control.mpc import AlphaPolicy, FixedAlpha, LinearMPC
+from ibvs_sim.control.mpc import LinearMPC
 from ibvs_sim.core.camera import Intrinsics
 
 

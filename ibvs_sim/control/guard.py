@@ -8,7 +8,7 @@ The closed loop, the gymnasium environment and the benchmarks call a controller'
   controller, the method and the exception (type and message), with the original
   exception as its ``__cause__`` (``ibvs-sim --traceback`` prints its traceback); the
   package's own controllers raise as they are;
-* a ``step`` result that is not a :class:`~ibvs_sim.control.types.ControlOutput` with a
+* a ``step`` result that is not a :class:`~ibvs_sim.control.output.ControlOutput` with a
   twist of 6 finite numbers is refused, saying what was returned.
 """
 
@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ibvs_sim.control.types import ControlOutput
+from ibvs_sim.control.output import ControlOutput
 from ibvs_sim.core.errors import ControllerError
 
 #: What the one-line messages suggest to see the controller's own traceback.

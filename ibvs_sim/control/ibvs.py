@@ -18,9 +18,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ibvs_sim.control.arm import ArmState
+from ibvs_sim.control.base import Controller
 from ibvs_sim.control.config import ControllerConfig
+from ibvs_sim.control.output import ControlOutput
 from ibvs_sim.control.prediction import HorizonPredictor
-from ibvs_sim.control.types import Controller, ControlOutput
 from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.model import interaction_matrix

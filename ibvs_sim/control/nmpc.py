@@ -39,18 +39,24 @@ and its multipliers.
 from __future__ import annotations
 
 import math
-import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ibvs_sim.control.alpha_policy import AlphaPolicy, FixedAlpha
 from ibvs_sim.control.arm import ArmState, joint_rows, n_joint_rows
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.fampc import FuzzyAlpha
 from ibvs_sim.control.interrupts import signals_after_solve
-from ibvs_sim.control.mpc import AlphaPolicy, FixedAlpha
-from ibvs_sim.control.types import INJECTED_FAILURE, Controller, ControlOutput
+from ibvs_sim.control.predictive import (
+    OUTPUT_MARGIN_PX,
+    SLACK_CAP_PX,
+    FreeResponse,
+    PredictiveController,
+    Solution,
+)
 from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.extras import optional_module
@@ -59,10 +65,8 @@ ca = optional_module("casadi", "nmpc", "the nmpc controller")
 
 #: Sources of the input weight.
 NMPC_ALPHAS = ("fuzzy", "low", "high")
-_OUTPUT_MARGIN_PX = 0.1  # as the linear MPC: the NLP's output bounds sit this far inside
 _INF = math.inf
 _IPOPT_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-_SLACK_CAP_PX = 0.03  # room above the least slack when the slack is capped (as the MPC)
 
 
 @dataclass(frozen=True)
@@ -148,7 +152,7 @@ def rk4_period(
     return x
 
 
-class NonlinearMPC(Controller):
+class NonlinearMPC(PredictiveController):
     """NMPC with the nonlinear feature and depth dynamics (see the module docstring).
 
     Args:
@@ -159,10 +163,6 @@ class NonlinearMPC(Controller):
     """
 
     name = "nmpc"
-    solves_online = True
-    wants_arm = True
-    uses_feedforward = True
-    compensates_latency = True
 
     def __init__(
         self,
@@ -187,9 +187,9 @@ class NonlinearMPC(Controller):
             self.alpha_policy = FixedAlpha(a, c.Ts)
         self._D = np.tile(self._du_max, self.Nc)  # (6 Nc,) scale of z
         lo, hi = c.output_bounds(self.n_points)
-        self._y_lo = np.tile(lo + _OUTPUT_MARGIN_PX, self.Np)  # (ny Np,)
-        self._y_hi = np.tile(hi - _OUTPUT_MARGIN_PX, self.Np)
-        self._build()
+        self._y_lo = np.tile(lo + OUTPUT_MARGIN_PX, self.Np)  # (ny Np,)
+        self._y_hi = np.tile(hi - OUTPUT_MARGIN_PX, self.Np)
+        self._build(6)
         self.reset()
 
     # problem construction -----------------------------------------------------------
@@ -209,8 +209,11 @@ class NonlinearMPC(Controller):
             ys.append(ca.vertcat(*[x[3 * i + r] for i in range(n) for r in (0, 1)]))
         return ca.vertcat(*ys)
 
-    def _build(self) -> None:
+    def _build(self, n_joints: int) -> None:
+        """Build the NLP (symbolic expressions, derivatives, IPOPT) with the joint rows of
+        an ``n_joints`` arm (rebuilt when an arm of another joint count arrives)."""
         c, o, n = self.config, self.options, self.n_points
+        self._n_joints = n_joints
         ny, Np, Nc = self._ny, self.Np, self.Nc
         nu = 6 * Nc
         self._nu, self._nw = nu, nu + 1
@@ -220,7 +223,7 @@ class NonlinearMPC(Controller):
         alpha = ca.SX.sym("alpha")
         d = ca.SX.sym("d", ny)  # target-induced feature velocity (px/s), zero without
         # joint-limit rows on z (ibvs_sim.control.arm), zero and loose without an arm
-        self._n_arm = n_joint_rows(6, Nc)
+        self._n_arm = n_joint_rows(n_joints, Nc)
         A_arm = ca.SX.sym("A_arm", self._n_arm, nu)
         w = ca.SX.sym("w", nu + 1)
         z, eps = w[:nu], w[nu]
@@ -356,29 +359,30 @@ class NonlinearMPC(Controller):
             raise ConfigError(f"target_velocity must be {self._ny} finite numbers (px/s)")
         return v
 
-    def step(
-        self,
-        features: ArrayLike,
-        depths: ArrayLike,
-        desired: ArrayLike,
-        arm: ArmState | None = None,
-    ) -> ControlOutput:
-        """One NMPC step (see :meth:`Controller.step`)."""
-        t0 = time.perf_counter()
-        p, Z, ref, usable = self._parse(features, depths, desired, self.Np)
-        p, Z, d_ff, usable = self._feedforward_step(p, Z, ref, usable)
-        if not usable:
-            return self._fallback(t0, "invalid measurement", None, math.nan, math.nan, math.nan)
-        up = self._u_prev
+    def _forget_solver(self) -> None:
+        self._warm = False
+
+    # the steps of PredictiveController.step ------------------------------------------
+
+    def _free_response(
+        self, p: NDArray[np.float64], Z: NDArray[np.float64], d: NDArray[np.float64] | None
+    ) -> FreeResponse:
         x0 = self._state(p, Z)
-        d = self._velocity(d_ff)
-        self._d = d
-        Y0 = np.asarray(self._predict(x0, up, np.zeros(self._nu), d)).reshape(self.Np, self._ny)
-        S = float(np.abs(ref - Y0).sum()) / self.Np
-        alpha, M = self.alpha_policy(S)
-        if self._solver_fault_active():
+        self._d = self._velocity(d)
+        Y0 = np.asarray(self._predict(x0, self._u_prev, np.zeros(self._nu), self._d))
+        return FreeResponse(Y0.reshape(self.Np, self._ny), x0)
+
+    def _solve(
+        self,
+        free: FreeResponse,
+        ref: NDArray[np.float64],
+        alpha: float,
+        arm: ArmState | None,
+    ) -> Solution:
+        if arm is not None and arm.n_joints != self._n_joints:
+            self._build(arm.n_joints)
             self._warm = False
-            return self._fallback(t0, INJECTED_FAILURE, x0, alpha, S, M)
+        x0, up, d = free.data, self._u_prev, self._d
         lbg, ubg = self._lbg.copy(), self._ubg.copy()
         A_arm = np.zeros((self._n_arm, self._nu))
         if arm is not None:
@@ -411,9 +415,9 @@ class NonlinearMPC(Controller):
         sol, status, iters, solved = self._call(self._solver, args)
         if not solved:
             self._warm = False
-            return self._fallback(t0, status or "solver failed", x0, alpha, S, M, iters)
+            return Solution(None, status or "solver failed", iters)
         w = np.asarray(sol["x"]).reshape(-1)
-        if w[nu] > _OUTPUT_MARGIN_PX:
+        if w[nu] > OUTPUT_MARGIN_PX:
             # The penalty may have been too weak: find the least slack any admissible
             # command achieves and solve again with the slack capped just above it.
             args_s = {k: v for k, v in args.items() if k not in ("lam_x0", "lam_g0")}
@@ -421,7 +425,7 @@ class NonlinearMPC(Controller):
             iters += it_s
             if ok_s:
                 ubx_c = ubx.copy()
-                ubx_c[nu] = float(np.asarray(sol_s["x"])[nu, 0]) + _SLACK_CAP_PX
+                ubx_c[nu] = float(np.asarray(sol_s["x"])[nu, 0]) + SLACK_CAP_PX
                 capped = {**args, "ubx": ubx_c, "x0": np.clip(w, lbx, ubx_c)}
                 sol_c, st_c, it_c, ok_c = self._call(self._solver, capped)
                 iters += it_c
@@ -438,40 +442,28 @@ class NonlinearMPC(Controller):
             self._lam_x0 = np.asarray(sol["lam_x"]).reshape(-1)
             self._lam_g0 = np.asarray(sol["lam_g"]).reshape(-1)
             self._warm = True
-        slack = max(0.0, float(w[nu]) - _OUTPUT_MARGIN_PX)
-        u_cmd, clip = self._clip_command(up + self._du_max * w[:6])
-        z = w[:nu].copy()
-        z[:6] = (u_cmd - up) / self._du_max
-        predicted = np.asarray(self._predict(x0, up, z, d)).reshape(self.Np, self._ny)
-        return self._commit(u_cmd, "solved", t0, predicted, alpha, S, M, slack, status, iters, clip)
+        return Solution(w, status, iters)
 
-    def _fallback(
-        self,
-        t0: float,
-        reason: str,
-        x0: NDArray[np.float64] | None,
-        alpha: float,
-        S: float,
-        M: float,
-        iterations: int = 0,
-    ) -> ControlOutput:
+    def _predicted(
+        self, free: FreeResponse, u_cmd: NDArray[np.float64], x: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        up = self._u_prev
+        z = x[: self._nu].copy()
+        z[:6] = (u_cmd - up) / self._du_max
+        return np.asarray(self._predict(free.data, up, z, self._d)).reshape(self.Np, self._ny)
+
+    def _fallback_prediction(
+        self, free: FreeResponse
+    ) -> Callable[[NDArray[np.float64]], NDArray[np.float64]]:
         up = self._u_prev.copy()
+        x0 = free.data
 
         def predict(u: NDArray[np.float64]) -> NDArray[np.float64]:
             z = np.zeros(self._nu)
             z[:6] = (u - up) / self._du_max
             return np.asarray(self._predict(x0, up, z, self._d)).reshape(self.Np, self._ny)
 
-        return self._fallback_output(
-            t0,
-            reason,
-            None if x0 is None else predict,
-            (self.Np, self._ny),
-            alpha,
-            S,
-            M,
-            iterations,
-        )
+        return predict
 
 
 __all__ = ["NMPC_ALPHAS", "NMPCOptions", "NonlinearMPC", "point_rates"]

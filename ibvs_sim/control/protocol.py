@@ -24,7 +24,7 @@ members, read with defaults when absent:
 * ``uses_feedforward = True`` with ``enable_feedforward(latency_steps)`` and
   ``disable_feedforward()``: the loop switches the feed-forward of a moving target's
   image motion on (``controller.feedforward``; it passes the sensor latency in periods)
-  or off; a :class:`~ibvs_sim.control.types.Controller` subclass has both methods and
+  or off; a :class:`~ibvs_sim.control.base.Controller` subclass has both methods and
   calls ``_feedforward_step`` in its ``step``. A controller without the flag runs
   without feed-forward.
 * ``compensates_latency = True`` with ``set_latency(latency_steps)``: the loop tells the
@@ -32,7 +32,7 @@ members, read with defaults when absent:
   late features forward to the current step (delay compensation; the built-in MPCs and
   the NMPC do, through ``_feedforward_step``).
 
-Subclassing :class:`~ibvs_sim.control.types.Controller` provides ``set_applied``, the
+Subclassing :class:`~ibvs_sim.control.base.Controller` provides ``set_applied``, the
 speed and velocity-change bounds and the safe fallback.
 """
 
@@ -42,7 +42,7 @@ from typing import Any, Protocol, runtime_checkable
 
 from numpy.typing import ArrayLike
 
-from ibvs_sim.control.types import ControlOutput
+from ibvs_sim.control.output import ControlOutput
 
 
 @runtime_checkable

@@ -32,13 +32,14 @@ from typing import Any
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.guard import TRACEBACK_HINT, exception_text
 from ibvs_sim.control.protocol import ServoController, display_name, is_controller
+from ibvs_sim.control.registry import BUILTIN_CONTROLLERS, builtin_factory
 from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.core.errors import ConfigError, ControllerError
 
 #: Entry-point group in which installed packages register controller names.
 ENTRY_POINT_GROUP = "ibvs_sim.controllers"
-#: The package's own controllers.
-BUILTIN_NAMES = ("fampc", "mpc-l", "mpc-h", "ibvs", "nmpc")
+#: The package's own controllers (:data:`ibvs_sim.control.registry.BUILTIN_CONTROLLERS`).
+BUILTIN_NAMES = tuple(BUILTIN_CONTROLLERS)
 
 Factory = Callable[[ControllerConfig, Intrinsics], Any]
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
@@ -46,17 +47,7 @@ _NAME = re.compile(r"[A-Za-z0-9_+-][A-Za-z0-9_.+-]{0,39}\Z")
 
 
 def _builtin(name: str) -> Factory:
-    from ibvs_sim.control.fampc import FuzzyAdaptiveMPC, mpc_high, mpc_low
-    from ibvs_sim.control.ibvs import ClassicIBVS
-    from ibvs_sim.control.nmpc import NonlinearMPC
-
-    return {
-        "fampc": FuzzyAdaptiveMPC,
-        "mpc-l": mpc_low,
-        "mpc-h": mpc_high,
-        "ibvs": ClassicIBVS,
-        "nmpc": NonlinearMPC,
-    }[name]
+    return builtin_factory(name)
 
 
 @dataclass(frozen=True)

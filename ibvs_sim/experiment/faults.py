@@ -11,7 +11,7 @@ A fault is active over ``[start_s, end_s)`` of loop time (step k is at ``k Ts``)
   so it can leave the image;
 * ``qp_failure``: the MPC's solve fails (OSQP and its least-violation LP, or IPOPT for
   NMPC), through the controller's public hook
-  :meth:`~ibvs_sim.control.types.Controller.set_solver_fault`, so the controller takes
+  :meth:`~ibvs_sim.control.base.Controller.set_solver_fault`, so the controller takes
   its safe fallback (decelerate toward zero within the velocity-change bounds).
 
 :func:`inject_faults` wraps the loop's sensor (and sets the controller's fault hook); the

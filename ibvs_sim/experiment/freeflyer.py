@@ -18,8 +18,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ibvs_sim.control.base import Controller
+from ibvs_sim.control.output import ControlOutput
 from ibvs_sim.control.protocol import compensates_latency
-from ibvs_sim.control.types import Controller, ControlOutput
 from ibvs_sim.core.camera import PAPER_INTRINSICS, Intrinsics
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.frames import inv_T, make_T, se3_exp, transform_points

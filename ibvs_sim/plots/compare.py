@@ -20,16 +20,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from ibvs_sim.control.registry import BUILTIN_CONTROLLERS
 from ibvs_sim.experiment.paper import TABLE5
 from ibvs_sim.experiment.trajectory import Trajectory
 
-#: Display name and colour of each controller.
+#: Display name and colour of each built-in controller (from the registry).
 CONTROLLER_STYLE: dict[str, tuple[str, str]] = {
-    "mpc-l": ("MPC-L", "tab:blue"),
-    "mpc-h": ("MPC-H", "tab:orange"),
-    "fampc": ("FAMPC", "tab:green"),
-    "ibvs": ("classic IBVS", "tab:red"),
-    "nmpc": ("NMPC", "tab:purple"),
+    name: (info.label, info.colour) for name, info in BUILTIN_CONTROLLERS.items()
 }
 #: Indices of the bar chart: (key in the ``compare --json`` object, title, unit).
 INDICES = (

@@ -1,0 +1,88 @@
+"""The built-in controllers and what each can do: one registry, no name checks elsewhere.
+
+Front ends (tables, figures, the bench, recordings) ask here for a controller's label,
+colour and capabilities instead of comparing its name; an outside controller gets its
+own name as label and a colour of its own (:func:`controller_style`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from ibvs_sim.control.config import ControllerConfig
+from ibvs_sim.core.camera import Intrinsics
+
+Factory = Callable[[ControllerConfig, Intrinsics], Any]
+
+
+@dataclass(frozen=True)
+class ControllerInfo:
+    """A built-in controller.
+
+    Attributes:
+        label: Display name in tables and legends.
+        colour: Matplotlib colour of its lines and bars.
+        alpha_surface: Whether its input weight comes from the fuzzy table, which the run
+            figures can draw as a surface over (S, M).
+        description: One line on what it is.
+    """
+
+    label: str
+    colour: str
+    alpha_surface: bool = False
+    description: str = ""
+
+
+#: The package's controllers, in the order tables list them.
+BUILTIN_CONTROLLERS: dict[str, ControllerInfo] = {
+    "fampc": ControllerInfo(
+        "FAMPC", "tab:green", True, "linear MPC with the fuzzy input weight (the paper's)"
+    ),
+    "mpc-l": ControllerInfo("MPC-L", "tab:blue", False, "linear MPC, low fixed input weight"),
+    "mpc-h": ControllerInfo("MPC-H", "tab:orange", False, "linear MPC, high fixed input weight"),
+    "ibvs": ControllerInfo("classic IBVS", "tab:red", False, "the classic law -lambda L^+ e"),
+    "nmpc": ControllerInfo("NMPC", "tab:purple", False, "nonlinear MPC (CasADi and IPOPT)"),
+}
+#: Colours of outside controllers, in the order they appear.
+_OUTSIDE_COLOURS = ("tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
+
+
+def builtin_factory(name: str) -> Factory:
+    """The constructor of a built-in controller (imported when asked for)."""
+    from ibvs_sim.control.fampc import FuzzyAdaptiveMPC, mpc_high, mpc_low
+    from ibvs_sim.control.ibvs import ClassicIBVS
+    from ibvs_sim.control.nmpc import NonlinearMPC
+
+    return {
+        "fampc": FuzzyAdaptiveMPC,
+        "mpc-l": mpc_low,
+        "mpc-h": mpc_high,
+        "ibvs": ClassicIBVS,
+        "nmpc": NonlinearMPC,
+    }[name]
+
+
+def controller_style(name: str, index: int = 0) -> tuple[str, str]:
+    """``(label, colour)`` of a controller by its display name; an outside one gets its
+    name and the ``index``-th spare colour."""
+    info = BUILTIN_CONTROLLERS.get(name)
+    if info is not None:
+        return info.label, info.colour
+    return name, _OUTSIDE_COLOURS[index % len(_OUTSIDE_COLOURS)]
+
+
+def has_alpha_surface_name(name: str) -> bool:
+    """Whether the built-in controller ``name`` draws its input weight from the fuzzy table."""
+    info = BUILTIN_CONTROLLERS.get(name)
+    return bool(info and info.alpha_surface)
+
+
+__all__ = [
+    "BUILTIN_CONTROLLERS",
+    "ControllerInfo",
+    "builtin_factory",
+    "controller_style",
+    "has_alpha_surface_name",
+]
