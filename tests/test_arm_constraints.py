@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -313,3 +315,27 @@ def test_damper_row_uses_the_floor_at_the_previous_commands_speed() -> None:
 def test_arm_state_checks_the_floor_at_rest() -> None:
     with pytest.raises(ConfigError, match="manipulability_min_at_rest"):
         _damped_arm(0.01, rest=0.02)
+
+
+@pytest.mark.parametrize(("name", "Nc"), [("fampc", 1), ("mpc-l", 2), ("nmpc", 1)])
+def test_a_seven_joint_arm_gets_rows_of_its_own_size(name: str, Nc: int) -> None:
+    """A redundant 7-joint arm: the rows follow its joint count, and the command's joint
+    speeds (the minimum-norm map, numpy's pseudo-inverse) stay within the limits."""
+    feats, Z, desired = _task()
+    rng = np.random.default_rng(7)
+    J = np.hstack([np.diag([0.004, 0.004, 0.004, 0.01, 0.01, 0.01]), rng.normal(0, 1e-3, (6, 1))])
+    vmax = np.array([2.175] * 4 + [2.61] * 3)
+    arm = ArmState(J, np.zeros(7), vmax, np.full(7, 1e3))
+    cfg = dataclasses.replace(CFG, Nc=Nc)
+    held = make_controller(name, cfg, PAPER_INTRINSICS)
+    free = make_controller(name, cfg, PAPER_INTRINSICS)
+    pinv = np.linalg.pinv(J)
+    worst_free = worst_held = 0.0
+    for _ in range(12):
+        out = held.step(feats, Z, desired, arm=arm)
+        assert out.status in ("ok", "soft")
+        u_free = free.step(feats, Z, desired).twist
+        worst_held = max(worst_held, float(np.max(np.abs(pinv @ out.twist) / vmax)))
+        worst_free = max(worst_free, float(np.max(np.abs(pinv @ u_free) / vmax)))
+    assert worst_free > 1.5
+    assert worst_held <= SPEED_MARGIN + 1e-3
