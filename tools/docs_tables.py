@@ -294,6 +294,25 @@ def _option_cell(action: argparse.Action) -> str:
     return f"`{flag} {meta}`"
 
 
+def _description_markdown(text: str) -> list[str]:
+    """A subcommand's description as Markdown lines: its text as one paragraph, and each
+    indented ``  NAME  what it is`` line (e.g. ``sweep``'s built-in specs) as a list item."""
+    out: list[str] = []
+    words: list[str] = []
+    items: list[str] = []
+    for line in text.splitlines():
+        m = re.match(r"\s{2,}(\S+)\s{2,}(.*)", line)
+        if m:
+            items.append(f"- `{m.group(1)}`: {_md(m.group(2))}")
+        else:
+            words += line.split()
+    if words:
+        out += [_md(" ".join(words)), ""]
+    if items:
+        out += [*items, ""]
+    return out
+
+
 def cli_markdown() -> str:
     """The ``cli`` reference: every subcommand, its usage and every option."""
     os.environ["COLUMNS"] = USAGE_COLUMNS
@@ -310,7 +329,7 @@ def cli_markdown() -> str:
         if helps.get(name):
             out += [_md(helps[name][0].upper() + helps[name][1:]) + ".", ""]
         if sub.description:
-            out += [_md(" ".join(sub.description.split())), ""]
+            out += _description_markdown(sub.description)
         out += ["```text", sub.format_usage().strip(), "```", ""]
         rows = [a for a in sub._actions if not isinstance(a, argparse._HelpAction)]
         if rows:
