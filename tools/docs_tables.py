@@ -183,7 +183,7 @@ def _md(text: str) -> str:
 TOP_ROWS: tuple[tuple[str, str, str, str, str], ...] = (
     ("name", "string", "the file name", "-", "Name in tables, JSON, recordings and file names."),
     ("description", "string", '""', "-", "One line shown by `ibvs-sim scenarios`."),
-    ("duration_s", "float", "12.0", "s", "Simulated time of an episode."),
+    ("duration_s", "float", "12.0", "s", "Simulated time of an episode, at most 3600 s."),
     ("seed", "int", "0", "-", "Sensor-noise seed (`--seed` overrides it)."),
     (
         "features.initial_px",
