@@ -20,7 +20,7 @@ One control step k (time ``t = k Ts``):
    becomes the controller's previous command);
 4. the velocity servo holds them for Ts of physics (Ts / 2 ms steps);
 5. the stall detector (:mod:`ibvs_sim.experiment.stall`) flags a run whose error stopped shrinking
-   while the arm's limits held the command back.
+   while the arm's limits held the command back, or while the camera kept moving.
 
 Everything is recorded in a :class:`~ibvs_sim.experiment.trajectory.Trajectory`.
 """

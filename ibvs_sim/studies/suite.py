@@ -379,7 +379,8 @@ SUITE_LEGEND = (
     f"a/max, al/max: the same for the linear, angular acceleration; pass: conv, no "
     f"violation, speeds <= {SPEED_TOLERANCE:g} and accelerations <= {ACCEL_TOLERANCE:g} "
     "times their bounds (a moving target: tracking instead of conv); stall: the error "
-    "stopped shrinking while the arm's limits held the command back"
+    "stopped shrinking while the arm's limits held the command back, or while the camera "
+    "kept moving (no progress)"
 )
 
 
