@@ -8,9 +8,12 @@ import pytest
 
 from ibvs_sim.core.frames import body_twist_between
 from ibvs_sim.sim.ik import CameraTwistIK, IkConfig, manipulability, site_body_jacobian
+from ibvs_sim.sim.robots import robot_spec
 from ibvs_sim.sim.scene import DEFAULT_Q, build_scene
-from ibvs_sim.sim.ur3 import CAMERA_SITE, JOINT_NAMES, joint_speed_limits
 from ibvs_sim.sim.ur3_dh import fk_camera
+
+UR3 = robot_spec("ur3")
+CAMERA_SITE, JOINT_NAMES = UR3.camera_site, UR3.joint_names
 
 DT = 0.04
 
@@ -21,7 +24,7 @@ def model() -> mujoco.MjModel:
 
 
 def _ik(model: mujoco.MjModel, **kw: float) -> CameraTwistIK:
-    limits = dict(zip(JOINT_NAMES, joint_speed_limits(model), strict=True))
+    limits = dict(zip(JOINT_NAMES, UR3.speed_limit_array(), strict=True))
     return CameraTwistIK(model, CAMERA_SITE, limits, IkConfig(**kw))
 
 
@@ -64,7 +67,7 @@ def test_twist_is_tracked_away_from_singularities(model: mujoco.MjModel) -> None
 
 
 def _ik_limited(model: mujoco.MjModel, accel: float = 15.0) -> CameraTwistIK:
-    limits = dict(zip(JOINT_NAMES, joint_speed_limits(model), strict=True))
+    limits = dict(zip(JOINT_NAMES, UR3.speed_limit_array(), strict=True))
     acc = dict.fromkeys(JOINT_NAMES, accel)
     return CameraTwistIK(model, CAMERA_SITE, limits, IkConfig(), accel_limits=acc)
 
@@ -72,7 +75,7 @@ def _ik_limited(model: mujoco.MjModel, accel: float = 15.0) -> CameraTwistIK:
 def test_unrealizable_twist_is_scaled_keeping_its_direction(model: mujoco.MjModel) -> None:
     """Too fast for the joints: the realized twist is s xi (same direction), s reported."""
     ik = _ik_limited(model, accel=1e6)
-    vmax = joint_speed_limits(model)
+    vmax = UR3.speed_limit_array()
     rng = np.random.default_rng(4)
     scaled = 0
     for _ in range(20):
@@ -143,7 +146,7 @@ def test_no_step_in_joint_speed_at_the_singularity_threshold(model: mujoco.MjMod
 
 def test_joint_speed_limits_hold_for_excessive_twists(model: mujoco.MjModel) -> None:
     ik = _ik(model)
-    vmax = joint_speed_limits(model)
+    vmax = UR3.speed_limit_array()
     rng = np.random.default_rng(2)
     for _ in range(20):
         q = np.asarray(DEFAULT_Q) + rng.uniform(-0.5, 0.5, 6)

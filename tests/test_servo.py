@@ -10,9 +10,11 @@ import numpy as np
 import pytest
 
 from ibvs_sim.core.errors import ConfigError
-from ibvs_sim.sim import scene, ur3
+from ibvs_sim.sim import scene
+from ibvs_sim.sim.robots import robot_spec
 from ibvs_sim.sim.servo import VelocityServo
 
+UR3 = robot_spec("ur3")
 #: Upper arm raised 23 deg above horizontal, forearm nearly level: large gravity torques.
 REACHING_Q = np.array([0.0, -0.4, 0.2, -1.5, -1.57, 0.0])
 
@@ -62,11 +64,11 @@ def test_zero_command_holds_the_arm_without_sag(model: mujoco.MjModel, q: np.nda
     gravity = np.zeros(model.nv)
     scene.set_joint_positions(model, data, servo.q)
     mujoco.mj_rne(model, data, 0, gravity)
-    dof = ur3.dof_indices(model)
+    dof = UR3.dof_indices(model)
     assert np.abs(gravity[dof]).max() > 5.0
     np.testing.assert_allclose(data.qfrc_actuator[dof], gravity[dof], atol=1e-3)
     # ... within the joint effort limits.
-    assert np.all(np.abs(data.qfrc_actuator[dof]) <= ur3.effort_limits(model) + 1e-9)
+    assert np.all(np.abs(data.qfrc_actuator[dof]) <= UR3.effort_limits(model) + 1e-9)
 
 
 def test_without_gravity_compensation_the_arm_sags(model: mujoco.MjModel) -> None:
@@ -99,12 +101,12 @@ def test_step_leaves_kinematics_consistent_with_the_state(
     servo.step(np.full(6, 0.3), 0.04)
     check = mujoco.MjData(model)
     scene.set_joint_positions(model, check, servo.q)
-    sid = model.site(ur3.CAMERA_SITE).id
+    sid = model.site(UR3.camera_site).id
     np.testing.assert_allclose(servo.data.site_xpos[sid], check.site_xpos[sid], atol=1e-12)
     assert servo.data.time == pytest.approx(0.04)
     # Teleporting the arm clears the stale command: it then stays put.
     scene.set_joint_positions(model, servo.data, scene.DEFAULT_Q)
-    servo.step(servo.data.ctrl[ur3.actuator_indices(model)], 0.1)
+    servo.step(servo.data.ctrl[UR3.actuator_indices(model)], 0.1)
     assert np.abs(servo.q - scene.DEFAULT_Q).max() < 1e-6
 
 
@@ -128,9 +130,9 @@ def test_a_force_limited_joint_rises_without_chattering(model: mujoco.MjModel, j
     with kv dt / I > 2 then diverges into a limit cycle)."""
     data = mujoco.MjData(model)
     scene.reset_scene(model, data)
-    act = ur3.actuator_indices(model)[joint]
-    dof = ur3.dof_indices(model)[joint]
-    target = 0.5 * ur3.joint_speed_limits(model)[joint]
+    act = UR3.actuator_indices(model)[joint]
+    dof = UR3.dof_indices(model)[joint]
+    target = 0.5 * UR3.speed_limit_array()[joint]
     data.ctrl[act] = target
     qd = []
     for _ in range(100):  # 0.2 s

@@ -13,9 +13,12 @@ from scipy.spatial.transform import Rotation
 from ibvs_sim.core.camera import PAPER_INTRINSICS, Intrinsics
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.frames import T_world_cv_from_mjcam, inv_T, make_T, rotation_error
-from ibvs_sim.sim import scene, ur3, ur3_dh
+from ibvs_sim.sim import scene, ur3_dh
 from ibvs_sim.sim.render import intrinsics_from_model
+from ibvs_sim.sim.robots import robot_spec
 from ibvs_sim.sim.target import corners_in_tag, corners_world
+
+UR3 = robot_spec("ur3")
 
 
 @pytest.fixture(scope="module")
@@ -40,24 +43,32 @@ def test_published_masses_limits_and_efforts(model: mujoco.MjModel) -> None:
     np.testing.assert_allclose(masses, [2.0, 3.42, 1.26, 0.8, 0.8, 0.35])
     deg = np.pi / 180
     speed = [180 * deg] * 3 + [360 * deg] * 3
-    np.testing.assert_allclose(ur3.joint_speed_limits(model), speed)
-    np.testing.assert_allclose(ur3.effort_limits(model), [56, 56, 28, 12, 12, 12])
-    np.testing.assert_allclose(ur3.joint_ranges(model), [[-2 * np.pi, 2 * np.pi]] * 6)
-    act = ur3.actuator_indices(model)
+    np.testing.assert_allclose(model.numeric("joint_speed_limits").data, speed)
+    np.testing.assert_allclose(UR3.effort_limits(model), [56, 56, 28, 12, 12, 12])
+    np.testing.assert_allclose(model.jnt_range[UR3.joint_ids(model)], [[-2 * np.pi, 2 * np.pi]] * 6)
+    act = UR3.actuator_indices(model)
     np.testing.assert_allclose(model.actuator_forcerange[act, 1], [56, 56, 28, 12, 12, 12])
     np.testing.assert_allclose(model.actuator_ctrlrange[act, 1], speed)
     assert model.opt.timestep == pytest.approx(0.002)
     assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     moving = [model.body(b).id for b in link_bodies]
     np.testing.assert_array_equal(model.body_gravcomp[moving], 1.0)
-    jids = [model.joint(n).id for n in ur3.JOINT_NAMES]
+    jids = [model.joint(n).id for n in UR3.joint_names]
     assert all(model.jnt_actgravcomp[jids])
 
 
-def test_speed_limit_reader_rejects_a_model_without_them() -> None:
-    bare = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
-    with pytest.raises(ConfigError, match="joint_speed_limits"):
-        ur3.joint_speed_limits(bare)
+def test_the_robot_spec_holds_the_mjcf_s_limits_exactly(model: mujoco.MjModel) -> None:
+    """The spec's values are the ones the simulation's model is compiled with, bit for bit."""
+    jids = UR3.joint_ids(model)
+    assert np.array_equal(UR3.speed_limit_array(), model.numeric("joint_speed_limits").data)
+    assert np.array_equal(UR3.accel_limit_array(), model.numeric("joint_accel_limits").data)
+    assert np.array_equal(UR3.range_array(), model.jnt_range[jids])
+    assert np.array_equal(np.array(UR3.limited), model.jnt_limited[jids].astype(bool))
+    # the velocity actuators clamp their commands at the speed limits
+    act = UR3.actuator_indices(model)
+    assert np.array_equal(model.actuator_ctrlrange[act, 1], UR3.speed_limit_array())
+    lims = UR3.position_limits()
+    assert np.isinf(lims[~np.array(UR3.limited)]).all() and np.isfinite(lims[:5]).all()
 
 
 def test_dh_transform_matches_its_factored_definition() -> None:
@@ -93,8 +104,8 @@ def test_mjcf_camera_and_flange_equal_dh_fk_for_random_configurations(base_seed)
         T_cam_dh = ur3_dh.fk_camera(q, T_world_base)
         T_flange_dh = ur3_dh.fk_flange(q, T_world_base)
         for T_mj, T_dh in [
-            (_site_T(model, data, ur3.FLANGE_SITE), T_flange_dh),
-            (_site_T(model, data, ur3.CAMERA_SITE), T_cam_dh),
+            (_site_T(model, data, UR3.flange_site), T_flange_dh),
+            (_site_T(model, data, UR3.camera_site), T_cam_dh),
             (T_world_cv_from_mjcam(data.cam_xpos[cam_id], data.cam_xmat[cam_id]), T_cam_dh),
         ]:
             assert np.linalg.norm(T_mj[:3, 3] - T_dh[:3, 3]) < 1e-6
@@ -104,8 +115,8 @@ def test_mjcf_camera_and_flange_equal_dh_fk_for_random_configurations(base_seed)
 def test_camera_offset_in_the_model_is_the_documented_one(model: mujoco.MjModel) -> None:
     data = mujoco.MjData(model)
     scene.set_joint_positions(model, data, scene.DEFAULT_Q)
-    T_flange_cam = inv_T(_site_T(model, data, ur3.FLANGE_SITE)) @ _site_T(
-        model, data, ur3.CAMERA_SITE
+    T_flange_cam = inv_T(_site_T(model, data, UR3.flange_site)) @ _site_T(
+        model, data, UR3.camera_site
     )
     np.testing.assert_allclose(T_flange_cam, ur3_dh.T_FLANGE_CAM, atol=1e-12)
     np.testing.assert_allclose(ur3_dh.P_FLANGE_CAM, [0.0, -0.04, 0.06])
@@ -144,14 +155,14 @@ def test_default_pose_is_collision_free_and_clear_of_limits(model: mujoco.MjMode
     data = mujoco.MjData(model)
     scene.reset_scene(model, data)
     assert data.ncon == 0
-    lim = ur3.joint_ranges(model)
+    lim = UR3.range_array()
     margin = np.minimum(scene.DEFAULT_Q - lim[:, 0], lim[:, 1] - scene.DEFAULT_Q)
     assert np.all(margin > 1.0)
     # Not near a singularity: the smallest singular value of the camera Jacobian is sizeable.
     J = np.zeros((6, model.nv))
-    sid = model.site(ur3.CAMERA_SITE).id
+    sid = model.site(UR3.camera_site).id
     mujoco.mj_jacSite(model, data, J[:3], J[3:], sid)
-    assert np.linalg.svd(J[:, ur3.dof_indices(model)], compute_uv=False).min() > 0.05
+    assert np.linalg.svd(J[:, UR3.dof_indices(model)], compute_uv=False).min() > 0.05
 
 
 def test_tag_moves_at_run_time(model: mujoco.MjModel) -> None:

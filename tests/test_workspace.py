@@ -1,7 +1,8 @@
-"""Workspace analysis: batched DH kinematics against MuJoCo and ur3_dh, reach by continuation.
+"""Workspace analysis: batched chain kinematics against MuJoCo and ur3_dh, reach by continuation.
 
-Oracles: MuJoCo's site Jacobian of the shipped model (:func:`ibvs_sim.sim.ik.site_body_jacobian`),
-the reference forward kinematics :func:`ibvs_sim.sim.ur3_dh.fk_camera`, the existing
+Oracles: MuJoCo's kinematics and site Jacobian of the shipped model
+(:func:`ibvs_sim.sim.ik.site_body_jacobian`), the independent DH forward kinematics
+:func:`ibvs_sim.sim.ur3_dh.fk_camera`, the existing
 least-squares reach :func:`ibvs_sim.experiment.setup_pose.solve_joint_angles`, and geometry of the
 viewing poses.
 """
@@ -22,30 +23,36 @@ from ibvs_sim.experiment import workspace as ws
 from ibvs_sim.experiment.scenario import load_scenario
 from ibvs_sim.experiment.setup_pose import solve_joint_angles, target_pose
 from ibvs_sim.sim.ik import manipulability, site_body_jacobian
-from ibvs_sim.sim.ur3 import CAMERA_SITE, joint_ranges, qpos_indices, ur3_xml_path
+from ibvs_sim.sim.kinematics import arm_kinematics, manipulability_batch
+from ibvs_sim.sim.robots import robot_spec
 from ibvs_sim.sim.ur3_dh import fk_camera
+
+UR3 = robot_spec("ur3")
 
 
 @pytest.fixture(scope="module")
 def model() -> mujoco.MjModel:
-    return mujoco.MjModel.from_xml_path(ur3_xml_path())
+    return mujoco.MjModel.from_xml_path(UR3.mjcf_path())
 
 
 def test_batched_fk_and_jacobian_match_the_dh_reference_and_mujoco(model) -> None:
     rng = np.random.default_rng(3)
     q = rng.uniform(-np.pi, np.pi, size=(12, 6))
-    fr = ws.fk_chain(q)
-    J = ws.camera_body_jacobian(fr)
+    chain = arm_kinematics(UR3)
+    fr = chain.poses(q)
+    J = chain.camera_jacobian(fr)
     data = mujoco.MjData(model)
-    sid = model.site(CAMERA_SITE).id
+    sid = model.site(UR3.camera_site).id
     for k in range(len(q)):
-        np.testing.assert_allclose(fr[k, 7], fk_camera(q[k]), atol=1e-12)
-        data.qpos[qpos_indices(model)] = q[k]
+        np.testing.assert_allclose(fr[k, -1], fk_camera(q[k]), atol=1e-12)
+        data.qpos[UR3.qpos_indices(model)] = q[k]
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
         J_mj = site_body_jacobian(model, data, sid)
         np.testing.assert_allclose(J[k], J_mj, atol=1e-9)
-        assert ws.manipulability_batch(J[k : k + 1])[0] == pytest.approx(manipulability(J_mj))
+        assert manipulability_batch(J[k : k + 1])[0] == pytest.approx(manipulability(J_mj))
+        for i, body in enumerate(chain.bodies):  # every link where MuJoCo puts it
+            np.testing.assert_allclose(fr[k, i, :3, 3], data.xpos[model.body(body).id], atol=1e-12)
 
 
 def test_viewing_pose_looks_at_the_tag_centre_with_the_given_depth_and_tilt() -> None:
@@ -63,17 +70,18 @@ def test_viewing_pose_looks_at_the_tag_centre_with_the_given_depth_and_tilt() ->
 
 
 def test_batched_newton_agrees_with_the_least_squares_reach(model) -> None:
-    q_range = joint_ranges(model)
+    q_range = UR3.range_array()
+    chain = arm_kinematics(UR3)
     rng = np.random.default_rng(5)
     q_true = rng.uniform(-2.5, 2.5, size=(8, 6))
-    targets = ws.fk_chain(q_true)[:, 7]
-    q, err = ws.solve_batch(targets, q_true + rng.normal(0, 0.1, q_true.shape), q_range)
+    targets = chain.camera_poses(q_true)
+    q, err = ws.solve_batch(targets, q_true + rng.normal(0, 0.1, q_true.shape), q_range, chain)
     assert np.all(err < 1e-9)
     for k in range(len(q)):
         assert np.linalg.norm(se3_log(inv_T(fk_camera(q[k])) @ targets[k])) < 1e-8
     far = targets[:1].copy()
     far[0, :3, 3] = [0.9, 0.0, 0.2]  # 0.9 m from the base: beyond a2 + a3 + the wrist
-    _, err_far = ws.solve_batch(far, q_true[:1], q_range)
+    _, err_far = ws.solve_batch(far, q_true[:1], q_range, chain)
     assert err_far[0] > 1e-3
     with pytest.raises(ScenarioError):
         solve_joint_angles(far[0], q_true[0])

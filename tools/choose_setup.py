@@ -35,6 +35,7 @@ from scipy.spatial.transform import Rotation
 from ibvs_sim.core.frames import make_T
 from ibvs_sim.experiment import workspace as ws
 from ibvs_sim.sim.ik import IkConfig
+from ibvs_sim.sim.kinematics import arm_kinematics, manipulability_batch
 
 #: The scoring envelope (coarser in roll than the analysis' default, eight directions).
 SEARCH_GRID = ws.WorkspaceGrid(
@@ -97,7 +98,8 @@ def choose_in_plane_yaw(p: np.ndarray, q_root: np.ndarray) -> dict:
             except Exception:
                 ms.append(0.0)
                 continue
-            ms.append(float(ws.manipulability_batch(ws.camera_body_jacobian(ws.fk_chain(q)))[0]))
+            chain = arm_kinematics()
+            ms.append(float(manipulability_batch(chain.camera_jacobian(chain.poses(q)))[0]))
         if min(ms) > best["min_start_manipulability"]:
             best = {
                 "psi": float(psi),

@@ -1,4 +1,4 @@
-"""``ibvs-sim workspace [SCENARIO]``: which viewing poses of the tag the UR3 reaches.
+"""``ibvs-sim workspace [SCENARIO]``: which viewing poses of the tag the arm reaches.
 
 See :mod:`ibvs_sim.experiment.workspace` for the grid, the branches and the reachability rules.
 """
@@ -66,6 +66,7 @@ def workspace_report(scenario: Any, progress: Any = None) -> tuple[Any, dict[str
         threshold=thr,
         ref_depth_m=abs(ref_depth),
         progress=progress,
+        robot=scenario.robot.model,
     )
     full = np.ones(res.grid.shape, dtype=bool)
     env = envelope_mask(

@@ -80,7 +80,11 @@ def sample_initial_features(
         if not inside.all():
             continue
         try:
-            solve_joint_angles(T_world_tag @ T_tag_cam, np.asarray(scenario.robot.q_seed))
+            solve_joint_angles(
+                T_world_tag @ T_tag_cam,
+                np.asarray(scenario.robot.q_seed),
+                robot=scenario.robot.model,
+            )
         except ScenarioError:
             continue
         return px

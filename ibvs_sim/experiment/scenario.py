@@ -30,6 +30,7 @@ from ibvs_sim.experiment.stall import StallConfig
 from ibvs_sim.experiment.target_motion import TargetMotionConfig
 from ibvs_sim.experiment.task_check import check_task
 from ibvs_sim.sim.ik import IkConfig
+from ibvs_sim.sim.robots import DEFAULT_ROBOT, ROBOTS
 from ibvs_sim.utils.resources import scenarios_dir
 from ibvs_sim.utils.toml_files import builtin_tomls, parse_toml, read_text, resolve_toml
 from ibvs_sim.vision.backends import BACKENDS
@@ -83,11 +84,26 @@ class RobotConfig:
     """Robot settings.
 
     Attributes:
+        model: The arm, a key of :data:`ibvs_sim.sim.robots.ROBOTS`.
         q_seed: Joint angles (rad) that seed the IK for the initial configuration; they
-            pick the arm's branch (elbow up, wrist down).
+            pick the arm's branch (elbow up, wrist down). Empty: the robot's default
+            (:attr:`~ibvs_sim.sim.robots.RobotSpec.q_seed`).
     """
 
-    q_seed: tuple[float, ...] = (0.05, -1.93, -1.86, -0.34, 1.84, 0.19)
+    model: str = DEFAULT_ROBOT
+    q_seed: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.model not in ROBOTS:
+            raise ConfigError(f"robot.model={self.model!r} is unknown; valid: {', '.join(ROBOTS)}")
+        spec = ROBOTS[self.model]
+        if not self.q_seed:
+            object.__setattr__(self, "q_seed", spec.q_seed)
+        elif len(self.q_seed) != spec.n_joints:
+            raise ConfigError(
+                f"robot.q_seed must hold {spec.n_joints} joint angles for {self.model!r}, "
+                f"got {len(self.q_seed)}"
+            )
 
 
 @dataclass(frozen=True)
@@ -211,13 +227,17 @@ def _check_keys(ctx: _Ctx, section: str, table: dict[str, Any], allowed: set[str
             )
 
 
-def _dataclass_from(ctx: _Ctx, section: str, cls: type, table: dict[str, Any]) -> Any:
-    """Build a frozen config dataclass from a TOML table, checking keys and types."""
+def _dataclass_from(
+    ctx: _Ctx, section: str, cls: type, table: dict[str, Any], defaults: Any = None
+) -> Any:
+    """Build a frozen config dataclass from a TOML table, checking keys and types against
+    the ``defaults`` instance (``cls()`` when None)."""
     fdefs = {f.name: f for f in dataclasses.fields(cls)}
     _check_keys(ctx, section, table, set(fdefs))
+    defaults = cls() if defaults is None else defaults
     kwargs: dict[str, Any] = {}
     for k, v in table.items():
-        default = getattr(cls(), k)
+        default = getattr(defaults, k)
         key = f"{section}.{k}"
         if isinstance(default, bool):
             if not isinstance(v, bool):
@@ -280,7 +300,11 @@ def _parse(raw: dict[str, Any], where: str, default_name: str) -> Scenario:
     _number(ctx, "sensor.latency_steps", sensor.latency_steps, lo=0, hi=50, integer=True)
     if sensor.detector not in BACKENDS:
         raise ctx.fail("sensor.detector", sensor.detector, f"allowed: {', '.join(BACKENDS)}")
-    robot = _dataclass_from(ctx, "robot", RobotConfig, _table(ctx, "robot", raw.get("robot", {})))
+    robot_raw = _table(ctx, "robot", raw.get("robot", {}))
+    model = robot_raw.get("model", DEFAULT_ROBOT)
+    if not isinstance(model, str) or model not in ROBOTS:
+        raise ctx.fail("robot.model", model, f"allowed: {', '.join(ROBOTS)}")
+    robot = _dataclass_from(ctx, "robot", RobotConfig, robot_raw, RobotConfig(model=model))
     controller_raw = dict(_table(ctx, "controller", raw.get("controller", {})))
     feedforward = controller_raw.pop("feedforward", "auto")
     if not (isinstance(feedforward, bool) or feedforward == "auto"):

@@ -3,7 +3,8 @@
 The scenario gives the features the camera must see at t = 0. The camera pose relative
 to the tag that projects the tag corners onto them is found by PnP; the target's world
 pose is given; the joint angles that put the wrist camera there are found by
-least squares on the UR3's DH kinematics, seeded by ``robot.q_seed``.
+least squares on the arm's kinematics (its closed-form ones where the robot spec has them,
+MuJoCo's otherwise), seeded by ``robot.q_seed``.
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ from ibvs_sim.core.frames import inv_T, make_T, se3_log
 from ibvs_sim.core.pose import pose_from_features
 from ibvs_sim.core.tag_geometry import corners_in_tag
 from ibvs_sim.experiment.scenario import Scenario, TargetConfig
-from ibvs_sim.sim.ur3_dh import fk_camera
+from ibvs_sim.sim.kinematics import arm_kinematics
+from ibvs_sim.sim.robots import DEFAULT_ROBOT, CameraKinematics, RobotSpec, robot_spec
 
 #: Largest pose residual (twist norm, m and rad) accepted for the initial configuration.
 REACH_TOL = 1e-6
@@ -40,21 +42,33 @@ def camera_pose_for_features(
     return inv_T(T_cam_tag)
 
 
+def camera_kinematics(robot: str | RobotSpec = DEFAULT_ROBOT) -> CameraKinematics:
+    """``q -> T_base_cam`` (4, 4) of an arm: its closed-form kinematics, or MuJoCo's."""
+    arm = robot_spec(robot)
+    if arm.camera_kinematics is not None:
+        return arm.camera_kinematics
+    chain = arm_kinematics(arm)
+    return lambda q, T_world_base=None: chain.camera_poses(np.asarray(q)[None])[0]
+
+
 def solve_joint_angles(
     T_world_cam: NDArray[np.float64],
     q_seed: NDArray[np.float64],
     T_world_base: NDArray[np.float64] | None = None,
     q_bounds: tuple[float, float] = (-2 * np.pi, 2 * np.pi),
+    robot: str | RobotSpec = DEFAULT_ROBOT,
 ) -> NDArray[np.float64]:
-    """Joint angles (6,) that put the wrist camera's OpenCV frame at ``T_world_cam``.
+    """Joint angles (n,) that put the wrist camera's OpenCV frame at ``T_world_cam``.
 
     Raises:
         ScenarioError: If the pose is out of the arm's reach from this seed.
     """
+    arm = robot_spec(robot)
+    fk_camera = camera_kinematics(arm)
     T_base_cam = T_world_cam if T_world_base is None else inv_T(T_world_base) @ T_world_cam
 
     def residual(q: NDArray[np.float64]) -> NDArray[np.float64]:
-        return se3_log(inv_T(fk_camera(q)) @ T_base_cam)
+        return se3_log(inv_T(fk_camera(q, None)) @ T_base_cam)
 
     sol = least_squares(
         residual, np.asarray(q_seed, dtype=float), bounds=q_bounds, xtol=1e-14, ftol=1e-14
@@ -63,7 +77,7 @@ def solve_joint_angles(
     if err > REACH_TOL:
         p = np.round(T_world_cam[:3, 3], 3).tolist()
         raise ScenarioError(
-            f"the camera pose at {p} m is out of the UR3's reach (pose error {err:.3g}); "
+            f"the camera pose at {p} m is out of the {arm.label}'s reach (pose error {err:.3g}); "
             "move the target (target.position_m) or change robot.q_seed"
         )
     return sol.x
@@ -88,5 +102,7 @@ def initial_state(scenario: Scenario) -> tuple[NDArray[np.float64], NDArray[np.f
     """
     T_world_tag = target_pose(scenario.target)
     T_world_cam = T_world_tag @ camera_pose_for_features(scenario, scenario.initial_px)
-    q0 = solve_joint_angles(T_world_cam, np.asarray(scenario.robot.q_seed))
+    q0 = solve_joint_angles(
+        T_world_cam, np.asarray(scenario.robot.q_seed), robot=scenario.robot.model
+    )
     return T_world_tag, centre_revolutions(q0)

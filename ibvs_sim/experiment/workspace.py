@@ -1,4 +1,4 @@
-"""Which camera poses that look at the tag can the UR3 reach, and how well.
+"""Which camera poses that look at the tag can the arm reach, and how well.
 
 A *viewing pose* puts the wrist camera's optical axis through the tag centre. It is
 parametrized, in the tag frame (:mod:`ibvs_sim.core.tag_geometry`), by
@@ -12,14 +12,15 @@ parametrized, in the tag frame (:mod:`ibvs_sim.core.tag_geometry`), by
 For each *branch* of the arm's inverse kinematics (the distinct solutions of the reference
 pose, found from many seeds by
 :func:`ibvs_sim.experiment.setup_pose.solve_joint_angles`), every grid pose is solved by
-continuation: Gauss-Newton on the DH kinematics
-(:mod:`ibvs_sim.sim.ur3_dh`), warm-started from a neighbouring grid pose (tilt, then depth,
+continuation: Gauss-Newton on the arm's kinematics read from its MuJoCo model
+(:mod:`ibvs_sim.sim.kinematics`), warm-started from a neighbouring grid pose (tilt, then depth,
 then roll away from the reference), vectorized over all chains of the grid. A pose counts
 as reachable on the branch when the pose error is below
 :data:`ibvs_sim.experiment.setup_pose.REACH_TOL`, the joints stay inside the model's position
 limits, no joint moved by more than ``max_joint_step`` rad from its grid neighbour (so the
 arm moves between them without changing branch), every point of the chain back to the
-reference pose was reachable too, and the arm's DH frame origins stay above the table top.
+reference pose was reachable too, and the origins of the robot's ``clearance_bodies`` and the
+camera stay above the table top.
 Poses the Newton continuation misses are retried with ``solve_joint_angles`` from the same
 seed (``exact=True``).
 
@@ -40,7 +41,8 @@ from ibvs_sim.core.errors import ConfigError, ScenarioError
 from ibvs_sim.core.frames import inv_T, make_T
 from ibvs_sim.core.tag_geometry import R_TAG_CV_UPRIGHT
 from ibvs_sim.experiment.setup_pose import REACH_TOL, solve_joint_angles
-from ibvs_sim.sim.ur3_dh import DH_A, DH_ALPHA, DH_D, T_FLANGE_CAM
+from ibvs_sim.sim.kinematics import ChainKinematics, arm_kinematics, manipulability_batch
+from ibvs_sim.sim.robots import DEFAULT_ROBOT, RobotSpec, robot_spec
 
 #: Tilt directions (deg in the tag's x-y plane) and their names.
 DIRECTION_NAMES: dict[float, str] = {0.0: "+x", 90.0: "+y", 180.0: "-x", 270.0: "-y"}
@@ -94,11 +96,11 @@ class BranchMap:
     """One IK branch's maps over the grid, arrays of shape :attr:`WorkspaceGrid.shape`.
 
     Attributes:
-        q_root: Joint angles (6,) rad at the reference pose (the branch's seed).
+        q_root: Joint angles (n,) rad at the reference pose (the branch's seed).
         reachable: Reached, within limits, connected to the reference without a branch change.
         manipulability: ``sqrt(det(J J^T))`` of the camera Jacobian (NaN where unreachable).
         margin_rad: Smallest distance of a joint to its position limit (NaN where unreachable).
-        q: Joint angles (..., 6) rad (NaN where unreachable).
+        q: Joint angles (..., n) rad (NaN where unreachable).
     """
 
     q_root: NDArray[np.float64]
@@ -120,67 +122,11 @@ class WorkspaceResult:
     branches: list[BranchMap] = field(default_factory=list)
 
 
-# ------------------------------------------------------------------ batched DH kinematics
+# ------------------------------------------------------------------ batched kinematics
 
 
-def _dh_batch(q: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Link transforms (N, 6, 4, 4) of joint angles ``q`` (N, 6)."""
-    ct, st = np.cos(q), np.sin(q)
-    ca, sa = np.cos(DH_ALPHA), np.sin(DH_ALPHA)
-    T = np.zeros((*q.shape, 4, 4))
-    T[..., 0, 0] = ct
-    T[..., 0, 1] = -st * ca
-    T[..., 0, 2] = st * sa
-    T[..., 0, 3] = DH_A * ct
-    T[..., 1, 0] = st
-    T[..., 1, 1] = ct * ca
-    T[..., 1, 2] = -ct * sa
-    T[..., 1, 3] = DH_A * st
-    T[..., 2, 1] = sa
-    T[..., 2, 2] = ca
-    T[..., 2, 3] = DH_D
-    T[..., 3, 3] = 1.0
-    return T
-
-
-def fk_chain(q: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Base-frame poses (N, 8, 4, 4): DH frames 0..6 and the camera, for ``q`` (N, 6)."""
-    q = np.atleast_2d(np.asarray(q, dtype=float))
-    links = _dh_batch(q)
-    out = np.empty((q.shape[0], 8, 4, 4))
-    out[:, 0] = np.eye(4)
-    for i in range(6):
-        out[:, i + 1] = out[:, i] @ links[:, i]
-    out[:, 7] = out[:, 6] @ T_FLANGE_CAM
-    return out
-
-
-def camera_body_jacobian(frames: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Body Jacobian (N, 6, 6) of the camera frame (``[v; w]`` in the camera frame per qd).
-
-    Args:
-        frames: Output of :func:`fk_chain`.
-    """
-    z = frames[:, :6, :3, 2]  # joint i turns about z of DH frame i (i = 0..5)
-    o = frames[:, :6, :3, 3]
-    p = frames[:, 7, :3, 3]
-    Jv = np.cross(z, p[:, None, :] - o)  # (N, 6, 3)
-    R = frames[:, 7, :3, :3]
-    Rt = np.swapaxes(R, 1, 2)
-    J = np.empty((frames.shape[0], 6, 6))
-    J[:, :3] = Rt @ np.swapaxes(Jv, 1, 2)
-    J[:, 3:] = Rt @ np.swapaxes(z, 1, 2)
-    return J
-
-
-def manipulability_batch(J: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``sqrt(det(J J^T))`` (N,) of square Jacobians (N, 6, 6): ``|det J|``."""
-    return np.abs(np.linalg.det(J))
-
-
-def _pose_error(frames: NDArray[np.float64], T_target: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Body-frame pose error (N, 6): ``[R^T (p* - p); log(R^T R*)]``."""
-    T = frames[:, 7]
+def _pose_error(T: NDArray[np.float64], T_target: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Body-frame pose error (N, 6) of camera poses (N, 4, 4): ``[R^T (p* - p); log(R^T R*)]``."""
     R = T[:, :3, :3]
     Rt = np.swapaxes(R, 1, 2)
     e = np.empty((T.shape[0], 6))
@@ -193,6 +139,7 @@ def solve_batch(
     T_base_cam: NDArray[np.float64],
     q0: NDArray[np.float64],
     q_range: NDArray[np.float64],
+    chain: ChainKinematics,
     iterations: int = 40,
     max_step: float = 0.3,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -200,13 +147,14 @@ def solve_batch(
 
     Args:
         T_base_cam: Target camera poses (N, 4, 4) in the base frame.
-        q0: Seeds (N, 6) rad.
-        q_range: Joint position limits (6, 2) rad; iterates are clipped to them.
+        q0: Seeds (N, n) rad.
+        q_range: Joint position limits (n, 2) rad; iterates are clipped to them.
+        chain: The arm's kinematics (:func:`arm_kinematics`).
         iterations: Most Newton steps.
         max_step: Largest joint step per iteration (rad).
 
     Returns:
-        ``(q, err)``: joint angles (N, 6) and the final pose-error norms (N,).
+        ``(q, err)``: joint angles (N, n) and the final pose-error norms (N,).
     """
     q = np.array(q0, dtype=float)
     err = np.full(q.shape[0], np.inf)
@@ -215,8 +163,8 @@ def solve_batch(
         idx = np.flatnonzero(active)
         if idx.size == 0:
             break
-        fr = fk_chain(q[idx])
-        e = _pose_error(fr, T_base_cam[idx])
+        fr = chain.poses(q[idx])
+        e = _pose_error(fr[:, -1], T_base_cam[idx])
         prev = err[idx]
         err[idx] = np.linalg.norm(e, axis=1)
         # converged, or (after a few steps) stuck far from the pose: out of reach from here
@@ -225,13 +173,12 @@ def solve_batch(
         idx, e, fr = idx[~done], e[~done], fr[~done]
         if idx.size == 0:
             break
-        J = camera_body_jacobian(fr)
+        J = chain.camera_jacobian(fr)
         JJt = J @ np.swapaxes(J, 1, 2) + 1e-8 * np.eye(6)
         dq = np.einsum("nji,nj->ni", J, np.linalg.solve(JJt, e[..., None])[..., 0])
         scale = np.minimum(1.0, max_step / np.maximum(np.abs(dq).max(axis=1), 1e-300))
         q[idx] = np.clip(q[idx] + scale[:, None] * dq, q_range[:, 0], q_range[:, 1])
-    fr = fk_chain(q)
-    err = np.linalg.norm(_pose_error(fr, T_base_cam), axis=1)
+    err = np.linalg.norm(_pose_error(chain.camera_poses(q), T_base_cam), axis=1)
     return q, err
 
 
@@ -262,17 +209,13 @@ def grid_poses(grid: WorkspaceGrid) -> NDArray[np.float64]:
 
 
 def joint_margin(q: NDArray[np.float64], q_range: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Smallest distance (rad) of any joint to its position limit, for ``q`` (..., 6)."""
+    """Smallest distance (rad) of any joint to its position limit, for ``q`` (..., n)."""
     return np.minimum(q - q_range[:, 0], q_range[:, 1] - q).min(axis=-1)
 
 
-def model_joint_ranges() -> NDArray[np.float64]:
-    """Joint position limits (6, 2) rad of the shipped UR3 model."""
-    import mujoco
-
-    from ibvs_sim.sim.ur3 import joint_ranges, ur3_xml_path
-
-    return joint_ranges(mujoco.MjModel.from_xml_path(ur3_xml_path()))
+def model_joint_ranges(robot: str | RobotSpec = DEFAULT_ROBOT) -> NDArray[np.float64]:
+    """Joint position ranges (n, 2) rad of an arm."""
+    return robot_spec(robot).range_array()
 
 
 # ----------------------------------------------------------------------------- branches
@@ -296,6 +239,7 @@ def find_branches(
     n_seeds: int = 48,
     rng_seed: int = 0,
     fast: bool = False,
+    robot: str | RobotSpec = DEFAULT_ROBOT,
 ) -> list[NDArray[np.float64]]:
     """The distinct IK solutions of one camera pose, each with joints wrapped to (-pi, pi].
 
@@ -303,13 +247,15 @@ def find_branches(
     from ``n_seeds`` random seeds, deduplicated modulo 2 pi. ``fast`` solves them with
     :func:`solve_batch` instead of ``solve_joint_angles``.
     """
+    arm = robot_spec(robot)
     out: list[NDArray[np.float64]] = []
     seeds = [] if q_seed is None else [np.asarray(q_seed, dtype=float)]
     rng = np.random.default_rng(rng_seed)
-    seeds += list(rng.uniform(-np.pi, np.pi, size=(n_seeds, 6)))
+    seeds += list(rng.uniform(-np.pi, np.pi, size=(n_seeds, arm.n_joints)))
     bounds = (float(q_range[:, 0].max()), float(q_range[:, 1].min()))
     if fast:
-        qs, errs = solve_batch(np.repeat(T_base_cam[None], len(seeds), 0), np.array(seeds), q_range)
+        targets = np.repeat(T_base_cam[None], len(seeds), 0)
+        qs, errs = solve_batch(targets, np.array(seeds), q_range, arm_kinematics(arm))
     for k, s in enumerate(seeds):
         if fast:
             if errs[k] > REACH_TOL:
@@ -317,7 +263,7 @@ def find_branches(
             q = qs[k]
         else:
             try:
-                q = solve_joint_angles(T_base_cam, s, q_bounds=bounds)
+                q = solve_joint_angles(T_base_cam, s, q_bounds=bounds, robot=arm)
             except ScenarioError:
                 continue
         if k > 0 or q_seed is None:
@@ -343,6 +289,7 @@ def analyse_workspace(
     exact: bool = True,
     branches: list[NDArray[np.float64]] | None = None,
     progress: Progress | None = None,
+    robot: str | RobotSpec = DEFAULT_ROBOT,
 ) -> WorkspaceResult:
     """Reachability, manipulability and joint-limit margin of every branch over the grid.
 
@@ -352,16 +299,19 @@ def analyse_workspace(
         grid: The viewing poses (default :class:`WorkspaceGrid`).
         threshold: The IK's manipulability threshold (reported with the maps).
         ref_depth_m: Depth of the reference pose (roll 0, tilt 0); the nearest grid depth.
-        q_range: Joint position limits (6, 2) rad (default: the model's).
+        q_range: Joint position limits (n, 2) rad (default: the robot's ranges).
         T_world_base: Robot base pose (default identity).
         max_joint_step: Largest joint change (rad) between grid neighbours on one branch.
-        clearance_m: The DH frame origins 2..6 and the camera stay this far above z = 0.
+        clearance_m: The origins of the robot's ``clearance_bodies`` and the camera stay
+            this far above z = 0.
         exact: Retry poses the continuation misses with ``solve_joint_angles``.
         branches: Root joint angles to use instead of :func:`find_branches`.
         progress: Called with ``(done, total)`` as chains are solved.
+        robot: The arm (a name in :data:`~ibvs_sim.sim.robots.ROBOTS` or a spec).
     """
+    arm = robot_spec(robot)
     grid = grid or WorkspaceGrid()
-    q_range = model_joint_ranges() if q_range is None else np.asarray(q_range, dtype=float)
+    q_range = arm.range_array() if q_range is None else np.asarray(q_range, dtype=float)
     T_wb = np.eye(4) if T_world_base is None else np.asarray(T_world_base, dtype=float)
     T_base_tag = inv_T(T_wb) @ np.asarray(T_world_tag, dtype=float)
     T_tag_cam = grid_poses(grid)
@@ -371,8 +321,9 @@ def analyse_workspace(
     r0 = grid.rolls_deg.index(0.0)
     root_T = targets[0, 0, c0, r0]
     if branches is None:
-        branches = find_branches(root_T, q_seed, q_range, fast=not exact)
+        branches = find_branches(root_T, q_seed, q_range, fast=not exact, robot=arm)
     res = WorkspaceResult(grid, np.asarray(T_world_tag, dtype=float), float(depths[c0]), threshold)
+    setting = _Setting(arm, arm_kinematics(arm), q_range, max_joint_step, exact)
     _, nT, nC, nR = grid.shape
     steps = nT + nC - 1 + nR - 1
     total = len(branches) * steps
@@ -384,15 +335,7 @@ def analyse_workspace(
                 progress(k * steps + i, total)
 
         bm = _analyse_branch(
-            np.asarray(q_root, dtype=float),
-            targets,
-            (c0, r0),
-            q_range,
-            T_wb,
-            max_joint_step,
-            clearance_m,
-            exact,
-            tick,
+            setting, np.asarray(q_root, dtype=float), targets, (c0, r0), T_wb, clearance_m, tick
         )
         bm.label = branch_label(bm.q_root)
         res.branches.append(bm)
@@ -401,41 +344,46 @@ def analyse_workspace(
     return res
 
 
-def _solve_step(
-    targets: NDArray[np.float64],
-    seeds: NDArray[np.float64],
-    parent_ok: NDArray[np.bool_],
-    q_range: NDArray[np.float64],
-    max_joint_step: float,
-    exact: bool,
-) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """Solve flat batches of targets (N, 4, 4) from seeds (N, 6): ``(q, ok)``."""
-    q, err = solve_batch(targets, seeds, q_range)
-    if exact:
-        bounds = (float(q_range[:, 0].max()), float(q_range[:, 1].min()))
-        for i in np.flatnonzero(parent_ok & (err > REACH_TOL)):
-            try:
-                q[i] = solve_joint_angles(targets[i], seeds[i], q_bounds=bounds)
-                err[i] = 0.0
-            except ScenarioError:
-                pass
-    within = np.all((q >= q_range[:, 0] - 1e-9) & (q <= q_range[:, 1] + 1e-9), axis=1)
-    continuous = np.abs(q - seeds).max(axis=1) <= max_joint_step
-    return q, parent_ok & (err <= REACH_TOL) & within & continuous
+@dataclass(frozen=True)
+class _Setting:
+    """What every continuation step of one analysis shares."""
+
+    arm: RobotSpec
+    chain: ChainKinematics
+    q_range: NDArray[np.float64]
+    max_joint_step: float
+    exact: bool
+
+    def solve(
+        self, targets: NDArray[np.float64], seeds: NDArray[np.float64], parent_ok: NDArray[np.bool_]
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """Solve flat batches of targets (N, 4, 4) from seeds (N, n): ``(q, ok)``."""
+        q_range = self.q_range
+        q, err = solve_batch(targets, seeds, q_range, self.chain)
+        if self.exact:
+            bounds = (float(q_range[:, 0].max()), float(q_range[:, 1].min()))
+            for i in np.flatnonzero(parent_ok & (err > REACH_TOL)):
+                try:
+                    q[i] = solve_joint_angles(targets[i], seeds[i], q_bounds=bounds, robot=self.arm)
+                    err[i] = 0.0
+                except ScenarioError:
+                    pass
+        within = np.all((q >= q_range[:, 0] - 1e-9) & (q <= q_range[:, 1] + 1e-9), axis=1)
+        continuous = np.abs(q - seeds).max(axis=1) <= self.max_joint_step
+        return q, parent_ok & (err <= REACH_TOL) & within & continuous
 
 
 def _analyse_branch(
+    setting: _Setting,
     q_root: NDArray[np.float64],
     targets: NDArray[np.float64],
     ref: tuple[int, int],
-    q_range: NDArray[np.float64],
     T_wb: NDArray[np.float64],
-    max_joint_step: float,
     clearance_m: float,
-    exact: bool,
     tick: Callable[[int], None] | None = None,
 ) -> BranchMap:
     nD, nT, nC, nR = targets.shape[:4]
+    nq = setting.arm.n_joints
     step = 0
 
     def advance() -> None:
@@ -445,50 +393,49 @@ def _analyse_branch(
             tick(step)
 
     c0, r0 = ref
-    q = np.full((nD, nT, nC, nR, 6), np.nan)
+    q = np.full((nD, nT, nC, nR, nq), np.nan)
     ok = np.zeros((nD, nT, nC, nR), dtype=bool)
     # spine 1: tilt 0 -> max at the reference depth and roll 0, all directions at once
     seed = np.tile(q_root, (nD, 1))
     pok = np.ones(nD, dtype=bool)
     for b in range(nT):
-        qs, oks = _solve_step(targets[:, b, c0, r0], seed, pok, q_range, max_joint_step, exact)
+        qs, oks = setting.solve(targets[:, b, c0, r0], seed, pok)
         q[:, b, c0, r0], ok[:, b, c0, r0] = qs, oks
         seed = np.where(oks[:, None], qs, seed)
         pok = oks
         advance()
     # spine 2: depth away from the reference at roll 0, every (direction, tilt) at once
     for rng_c in (range(c0 + 1, nC), range(c0 - 1, -1, -1)):
-        seed = q[:, :, c0, r0].reshape(-1, 6).copy()
+        seed = q[:, :, c0, r0].reshape(-1, nq).copy()
         pok = ok[:, :, c0, r0].reshape(-1).copy()
         seed[~pok] = q_root
         for c in rng_c:
-            qs, oks = _solve_step(
-                targets[:, :, c, r0].reshape(-1, 4, 4), seed, pok, q_range, max_joint_step, exact
-            )
-            q[:, :, c, r0], ok[:, :, c, r0] = qs.reshape(nD, nT, 6), oks.reshape(nD, nT)
+            qs, oks = setting.solve(targets[:, :, c, r0].reshape(-1, 4, 4), seed, pok)
+            q[:, :, c, r0], ok[:, :, c, r0] = qs.reshape(nD, nT, nq), oks.reshape(nD, nT)
             seed = np.where(oks[:, None], qs, seed)
             pok = oks
             advance()
     # chains: roll away from 0 in both senses, every (direction, tilt, depth) at once
     for rng_r in (range(r0 + 1, nR), range(r0 - 1, -1, -1)):
-        seed = q[:, :, :, r0].reshape(-1, 6).copy()
+        seed = q[:, :, :, r0].reshape(-1, nq).copy()
         pok = ok[:, :, :, r0].reshape(-1).copy()
         seed[~pok] = q_root
         for r in rng_r:
-            qs, oks = _solve_step(
-                targets[:, :, :, r].reshape(-1, 4, 4), seed, pok, q_range, max_joint_step, exact
-            )
-            q[:, :, :, r], ok[:, :, :, r] = qs.reshape(nD, nT, nC, 6), oks.reshape(nD, nT, nC)
+            qs, oks = setting.solve(targets[:, :, :, r].reshape(-1, 4, 4), seed, pok)
+            q[:, :, :, r], ok[:, :, :, r] = qs.reshape(nD, nT, nC, nq), oks.reshape(nD, nT, nC)
             seed = np.where(oks[:, None], qs, seed)
             pok = oks
             advance()
-    flat = q.reshape(-1, 6)
-    fr = fk_chain(np.nan_to_num(flat))
-    z_world = np.einsum("ij,nkj->nki", T_wb[2:3, :], fr[:, 2:, :, 3])[..., 0]
+    flat = q.reshape(-1, nq)
+    fr = setting.chain.poses(np.nan_to_num(flat))
+    points = np.concatenate(
+        [setting.chain.origins(fr, setting.arm.clearance_bodies), fr[:, -1:, :3, 3]], axis=1
+    )
+    z_world = points @ T_wb[2, :3] + T_wb[2, 3]
     clear = (z_world >= clearance_m).all(axis=1).reshape(ok.shape)
     ok &= clear
-    man = manipulability_batch(camera_body_jacobian(fr)).reshape(ok.shape)
-    margin = joint_margin(np.nan_to_num(flat), q_range).reshape(ok.shape)
+    man = manipulability_batch(setting.chain.camera_jacobian(fr)).reshape(ok.shape)
+    margin = joint_margin(np.nan_to_num(flat), setting.q_range).reshape(ok.shape)
     q[~ok] = np.nan
     return BranchMap(
         q_root=q_root,

@@ -40,6 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.frames import body_twist_between, make_T
+from ibvs_sim.sim.robots import RobotSpec
 
 
 @dataclass(frozen=True)
@@ -175,6 +176,20 @@ class CameraTwistIK:
         self.last_manipulability = float("nan")
         self.last_term_weight = 0.0
         self.reset()
+
+    @classmethod
+    def for_robot(
+        cls, model: mujoco.MjModel, robot: RobotSpec, config: IkConfig | None = None
+    ) -> CameraTwistIK:
+        """The IK of an arm's camera site, with the arm's speed and acceleration limits."""
+        names = robot.joint_names
+        return cls(
+            model,
+            robot.camera_site,
+            dict(zip(names, robot.speed_limit_array(), strict=True)),
+            config,
+            accel_limits=dict(zip(names, robot.accel_limit_array(), strict=True)),
+        )
 
     def _manipulability_at(self, q: NDArray[np.float64]) -> float:
         return manipulability(self.jacobian_at(q))

@@ -1,11 +1,12 @@
-"""The UR3 visual-servoing scene: arm on a table, wrist RGB-D camera, AprilTag target.
+"""The visual-servoing scene: an arm on a table, its wrist RGB-D camera, an AprilTag target.
 
-World frame: origin on the table top, z up. The robot base (DH frame 0) stands on the
-table at ``T_world_base`` (identity by default). The target is a mocap body, so it can be
-moved while the simulation runs (:func:`set_tag_pose`).
+The arm is a :class:`~ibvs_sim.sim.robots.RobotSpec` (by name or as a spec; the default
+robot when omitted). World frame: origin on the table top, z up. The robot's base body
+stands on the table at ``T_world_base`` (identity by default). The target is a mocap body,
+so it can be moved while the simulation runs (:func:`set_tag_pose`).
 
 The wrist camera's intrinsics are set here, from an :class:`~ibvs_sim.core.camera.Intrinsics`,
-on body ``camera_mount`` of ``assets/ur3.xml``, whose frame is the camera's OpenCV frame.
+on the robot's camera body, whose frame is the camera's OpenCV frame.
 """
 
 from __future__ import annotations
@@ -20,27 +21,14 @@ from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.frames import make_T, quat_wxyz_to_xyzw, quat_xyzw_to_wxyz
 from ibvs_sim.sim.cameras import add_pinhole_camera
 from ibvs_sim.sim.lighting import add_soft_lighting
+from ibvs_sim.sim.robots import DEFAULT_ROBOT, RobotSpec, robot_spec
 from ibvs_sim.sim.target import TAG_BODY, TagSpec, add_tag
-from ibvs_sim.sim.ur3 import (
-    BASE_BODY,
-    CAMERA_BODY,
-    CAMERA_SITE,
-    FLANGE_SITE,
-    JOINT_NAMES,
-    actuator_indices,
-    dof_indices,
-    qpos_indices,
-    ur3_xml_path,
-)
 
 __all__ = [
     "CAMERA",
-    "CAMERA_SITE",
     "DEFAULT_Q",
     "DEFAULT_T_WORLD_BASE",
     "DEFAULT_T_WORLD_TAG",
-    "FLANGE_SITE",
-    "JOINT_NAMES",
     "OVERVIEW_CAMERA",
     "VIEW_CAMERAS",
     "base_pose",
@@ -60,25 +48,16 @@ OVERVIEW_CAMERA = "overview"
 #: The views a user can ask for by name (``render --camera``, the env's ``render_camera``).
 VIEW_CAMERAS = {"wrist": CAMERA, "overview": OVERVIEW_CAMERA}
 
-#: Default base pose: DH frame 0 at the world origin, on the table top.
+#: Robot (name or spec) given to the functions below.
+Robot = str | RobotSpec
+
+#: Default base pose: the base body at the world origin, on the table top.
 DEFAULT_T_WORLD_BASE: NDArray[np.float64] = np.eye(4)
-#: Default target: lying face up on the table (the 4 mm plate rests on z = 0), marker top
-#: toward +y.
-DEFAULT_T_WORLD_TAG: NDArray[np.float64] = make_T(np.eye(3), [0.30, 0.10, 0.004])
-#: Default joint angles (rad) for the default base and target: the wrist camera looks
-#: straight down at the tag from 0.32 m above its face, tag centred on the principal point
-#: and upright (``R_tag_cam = diag(1, -1, -1)``), elbow up. A 0.10 m tag then fills the
-#: paper's desired 120 px square. Found by solving the DH camera pose (ur3_dh.fk_camera).
-DEFAULT_Q: NDArray[np.float64] = np.array(
-    [
-        2.962961755342,
-        -1.579387595244,
-        1.243151122636,
-        -1.234559854188,
-        -1.570796326795,
-        -1.749427225042,
-    ]
-)
+#: Default target of the default robot (:attr:`RobotSpec.home_tag_pose`).
+DEFAULT_T_WORLD_TAG: NDArray[np.float64] = robot_spec(DEFAULT_ROBOT).home_tag_pose_array()
+#: Default joint angles (rad) of the default robot for the default base and target
+#: (:attr:`RobotSpec.home_q`): the wrist camera looks straight down at the tag.
+DEFAULT_Q: NDArray[np.float64] = np.array(robot_spec(DEFAULT_ROBOT).home_q)
 
 _OVERVIEW_EYE = (0.95, -0.55, 0.55)
 _OVERVIEW_TARGET = (0.12, 0.05, 0.15)
@@ -118,27 +97,30 @@ def build_scene_spec(
     intrinsics: Intrinsics = PAPER_INTRINSICS,
     *,
     tag_mocap: bool = True,
+    robot: Robot = DEFAULT_ROBOT,
 ) -> mujoco.MjSpec:
     """Assemble the scene as an uncompiled spec (add things to it, then ``.compile()``).
 
     Args:
         tag: Target description (default: 0.10 m tag, id 0).
         T_world_tag: Pose (4, 4) of the tag frame in the world (see :mod:`.target`), m.
-        T_world_base: Pose (4, 4) of the robot base (DH frame 0) in the world, m.
+        T_world_base: Pose (4, 4) of the robot's base body in the world, m.
         intrinsics: Wrist-camera intrinsics (also used by the overview camera).
         tag_mocap: Make the target a mocap body, movable at run time.
+        robot: The arm (a name in :data:`~ibvs_sim.sim.robots.ROBOTS` or a spec).
     """
+    arm = robot_spec(robot)
     tag = tag or TagSpec()
     T_world_tag = _check_T(T_world_tag, "T_world_tag")
     T_world_base = _check_T(T_world_base, "T_world_base")
-    spec = mujoco.MjSpec.from_file(ur3_xml_path())
-    spec.modelname = "ibvs_ur3"
-    base = spec.body(BASE_BODY)
+    spec = mujoco.MjSpec.from_file(arm.mjcf_path())
+    spec.modelname = f"ibvs_{arm.name}"
+    base = spec.body(arm.base_body)
     base.pos = list(T_world_base[:3, 3])
     base.quat = _quat_wxyz(T_world_base[:3, :3])
     add_soft_lighting(spec, intrinsics)
     add_tag(spec, tag, T_world_tag[:3, 3], _quat_wxyz(T_world_tag[:3, :3]), mocap=tag_mocap)
-    add_pinhole_camera(spec.body(CAMERA_BODY), CAMERA, intrinsics)
+    add_pinhole_camera(spec.body(arm.camera_body), CAMERA, intrinsics)
     add_pinhole_camera(
         spec.worldbody,
         OVERVIEW_CAMERA,
@@ -156,41 +138,57 @@ def build_scene(
     intrinsics: Intrinsics = PAPER_INTRINSICS,
     *,
     tag_mocap: bool = True,
+    robot: Robot = DEFAULT_ROBOT,
 ) -> mujoco.MjModel:
     """Compile the scene; arguments as :func:`build_scene_spec`."""
-    spec = build_scene_spec(tag, T_world_tag, T_world_base, intrinsics, tag_mocap=tag_mocap)
+    spec = build_scene_spec(
+        tag, T_world_tag, T_world_base, intrinsics, tag_mocap=tag_mocap, robot=robot
+    )
     return spec.compile()
 
 
 def set_joint_positions(
-    model: mujoco.MjModel, data: mujoco.MjData, q: ArrayLike, *, forward: bool = True
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    q: ArrayLike,
+    *,
+    forward: bool = True,
+    robot: Robot = DEFAULT_ROBOT,
 ) -> None:
-    """Set the arm's joint angles ``q`` (6,) rad at rest and update kinematics.
+    """Set the arm's joint angles ``q`` (n,) rad at rest and update kinematics.
 
     Joint velocities and the velocity-servo commands are zeroed too, so a teleported arm
     does not carry on with a stale command.
     """
+    arm = robot_spec(robot)
     q = np.asarray(q, dtype=float).reshape(-1)
-    if q.shape != (len(JOINT_NAMES),) or not np.all(np.isfinite(q)):
-        raise ConfigError(f"q must hold 6 finite joint angles (rad), got {q}")
-    data.qpos[qpos_indices(model)] = q
-    data.qvel[dof_indices(model)] = 0.0
-    data.ctrl[actuator_indices(model)] = 0.0
+    if q.shape != (arm.n_joints,) or not np.all(np.isfinite(q)):
+        raise ConfigError(f"q must hold {arm.n_joints} finite joint angles (rad), got {q}")
+    data.qpos[arm.qpos_indices(model)] = q
+    data.qvel[arm.dof_indices(model)] = 0.0
+    data.ctrl[arm.actuator_indices(model)] = 0.0
     if forward:
         mujoco.mj_forward(model, data)
 
 
-def joint_positions(model: mujoco.MjModel, data: mujoco.MjData) -> NDArray[np.float64]:
-    """The arm's joint angles (6,) rad."""
-    return data.qpos[qpos_indices(model)].copy()
+def joint_positions(
+    model: mujoco.MjModel, data: mujoco.MjData, robot: Robot = DEFAULT_ROBOT
+) -> NDArray[np.float64]:
+    """The arm's joint angles (n,) rad."""
+    return data.qpos[robot_spec(robot).qpos_indices(model)].copy()
 
 
 def reset_scene(
-    model: mujoco.MjModel, data: mujoco.MjData, q: ArrayLike = DEFAULT_Q
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    q: ArrayLike | None = None,
+    robot: Robot = DEFAULT_ROBOT,
 ) -> mujoco.MjData:
-    """Reset ``data`` to the model defaults with the arm at ``q`` and at rest; returns ``data``."""
+    """Reset ``data`` to the model defaults with the arm at ``q`` (the robot's
+    :attr:`~ibvs_sim.sim.robots.RobotSpec.home_q` when None) and at rest; returns ``data``."""
+    arm = robot_spec(robot)
     mujoco.mj_resetData(model, data)
-    set_joint_positions(model, data, q)
+    set_joint_positions(model, data, arm.home_q if q is None else q, robot=arm)
     return data
 
 
@@ -214,8 +212,8 @@ def tag_pose(model: mujoco.MjModel, data: mujoco.MjData) -> NDArray[np.float64]:
     return make_T(data.xmat[bid].reshape(3, 3), data.xpos[bid])
 
 
-def base_pose(model: mujoco.MjModel) -> NDArray[np.float64]:
-    """Pose ``T_world_base`` (4, 4) of the robot base (DH frame 0) in the compiled model."""
-    bid = model.body(BASE_BODY).id
+def base_pose(model: mujoco.MjModel, robot: Robot = DEFAULT_ROBOT) -> NDArray[np.float64]:
+    """Pose ``T_world_base`` (4, 4) of the robot's base body in the compiled model."""
+    bid = model.body(robot_spec(robot).base_body).id
     q = quat_wxyz_to_xyzw(model.body_quat[bid])
     return make_T(Rotation.from_quat(q).as_matrix(), model.body_pos[bid])

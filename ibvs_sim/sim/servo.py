@@ -2,8 +2,8 @@
 
 Each joint has a MuJoCo velocity actuator (force ``kv (qdot_cmd - qdot)``, limited to the
 joint effort) and gravity compensation through the actuators, so a held command is
-tracked without sag. Commands are joint velocities (rad/s) in
-:data:`~ibvs_sim.sim.ur3.JOINT_NAMES` order.
+tracked without sag. Commands are joint velocities (rad/s) in the robot's
+:attr:`~ibvs_sim.sim.robots.RobotSpec.joint_names` order.
 """
 
 from __future__ import annotations
@@ -13,23 +13,24 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ibvs_sim.core.errors import ConfigError
-from ibvs_sim.sim.ur3 import actuator_indices, dof_indices, joint_speed_limits, qpos_indices
+from ibvs_sim.sim.robots import DEFAULT_ROBOT, RobotSpec, robot_spec
 
 
 class VelocityServo:
-    """Applies joint-velocity commands to the UR3 and advances the physics.
+    """Applies joint-velocity commands to an arm and advances the physics.
 
     Args:
-        model: Compiled scene containing the UR3 (``assets/ur3.xml``).
+        model: Compiled scene containing the arm (:func:`ibvs_sim.sim.scene.build_scene`).
         data: The simulation's state; the servo steps it in place.
         ramp_s: Time (s) over which each new command is ramped in from the previous one.
         feedforward: Feed forward the ramp's inertial torque ``M(q) qdd`` while it
             lasts, and the Coriolis and centrifugal torques and the joint damping at the
             set-point throughout (computed-torque feed-forward: the joints then follow
             the set-point closely, and the camera's measured twist its command).
+        robot: The arm (a name or a spec).
 
     Attributes:
-        speed_limits: Joint speed limits (6,) rad/s; commands are clipped to them.
+        speed_limits: Joint speed limits (n,) rad/s; commands are clipped to them.
         dt: Physics timestep (s).
         saturated: Whether the last command had to be clipped.
     """
@@ -40,6 +41,8 @@ class VelocityServo:
         data: mujoco.MjData,
         ramp_s: float = 0.006,
         feedforward: bool = True,
+        *,
+        robot: str | RobotSpec = DEFAULT_ROBOT,
     ) -> None:
         self.feedforward = bool(feedforward)
         if not np.isfinite(ramp_s) or ramp_s < 0:
@@ -47,19 +50,21 @@ class VelocityServo:
         self.ramp_s = float(ramp_s)
         self.model = model
         self.data = data
-        self.speed_limits = joint_speed_limits(model)
+        self.robot = arm = robot_spec(robot)
+        self.speed_limits = arm.speed_limit_array()
         self.dt = float(model.opt.timestep)
         self.saturated = False
-        self._act = actuator_indices(model)
-        self._dof = dof_indices(model)
-        self._qpos = qpos_indices(model)
+        self._act = arm.actuator_indices(model)
+        self._dof = arm.dof_indices(model)
+        self._qpos = arm.qpos_indices(model)
         self._damping = model.dof_damping[self._dof].copy()
 
     def command(self, qdot_cmd: ArrayLike) -> NDArray[np.float64]:
-        """Set the velocity set-point (6,) rad/s without stepping; returns the clipped command."""
+        """Set the velocity set-point (n,) rad/s without stepping; returns the clipped command."""
         qd = np.asarray(qdot_cmd, dtype=float).reshape(-1)
         if qd.shape != self.speed_limits.shape or not np.all(np.isfinite(qd)):
-            raise ConfigError(f"qdot_cmd must hold 6 finite joint velocities (rad/s), got {qd}")
+            n = self.speed_limits.size
+            raise ConfigError(f"qdot_cmd must hold {n} finite joint velocities (rad/s), got {qd}")
         clipped = np.clip(qd, -self.speed_limits, self.speed_limits)
         self.saturated = bool(np.any(clipped != qd))
         self.data.ctrl[self._act] = clipped
@@ -75,7 +80,7 @@ class VelocityServo:
         return n
 
     def step(self, qdot_cmd: ArrayLike, duration: float) -> NDArray[np.float64]:
-        """Hold ``qdot_cmd`` (6,) rad/s for ``duration`` s of physics, then update kinematics.
+        """Hold ``qdot_cmd`` (n,) rad/s for ``duration`` s of physics, then update kinematics.
 
         Afterwards every kinematic quantity in ``data`` (body and camera poses) matches
         ``data.qpos``, so the state can be rendered directly.
@@ -129,10 +134,10 @@ class VelocityServo:
 
     @property
     def q(self) -> NDArray[np.float64]:
-        """Measured joint angles (6,) rad."""
+        """Measured joint angles (n,) rad."""
         return self.data.qpos[self._qpos].copy()
 
     @property
     def qdot(self) -> NDArray[np.float64]:
-        """Measured joint velocities (6,) rad/s."""
+        """Measured joint velocities (n,) rad/s."""
         return self.data.qvel[self._dof].copy()
