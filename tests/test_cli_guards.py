@@ -21,6 +21,7 @@ from ibvs_sim.experiment.runner import ServoLoop
 from ibvs_sim.experiment.scenario import load_scenario
 from ibvs_sim.record.recording import Recording
 from ibvs_sim.record.replay import read_recording
+from ibvs_sim.sensor.pipeline import WrappingStage
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -213,10 +214,11 @@ def _empty_recording(path: Path, with_episode: bool) -> None:
             return
         with ServoLoop(load_scenario("test2"), "fampc", oracle=True) as loop:
 
-            def interrupted(*args: object, **kwargs: object) -> None:
-                raise KeyboardInterrupt
+            class Interrupted(WrappingStage):
+                def measure(self, *args: object) -> None:  # type: ignore[override]
+                    raise KeyboardInterrupt
 
-            loop.source.measure = interrupted  # stopped before the first step
+            loop.sensor.wrap(Interrupted())  # stopped before the first step
             with pytest.raises(KeyboardInterrupt):
                 rec.record(loop, 1.0)
 

@@ -15,6 +15,7 @@ from ibvs_sim.experiment.runner import ServoLoop, run_scenario
 from ibvs_sim.experiment.scenario import load_scenario
 from ibvs_sim.experiment.setup_pose import initial_state
 from ibvs_sim.experiment.summary import RUN_KEYS
+from ibvs_sim.sensor.pipeline import WrappingStage
 from ibvs_sim.sim.render import RgbdRenderer
 from ibvs_sim.sim.scene import CAMERA, build_scene, set_joint_positions
 from ibvs_sim.sim.target import TagSpec
@@ -64,16 +65,15 @@ def test_mpc_controllers_converge_within_every_bound(runs: dict, name: str, ctrl
 def test_lost_target_decays_the_command_and_servoing_resumes() -> None:
     sc = load_scenario("test2").replace(duration_s=6.0)
     loop = ServoLoop(sc, "fampc", oracle=True)
-    true_measure = loop.source.measure
 
-    def occluded(data, rng=None):
-        t = data.time
-        det = true_measure(data, rng)
-        if 1.0 <= t < 1.6:
-            return det.replace(status="not_found")
-        return det
+    class Occluded(WrappingStage):
+        def measure(self, data, rng):  # type: ignore[no-untyped-def]
+            det = self._inner.measure(data, rng)
+            if 1.0 <= data.time < 1.6:
+                return det.replace(status="not_found")
+            return det
 
-    loop.source.measure = occluded
+    loop.sensor.wrap(Occluded())
     tr = loop.run()
     lost = (tr.t >= 1.0 + 0.04 * sc.sensor.latency_steps) & (tr.t < 1.6)
     assert np.all(tr.control_status[lost] == "fallback")

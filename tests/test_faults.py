@@ -12,7 +12,6 @@ from ibvs_sim.experiment.faults import Fault, inject_faults
 from ibvs_sim.experiment.runner import ServoLoop
 from ibvs_sim.experiment.scenario import load_scenario
 from ibvs_sim.experiment.setup_pose import target_pose
-from ibvs_sim.sim.ur3 import joint_ranges, joint_speed_limits
 
 TS = 0.04
 DU = 0.6 * TS
@@ -35,7 +34,7 @@ def _assert_bounded(tr) -> None:
 def joint_speed_limits_default() -> np.ndarray:
     sc = load_scenario("test2")
     with ServoLoop(sc, "ibvs", oracle=True) as loop:
-        return joint_speed_limits(loop.model)
+        return loop.robot.speed_limit_array()
 
 
 def _window(tr, f: Fault, latency: int = 1) -> np.ndarray:
@@ -119,8 +118,8 @@ def test_bad_fault_definitions_are_rejected() -> None:
 def test_arm_driven_into_a_wrist_singularity_and_a_joint_limit() -> None:
     sc = load_scenario("test2")
     with ServoLoop(sc, "fampc", oracle=True) as loop:
-        vmax = joint_speed_limits(loop.model)
-        lo, hi = joint_ranges(loop.model).T
+        vmax = loop.robot.speed_limit_array()
+        lo, hi = loop.robot.range_array().T
         # near the wrist singularity: wrist_2 at 0.05 rad, then a twist that straightens it
         q = loop.q0.copy()
         q[4] = -0.05

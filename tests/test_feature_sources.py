@@ -7,30 +7,18 @@ import ibvs_sim  # noqa: F401  (selects the EGL backend before MuJoCo is importe
 # isort: split
 import weakref
 
-import mujoco
 import numpy as np
 import pytest
 from vision_scenes import SIDE, random_views, truth, view_pose
 
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.frames import make_T
-from ibvs_sim.experiment.feature_sources import (
-    FeatureSource,
-    OracleFeatureSource,
-    RenderedFeatureSource,
-)
-from ibvs_sim.sim.freecam_scene import CAMERA, build_freecam_model, set_camera_pose
-from ibvs_sim.sim.render import RgbdRenderer
+from ibvs_sim.sensor.corruption import SensorCorruption
+from ibvs_sim.sensor.feature_source import FeatureSource
+from ibvs_sim.sensor.oracle_source import OracleFeatureSource
+from ibvs_sim.sensor.rendered_source import RenderedFeatureSource
+from ibvs_sim.sim.freecam_scene import CAMERA, set_camera_pose
 from ibvs_sim.vision import DetectorOptions, NoiseConfig, TagDetection
-
-
-@pytest.fixture(scope="module")
-def scene():
-    model = build_freecam_model()
-    data = mujoco.MjData(model)
-    renderer = RgbdRenderer(model, CAMERA)
-    yield model, data, renderer
-    renderer.close()
 
 
 @pytest.fixture(scope="module")
@@ -114,8 +102,9 @@ def test_same_seed_same_drops_and_noise_in_both_sources(scene):
     their noisy features differ only by the (sub-pixel) clean difference."""
     model, data, renderer = scene
     noise = NoiseConfig(pixel_sigma_px=1.0, depth_k_per_m=0.01, drop_prob=0.3)
-    rendered = RenderedFeatureSource(renderer, SIDE, noise=noise)
-    oracle = OracleFeatureSource(model, CAMERA, SIDE, noise=noise)
+    source = RenderedFeatureSource(renderer, SIDE)
+    rendered = SensorCorruption(source, noise)
+    oracle = SensorCorruption(OracleFeatureSource(model, CAMERA, SIDE), noise)
     rng_a, rng_b = np.random.default_rng(42), np.random.default_rng(42)
     statuses = []
     for T in random_views(np.random.default_rng(5), 16, renderer.intrinsics):
@@ -124,7 +113,7 @@ def test_same_seed_same_drops_and_noise_in_both_sources(scene):
         assert a.status == b.status
         statuses.append(a.status)
         if a.status == "dropped":
-            assert rendered.last_frame is None
+            assert source.last_frame is None
             assert np.isnan(a.corners_px).all() and not a.corner_ok.any()
             continue
         assert np.linalg.norm(a.corners_px - b.corners_px, axis=1).max() < 0.5
@@ -150,11 +139,11 @@ def test_rendered_source_options_and_last_frame(scene):
 
 def test_noisy_source_needs_a_generator(scene, sources):
     model, data, _ = scene
-    noisy = OracleFeatureSource(model, CAMERA, SIDE, noise=NoiseConfig(pixel_sigma_px=0.5))
+    noisy = SensorCorruption(sources[1], NoiseConfig(pixel_sigma_px=0.5))
     set_camera_pose(model, data, view_pose(0.4))
     with pytest.raises(ConfigError):
-        noisy.measure(data)
-    assert sources[1].measure(data).ok  # an ideal source needs none
+        noisy.measure(data, None)
+    assert SensorCorruption(sources[1]).measure(data, None).ok  # an ideal sensor needs none
 
 
 def test_rendered_source_reads_back_depth_only_near_the_tag(scene):

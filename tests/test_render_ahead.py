@@ -20,6 +20,8 @@ import pytest
 from ibvs_sim.experiment.runner import ServoLoop
 from ibvs_sim.experiment.scenario import Scenario, load_scenario
 from ibvs_sim.experiment.trajectory import STEP_FIELDS, Trajectory
+from ibvs_sim.sensor.pipeline import WrappingStage
+from ibvs_sim.sensor.render_ahead import RenderAhead
 from ibvs_sim.sim import render as render_module
 from ibvs_sim.sim.render import RgbdRenderer
 from ibvs_sim.sim.scene import CAMERA
@@ -41,7 +43,7 @@ def _scenario(latency: int, drop: float = 0.15) -> Scenario:
 def _run(sc: Scenario, ahead: bool, duration_s: float) -> tuple[Trajectory, dict, bool]:
     with ServoLoop(sc, "fampc") as loop:
         loop.render_ahead = ahead
-        used = loop._renders_ahead()
+        used = loop.renders_ahead()
         traj = loop.run(duration_s)
         return traj, loop.rng.bit_generator.state, used
 
@@ -82,7 +84,7 @@ def test_rendering_ahead_with_the_feedforward_on_a_moving_target_is_bit_for_bit(
 def test_latency_zero_runs_sequentially_and_converges() -> None:
     sc = _scenario(0, drop=0.0)
     with ServoLoop(sc, "fampc") as loop:
-        assert not loop._renders_ahead()
+        assert not loop.renders_ahead()
         traj = loop.run(4.0)
     err = np.abs(np.asarray(traj.features[-1]) - sc.desired_px).max()
     assert err < 2.0  # test1 converges within about 2 s
@@ -102,7 +104,7 @@ def test_every_gl_call_runs_on_the_renderers_thread(monkeypatch: pytest.MonkeyPa
     monkeypatch.setattr(mujoco, "mjr_readPixels", spy("read", mujoco.mjr_readPixels))
     monkeypatch.setattr(TagTracker, "detect", spy("detect", TagTracker.detect))
     with ServoLoop(_scenario(1), "fampc") as loop:
-        assert loop._renders_ahead()
+        assert loop.renders_ahead()
         loop.run(0.5)
         gl = loop.renderer.gl_thread_id  # type: ignore[union-attr]
         frame = loop.source.last_frame  # full depth read back from the main thread's call
@@ -140,16 +142,19 @@ def test_a_sequential_run_renders_in_the_loops_own_thread() -> None:
 
 def test_a_step_hook_keeps_the_sequential_path() -> None:
     with ServoLoop(_scenario(1), "fampc") as loop:
-        assert loop._renders_ahead(None)
-        assert not loop._renders_ahead(lambda lp, k: None)
+        assert loop.renders_ahead(None)
+        assert not loop.renders_ahead(lambda lp, k: None)
 
 
 def test_close_with_a_frame_in_flight_finishes_it_and_frees_the_context() -> None:
     before = RgbdRenderer.live_contexts
     loop = ServoLoop(_scenario(1, drop=0.0), "fampc")
     loop.renderer.open(threaded=True)  # type: ignore[union-attr]
-    frame = loop.source.submit(loop.data)  # type: ignore[union-attr]
-    loop._inflight = frame
+    ahead = loop._ahead = RenderAhead(loop.sensor)
+    ahead.take(0, loop.data, loop.rng)  # the first step measures its own frame
+    ahead.take(1, loop.data, loop.rng)  # the second leaves its frame in flight
+    assert ahead.inflight is not None
+    frame = ahead.inflight[1]
     gl = loop.renderer.gl_thread_id  # type: ignore[union-attr]
     loop.close()
     assert RgbdRenderer.live_contexts == before
@@ -162,25 +167,44 @@ def test_close_with_a_frame_in_flight_finishes_it_and_frees_the_context() -> Non
 def test_an_interrupted_run_leaves_no_frame_in_flight_and_runs_again() -> None:
     sc = _scenario(1)
 
-    def interrupt(loop: ServoLoop, k: int) -> None:
-        if k == 5:
+    def interrupt(done: int, total: int) -> None:  # a progress callback: still renders ahead
+        if done == 5:
             raise KeyboardInterrupt
 
     with ServoLoop(sc, "fampc") as loop:
         with pytest.raises(KeyboardInterrupt):
-            loop.run(1.0, on_step=interrupt)
-        assert loop._inflight is None
+            loop.run(1.0, progress=interrupt)
+        assert loop._ahead is not None and loop._ahead.inflight is None
         again = loop.run(1.0)
     fresh, _, _ = _run(sc, False, 1.0)
     _assert_same(again, fresh)
 
 
-def test_a_wrapped_measure_keeps_the_sequential_path() -> None:
+def test_a_wrapping_stage_or_a_frame_filter_keeps_the_sequential_path() -> None:
     with ServoLoop(_scenario(1), "fampc") as loop:
-        assert loop._renders_ahead()
-        measure = loop.source.measure
-        loop.source.measure = lambda data, rng=None: measure(data, rng)  # type: ignore[method-assign]
-        assert not loop._renders_ahead()
+        assert loop.renders_ahead()
+        stage = loop.sensor.wrap(WrappingStage())
+        assert not loop.renders_ahead()
+        loop.sensor.unwrap(stage)
+        assert loop.renders_ahead()
+        loop.source.frame_filters.append(lambda rgb, depth: (rgb, depth))  # type: ignore[attr-defined]
+        assert not loop.renders_ahead()
+
+
+def test_a_loop_renders_ahead_again_once_its_recording_is_done(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """A recording hooks into the loop for its episode only: the same loop, run again,
+    renders ahead again (and gives the sequential trajectory)."""
+    from ibvs_sim.record.recording import Recording
+
+    sc = _scenario(1)
+    with ServoLoop(sc, "fampc") as loop:
+        with Recording(tmp_path / "a.rrd", ["fampc"]) as rec:
+            recorded = rec.record(loop, 0.6)
+            assert loop._ahead is None  # the recorded episode measured frame by frame
+        assert not loop.hooks and loop.renders_ahead()
+        again = loop.run(0.6)
+        assert loop._ahead is not None  # this one rendered ahead
+    _assert_same(recorded, again)
 
 
 def test_a_renderer_collected_on_another_renderers_gl_thread_spares_that_context() -> None:

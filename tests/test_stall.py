@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.experiment.scenario import load_scenario
 from ibvs_sim.experiment.stall import StallConfig, StallDetector
 
 TS = 0.04
@@ -104,8 +105,14 @@ def test_out_of_reach_goal_stalls_at_the_manipulability_floor(tmp_path: Path) ->
 
 
 def test_limit_names_are_the_robots_joints_then_the_damper() -> None:
-    """The trajectory names its limits without importing MuJoCo; they must stay the arm's."""
-    from ibvs_sim.experiment.trajectory import LIMIT_NAMES
-    from ibvs_sim.sim.ur3 import JOINT_NAMES
+    """The trajectory names its limits from its meta (the robot's joints, in the order of
+    the joint columns), the damper last; without that meta, by number."""
+    from ibvs_sim.experiment.runner import run_scenario
+    from ibvs_sim.sim.robots import robot_spec
 
-    assert (*JOINT_NAMES, "manipulability") == LIMIT_NAMES
+    tr = run_scenario(load_scenario("test1"), "ibvs", oracle=True, duration_s=0.08)
+    spec = robot_spec(tr.meta["robot"])
+    assert tr.limit_names() == (*spec.joint_names, "manipulability")
+    assert tr.q.shape[1] == spec.n_joints == len(tr.limit_names()) - 1
+    del tr.meta["joint_names"]
+    assert tr.limit_names()[:2] == ("joint 1", "joint 2") and len(tr.limit_names()) == 7

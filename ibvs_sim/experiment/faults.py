@@ -14,8 +14,9 @@ A fault is active over ``[start_s, end_s)`` of loop time (step k is at ``k Ts``)
   :meth:`~ibvs_sim.control.types.Controller.set_solver_fault`, so the controller takes
   its safe fallback (decelerate toward zero within the velocity-change bounds).
 
-:func:`inject_faults` wraps the loop's sensor (and sets the controller's fault hook); the
-start and end of every fault are logged in ``loop.extra_meta["faults"]`` and so in the
+:func:`inject_faults` adds a wrapping stage to the loop's sensor pipeline (and a frame
+filter to a rendered source, and sets the controller's fault hook); the start and end of
+every fault are logged in ``loop.extra_meta["faults"]`` and so in the
 trajectory's ``meta``. The loop's own statuses (detection, control) record the effects.
 """
 
@@ -29,7 +30,9 @@ import numpy as np
 
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.experiment.runner import ServoLoop
+from ibvs_sim.sensor.pipeline import WrappingStage
 from ibvs_sim.sim.scene import set_tag_pose
+from ibvs_sim.vision.result import TagDetection
 
 FAULT_KINDS = ("occlusion", "nan_depth", "zero_depth", "tag_shift", "qp_failure")
 
@@ -69,11 +72,13 @@ class Fault:
         return self.start_s <= t + 1e-9 < self.end_s
 
 
-class FaultInjector:
+class FaultInjector(WrappingStage):
     """Applies faults to one :class:`~ibvs_sim.experiment.runner.ServoLoop` (see the module
-    docstring)."""
+    docstring): a wrapping stage of its sensor, a frame filter of its rendered source and
+    the controller's solver-fault hook. :meth:`remove` takes them all out again."""
 
     def __init__(self, loop: ServoLoop, faults: Sequence[Fault]) -> None:
+        super().__init__()
         self.loop = loop
         self.faults = list(faults)
         self.events: list[dict[str, Any]] = []
@@ -84,6 +89,7 @@ class FaultInjector:
                 f"qp_failure needs a controller that solves a QP or NLP online (an MPC); "
                 f"{loop.controller_name!r} has none"
             )
+        self._filters = getattr(loop.source, "frame_filters", None)
         self._install()
 
     def _active(self, kind: str) -> list[Fault]:
@@ -103,52 +109,50 @@ class FaultInjector:
         self.loop.extra_meta["faults"] = list(self.events)
 
     def _install(self) -> None:
-        loop = self.loop
-        source = loop.source
-        measure = source.measure
-        renderer = loop.renderer
-
-        if renderer is not None:
-
-            def spoil(rgb, depth):  # type: ignore[no-untyped-def]
-                if self._active("occlusion"):
-                    rgb = np.zeros_like(rgb)
-                if self._active("nan_depth"):
-                    depth = np.full(depth.shape, np.nan, dtype=np.float32)
-                if self._active("zero_depth"):
-                    depth = np.zeros(depth.shape, dtype=np.float32)
-                return rgb, depth
-
-            def faulty(render):  # type: ignore[no-untyped-def]
-                return lambda data: spoil(*render(data))
-
-            # Both the full and the lazily converted render (the rendered source's).
-            renderer.render = faulty(renderer.render)  # type: ignore[method-assign]
-            renderer.render_lazy = faulty(renderer.render_lazy)  # type: ignore[method-assign]
-
-        def faulty_measure(data, rng=None):  # type: ignore[no-untyped-def]
-            self._log_transitions()
-            shifts = self._active("tag_shift")
-            base = loop.target_motion(loop.t) if loop.target_motion else loop.T_world_tag0
-            T = base.copy()
-            for f in shifts:
-                T[:3, 3] += np.asarray(f.shift_m, dtype=float)
-            set_tag_pose(loop.model, data, T)
-            det = measure(data, rng)
-            if renderer is None:
-                if self._active("occlusion"):
-                    det = det.replace(status="not_found", detail="occluded (scripted fault)")
-                elif self._active("nan_depth") or self._active("zero_depth"):
-                    bad = np.nan if self._active("nan_depth") else 0.0
-                    det = det.replace(
-                        status="depth_invalid", depths=np.full(4, bad), detail="scripted fault"
-                    )
-            return det
-
-        source.measure = faulty_measure  # type: ignore[method-assign]
-
+        self.loop.sensor.wrap(self)
+        if self._filters is not None:  # a rendered source: spoil its images
+            self._filters.append(self._spoil)
         if any(f.kind == "qp_failure" for f in self.faults):
-            loop.controller.set_solver_fault(lambda: bool(self._active("qp_failure")))
+            self.loop.controller.set_solver_fault(lambda: bool(self._active("qp_failure")))
+
+    def remove(self) -> None:
+        """Take the faults out of the loop (its sensor, source and controller)."""
+        self.loop.sensor.unwrap(self)
+        if self._filters is not None and self._spoil in self._filters:
+            self._filters.remove(self._spoil)
+        if any(f.kind == "qp_failure" for f in self.faults):
+            self.loop.controller.set_solver_fault(None)
+
+    def _spoil(self, rgb: np.ndarray, depth: Any) -> tuple[np.ndarray, Any]:
+        """The rendered frame under the active image faults."""
+        if self._active("occlusion"):
+            rgb = np.zeros_like(rgb)
+        if self._active("nan_depth"):
+            depth = np.full(depth.shape, np.nan, dtype=np.float32)
+        if self._active("zero_depth"):
+            depth = np.zeros(depth.shape, dtype=np.float32)
+        return rgb, depth
+
+    def measure(self, data: Any, rng: np.random.Generator | None) -> TagDetection:
+        """The sensor's measurement under the active faults (the stage's own step)."""
+        loop = self.loop
+        self._log_transitions()
+        shifts = self._active("tag_shift")
+        base = loop.target_motion(loop.t) if loop.target_motion else loop.T_world_tag0
+        T = base.copy()
+        for f in shifts:
+            T[:3, 3] += np.asarray(f.shift_m, dtype=float)
+        set_tag_pose(loop.model, data, T)
+        det = self._inner.measure(data, rng)
+        if self._filters is None:  # the oracle: the faults act on its measurement
+            if self._active("occlusion"):
+                det = det.replace(status="not_found", detail="occluded (scripted fault)")
+            elif self._active("nan_depth") or self._active("zero_depth"):
+                bad = np.nan if self._active("nan_depth") else 0.0
+                det = det.replace(
+                    status="depth_invalid", depths=np.full(4, bad), detail="scripted fault"
+                )
+        return det
 
 
 def inject_faults(loop: ServoLoop, faults: Sequence[Fault]) -> FaultInjector:

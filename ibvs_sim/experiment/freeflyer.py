@@ -1,7 +1,8 @@
 """A free-flying pinhole camera looking at static points: the controllers' first plant.
 
-The camera has no dynamics: the commanded twist ``[v; w]`` (OpenCV camera frame, m/s and
-rad/s) is held over each period and integrated exactly on SE(3),
+:class:`FreeFlyingCamera` is a :class:`~ibvs_sim.plant.plant.Plant` without an arm (its
+``arm_state`` is None). The camera has no dynamics: the commanded twist ``[v; w]`` (OpenCV
+camera frame, m/s and rad/s) is held over each period and integrated exactly on SE(3),
 ``T_world_cam <- T_world_cam @ se3_exp(twist * dt)``. Features are exact pinhole
 projections of the points (px), depths their planar Z in the camera frame (m).
 
@@ -24,6 +25,7 @@ from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.frames import inv_T, make_T, se3_exp, transform_points
 from ibvs_sim.core.pose import pose_from_features
 from ibvs_sim.core.tag_geometry import R_TAG_CV_UPRIGHT, corners_in_tag
+from ibvs_sim.plant.plant import Actuation
 
 #: Table 3, initial features p1..p4 (px) of Test 1 and Test 2.
 TEST_INITIAL_FEATURES: dict[str, NDArray[np.float64]] = {
@@ -77,6 +79,22 @@ class FreeFlyingCamera:
         """Move under the body twist (6,) held for ``dt`` seconds."""
         xi = np.asarray(twist, dtype=float).reshape(6)
         self.T_world_cam = self.T_world_cam @ se3_exp(xi * float(dt))
+
+    # ------------------------------------------------------------------ the plant interface
+
+    def camera_pose(self) -> NDArray[np.float64]:
+        """``T_world_cam`` (4, 4) now (a copy)."""
+        return self.T_world_cam.copy()
+
+    def arm_state(self) -> None:
+        """None: no arm carries the camera, so no joint limits apply."""
+        return None
+
+    def act(self, twist_cv: ArrayLike, dt: float) -> Actuation:
+        """:meth:`step`; the twist is realized exactly (no joints, no limits)."""
+        xi = np.asarray(twist_cv, dtype=float).reshape(6).copy()
+        self.step(xi, dt)
+        return Actuation(qdot=np.zeros(0), twist_measured=xi, twist_realized=xi)
 
     def copy(self) -> FreeFlyingCamera:
         """An independent camera in the same state."""
@@ -160,7 +178,7 @@ def simulate(
         if noise_px > 0:
             f = f + rng.normal(0.0, noise_px, f.shape)  # type: ignore[union-attr]
         out = controller.step(f, deps[-1], desired)
-        camera.step(out.twist, Ts)
+        camera.act(out.twist, Ts)
         twists.append(out.twist)
         outs.append(out)
         feats.append(camera.features())

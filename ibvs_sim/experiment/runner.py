@@ -1,9 +1,18 @@
 """The multi-rate closed loop: physics at 2 ms, camera and controller at Ts.
 
+The loop sequences three parts and keeps the trajectory:
+
+* the **plant** (:class:`~ibvs_sim.plant.arm_plant.ArmPlant`): the robot
+  (:class:`~ibvs_sim.sim.robots.RobotSpec`), its scene, its velocity servo and its IK;
+* the **sensor** (:class:`~ibvs_sim.sensor.pipeline.SensorPipeline`): the feature source
+  (rendered or oracle), drops and noise, wrapping stages, the latency buffer; the rendered
+  source's frames may be drawn one step ahead (:mod:`ibvs_sim.sensor.render_ahead`);
+* the **controller** (:mod:`ibvs_sim.control`).
+
 One control step k (time ``t = k Ts``):
 
-1. the sensor takes a measurement of the current state (rendered RGB-D + detection, or the
-   exact projection) and queues it;
+1. the target moves to its pose at ``t``; the sensor takes a measurement of the current
+   state (rendered RGB-D + detection, or the exact projection) and queues it;
 2. the controller gets the measurement taken ``latency_steps`` periods earlier (the
    oldest one during the first steps); a lost or invalid one is passed as NaN, so the
    controller decelerates its previous command to zero within the velocity-change bounds
@@ -15,22 +24,21 @@ One control step k (time ``t = k Ts``):
    Controllers that predict also get the arm's state (camera Jacobian, joint velocities
    and limits, :class:`~ibvs_sim.control.arm.ArmState`) and keep their command within
    the joint limits;
-3. the IK turns the camera twist into joint velocities, scaling the twist uniformly when
-   the joint speed or acceleration limits cannot realize it (the realized twist then
-   becomes the controller's previous command);
-4. the velocity servo holds them for Ts of physics (Ts / 2 ms steps);
-5. the stall detector (:mod:`ibvs_sim.experiment.stall`) flags a run whose error stopped shrinking
-   while the arm's limits held the command back.
+3. the plant turns the camera twist into joint velocities, scaling the twist uniformly
+   when the joint speed or acceleration limits cannot realize it (the realized twist then
+   becomes the controller's previous command), and holds them for Ts of physics;
+4. the stall detector (:mod:`ibvs_sim.experiment.stall`) flags a run whose error stopped
+   shrinking while the arm's limits held the command back.
 
-Everything is recorded in a :class:`~ibvs_sim.experiment.trajectory.Trajectory`.
+Observers (recordings, videos) attach as :class:`~ibvs_sim.experiment.loop_hooks.LoopHook`
+objects, sensor faults as wrapping stages of the pipeline. Everything is recorded in a
+:class:`~ibvs_sim.experiment.trajectory.Trajectory`.
 """
 
 from __future__ import annotations
 
 import time
-from collections import deque
 from collections.abc import Callable
-from concurrent.futures import Future, wait
 from dataclasses import asdict
 
 import mujoco
@@ -43,26 +51,27 @@ from ibvs_sim.control.protocol import ServoController, uses_feedforward, wants_a
 from ibvs_sim.control.resolve import build_controller
 from ibvs_sim.control.types import ControlOutput
 from ibvs_sim.core.errors import ConfigError
-from ibvs_sim.core.frames import T_world_cv_from_mjcam, body_twist_between
-from ibvs_sim.experiment.feature_sources import Frame, OracleFeatureSource, RenderedFeatureSource
+from ibvs_sim.experiment.loop_hooks import LoopHook
 from ibvs_sim.experiment.metrics import mean_pixel_error
 from ibvs_sim.experiment.scenario import Scenario
 from ibvs_sim.experiment.setup_pose import initial_state
 from ibvs_sim.experiment.stall import StallDetector
+from ibvs_sim.experiment.step_record import StepRecord, trajectory_from
 from ibvs_sim.experiment.target_motion import motion_function
-from ibvs_sim.experiment.trajectory import STEP_FIELDS, Trajectory
-from ibvs_sim.sim.ik import CameraTwistIK, site_body_jacobian
+from ibvs_sim.experiment.trajectory import Trajectory
+from ibvs_sim.plant.arm_plant import ArmPlant
+from ibvs_sim.plant.plant import Actuation
+from ibvs_sim.sensor.feature_source import FeatureSource
+from ibvs_sim.sensor.oracle_source import OracleFeatureSource
+from ibvs_sim.sensor.pipeline import SensorPipeline
+from ibvs_sim.sensor.render_ahead import RenderAhead, can_render_ahead
+from ibvs_sim.sensor.rendered_source import RenderedFeatureSource
+from ibvs_sim.sim.ik import CameraTwistIK
 from ibvs_sim.sim.render import RgbdRenderer
-from ibvs_sim.sim.scene import CAMERA, build_scene, set_joint_positions, set_tag_pose, tag_pose
+from ibvs_sim.sim.robots import robot_spec
+from ibvs_sim.sim.scene import CAMERA
 from ibvs_sim.sim.servo import VelocityServo
 from ibvs_sim.sim.target import TagSpec
-from ibvs_sim.sim.ur3 import (
-    CAMERA_SITE,
-    JOINT_NAMES,
-    joint_accel_limits,
-    joint_ranges,
-    joint_speed_limits,
-)
 from ibvs_sim.vision import DetectorOptions, NoiseConfig, TagDetection
 
 #: Called after every step with (step index, number of steps).
@@ -74,7 +83,7 @@ StepHook = Callable[["ServoLoop", int], None]
 
 
 class ServoLoop:
-    """The simulated robot, its sensor and a controller, wired together.
+    """A plant, its sensor and a controller, built from a scenario and run in sequence.
 
     Args:
         scenario: The scenario to run.
@@ -115,6 +124,7 @@ class ServoLoop:
         self.seed = scenario.seed if seed is None else int(seed)
         self.rng = np.random.default_rng(self.seed)
         self.Ts = scenario.controller.Ts
+        self.robot = robot_spec(scenario.robot.model)
         T_world_tag, q0 = initial_state(scenario)
         if target_motion is None:
             target_motion = motion_function(scenario.target.motion, T_world_tag)
@@ -122,60 +132,94 @@ class ServoLoop:
         self.T_world_tag0 = T_world_tag
         self.q0 = q0
         self.tag = TagSpec(side_m=scenario.target.side_m)
-        self.model = build_scene(self.tag, T_world_tag, intrinsics=scenario.intrinsics)
-        self.data = mujoco.MjData(self.model)
-        self.servo = VelocityServo(self.model, self.data)
-        self.servo.n_steps(self.Ts)  # Ts must be a multiple of the physics step
-        self.speed_limits = joint_speed_limits(self.model)
-        self.accel_limits = joint_accel_limits(self.model)
-        limited = self.model.jnt_limited[[self.model.joint(j).id for j in JOINT_NAMES]]
-        self.position_limits = np.where(
-            limited[:, None].astype(bool), joint_ranges(self.model), [[-np.inf, np.inf]]
-        )
-        self.ik = CameraTwistIK(
-            self.model,
-            CAMERA_SITE,
-            dict(zip(JOINT_NAMES, self.speed_limits, strict=True)),
-            scenario.ik,
-            accel_limits=dict(zip(JOINT_NAMES, self.accel_limits, strict=True)),
-        )
         c = scenario.controller
-        self._lookahead_s = lookahead_time(c.v_max, c.w_max, c.a_lin_max, c.a_ang_max)
-        self._site_id = self.model.site(CAMERA_SITE).id
-        self._dof = np.array([self.model.joint(j).dofadr[0] for j in JOINT_NAMES])
+        #: The arm in its scene (model, state, servo, IK).
+        self.plant = ArmPlant.build(
+            self.robot,
+            self.tag,
+            T_world_tag,
+            scenario.intrinsics,
+            self.Ts,
+            scenario.ik,
+            lookahead_s=lookahead_time(c.v_max, c.w_max, c.a_lin_max, c.a_ang_max),
+        )
         self.stall = StallDetector(scenario.stall)
         self._takes_arm = wants_arm(self.controller)
+        self._set_applied = getattr(self.controller, "set_applied", None)
         s = scenario.sensor
-        noise = NoiseConfig(s.pixel_noise_px, s.depth_noise_k_per_m, s.drop_probability)
         self.renderer: RgbdRenderer | None = None
+        source: FeatureSource
         if self.oracle:
-            self.source = OracleFeatureSource(
-                self.model, CAMERA, self.tag.side_m, scenario.intrinsics, noise
-            )
+            source = OracleFeatureSource(self.model, CAMERA, self.tag.side_m, scenario.intrinsics)
         else:
             self.renderer = RgbdRenderer(self.model, CAMERA)
-            self.source = RenderedFeatureSource(
-                self.renderer, self.tag.side_m, DetectorOptions(backend=s.detector), noise
+            source = RenderedFeatureSource(
+                self.renderer, self.tag.side_m, DetectorOptions(backend=s.detector)
             )
-        self._exact = OracleFeatureSource(self.model, CAMERA, self.tag.side_m, scenario.intrinsics)
-        self._cam_id = self.model.camera(CAMERA).id
+        noise = NoiseConfig(s.pixel_noise_px, s.depth_noise_k_per_m, s.drop_probability)
+        #: Feature source -> drops and noise -> stages -> latency buffer.
+        self.sensor = SensorPipeline(source, noise, s.latency_steps)
         self.last_measurement: TagDetection | None = None
-        self.last_output = None
+        self.last_output: ControlOutput | None = None
         #: The arm state given to the controller at the latest step.
         self.last_arm: ArmState | None = None
-        #: The trajectory row of the latest step (field -> value), for ``on_step`` hooks.
-        self.last_row: dict[str, object] = {}
+        #: The trajectory row of the latest step (a mapping field -> value), for hooks.
+        self.last_row: StepRecord | dict[str, object] = {}
         #: Extra entries for the trajectory's meta (e.g. the fault log of
         #: ibvs_sim.experiment.faults).
         self.extra_meta: dict[str, object] = {}
-        self._queue: deque[TagDetection] = deque(maxlen=scenario.sensor.latency_steps + 1)
         #: Let :meth:`run` render each frame while the previous step computes, where that
-        #: gives the same results (see ``_renders_ahead``); False: one after the other.
+        #: gives the same results (see :meth:`renders_ahead`); False: one after the other.
         self.render_ahead = True
-        #: The frame rendering while :meth:`run` computes a step (see ``_observe_ahead``).
-        self._inflight: Future[Frame] | None = None
+        self._hooks: list[LoopHook] = []
+        self._ahead: RenderAhead | None = None
         self.k = 0
         self.reset()
+
+    # ------------------------------------------------------------------ the parts
+
+    @property
+    def source(self) -> FeatureSource:
+        """The sensor's feature source."""
+        return self.sensor.source
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        """The simulated scene."""
+        return self.plant.model
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """The simulation's state."""
+        return self.plant.data
+
+    @property
+    def servo(self) -> VelocityServo:
+        """The arm's velocity servo."""
+        return self.plant.servo
+
+    @property
+    def ik(self) -> CameraTwistIK:
+        """The arm's IK."""
+        return self.plant.ik
+
+    @property
+    def hooks(self) -> tuple[LoopHook, ...]:
+        """The hooks attached, in the order they are called."""
+        return tuple(self._hooks)
+
+    def add_hook(self, hook: LoopHook) -> None:
+        """Attach an observer (see :mod:`ibvs_sim.experiment.loop_hooks`)."""
+        if hook in self._hooks:
+            raise ConfigError(f"{type(hook).__name__} is already attached to the loop")
+        self._hooks.append(hook)
+
+    def remove_hook(self, hook: LoopHook) -> None:
+        """Detach an observer (nothing happens if it is not attached)."""
+        if hook in self._hooks:
+            self._hooks.remove(hook)
+
+    # ------------------------------------------------------------------ state
 
     def reset(self, seed: int | None = None, q0: NDArray[np.float64] | None = None) -> None:
         """Back to the initial state: joints at ``q0`` (the scenario's by default), target
@@ -183,18 +227,13 @@ class ServoLoop:
         if seed is not None:
             self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
-        mujoco.mj_resetData(self.model, self.data)
-        set_tag_pose(self.model, self.data, self.T_world_tag0)
-        set_joint_positions(self.model, self.data, self.q0 if q0 is None else q0)
+        self.plant.reset(self.q0 if q0 is None else q0, self.T_world_tag0)
         if self.target_motion is not None:
-            set_tag_pose(self.model, self.data, self.target_motion(0.0))
+            self.plant.set_target_pose(self.target_motion(0.0))
         self.controller.reset()
-        self.ik.reset()
         self.stall.reset()
-        self._drop_inflight()
-        if isinstance(self.source, RenderedFeatureSource):
-            self.source.reset()
-        self._queue.clear()
+        self._finish_ahead()
+        self.sensor.reset()
         self.k = 0
         self.last_measurement = None
         self.last_output = None
@@ -204,117 +243,84 @@ class ServoLoop:
         """Time of the current control step (s)."""
         return self.k * self.Ts
 
+    def arm_state(self) -> ArmState:
+        """The arm now (see :meth:`ArmPlant.arm_state`)."""
+        return self.plant.arm_state()
+
+    def exact_corners(self) -> NDArray[np.float64]:
+        """Exact corners p1..p4 (4, 3) in the camera's OpenCV frame now (m)."""
+        return self.plant.exact_corners()
+
+    def camera_pose(self) -> NDArray[np.float64]:
+        """``T_world_cam`` (4, 4) of the wrist camera's OpenCV frame now."""
+        return self.plant.camera_pose()
+
+    # ------------------------------------------------------------------ one step's parts
+
     def observe(self) -> TagDetection:
         """Take this step's measurement and return the one the controller may use now
         (taken ``latency_steps`` periods earlier; the oldest one at the start)."""
         if self.target_motion is not None:
-            set_tag_pose(self.model, self.data, self.target_motion(self.t))
-        self._queue.append(self.source.measure(self.data, self.rng))
-        self.last_measurement = self._queue[0]
-        return self._queue[0]
-
-    def _renders_ahead(self, on_step: StepHook | None = None) -> bool:
-        """Whether :meth:`run` may render each frame while the step before it computes.
-
-        Only for the loop's own rendered source with a latency of at least one period (a
-        frame is then first used one step after it is taken), without an ``on_step`` hook
-        (which may look at the source between steps), and only when nothing has wrapped
-        the source's ``measure`` or the renderer's ``render_lazy`` (recordings, videos and
-        scripted faults do): all of those keep the sequential path.
-        """
-        src = self.source
-        return (
-            self.render_ahead
-            and on_step is None
-            and type(src) is RenderedFeatureSource
-            and self.scenario.sensor.latency_steps >= 1
-            and "measure" not in vars(src)
-            and src.renderer is self.renderer
-            and "render_lazy" not in vars(src.renderer)
-        )
-
-    def _observe_ahead(self) -> TagDetection:
-        """:meth:`observe`, with this step's frame left rendering on the GL thread.
-
-        This step's frame is submitted, then the previous step's frame (rendered while that
-        step computed) is measured: drop decision, detection, noise, in the order
-        :meth:`observe` draws the generator, so the measurements are the same, bit for bit.
-        """
-        src: RenderedFeatureSource = self.source  # type: ignore[assignment]
-        previous, self._inflight = self._inflight, None
-        if self.target_motion is not None:
-            set_tag_pose(self.model, self.data, self.target_motion(self.t))
-        frame = src.submit(self.data)
-        if previous is not None:
-            self._queue.append(src.measure_rendered(previous, self.rng))
-        if self._queue:
-            self._inflight = frame
-        else:  # the first step uses its own frame
-            self._queue.append(src.measure_rendered(frame, self.rng))
-        # the queue holds the measurements up to the previous step's
-        lag = self.scenario.sensor.latency_steps
-        meas = self._queue[len(self._queue) - lag if len(self._queue) > lag else 0]
-        self.last_measurement = meas
+            self.plant.set_target_pose(self.target_motion(self.t))
+        fresh = self.sensor.measure(self.data, self.rng)
+        for hook in self._hooks:
+            hook.on_measure(self, fresh)
+        meas = self.last_measurement = self.sensor.deliver(self.k, fresh)
         return meas
 
-    def _drop_inflight(self, collect: bool = False) -> None:
-        """Finish the frame in flight: measure and queue it (``collect``), or wait it out."""
-        frame, self._inflight = self._inflight, None
-        if frame is None:
-            return
-        if collect:
-            src: RenderedFeatureSource = self.source  # type: ignore[assignment]
-            self._queue.append(src.measure_rendered(frame, self.rng))
-        else:
-            wait([frame])
-
-    def arm_state(self) -> ArmState:
-        """The arm now: camera Jacobian (OpenCV frame) here and one look-ahead time on
-        at the last joint velocities, those velocities, limits, manipulability."""
-        J = site_body_jacobian(self.model, self.data, self._site_id)[:, self._dof]
-        q = self.servo.q
-        ik = self.ik.config
-        m, grad = self.ik.manipulability_and_gradient(q)
-        q_ahead = q + self.ik.last_joint_velocity * self._lookahead_s
-        return ArmState(
-            J,
-            self.ik.last_joint_velocity,
-            self.speed_limits,
-            self.accel_limits,
-            manipulability=m,
-            manipulability_gradient=grad,
-            manipulability_min=ik.manipulability_floor,
-            manipulability_min_at_rest=min(ik.manipulability_threshold, ik.manipulability_floor),
-            joint_positions=q,
-            position_limits=self.position_limits,
-            jacobian_ahead=self.ik.jacobian_at(q_ahead)[:, self._dof],
-            lookahead_s=self._lookahead_s,
-        )
-
-    def exact_corners(self) -> NDArray[np.float64]:
-        """Exact corners p1..p4 (4, 3) in the camera's OpenCV frame now (m)."""
-        return self._exact.true_corners(self.data)
+    def _observe_ahead(self) -> TagDetection:
+        """:meth:`observe`, with this step's frame left rendering on the GL thread."""
+        if self.target_motion is not None:
+            self.plant.set_target_pose(self.target_motion(self.t))
+        meas = self.last_measurement = self._ahead.take(self.k, self.data, self.rng)  # type: ignore[union-attr]
+        return meas
 
     def act(self, twist_cv: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Realise a camera twist for one period: IK, then Ts of physics.
+        """Realise a camera twist for one period (IK, then Ts of physics).
 
         Returns:
             ``(qdot, twist_measured)``: the joint velocities applied (rad/s) and the camera
             twist achieved over the period (OpenCV frame, from the simulated poses).
         """
-        T0 = self.camera_pose()
-        qdot = self.ik.solve(self.servo.q, twist_cv, self.Ts)
-        applied_hook = getattr(self.controller, "set_applied", None)
-        if self.ik.scaled and applied_hook is not None:
+        a = self._act(twist_cv)
+        return a.qdot, a.twist_measured
+
+    def _act(self, twist_cv: NDArray[np.float64]) -> Actuation:
+        for hook in self._hooks:
+            hook.before_act(self)
+        a = self.plant.act(twist_cv, self.Ts)
+        if a.scaled and self._set_applied is not None:
             # the arm moves slower than commanded: the next step starts from what it does
-            applied_hook(self.ik.last_twist_realized)
-        applied = self.servo.step(qdot, self.Ts)
+            self._set_applied(a.twist_realized)
         self.k += 1
-        return applied, body_twist_between(T0, self.camera_pose(), self.Ts)
+        return a
+
+    def renders_ahead(self, on_step: StepHook | None = None) -> bool:
+        """Whether :meth:`run` renders each frame while the step before it computes.
+
+        Only with :attr:`render_ahead` on, for a sensor that allows it
+        (:func:`~ibvs_sim.sensor.render_ahead.can_render_ahead`: the loop's own rendered
+        source, no wrapping stages or frame filters, a latency of at least one period) and
+        without hooks or an ``on_step`` callback (which may look at the source between
+        steps): all others measure each frame in turn.
+        """
+        src = self.sensor.source
+        return (
+            self.render_ahead
+            and on_step is None
+            and not self._hooks
+            and can_render_ahead(self.sensor)
+            and getattr(src, "renderer", None) is self.renderer
+        )
+
+    def _finish_ahead(self, collect: bool = False) -> None:
+        """Finish the frame in flight: measure and queue it (``collect``), or wait it out."""
+        if self._ahead is not None:
+            self._ahead.finish(self.rng, collect=collect)
 
     def close(self) -> None:
         """Free the renderer's GL context (after the frame in flight, if any)."""
-        self._drop_inflight()
+        self._finish_ahead()
         if self.renderer is not None:
             self.renderer.close()
             self.renderer = None
@@ -325,11 +331,7 @@ class ServoLoop:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def camera_pose(self) -> NDArray[np.float64]:
-        """``T_world_cam`` (4, 4) of the wrist camera's OpenCV frame now."""
-        return T_world_cv_from_mjcam(
-            self.data.cam_xpos[self._cam_id], self.data.cam_xmat[self._cam_id]
-        )
+    # ------------------------------------------------------------------ the run
 
     def run(
         self,
@@ -342,27 +344,28 @@ class ServoLoop:
         Args:
             duration_s: Simulated time (s); the scenario's when None.
             progress: Progress callback.
-            on_step: Called after each step (e.g. to record it).
+            on_step: Called after each step (after the hooks' ``on_step``).
         """
         sc = self.scenario
         duration = sc.duration_s if duration_s is None else float(duration_s)
         if not np.isfinite(duration) or duration < self.Ts:
             raise ConfigError(f"duration={duration!r} s must be at least one period ({self.Ts} s)")
         n = round(duration / self.Ts)
-        desired = sc.desired_px
-        rec: dict[str, list] = {k: [] for k in _FIELDS}
+        rows: list[StepRecord] = []
         self.reset()
-        ahead = self._renders_ahead(on_step)
+        ahead = self.renders_ahead(on_step)
+        if ahead and self._ahead is None:
+            self._ahead = RenderAhead(self.sensor)
         if self.renderer is not None:
             # a one-off cost, outside the loop's wall time; a GL thread to render ahead on
             self.renderer.open(threaded=ahead)
         observe = self._observe_ahead if ahead else self.observe
         wall0 = time.perf_counter()
         try:
-            self._run_steps(n, observe, rec, progress, on_step)
-            self._drop_inflight(collect=True)
+            self._run_steps(n, observe, rows, progress, on_step)
+            self._finish_ahead(collect=True)
         finally:
-            self._drop_inflight()
+            self._finish_ahead()
         wall = time.perf_counter() - wall0
         meta = {
             **self.static_meta(),
@@ -370,21 +373,23 @@ class ServoLoop:
             "wall_time_s": wall,
             **self.extra_meta,
         }
-        arrays = {k: np.array(v) for k, v in rec.items()}
-        return Trajectory(desired=np.asarray(desired, dtype=float), meta=meta, **arrays)
+        return trajectory_from(rows, sc.desired_px, meta)
 
     def _run_steps(
         self,
         n: int,
         observe: Callable[[], TagDetection],
-        rec: dict[str, list],
+        rows: list[StepRecord],
         progress: ProgressFn | None,
         on_step: StepHook | None,
     ) -> None:
-        """The ``n`` control steps of :meth:`run`, appended to ``rec``."""
+        """The ``n`` control steps of :meth:`run`, appended to ``rows``."""
         sc = self.scenario
-        Np = sc.controller.Np
+        cfg = sc.controller
         desired = sc.desired_px
+        K = sc.intrinsics
+        plant = self.plant
+        no_prediction = np.full((cfg.Np, 8), np.nan)
         for k in range(n):
             t = self.t
             meas = observe()
@@ -403,52 +408,49 @@ class ServoLoop:
                     "ControlOutput with a finite twist of 6 numbers"
                 )
             self.last_output = out
-            q = self.servo.q.copy()
-            T0 = self.camera_pose()
-            exact = self.exact_corners()
-            tag = tag_pose(self.model, self.data)
-            applied, twist_measured = self.act(out.twist)
-            joint = self.ik.last_limiting_joint
+            q = plant.q
+            T0 = plant.camera_pose()
+            exact = plant.exact_corners()
+            tag = plant.target_pose()
+            a = self._act(out.twist)
+            joint = a.limiting_joint
             if joint < 0:
-                joint = limiting_joint(
-                    arm, out.twist, du_max=sc.controller.du_max, twist_max=sc.controller.twist_max
-                )
-            limited = self.ik.scaled or joint >= 0
+                joint = limiting_joint(arm, out.twist, du_max=cfg.du_max, twist_max=cfg.twist_max)
+            limited = a.scaled or joint >= 0
             err = float(mean_pixel_error(feats[None], desired)[0])
             arm_status = "limited" if limited else "ok"
             if self.stall.update(t, err, limited):
                 arm_status = "stalled"
-            pred = out.predicted if out.predicted is not None else np.full((Np, 8), np.nan)
-            row = {
-                "t": t,
-                "features": feats,
-                "depths": deps,
-                "features_true": sc.intrinsics.project(exact),
-                "depths_true": exact[:, 2],
-                "detection_status": meas.status,
-                "control_status": out.status,
-                "twist_cmd": out.twist,
-                "twist_measured": twist_measured,
-                "alpha": out.alpha,
-                "S": out.S,
-                "M": out.M,
-                "predicted": pred,
-                "solve_time_s": out.solve_time_s,
-                "slack": out.slack,
-                "q": q,
-                "qdot": applied,
-                "twist_realized": self.ik.last_twist_realized,
-                "ik_scale": self.ik.last_scale,
-                "limiting_joint": joint,
-                "arm_status": arm_status,
+            row = self.last_row = StepRecord(
+                t=t,
+                features=feats,
+                depths=deps,
+                features_true=K.project(exact),
+                depths_true=exact[:, 2],
+                detection_status=meas.status,
+                control_status=out.status,
+                twist_cmd=out.twist,
+                twist_measured=a.twist_measured,
+                alpha=out.alpha,
+                S=out.S,
+                M=out.M,
+                predicted=out.predicted if out.predicted is not None else no_prediction,
+                solve_time_s=out.solve_time_s,
+                slack=out.slack,
+                q=q,
+                qdot=a.qdot,
+                twist_realized=a.twist_realized,
+                ik_scale=a.scale,
+                limiting_joint=joint,
+                arm_status=arm_status,
                 # the IK evaluated it at this very q while solving
-                "manipulability": self.ik.last_manipulability,
-                "T_world_cam": T0,
-                "T_world_tag": tag,
-            }
-            for name in _FIELDS:
-                rec[name].append(row[name])
-            self.last_row = row
+                manipulability=a.manipulability,
+                T_world_cam=T0,
+                T_world_tag=tag,
+            )
+            rows.append(row)
+            for hook in self._hooks:
+                hook.on_step(self, k)
             if on_step is not None:
                 on_step(self, k)
             if progress is not None:
@@ -460,6 +462,8 @@ class ServoLoop:
         return {
             "scenario": sc.name,
             "controller": self.controller_name,
+            "robot": self.robot.name,
+            "joint_names": list(self.robot.joint_names),
             "seed": self.seed,
             "oracle": self.oracle,
             "Ts": self.Ts,
@@ -475,9 +479,6 @@ class ServoLoop:
             "feedforward": self.feedforward,
             "sensor": asdict(sc.sensor),
         }
-
-
-_FIELDS = STEP_FIELDS
 
 
 def _finite_twist(twist: object) -> bool:

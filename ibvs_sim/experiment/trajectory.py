@@ -11,18 +11,9 @@ from numpy.typing import NDArray
 
 from ibvs_sim.experiment.metrics import MetricSettings, RunMetrics, compute_metrics
 
-#: Names of the values of :attr:`Trajectory.limiting_joint`: the UR3's joints (as
-#: :data:`ibvs_sim.sim.ur3.JOINT_NAMES`, spelled out so this module needs no MuJoCo), then
-#: the controllers' manipulability damper.
-LIMIT_NAMES: tuple[str, ...] = (
-    "shoulder_pan",
-    "shoulder_lift",
-    "elbow",
-    "wrist_1",
-    "wrist_2",
-    "wrist_3",
-    "manipulability",
-)
+#: Name of the limit after the joints in :attr:`Trajectory.limiting_joint`: the
+#: controllers' manipulability damper.
+MANIPULABILITY_LIMIT = "manipulability"
 
 
 @dataclass
@@ -49,14 +40,15 @@ class Trajectory:
             ``J(q) qdot`` in the OpenCV camera frame.
         ik_scale: Uniform scale the IK applied to the command (K,); 1 when realized.
         limiting_joint: What held the command back (K,): a joint index (its speed or
-            acceleration limit), 6 for the manipulability damper (:data:`LIMIT_NAMES`),
-            -1 when nothing did.
+            acceleration limit), the joint count for the manipulability damper
+            (:meth:`Trajectory.limit_names`), -1 when nothing did.
         arm_status: "ok", "limited" (scaled, or planned at a joint's limit) or "stalled"
             (see :mod:`ibvs_sim.experiment.stall`) (K,).
         manipulability: Manipulability of the camera Jacobian at ``t`` (K,).
         T_world_cam: Camera pose at ``t`` (K, 4, 4); T_world_tag: target pose (K, 4, 4).
         desired: Desired features (4, 2), px.
-        meta: Scenario name, controller, seed, bounds, and anything else scalar.
+        meta: Scenario name, controller, robot and its ``joint_names``, seed, bounds, and
+            anything else scalar.
     """
 
     t: NDArray[np.float64]
@@ -91,13 +83,23 @@ class Trajectory:
         """Whether any step was stalled."""
         return bool(np.any(self.arm_status == "stalled"))
 
+    def limit_names(self) -> tuple[str, ...]:
+        """Names of the values of :attr:`limiting_joint`: the robot's joints (``meta
+        ["joint_names"]``; "joint 1", ... when absent), then "manipulability"."""
+        joints = self.meta.get("joint_names")
+        if joints is None:
+            n = int(np.shape(self.q)[1]) if np.ndim(self.q) == 2 else 0
+            joints = [f"joint {i + 1}" for i in range(n)]
+        return (*joints, MANIPULABILITY_LIMIT)
+
     def stall_limit(self) -> str | None:
         """What held the first stalled step back (a joint name or "manipulability"), or None."""
         k = np.flatnonzero(self.arm_status == "stalled")
         if not k.size:
             return None
         i = int(self.limiting_joint[k[0]])
-        return LIMIT_NAMES[i] if 0 <= i < len(LIMIT_NAMES) else None
+        names = self.limit_names()
+        return names[i] if 0 <= i < len(names) else None
 
     @property
     def events(self) -> list[tuple[float, str]]:

@@ -1,6 +1,6 @@
 """Render one view of a scene (``ibvs-sim render``): a check that the stack works.
 
-The default scene (arm at :data:`~ibvs_sim.sim.scene.DEFAULT_Q`, default tag), or a
+The default scene (the default robot at its home joint angles, default tag), or a
 scenario's start (its tag, the arm at the joint angles that see ``initial_px``), from the
 wrist or the overview camera. Writes ``{view}_rgb.png`` and ``{view}_depth.png``, the
 metric depth with a colour bar in metres.
@@ -20,7 +20,6 @@ from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.frames import inv_T, transform_points
 from ibvs_sim.sim.render import RgbdRenderer
 from ibvs_sim.sim.scene import (
-    DEFAULT_Q,
     VIEW_CAMERAS,
     build_scene,
     reset_scene,
@@ -72,12 +71,13 @@ def _scenario_scene(scenario: Scenario) -> tuple[mujoco.MjModel, mujoco.MjData, 
 
     tag = TagSpec(side_m=scenario.target.side_m)
     T_world_tag, q0 = initial_state(scenario)
-    model = build_scene(tag, T_world_tag, intrinsics=scenario.intrinsics)
+    robot = scenario.robot.model
+    model = build_scene(tag, T_world_tag, intrinsics=scenario.intrinsics, robot=robot)
     data = mujoco.MjData(model)
     mujoco.mj_resetData(model, data)
     motion = motion_function(scenario.target.motion, T_world_tag)
     set_tag_pose(model, data, T_world_tag if motion is None else motion(0.0), forward=False)
-    set_joint_positions(model, data, q0)
+    set_joint_positions(model, data, q0, robot=robot)
     return model, data, tag
 
 
@@ -107,7 +107,7 @@ def render_snapshot(
         tag = tag or TagSpec()
         model = build_scene(tag)
         data = mujoco.MjData(model)
-        reset_scene(model, data, DEFAULT_Q)
+        reset_scene(model, data)
     else:
         model, data, tag = _scenario_scene(scenario)
     cam = VIEW_CAMERAS[camera]

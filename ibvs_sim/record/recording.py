@@ -70,6 +70,7 @@ from numpy.typing import NDArray
 
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.frames import quat_wxyz_to_xyzw
+from ibvs_sim.experiment.loop_hooks import LoopHook
 from ibvs_sim.experiment.trajectory import STEP_FIELDS, TEXT_STEP_FIELDS
 from ibvs_sim.record.columns import StepBuffer
 
@@ -345,7 +346,7 @@ class Recording:
         try:
             self.describe(loop, duration_s)
             ep.attach()
-            tr = loop.run(duration_s, progress, on_step=ep.on_step)
+            tr = loop.run(duration_s, progress)
         except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (ibvs_sim.utils.signals.Terminated)
             ep.end("interrupted", str(exc) or type(exc).__name__)
             raise
@@ -372,12 +373,12 @@ class Recording:
         self.close()
 
 
-class EpisodeRecorder:
+class EpisodeRecorder(LoopHook):
     """Records one :class:`~ibvs_sim.experiment.runner.ServoLoop` episode into a :class:`Recording`.
 
-    :meth:`attach` wraps the loop's ``act`` (to read the state each step starts from and
-    the twist it achieved) and its source's ``measure`` (to show this frame's detection);
-    :meth:`on_step` is the runner's ``on_step`` hook; :meth:`detach` undoes the wrapping.
+    A :class:`~ibvs_sim.experiment.loop_hooks.LoopHook`: :meth:`attach` adds it to the
+    loop; :meth:`on_measure` keeps this frame's detection, :meth:`before_act` the state
+    each step starts from, :meth:`on_step` queues the step; :meth:`detach` takes it off.
     """
 
     def __init__(self, recording: Recording, loop: ServoLoop) -> None:
@@ -396,7 +397,6 @@ class EpisodeRecorder:
         self._fresh = None
         self._path: list[NDArray[np.float64]] = []
         self._wall0 = time.perf_counter()
-        self._saved: tuple[Any, Any] | None = None
         self.buffer = StepBuffer(self.stream, recording.flush_every)
         from ibvs_sim.sim.target import TAG_BODY
 
@@ -410,32 +410,23 @@ class EpisodeRecorder:
     # ------------------------------------------------------------------ wiring
 
     def attach(self) -> None:
-        """Wrap the loop and log the static part of the episode."""
-        loop = self.loop
-        act, measure = loop.act, loop.source.measure
-        self._saved = (act, measure)
-
-        def wrapped_measure(data, rng=None):
-            det = measure(data, rng)
-            self._fresh = det
-            return det
-
-        def wrapped_act(twist_cv):
-            self._capture_pre()
-            return act(twist_cv)
-
-        loop.act = wrapped_act  # type: ignore[method-assign]
-        loop.source.measure = wrapped_measure  # type: ignore[method-assign]
+        """Hook into the loop and log the static part of the episode."""
+        self.loop.add_hook(self)
         self._wall0 = time.perf_counter()
         self._log_static()
         self._send_episode_property("running", None)
 
     def detach(self) -> None:
-        """Restore the loop's own ``act`` and ``measure``."""
-        if self._saved is not None:
-            del self.loop.act
-            self.loop.source.measure = self._saved[1]  # type: ignore[method-assign]
-            self._saved = None
+        """Take the hook off the loop."""
+        self.loop.remove_hook(self)
+
+    def on_measure(self, loop: ServoLoop, measurement: Any) -> None:
+        """Keep this step's fresh measurement (its detected corners go with the image)."""
+        self._fresh = measurement
+
+    def before_act(self, loop: ServoLoop) -> None:
+        """Capture the state the step starts from (see :meth:`_capture_pre`)."""
+        self._capture_pre()
 
     # ------------------------------------------------------------------ capture
 
@@ -458,6 +449,7 @@ class EpisodeRecorder:
             "scenario": sc.name,
             "scenario_path": sc.path,
             "controller": loop.controller_name,
+            "robot": loop.robot.name,
             "seed": loop.seed,
             "oracle": loop.oracle,
             "tag_side_m": loop.tag.side_m,
@@ -600,7 +592,7 @@ class EpisodeRecorder:
         self, items: dict[str, tuple[str, Any]], loop: ServoLoop, feats: NDArray, pred: NDArray
     ) -> None:
         img = f"{self.root}/world/camera/image"
-        frame = getattr(loop.source, "last_frame", None)
+        frame = loop.source.last_frame
         if frame is not None:
             rgb, depth = frame
             items[f"{img}/rgb"] = ("jpeg", _encode_jpeg(rgb, self.rec.jpeg_quality))

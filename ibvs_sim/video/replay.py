@@ -78,13 +78,15 @@ class _StateRenderer:
 
         from ibvs_sim.core.camera import Intrinsics
         from ibvs_sim.sim.render import RgbdRenderer
+        from ibvs_sim.sim.robots import DEFAULT_ROBOT
         from ibvs_sim.sim.scene import CAMERA, OVERVIEW_CAMERA, build_scene
         from ibvs_sim.sim.target import TagSpec
 
         tr = ep.trajectory
         K = Intrinsics(**ep.setup["intrinsics"])
         tag = TagSpec(side_m=_tag_side_m(ep.setup))
-        self.model = build_scene(tag, tr.T_world_tag[0], intrinsics=K)
+        self.robot = str(ep.setup.get("robot", DEFAULT_ROBOT))
+        self.model = build_scene(tag, tr.T_world_tag[0], intrinsics=K, robot=self.robot)
         self.data = mujoco.MjData(self.model)
         self.wrist = RgbdRenderer(self.model, CAMERA)
         self.overview = RgbdRenderer(self.model, OVERVIEW_CAMERA)
@@ -93,7 +95,7 @@ class _StateRenderer:
         from ibvs_sim.sim.scene import set_joint_positions, set_tag_pose
 
         set_tag_pose(self.model, self.data, T_world_tag, forward=False)
-        set_joint_positions(self.model, self.data, q)
+        set_joint_positions(self.model, self.data, q, robot=self.robot)
 
     def close(self) -> None:
         self.wrist.close()

@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.experiment.loop_hooks import LoopHook
 
 if TYPE_CHECKING:
     from ibvs_sim.experiment.runner import ServoLoop
@@ -285,14 +286,14 @@ class VideoComposer:
         self.close()
 
 
-class EpisodeVideo:
+class EpisodeVideo(LoopHook):
     """Feeds a :class:`VideoComposer` from a running :class:`~ibvs_sim.experiment.runner.ServoLoop`.
 
-    Wraps the loop's feature source: each measurement also renders the overview camera
-    (and the wrist camera when the source renders none: oracle features, dropped frames)
-    of the very state it measures; the frame is completed with the step's row (features
-    used, prediction, exact error) when the next step starts or the episode ends. Use as
-    a context manager around the run, outside any other wrapper of the same source.
+    A hook of the loop (:class:`~ibvs_sim.experiment.loop_hooks.LoopHook`): each fresh
+    measurement also renders the overview camera (and the wrist camera when the source
+    renders none: oracle features, dropped frames) of the very state it measures; the
+    frame is completed with the step's row (features used, prediction, exact error) when
+    the next step starts or the episode ends. Use as a context manager around the run.
     """
 
     def __init__(self, composer: VideoComposer, loop: ServoLoop, label: str | None = None) -> None:
@@ -306,7 +307,6 @@ class EpisodeVideo:
         self._overview = RgbdRenderer(loop.model, OVERVIEW_CAMERA)
         self._wrist = RgbdRenderer(loop.model, CAMERA)  # its GL context only if used
         self._pending: dict[str, Any] | None = None
-        self._saved: Any = None
         cfg = loop.scenario.controller
         self._bounds = (cfg.u_min_px, cfg.u_max_px, cfg.v_min_px, cfg.v_max_px)
         self._desired = np.asarray(loop.scenario.desired_px, dtype=float).reshape(4, 2)
@@ -314,31 +314,24 @@ class EpisodeVideo:
         self._size = (int(K.width), int(K.height))
 
     def __enter__(self) -> EpisodeVideo:
-        source = self.loop.source
-        measure = source.measure
-        self._saved = measure
-
-        def measure_and_capture(data, rng=None):  # type: ignore[no-untyped-def]
-            det = measure(data, rng)
-            self._finish_pending()
-            self._capture(data, det)
-            return det
-
-        source.measure = measure_and_capture  # type: ignore[method-assign]
+        self.loop.add_hook(self)
         return self
 
     def __exit__(self, *exc: object) -> None:
         try:
             self._finish_pending()
         finally:
-            if self._saved is not None:
-                self.loop.source.measure = self._saved  # type: ignore[method-assign]
-                self._saved = None
+            self.loop.remove_hook(self)
             self._overview.close()
             self._wrist.close()
 
+    def on_measure(self, loop: ServoLoop, measurement: Any) -> None:
+        """Finish the last step's frame; capture this one's views of the measured state."""
+        self._finish_pending()
+        self._capture(loop.data, measurement)
+
     def _capture(self, data: Any, det: Any) -> None:
-        frame = getattr(self.loop.source, "last_frame", None)
+        frame = self.loop.source.last_frame
         scale = self.composer.scale
         wrist = frame[0] if frame is not None else self._wrist.render_rgb(data, scale)
         corners = np.asarray(det.corners_px, dtype=float).reshape(-1, 2)

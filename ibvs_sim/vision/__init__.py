@@ -10,7 +10,7 @@ Public API:
     * :class:`NoiseConfig`, :func:`apply_noise`, :func:`add_depth_image_noise`: sensor noise.
 
 The layer needs no simulator: the feature sources that turn simulator state into features
-are in :mod:`ibvs_sim.experiment.feature_sources`.
+are in :mod:`ibvs_sim.sensor`.
 """
 
 from __future__ import annotations

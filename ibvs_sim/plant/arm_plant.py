@@ -1,0 +1,161 @@
+"""An arm in its MuJoCo scene as a plant: camera twist -> IK -> velocity servo -> physics.
+
+The plant owns the simulation's ``MjModel`` and ``MjData`` (the arm, the table, the wrist
+camera and the tag target), the :class:`~ibvs_sim.sim.servo.VelocityServo` and the
+:class:`~ibvs_sim.sim.ik.CameraTwistIK` (which keeps its own ``MjData``). One
+:meth:`ArmPlant.act` turns a camera twist into joint velocities (scaled uniformly when the
+joint speed or acceleration limits cannot realize it) and holds them for one period of
+physics (2 ms steps).
+
+Frames: world (table top z = 0, z up); the camera's OpenCV frame (the robot's camera
+site); twists ``[v; w]`` in the camera frame, m/s and rad/s; joint angles rad in the
+robot's joint order.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ibvs_sim.control.arm import ArmState
+from ibvs_sim.core.camera import Intrinsics
+from ibvs_sim.core.frames import T_world_cv_from_mjcam, body_twist_between, inv_T, transform_points
+from ibvs_sim.plant.plant import Actuation
+from ibvs_sim.sim.ik import CameraTwistIK, IkConfig, site_body_jacobian
+from ibvs_sim.sim.robots import RobotSpec
+from ibvs_sim.sim.scene import CAMERA, build_scene, set_joint_positions, set_tag_pose, tag_pose
+from ibvs_sim.sim.servo import VelocityServo
+from ibvs_sim.sim.target import TagSpec, corners_world
+
+
+class ArmPlant:
+    """The arm, its scene, its servo and its IK, behind :class:`~ibvs_sim.plant.plant.Plant`.
+
+    Args:
+        robot: The arm.
+        model: Its compiled scene (:func:`ibvs_sim.sim.scene.build_scene` with this robot).
+        tag: The target in the scene.
+        Ts: Control period (s), a multiple of the physics step.
+        ik: IK settings.
+        lookahead_s: Look-ahead time of :attr:`ArmState.jacobian_ahead` (s).
+    """
+
+    def __init__(
+        self,
+        robot: RobotSpec,
+        model: mujoco.MjModel,
+        tag: TagSpec,
+        Ts: float,
+        ik: IkConfig | None = None,
+        lookahead_s: float = 0.0,
+    ) -> None:
+        self.robot = robot
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.tag = tag
+        self.Ts = float(Ts)
+        self.servo = VelocityServo(model, self.data, robot=robot)
+        self.servo.n_steps(self.Ts)  # Ts must be a multiple of the physics step
+        self.speed_limits = robot.speed_limit_array()
+        self.accel_limits = robot.accel_limit_array()
+        self.position_limits = robot.position_limits()
+        self.ik = CameraTwistIK.for_robot(model, robot, ik)
+        self.lookahead_s = float(lookahead_s)
+        self._site_id = model.site(robot.camera_site).id
+        self._dof = robot.dof_indices(model)
+        self._cam_id = model.camera(CAMERA).id
+
+    @classmethod
+    def build(
+        cls,
+        robot: RobotSpec,
+        tag: TagSpec,
+        T_world_tag: ArrayLike,
+        intrinsics: Intrinsics,
+        Ts: float,
+        ik: IkConfig | None = None,
+        lookahead_s: float = 0.0,
+    ) -> ArmPlant:
+        """Assemble the scene (tag at ``T_world_tag`` (4, 4), wrist camera ``intrinsics``)
+        and the plant around it."""
+        model = build_scene(tag, T_world_tag, intrinsics=intrinsics, robot=robot)
+        return cls(robot, model, tag, Ts, ik, lookahead_s)
+
+    # ------------------------------------------------------------------ state
+
+    def reset(self, q0: ArrayLike, T_world_tag: ArrayLike) -> None:
+        """Back to rest: the model's defaults, the target at ``T_world_tag`` (4, 4), the
+        joints at ``q0`` (n,) rad, the IK's last joint velocity zero."""
+        mujoco.mj_resetData(self.model, self.data)
+        set_tag_pose(self.model, self.data, T_world_tag)
+        set_joint_positions(self.model, self.data, q0, robot=self.robot)
+        self.ik.reset()
+
+    @property
+    def q(self) -> NDArray[np.float64]:
+        """Joint angles (n,) rad now (a copy)."""
+        return self.servo.q
+
+    def camera_pose(self) -> NDArray[np.float64]:
+        """``T_world_cam`` (4, 4) of the wrist camera's OpenCV frame now."""
+        return T_world_cv_from_mjcam(
+            self.data.cam_xpos[self._cam_id], self.data.cam_xmat[self._cam_id]
+        )
+
+    def set_target_pose(self, T_world_tag: ArrayLike) -> None:
+        """Move the target to ``T_world_tag`` (4, 4) and update the kinematics."""
+        set_tag_pose(self.model, self.data, T_world_tag)
+
+    def target_pose(self) -> NDArray[np.float64]:
+        """``T_world_tag`` (4, 4) of the target now."""
+        return tag_pose(self.model, self.data)
+
+    def exact_corners(self) -> NDArray[np.float64]:
+        """The tag's corners p1..p4 (4, 3) in the camera's OpenCV frame now (m)."""
+        T_cv_world = inv_T(self.camera_pose())
+        return transform_points(T_cv_world, corners_world(self.model, self.data, self.tag.side_m))
+
+    def arm_state(self) -> ArmState:
+        """The arm now: camera Jacobian (OpenCV frame) here and one look-ahead time on
+        at the last joint velocities, those velocities, limits, manipulability."""
+        J = site_body_jacobian(self.model, self.data, self._site_id)[:, self._dof]
+        q = self.servo.q
+        ik = self.ik.config
+        m, grad = self.ik.manipulability_and_gradient(q)
+        q_ahead = q + self.ik.last_joint_velocity * self.lookahead_s
+        return ArmState(
+            J,
+            self.ik.last_joint_velocity,
+            self.speed_limits,
+            self.accel_limits,
+            manipulability=m,
+            manipulability_gradient=grad,
+            manipulability_min=ik.manipulability_floor,
+            manipulability_min_at_rest=min(ik.manipulability_threshold, ik.manipulability_floor),
+            joint_positions=q,
+            position_limits=self.position_limits,
+            jacobian_ahead=self.ik.jacobian_at(q_ahead)[:, self._dof],
+            lookahead_s=self.lookahead_s,
+        )
+
+    # ------------------------------------------------------------------ motion
+
+    def act(self, twist_cv: ArrayLike, dt: float) -> Actuation:
+        """Realise a camera twist (6,) for ``dt`` s: the IK's joint velocities, then ``dt``
+        of physics (see the module docstring)."""
+        T0 = self.camera_pose()
+        ik = self.ik
+        qdot = ik.solve(self.servo.q, twist_cv, dt)
+        applied = self.servo.step(qdot, dt)
+        return Actuation(
+            qdot=applied,
+            twist_measured=body_twist_between(T0, self.camera_pose(), dt),
+            twist_realized=ik.last_twist_realized,
+            scale=ik.last_scale,
+            limiting_joint=ik.last_limiting_joint,
+            manipulability=ik.last_manipulability,
+        )
+
+
+__all__ = ["ArmPlant"]

@@ -1,0 +1,117 @@
+"""The oracle feature source: the true tag corners projected from the simulator state.
+
+No rendering: the corners' exact pinhole projections (px) and depths (m, along the
+camera's optical axis, OpenCV frame). The oracle mirrors the detector's statuses where it
+can: "partial" when a corner is behind the camera or not at least ``border_margin_px``
+inside the image, "not_found" when the tag faces away from the camera or no corner is
+visible. Differences remain: the detector decodes a tag with a corner a few pixels
+outside the image ("partial") but not one cut further ("not_found"), while the oracle
+reports "partial" with the projected (out-of-image) corners as long as one corner is
+visible; the oracle ignores occluders, image resolution (a tag too small to decode) and
+depth-sensor failures.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from ibvs_sim.core.camera import Intrinsics
+from ibvs_sim.core.frames import T_world_cv_from_mjcam, inv_T, transform_points
+from ibvs_sim.sim.render import intrinsics_from_model
+from ibvs_sim.sim.target import TAG_BODY, corners_world
+from ibvs_sim.vision.detector import DetectorOptions
+from ibvs_sim.vision.result import TagDetection
+
+
+class OracleFeatureSource:
+    """Projects the true tag corners from the simulator state (no rendering).
+
+    Args:
+        model: Compiled model holding the tag body and the camera.
+        camera_name: Name of the MuJoCo camera.
+        tag_side_m: Side of the tag's black square (m).
+        intrinsics: Camera intrinsics; read from the model when None.
+        border_margin_px: Corners closer than this to the image border are not trusted
+            (the detector's default when None).
+        tag_id: Id reported in the measurements.
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        camera_name: str,
+        tag_side_m: float,
+        intrinsics: Intrinsics | None = None,
+        border_margin_px: float | None = None,
+        tag_id: int = 0,
+    ) -> None:
+        self.model = model
+        self.cam_id = model.camera(camera_name).id
+        self.tag_body_id = model.body(TAG_BODY).id
+        self.tag_side_m = float(tag_side_m)
+        self.intrinsics = intrinsics or intrinsics_from_model(model, camera_name)
+        self.border_margin_px = (
+            DetectorOptions().border_margin_px if border_margin_px is None else border_margin_px
+        )
+        self.tag_id = tag_id
+
+    #: The tag out of view is not measured: nothing to add noise to.
+    lost_draws_noise = False
+
+    @property
+    def last_frame(self) -> None:
+        """None: the oracle renders no image."""
+        return None
+
+    def reset(self) -> None:
+        """Nothing to forget."""
+
+    def drop(self) -> TagDetection:
+        """The "dropped" measurement."""
+        return TagDetection.empty("dropped", self.tag_id, "frame dropped")
+
+    def T_world_cam(self, data: mujoco.MjData) -> np.ndarray:
+        """Pose (4, 4) of the OpenCV camera frame in the world."""
+        return T_world_cv_from_mjcam(data.cam_xpos[self.cam_id], data.cam_xmat[self.cam_id])
+
+    def true_corners(self, data: mujoco.MjData) -> np.ndarray:
+        """Exact corners p1..p4 (4, 3) in the OpenCV camera frame (m)."""
+        T_cv_world = inv_T(self.T_world_cam(data))
+        return transform_points(T_cv_world, corners_world(self.model, data, self.tag_side_m))
+
+    def measure(self, data: mujoco.MjData) -> TagDetection:
+        """Project the true corners of the forwarded state ``data`` and classify them like
+        the detector."""
+        cam_pos = data.cam_xpos[self.cam_id]
+        normal_world = data.xmat[self.tag_body_id].reshape(3, 3)[:, 2]  # out of the face
+        if float(normal_world @ (cam_pos - data.xpos[self.tag_body_id])) <= 0.0:
+            return TagDetection.empty("not_found", self.tag_id, "tag faces away from the camera")
+        P = self.true_corners(data)  # (4, 3), camera frame
+        in_front = P[:, 2] > 1e-6
+        px = np.full((4, 2), np.nan)
+        px[in_front] = self.intrinsics.project(P[in_front])
+        ok = in_front & self.intrinsics.in_image(np.nan_to_num(px, nan=-1e9), self.border_margin_px)
+        visible = in_front & self.intrinsics.in_image(np.nan_to_num(px, nan=-1e9))
+        if not visible.any():
+            return TagDetection.empty("not_found", self.tag_id, "no corner in the image")
+        reasons = [
+            f"p{k + 1} "
+            + (
+                "behind the camera"
+                if not in_front[k]
+                else f"outside the image or within {self.border_margin_px:g} px of its border"
+            )
+            for k in np.flatnonzero(~ok)
+        ]
+        return TagDetection(
+            status="ok" if ok.all() else "partial",
+            corners_px=px,
+            depths=np.where(in_front, P[:, 2], np.nan),
+            corner_ok=ok,
+            tag_id=self.tag_id,
+            detail="; ".join(reasons),
+        )
+
+
+__all__ = ["OracleFeatureSource"]
