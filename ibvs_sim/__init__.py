@@ -1,4 +1,4 @@
-"""ibvs_sim: image-based visual servoing of a simulated UR3 with fuzzy adaptive MPC.
+"""ibvs_sim: image-based visual servoing of a simulated arm with fuzzy adaptive MPC.
 
 Importing the package selects MuJoCo's headless EGL backend when ``MUJOCO_GL`` is unset,
 so offscreen rendering works on machines without a display.
@@ -15,7 +15,3 @@ if os.environ["MUJOCO_GL"] == "egl":
 __version__ = "0.1.0"
 
 __all__ = ["__version__"]
-
-from ibvs_sim.gym.registration import register_envs as _register_envs
-
-_register_envs()

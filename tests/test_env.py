@@ -1,4 +1,4 @@
-"""The gymnasium environment ``ibvs_sim/UR3Servo-v0``."""
+"""The gymnasium environment ``ibvs_sim/ArmServo-v0`` (also ``ibvs_sim/UR3Servo-v0``)."""
 
 from __future__ import annotations
 
@@ -58,18 +58,31 @@ def test_registration_does_not_import_mujoco() -> None:
     code = (
         "import sys, ibvs_sim.gym.registration as r; r.register_envs(); import gymnasium; "
         "assert 'mujoco' not in sys.modules, 'mujoco imported'; "
-        "assert r.ENV_ID in gymnasium.registry; "
-        "assert gymnasium.spec(r.ENV_ID).entry_point == 'ibvs_sim.gym.env:UR3ServoEnv'"
+        "assert r.ENV_IDS == ('ibvs_sim/ArmServo-v0', 'ibvs_sim/UR3Servo-v0'); "
+        "assert all(gymnasium.spec(i).entry_point == 'ibvs_sim.gym.env:ArmServoEnv' "
+        "for i in r.ENV_IDS)"
     )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
 
 
-def test_import_ibvs_sim_registers_the_env() -> None:
+def test_the_package_registers_through_its_entry_point_not_at_import() -> None:
+    """``import ibvs_sim`` registers nothing (and loads no gymnasium); the function in the
+    ``gymnasium.envs`` entry-point group and ``import ibvs_sim.gym`` register both ids."""
     code = (
-        "import sys, ibvs_sim, gymnasium; assert 'mujoco' not in sys.modules; "
-        "assert 'ibvs_sim/UR3Servo-v0' in gymnasium.registry"
+        "import sys, ibvs_sim, ibvs_sim.control; assert 'gymnasium' not in sys.modules; "
+        "from importlib.metadata import entry_points; "
+        "(ep,) = [e for e in entry_points(group='gymnasium.envs') if e.name == 'ibvs_sim']; "
+        "import gymnasium; assert 'ibvs_sim/ArmServo-v0' not in gymnasium.registry; "
+        "ep.load()(); assert {'ibvs_sim/ArmServo-v0', 'ibvs_sim/UR3Servo-v0'} "
+        "<= set(gymnasium.registry); assert 'mujoco' not in sys.modules"
     )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
+    make = (
+        "import gymnasium as gym; "
+        "env = gym.make('ibvs_sim.gym:ibvs_sim/ArmServo-v0', random_start=False); "
+        "obs, _ = env.reset(seed=0); assert obs['features'].shape == (8,); env.close()"
+    )
+    subprocess.run([sys.executable, "-c", make], check=True, cwd=ROOT, timeout=300)
 
 
 def _rollout(env: gym.Env, seed: int, actions: np.ndarray) -> list:

@@ -526,7 +526,7 @@ def test_the_env_acts_with_a_controller_instance(on_path: Path) -> None:
     bare = UR3ServoEnv("test1", oracle=True)
     try:
         bare.reset(seed=0)
-        with pytest.raises(ConfigError, match=r"needs UR3ServoEnv\(controller=\.\.\.\)"):
+        with pytest.raises(ConfigError, match=r"needs ArmServoEnv\(controller=\.\.\.\)"):
             bare.controller_action()
     finally:
         bare.close()

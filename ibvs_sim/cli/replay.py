@@ -53,12 +53,14 @@ def _summaries(contents: RecordingContents) -> dict[str, dict[str, Any]]:
 
 def _alpha_fn(ep: RecordedEpisode) -> Any:
     """The fuzzy weight table of a recorded FAMPC episode (None if it cannot be rebuilt)."""
-    if ep.controller != "fampc":
-        return None
     from dataclasses import fields
 
     from ibvs_sim.control.config import ControllerConfig
     from ibvs_sim.control.fuzzy import FuzzyAlphaTable
+    from ibvs_sim.control.resolve import has_alpha_surface
+
+    if not has_alpha_surface(ep.controller):
+        return None
 
     raw = ep.setup.get("controller_config", {})
     known = {f.name for f in fields(ControllerConfig)}

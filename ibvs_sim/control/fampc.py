@@ -28,6 +28,8 @@ class FuzzyAdaptiveMPC(LinearMPC):
     """FAMPC: linear MPC whose input weight follows the fuzzy schedule every step."""
 
     name = "fampc"
+    #: Its weight follows the fuzzy (S, M) surface (plots draw it).
+    has_alpha_surface = True
 
     def __init__(
         self, config: ControllerConfig, intrinsics: Intrinsics, *, n_points: int = 4

@@ -229,6 +229,17 @@ def resolve_controller(spec: str) -> ControllerFactory:
     raise ConfigError(f"unknown controller {spec!r}; valid: {_valid_names()}")
 
 
+def has_alpha_surface(spec: str) -> bool:
+    """Whether the spec's controller schedules its input weight over the (S, M) surface
+    of :class:`~ibvs_sim.control.fuzzy.FuzzyAlphaTable` (its class says so with
+    ``has_alpha_surface = True``); False for a spec that does not resolve here."""
+    try:
+        factory = resolve_controller(spec).factory
+    except ConfigError:
+        return False
+    return bool(getattr(factory, "has_alpha_surface", False))
+
+
 def build_controller(
     controller: str | ServoController, config: ControllerConfig, intrinsics: Intrinsics
 ) -> tuple[ServoController, str]:
@@ -297,5 +308,6 @@ __all__ = [
     "canonical_spec",
     "check_controllers",
     "entry_point_names",
+    "has_alpha_surface",
     "resolve_controller",
 ]

@@ -1,4 +1,5 @@
-"""Gymnasium environment ``ibvs_sim/UR3Servo-v0``: bring the tag's corners to their goal.
+"""Gymnasium environment ``ibvs_sim/ArmServo-v0`` (``ibvs_sim/UR3Servo-v0``): bring the
+tag's corners to their goal.
 
 One :class:`~ibvs_sim.experiment.runner.ServoLoop` per environment (built once, reused across
 resets): a step applies a camera twist for one control period Ts (IK, velocity servo,
@@ -48,7 +49,7 @@ the pose; :class:`~ibvs_sim.experiment.perturb.PoseNoise`); otherwise the scenar
 **Controller** (optional ``controller=``, a spec or a controller instance, see
 :mod:`ibvs_sim.control.protocol`): the environment resets it with every episode, tells it
 the twist the arm realized when the IK scaled an action down (``set_applied``), as the
-closed-loop runner does, and :meth:`UR3ServoEnv.controller_action` returns its command for
+closed-loop runner does, and :meth:`ArmServoEnv.controller_action` returns its command for
 the current measurement as an action (with the arm's state when it ``wants_arm``).
 
 **Rendering** (``render_mode="rgb_array"``): the wrist camera (``render_camera="wrist"``)
@@ -101,8 +102,8 @@ class RewardWeights:
             raise ConfigError(f"RewardWeights.error_scale_px={self.error_scale_px!r} must be > 0")
 
 
-class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
-    """Image-based visual servoing of the simulated UR3 as a gymnasium environment.
+class ArmServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
+    """Image-based visual servoing of the scenario's simulated arm as a gymnasium environment.
 
     Args:
         scenario: Built-in name, TOML path or :class:`~ibvs_sim.experiment.scenario.Scenario`.
@@ -321,7 +322,7 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
             ConfigError: The environment has no controller, or no episode started.
         """
         if not self.has_controller:
-            raise ConfigError("controller_action() needs UR3ServoEnv(controller=...)")
+            raise ConfigError("controller_action() needs ArmServoEnv(controller=...)")
         det = self.loop.last_measurement
         if det is None:
             raise ConfigError("controller_action() before reset()")
@@ -381,8 +382,7 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
         return float(exc.sum())
 
     def _rgb(self, camera: str) -> NDArray[np.uint8]:
-        src = self.loop.source
-        frame = getattr(src, "last_frame", None)
+        frame = self.loop.source.last_frame
         if camera == CAMERA and frame is not None and self.loop.renderer is not None:
             return frame[0].copy()
         r = self._renderers.get(camera)
@@ -404,4 +404,7 @@ class UR3ServoEnv(gym.Env[dict[str, NDArray[Any]], NDArray[np.float32]]):
         return obs
 
 
-__all__ = ["ENV_ID", "RENDER_CAMERAS", "RewardWeights", "UR3ServoEnv"]
+#: The environment's first name (the scenarios' default robot is a UR3).
+UR3ServoEnv = ArmServoEnv
+
+__all__ = ["ENV_ID", "RENDER_CAMERAS", "ArmServoEnv", "RewardWeights", "UR3ServoEnv"]

@@ -51,10 +51,11 @@ def run_job(
         bar.close()
     if plots is not None:
         from ibvs_sim.control.fuzzy import FuzzyAlphaTable
+        from ibvs_sim.control.resolve import has_alpha_surface
         from ibvs_sim.plots.episode import save_run_plots
 
         table = FuzzyAlphaTable.from_config(scenario.controller)
-        save_run_plots(tr, plots, alpha_fn=table if controller == "fampc" else None)
+        save_run_plots(tr, plots, alpha_fn=table if has_alpha_surface(controller) else None)
     return tr, run_summary(tr)
 
 
