@@ -5,25 +5,14 @@ from __future__ import annotations
 import ibvs_sim  # noqa: F401  (selects the EGL backend before MuJoCo is imported)
 
 # isort: split
-import mujoco
 import numpy as np
 import pytest
 from vision_scenes import SIDE, random_views, truth, view_pose
 
-from ibvs_sim.sim.freecam_scene import CAMERA, build_freecam_model, set_camera_pose
-from ibvs_sim.sim.render import RgbdRenderer
+from ibvs_sim.sim.freecam_scene import set_camera_pose
 from ibvs_sim.vision import detect_tag
 
 N_VIEWS = 36
-
-
-@pytest.fixture(scope="module")
-def scene():
-    model = build_freecam_model()
-    data = mujoco.MjData(model)
-    renderer = RgbdRenderer(model, CAMERA)
-    yield model, data, renderer
-    renderer.close()
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,6 @@ import ibvs_sim  # noqa: F401  (selects the EGL backend before MuJoCo is importe
 
 # isort: split
 import cv2
-import mujoco
 import numpy as np
 import pupil_apriltags
 import pytest
@@ -19,8 +18,7 @@ from vision_scenes import SIDE, truth, view_pose
 
 from ibvs_sim.core.camera import PAPER_INTRINSICS
 from ibvs_sim.core.tag_geometry import MARKER_CELLS, TEXTURE_CELLS
-from ibvs_sim.sim.freecam_scene import CAMERA, build_freecam_model, set_camera_pose
-from ibvs_sim.sim.render import RgbdRenderer
+from ibvs_sim.sim.freecam_scene import set_camera_pose
 from ibvs_sim.utils.resources import asset_path
 from ibvs_sim.vision import detect_tag
 from ibvs_sim.vision.orientation import orient_quad, reference_bits
@@ -120,15 +118,6 @@ def test_wrong_bits_are_rejected():
     img, dst = warped_tag(np.random.default_rng(3), 0)
     o = orient_quad(255 - img, dst, reference_bits(0))
     assert not o.ok
-
-
-@pytest.fixture(scope="module")
-def scene():
-    model = build_freecam_model()
-    data = mujoco.MjData(model)
-    renderer = RgbdRenderer(model, CAMERA)
-    yield model, data, renderer
-    renderer.close()
 
 
 @pytest.mark.parametrize(("roll", "tilt"), [(0.0, 0.0), (75.0, 30.0), (200.0, 20.0)])

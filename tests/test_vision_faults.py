@@ -11,14 +11,12 @@ import ibvs_sim  # noqa: F401  (selects the EGL backend before MuJoCo is importe
 # isort: split
 import itertools
 
-import mujoco
 import numpy as np
 import pytest
 from vision_scenes import (
     OCCLUDER,
     OCCLUDER_AWAY,
     SIDE,
-    build_occluder_model,
     corner_hidden,
     place_occluder,
     random_views,
@@ -27,26 +25,16 @@ from vision_scenes import (
 )
 
 from ibvs_sim.core.errors import ConfigError
-from ibvs_sim.sim.freecam_scene import CAMERA, set_camera_pose
-from ibvs_sim.sim.render import RgbdRenderer
+from ibvs_sim.sim.freecam_scene import set_camera_pose
 from ibvs_sim.vision import DetectorOptions, TagDetector, detect_tag
 
 TRUSTED_TOL_PX = 0.8
 
 
-@pytest.fixture(scope="module")
-def scene():
-    model = build_occluder_model()
-    data = mujoco.MjData(model)
-    renderer = RgbdRenderer(model, CAMERA)
-    yield model, data, renderer
-    renderer.close()
-
-
 @pytest.fixture
-def clear(scene):
+def clear(occluder_scene):
     """The scene with the occluder out of the way."""
-    model, data, renderer = scene
+    model, data, renderer = occluder_scene
     place_occluder(model, data, OCCLUDER_AWAY)
     return model, data, renderer
 
@@ -103,9 +91,9 @@ COLOURS = [(0.1, 0.1, 0.1, 1.0), (0.9, 0.9, 0.9, 1.0), (0.5, 0.5, 0.5, 1.0)]
 VIEWS = [{"dist": 0.35}, {"dist": 0.4, "tilt_deg": 30.0, "roll_deg": 20.0}]
 
 
-def test_occluders_near_a_corner(scene):
+def test_occluders_near_a_corner(occluder_scene):
     """Boxes of three shades floating over corner p1: hidden corners are never trusted."""
-    model, data, renderer = scene
+    model, data, renderer = occluder_scene
     K = renderer.intrinsics
     gid = model.geom(OCCLUDER).id
     counts: dict[tuple[str, bool], int] = {}
@@ -132,9 +120,9 @@ def test_occluders_near_a_corner(scene):
     assert counts.get(("ok", False), 0) >= 10, counts
 
 
-def test_random_occluders_never_give_wrong_trusted_corners(scene):
+def test_random_occluders_never_give_wrong_trusted_corners(occluder_scene):
     """300 seeded random boxes (size, shade, height, place) over random views."""
-    model, data, renderer = scene
+    model, data, renderer = occluder_scene
     K = renderer.intrinsics
     gid = model.geom(OCCLUDER).id
     size0 = model.geom_size[gid].copy()
@@ -164,9 +152,9 @@ def test_random_occluders_never_give_wrong_trusted_corners(scene):
     assert {"ok", "partial", "not_found"} <= seen
 
 
-def test_dark_occluder_over_a_corner_is_reported(scene):
+def test_dark_occluder_over_a_corner_is_reported(occluder_scene):
     """A dark box just above corner p2 leaves the tag decodable: "partial", p2 flagged."""
-    model, data, renderer = scene
+    model, data, renderer = occluder_scene
     K = renderer.intrinsics
     set_camera_pose(model, data, view_pose(0.35))
     try:

@@ -10,18 +10,8 @@ import numpy as np
 import pytest
 from vision_scenes import SIDE, truth, view_pose
 
-from ibvs_sim.sim.freecam_scene import CAMERA, build_freecam_model, set_camera_pose
-from ibvs_sim.sim.render import RgbdRenderer
+from ibvs_sim.sim.freecam_scene import set_camera_pose
 from ibvs_sim.vision import FEATURE_NAMES, detect_tag
-
-
-@pytest.fixture(scope="module")
-def scene():
-    model = build_freecam_model()
-    data = mujoco.MjData(model)
-    renderer = RgbdRenderer(model, CAMERA)
-    yield model, data, renderer
-    renderer.close()
 
 
 def test_feature_names():

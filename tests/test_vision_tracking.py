@@ -30,15 +30,6 @@ from ibvs_sim.vision.backends import OpenCvFinder
 K_SHAPE = (480, 640)
 
 
-@pytest.fixture(scope="module")
-def scene():
-    model = build_occluder_model()
-    data = mujoco.MjData(model)
-    renderer = RgbdRenderer(model, CAMERA)
-    yield model, data, renderer
-    renderer.close()
-
-
 @pytest.fixture
 def pair():
     """A tracker and an independent full-frame detector with the same options."""
@@ -46,9 +37,9 @@ def pair():
     return TagTracker(TagDetector(opts)), TagDetector(opts)
 
 
-def run_path(scene, pair, poses, occluder=None):
+def run_path(occluder_scene, pair, poses, occluder=None):
     """Detect along camera poses with both; return (tracked, full, truths) lists."""
-    model, data, renderer = scene
+    model, data, renderer = occluder_scene
     tracker, full = pair
     K = renderer.intrinsics
     out = []
@@ -75,7 +66,7 @@ def assert_same(tracked, full):
         assert np.allclose(tracked.depths, full.depths, rtol=1e-4, equal_nan=True)
 
 
-def test_smooth_path_is_tracked_in_the_window(scene, pair):
+def test_smooth_path_is_tracked_in_the_window(occluder_scene, pair):
     """A camera gliding and turning: every frame after the first is found in the window."""
     poses = [
         view_pose(
@@ -83,24 +74,24 @@ def test_smooth_path_is_tracked_in_the_window(scene, pair):
         )
         for k in range(20)
     ]
-    for tracked, full, px in run_path(scene, pair, poses):
+    for tracked, full, px in run_path(occluder_scene, pair, poses):
         assert_same(tracked, full)
         assert tracked.ok and np.abs(tracked.corners_px - px).max() < 0.3
     tracker = pair[0]
     assert (tracker.windowed, tracker.full_frame) == (19, 1)
 
 
-def test_jump_falls_back_to_the_full_frame(scene, pair):
+def test_jump_falls_back_to_the_full_frame(occluder_scene, pair):
     """When the tag jumps far from the prediction the full frame finds it."""
     poses = [view_pose(0.35, look_at=(0.0, 0.0))] * 3 + [view_pose(0.35, look_at=(0.09, 0.05))]
-    results = run_path(scene, pair, poses)
+    results = run_path(occluder_scene, pair, poses)
     for tracked, full, px in results:
         assert_same(tracked, full)
         assert tracked.ok and np.abs(tracked.corners_px - px).max() < 0.3
     assert pair[0].full_frame == 2  # the first frame and the jump
 
 
-def test_tag_leaving_the_image_matches_full_frame(scene, pair):
+def test_tag_leaving_the_image_matches_full_frame(occluder_scene, pair):
     """Sliding out of the image: the same statuses and trusted corners as the full frame."""
     R = view_pose(0.35, roll_deg=30.0)[:3, :3]
     poses = []
@@ -109,14 +100,14 @@ def test_tag_leaving_the_image_matches_full_frame(scene, pair):
         T[:3, :3], T[:3, 3] = R, [-dx, 0.0, 0.35]
         poses.append(T)
     statuses = set()
-    for tracked, full, _ in run_path(scene, pair, poses):
+    for tracked, full, _ in run_path(occluder_scene, pair, poses):
         assert_same(tracked, full)
         statuses.add(full.status)
     assert {"ok", "partial", "not_found"} <= statuses
     assert pair[0].windowed >= len(poses) // 2
 
 
-def test_occluder_crossing_a_corner_matches_full_frame(scene, pair):
+def test_occluder_crossing_a_corner_matches_full_frame(occluder_scene, pair):
     """An occluder sweeping over p1: the tracker flags the same corners as the full frame."""
     poses = [view_pose(0.35, tilt_deg=15.0)] * 24
 
@@ -124,7 +115,7 @@ def test_occluder_crossing_a_corner_matches_full_frame(scene, pair):
         return (0.02 + 0.004 * k, -0.04, 0.012)  # along the tag's -y side, through p1
 
     statuses = []
-    for tracked, full, _ in run_path(scene, pair, poses, occluder):
+    for tracked, full, _ in run_path(occluder_scene, pair, poses, occluder):
         assert_same(tracked, full)
         statuses.append(full.status)
     assert {"ok", "partial"} <= set(statuses)
@@ -132,10 +123,10 @@ def test_occluder_crossing_a_corner_matches_full_frame(scene, pair):
     assert pair[0].windowed >= statuses.count("ok") - 2 >= 4
 
 
-def test_dropped_frames_and_loss_reset(scene, pair):
+def test_dropped_frames_and_loss_reset(occluder_scene, pair):
     """After skipped frames the prediction goes further; after a loss the window is off."""
     tracker, _ = pair
-    model, data, renderer = scene
+    model, data, renderer = occluder_scene
     K = renderer.intrinsics
     set_camera_pose(model, data, view_pose(0.35))
     rgb, depth = renderer.render(data)
@@ -146,9 +137,9 @@ def test_dropped_frames_and_loss_reset(scene, pair):
     assert tracker.predict() is None
 
 
-def test_lazy_depth_reads_the_same_values(scene):
+def test_lazy_depth_reads_the_same_values(occluder_scene):
     """Depth converted only where indexed equals the full conversion, bit for bit."""
-    model, data, renderer = scene
+    model, data, renderer = occluder_scene
     set_camera_pose(model, data, view_pose(0.5, tilt_deg=40.0))  # tag and floor
     rgb_full, depth_full = renderer.render(data)
     rgb, lazy = renderer.render_lazy(data)
@@ -169,10 +160,10 @@ def test_lazy_depth_reads_the_same_values(scene):
     assert np.array_equal(fresh[np.array([0, 1]), np.array([0, 0])], full[:, 0])
 
 
-def test_lazy_depth_is_read_back_only_near_the_tag(scene):
+def test_lazy_depth_is_read_back_only_near_the_tag(occluder_scene):
     """The detector reads back only a rectangle around the tag, and measures exactly what
     it measures on the full depth image."""
-    model, data, renderer = scene
+    model, data, renderer = occluder_scene
     K = renderer.intrinsics
     set_camera_pose(model, data, view_pose(0.4, tilt_deg=25.0, roll_deg=40.0))
     rgb, lazy = renderer.render_lazy(data)
@@ -238,11 +229,11 @@ def test_zbuffer_depth_reads_back_what_it_needs():
         ZBufferDepth(None, 0.1, 0.2)
 
 
-def test_window_decoding_skips_only_contours_that_cannot_be_the_tag(scene):
+def test_window_decoding_skips_only_contours_that_cannot_be_the_tag(occluder_scene):
     """The window decoder ignores contours shorter than the tag's side: on rendered views
     at every in-plane angle (45 degrees included) it decodes exactly the quad that the
     same decoder with OpenCV's default length limit decodes."""
-    model, data, renderer = scene
+    model, data, renderer = occluder_scene
     finder = OpenCvFinder(0, "edges", 5, 0.3, 30, 0.01)
     default_rate = cv2.aruco.DetectorParameters().minMarkerPerimeterRate
     place_occluder(model, data, OCCLUDER_AWAY)
