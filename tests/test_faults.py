@@ -137,7 +137,7 @@ def test_arm_driven_into_a_wrist_singularity_and_a_joint_limit() -> None:
         for _ in range(50):
             qd, _ = loop.act(loop.arm_state().jacobian @ e)
             assert np.all(np.abs(qd) <= vmax + 1e-9)
-        assert loop.servo.q[3] <= hi[3] + 1e-6 and np.all(loop.servo.q[:5] >= lo[:5] - 1e-6)
+        assert loop.plant.q[3] <= hi[3] + 1e-6 and np.all(loop.plant.q[:5] >= lo[:5] - 1e-6)
 
 
 def test_fault_events_and_statuses_reach_the_recording(tmp_path: Path) -> None:

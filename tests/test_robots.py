@@ -113,7 +113,7 @@ def test_the_set_up_uses_mujoco_kinematics_for_a_robot_without_closed_form_ones(
     q = np.array(UR3.home_q)
     assert np.abs(fk(q, None) - ur3_dh.fk_camera(q)).max() < 1e-12
     sc = load_scenario("test1")
-    T_world_tag, q0 = initial_state(sc)
+    _, q0 = initial_state(sc)
     T_world_cam = ur3_dh.fk_camera(q0)
     q_mj = solve_joint_angles(T_world_cam, np.asarray(sc.robot.q_seed), robot=bare)
     assert np.abs(ur3_dh.fk_camera(q_mj) - T_world_cam).max() < 1e-9

@@ -24,7 +24,7 @@ import time
 import gymnasium as gym
 import numpy as np
 
-import ibvs_sim  # noqa: F401  (registers the environment)
+import ibvs_sim.gym  # noqa: F401  (registers the environment)
 from ibvs_sim.sim.render import RgbdRenderer
 
 

@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from ibvs_sim.bench.controllers import BenchResult
+from ibvs_sim.utils.figures import save_figures
 
 _COLORS = {"fampc": "tab:blue", "nmpc": "tab:red"}
 _LABELS = {"fampc": "FAMPC", "nmpc": "NMPC"}
@@ -64,19 +65,11 @@ def plot_solve_time_hist(res: BenchResult, bins: int = 60) -> plt.Figure:
 
 def save_bench_plots(res: BenchResult, out_dir: str | Path) -> list[Path]:
     """Write both figures into ``out_dir`` (created); returns the paths."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for fname, fn in (
-        ("solve_times.png", plot_solve_times),
-        ("solve_time_hist.png", plot_solve_time_hist),
-    ):
-        fig = fn(res)
-        p = out / fname
-        fig.savefig(p, dpi=120)
-        plt.close(fig)
-        paths.append(p)
-    return paths
+    figs = {
+        "solve_times.png": plot_solve_times(res),
+        "solve_time_hist.png": plot_solve_time_hist(res),
+    }
+    return save_figures(figs, out_dir, dpi=120)
 
 
 __all__ = ["plot_solve_time_hist", "plot_solve_times", "save_bench_plots"]

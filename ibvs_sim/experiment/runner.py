@@ -66,12 +66,11 @@ from ibvs_sim.sensor.oracle_source import OracleFeatureSource
 from ibvs_sim.sensor.pipeline import SensorPipeline
 from ibvs_sim.sensor.render_ahead import RenderAhead, can_render_ahead
 from ibvs_sim.sensor.rendered_source import RenderedFeatureSource
-from ibvs_sim.sim.ik import CameraTwistIK
 from ibvs_sim.sim.render import RgbdRenderer
 from ibvs_sim.sim.robots import robot_spec
 from ibvs_sim.sim.scene import CAMERA
-from ibvs_sim.sim.servo import VelocityServo
 from ibvs_sim.sim.target import TagSpec
+from ibvs_sim.utils.closing import ClosesOnExit
 from ibvs_sim.vision import DetectorOptions, NoiseConfig, TagDetection
 
 #: Called after every step with (step index, number of steps).
@@ -82,7 +81,7 @@ TargetMotion = Callable[[float], NDArray[np.float64]]
 StepHook = Callable[["ServoLoop", int], None]
 
 
-class ServoLoop:
+class ServoLoop(ClosesOnExit):
     """A plant, its sensor and a controller, built from a scenario and run in sequence.
 
     Args:
@@ -192,16 +191,6 @@ class ServoLoop:
     def data(self) -> mujoco.MjData:
         """The simulation's state."""
         return self.plant.data
-
-    @property
-    def servo(self) -> VelocityServo:
-        """The arm's velocity servo."""
-        return self.plant.servo
-
-    @property
-    def ik(self) -> CameraTwistIK:
-        """The arm's IK."""
-        return self.plant.ik
 
     @property
     def hooks(self) -> tuple[LoopHook, ...]:
@@ -324,12 +313,6 @@ class ServoLoop:
         if self.renderer is not None:
             self.renderer.close()
             self.renderer = None
-
-    def __enter__(self) -> ServoLoop:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     # ------------------------------------------------------------------ the run
 

@@ -22,6 +22,7 @@ import numpy as np
 
 from ibvs_sim.experiment.paper import TABLE5
 from ibvs_sim.experiment.trajectory import Trajectory
+from ibvs_sim.utils.figures import save_figures
 
 #: Display name and colour of each controller.
 CONTROLLER_STYLE: dict[str, tuple[str, str]] = {
@@ -135,20 +136,12 @@ def save_compare_plots(
     out_dir: str | Path,
 ) -> list[Path]:
     """Write the comparison figures into ``out_dir``; returns their paths."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     figs = {
         "compare_errors.png": plot_compare_errors(trs, scenario),
         "compare_velocities.png": plot_compare_velocities(trs, scenario),
         "compare_indices.png": plot_compare_indices(results, scenario),
     }
-    paths = []
-    for name, fig in figs.items():
-        p = out / name
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        paths.append(p)
-    return paths
+    return save_figures(figs, out_dir)
 
 
 __all__ = [

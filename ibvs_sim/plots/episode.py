@@ -20,6 +20,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from ibvs_sim.experiment.trajectory import Trajectory
+from ibvs_sim.utils.figures import save_figures
 
 _COLORS = ("tab:red", "tab:green", "tab:blue", "tab:orange")
 
@@ -167,8 +168,6 @@ def plot_alpha_surface(alpha_fn, s_max: float = 1.0, m_max: float = 1.0, n: int 
 
 def save_run_plots(tr: Trajectory, out_dir: str | Path, alpha_fn=None) -> list[Path]:
     """Write every figure of a run into ``out_dir``; returns the paths."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     figs = {
         "image_plane.png": plot_image_plane(tr),
         "feature_errors.png": plot_errors(tr),
@@ -178,10 +177,4 @@ def save_run_plots(tr: Trajectory, out_dir: str | Path, alpha_fn=None) -> list[P
         figs["alpha.png"] = plot_alpha(tr)
     if alpha_fn is not None:
         figs["alpha_surface.png"] = plot_alpha_surface(alpha_fn)
-    paths = []
-    for name, fig in figs.items():
-        p = out / name
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        paths.append(p)
-    return paths
+    return save_figures(figs, out_dir)

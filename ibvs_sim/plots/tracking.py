@@ -7,6 +7,7 @@ from pathlib import Path
 
 from ibvs_sim.experiment.metrics import mean_pixel_error
 from ibvs_sim.experiment.trajectory import Trajectory
+from ibvs_sim.utils.figures import save_figures
 
 
 def plot_tracking(tr: Trajectory, start_s: float, bins: int = 30):  # -> plt.Figure
@@ -63,18 +64,11 @@ def plot_tracking_errors(tr: Trajectory, start_s: float):  # -> plt.Figure
 
 def save_tracking_plots(tr: Trajectory, start_s: float, out_dir: str | Path) -> list[Path]:
     """Write ``tracking.png`` (Fig. 13 analogue) and ``tracking_error.png`` into ``out_dir``."""
-    import matplotlib.pyplot as plt
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for name, fn in (("tracking.png", plot_tracking), ("tracking_error.png", plot_tracking_errors)):
-        fig = fn(tr, start_s)
-        p = out / name
-        fig.savefig(p, dpi=120)
-        plt.close(fig)
-        paths.append(p)
-    return paths
+    figs = {
+        "tracking.png": plot_tracking(tr, start_s),
+        "tracking_error.png": plot_tracking_errors(tr, start_s),
+    }
+    return save_figures(figs, out_dir, dpi=120)
 
 
 __all__ = ["plot_tracking", "plot_tracking_errors", "save_tracking_plots"]

@@ -73,6 +73,7 @@ from ibvs_sim.core.frames import quat_wxyz_to_xyzw
 from ibvs_sim.experiment.loop_hooks import LoopHook
 from ibvs_sim.experiment.trajectory import STEP_FIELDS, TEXT_STEP_FIELDS
 from ibvs_sim.record.columns import StepBuffer
+from ibvs_sim.utils.closing import ClosesOnExit
 
 if TYPE_CHECKING:
     from ibvs_sim.experiment.runner import ProgressFn, ServoLoop
@@ -254,7 +255,7 @@ def _strip(points: NDArray[np.float64], n_max: int = _PATH_POINTS) -> NDArray[np
     return out
 
 
-class Recording:
+class Recording(ClosesOnExit):
     """An ``.rrd`` file being written; one episode per controller.
 
     Args:
@@ -365,12 +366,6 @@ class Recording:
         self._closed = True
         self.stream.flush()
         self.stream.disconnect()
-
-    def __enter__(self) -> Recording:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 class EpisodeRecorder(LoopHook):

@@ -78,7 +78,7 @@ class SensorPipeline:
         self.source = source
         self.corruption = SensorCorruption(source, noise)
         self.buffer = LatencyBuffer(latency_steps)
-        self._stages: list[WrappingStage] = []
+        self._stages: tuple[WrappingStage, ...] = ()
         self._front: MeasurementStage = self.corruption
 
     @property
@@ -89,29 +89,28 @@ class SensorPipeline:
     @property
     def stages(self) -> tuple[WrappingStage, ...]:
         """The wrapping stages, innermost first."""
-        return tuple(self._stages)
+        return self._stages
 
     def wrap(self, stage: WrappingStage) -> WrappingStage:
         """Add ``stage`` around the others (outermost); returns it."""
         if stage in self._stages:
             raise ConfigError(f"{type(stage).__name__} is already in the pipeline")
-        self._stages.append(stage)
-        self._link()
+        self._link((*self._stages, stage))
         return stage
 
     def unwrap(self, stage: WrappingStage) -> None:
         """Take ``stage`` out of the pipeline (the stages around it then wrap its inner)."""
         if stage in self._stages:
-            self._stages.remove(stage)
             stage.inner = None
-            self._link()
+            self._link(tuple(s for s in self._stages if s is not stage))
 
-    def _link(self) -> None:
+    def _link(self, stages: tuple[WrappingStage, ...]) -> None:
+        """Chain ``stages`` around the corrupted source, innermost first."""
         front: MeasurementStage = self.corruption
-        for st in self._stages:
+        for st in stages:
             st.inner = front
             front = st
-        self._front = front
+        self._stages, self._front = stages, front
 
     def measure(self, data: mujoco.MjData, rng: np.random.Generator | None) -> TagDetection:
         """The fresh measurement of the forwarded state ``data`` (through every stage)."""

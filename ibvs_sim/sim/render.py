@@ -26,6 +26,7 @@ from ibvs_sim.core.frames import T_world_cv_from_mjcam
 from ibvs_sim.sim.backend import GL_HELP, create_gl_context
 from ibvs_sim.sim.gl_thread import GLThread, run_now
 from ibvs_sim.sim.zbuffer import Box, ZBufferDepth, ZReader
+from ibvs_sim.utils.closing import ClosesOnExit
 
 __all__ = ["FORK_HELP", "RgbdRenderer", "ZBufferDepth", "intrinsics_from_model"]
 
@@ -95,7 +96,7 @@ def intrinsics_from_model(model: mujoco.MjModel, camera: str) -> Intrinsics:
     )
 
 
-class RgbdRenderer:
+class RgbdRenderer(ClosesOnExit):
     """Renders one MuJoCo camera to RGB and metric depth in a single GL pass.
 
     The GL context is created at the first :meth:`render`, in the process that renders
@@ -438,12 +439,6 @@ class RgbdRenderer:
         if self._gl is not None:
             self._gl.free()
             self._gl = None
-
-    def __enter__(self) -> RgbdRenderer:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     def __del__(self) -> None:
         # At interpreter shutdown the GL library (and module globals) may already be gone;

@@ -11,6 +11,8 @@ on the robot's camera body, whose frame is the camera's OpenCV frame.
 
 from __future__ import annotations
 
+from typing import Any
+
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -131,20 +133,9 @@ def build_scene_spec(
     return spec
 
 
-def build_scene(
-    tag: TagSpec | None = None,
-    T_world_tag: ArrayLike = DEFAULT_T_WORLD_TAG,
-    T_world_base: ArrayLike = DEFAULT_T_WORLD_BASE,
-    intrinsics: Intrinsics = PAPER_INTRINSICS,
-    *,
-    tag_mocap: bool = True,
-    robot: Robot = DEFAULT_ROBOT,
-) -> mujoco.MjModel:
+def build_scene(*args: Any, **kwargs: Any) -> mujoco.MjModel:
     """Compile the scene; arguments as :func:`build_scene_spec`."""
-    spec = build_scene_spec(
-        tag, T_world_tag, T_world_base, intrinsics, tag_mocap=tag_mocap, robot=robot
-    )
-    return spec.compile()
+    return build_scene_spec(*args, **kwargs).compile()
 
 
 def set_joint_positions(

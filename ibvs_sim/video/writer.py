@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.experiment.loop_hooks import LoopHook
+from ibvs_sim.utils.closing import ClosesOnExit
 
 if TYPE_CHECKING:
     from ibvs_sim.experiment.runner import ServoLoop
@@ -187,7 +188,7 @@ def compose_column(fi: FrameInfo, scale: float = COLUMN_SCALE) -> NDArray[np.uin
     return np.vstack([wrist, over])
 
 
-class VideoComposer:
+class VideoComposer(ClosesOnExit):
     """Writes the video of one or several controllers' episodes.
 
     Args:
@@ -278,12 +279,6 @@ class VideoComposer:
             if self._writer is not None:
                 self._writer.close()
                 self._writer = None
-
-    def __enter__(self) -> VideoComposer:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 class EpisodeVideo(LoopHook):
