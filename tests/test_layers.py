@@ -50,7 +50,7 @@ ALLOWED |= {
 EXTERNAL: dict[str, set[str]] = {
     ROOT: set(),
     "core": {"numpy", "scipy", "cv2"},
-    "utils": {"numpy", "scipy", "tqdm"},
+    "utils": {"numpy", "scipy", "tqdm", "matplotlib"},
     "control": {"numpy", "scipy", "osqp", "casadi", "skfuzzy"},
     "vision": {"numpy", "scipy", "cv2", "pupil_apriltags"},
     "sim": {"numpy", "scipy", "mujoco", "mink"},
