@@ -202,3 +202,16 @@ def test_control_and_vision_run_without_the_simulator_or_gymnasium():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_the_readme_layer_table_names_every_layer():
+    """The README's architecture table has a row for each layer folder and the root."""
+    import re
+
+    readme = (PKG.parent / "README.md").read_text()
+    section = readme[readme.index("## Architecture") :]
+    section = section[: section.index("\n## ", 1)]
+    rows = [ln for ln in section.splitlines() if ln.startswith("| ") and "---" not in ln][1:]
+    named = {m for row in rows for m in re.findall(r"`(\w+)/`", row.split("|")[1])}
+    assert named == set(ALLOWED) - {ROOT}
+    assert any(row.startswith("| package root") for row in rows)
