@@ -33,7 +33,12 @@ def _T_from(pos: NDArray[np.float64], quat_wxyz: NDArray[np.float64]) -> NDArray
 
 @dataclass(frozen=True)
 class _Link:
-    """One body of the chain: its pose in its parent, and its arm joint (if any)."""
+    """One body of the chain: its pose in its parent, and its arm joint (if any).
+
+    A hinge turning by ``a`` about ``axis`` through ``anchor`` is the transform
+    ``H0 + sin(a) H1 + cos(a) H2`` (Rodrigues), so the body's pose in its parent is
+    ``T_parent H(a) = B[0] + sin(a) B[1] + cos(a) B[2]``: three constant matrices.
+    """
 
     name: str
     T_parent: NDArray[np.float64]  # (4, 4)
@@ -41,6 +46,18 @@ class _Link:
     axis: NDArray[np.float64]  # (3,) unit, in the body frame
     anchor: NDArray[np.float64]  # (3,) m, in the body frame
     q_ref: float  # the joint angle at which the body sits at T_parent (qpos0)
+
+    @property
+    def B(self) -> NDArray[np.float64]:
+        """``T_parent H0``, ``T_parent H1``, ``T_parent H2`` (3, 4, 4) (see above)."""
+        u, a = self.axis, self.anchor
+        K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+        K2 = K @ K
+        H = np.zeros((3, 4, 4))
+        H[0, :3, :3], H[0, :3, 3], H[0, 3, 3] = np.eye(3) + K2, -K2 @ a, 1.0
+        H[1, :3, :3], H[1, :3, 3] = K, -K @ a
+        H[2, :3, :3], H[2, :3, 3] = -K2, K2 @ a
+        return self.T_parent @ H
 
 
 class ChainKinematics:
@@ -97,6 +114,7 @@ class ChainKinematics:
                 f"{', '.join(robot.joint_names)} in that order"
             )
         self._links = links
+        self._B = [lk.B if lk.joint >= 0 else None for lk in links]
         #: Names of the chain's bodies, base excluded, in order (the rows of :meth:`poses`).
         self.bodies: tuple[str, ...] = tuple(lk.name for lk in links)
         self._T_cam = _T_from(model.site_pos[site], model.site_quat[site])
@@ -108,10 +126,13 @@ class ChainKinematics:
         n = q.shape[0]
         out = np.empty((n, len(self._links) + 1, 4, 4))
         T = np.broadcast_to(np.eye(4), (n, 4, 4))
-        for i, lk in enumerate(self._links):
-            T = T @ lk.T_parent
-            if lk.joint >= 0:
-                T = T @ _hinge(lk.axis, lk.anchor, q[:, lk.joint] - lk.q_ref)
+        for i, (lk, B) in enumerate(zip(self._links, self._B, strict=True)):
+            if B is None:
+                T = T @ lk.T_parent
+            else:
+                angle = q[:, lk.joint] - lk.q_ref
+                s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+                T = T @ (B[0] + s * B[1] + c * B[2])
             out[:, i] = T
         out[:, -1] = T @ self._T_cam
         return out
@@ -150,20 +171,6 @@ class ChainKinematics:
                 f"{self.robot.name!r}: bodies {bodies} must be on the chain {self.bodies}"
             ) from None
         return poses[:, idx][..., :3, 3]
-
-
-def _hinge(
-    axis: NDArray[np.float64], anchor: NDArray[np.float64], angle: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """Transforms (N, 4, 4) turning by ``angle`` (N,) rad about ``axis`` through ``anchor``."""
-    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    s, c = np.sin(angle), np.cos(angle)
-    R = np.eye(3) + s[:, None, None] * K + (1.0 - c)[:, None, None] * (K @ K)
-    T = np.zeros((angle.shape[0], 4, 4))
-    T[:, :3, :3] = R
-    T[:, :3, 3] = anchor - R @ anchor
-    T[:, 3, 3] = 1.0
-    return T
 
 
 def arm_kinematics(robot: str | RobotSpec = DEFAULT_ROBOT) -> ChainKinematics:
