@@ -21,7 +21,7 @@ from ibvs_sim.experiment.runner import ServoLoop
 from ibvs_sim.experiment.scenario import load_scenario
 from ibvs_sim.record.recording import Recording
 from ibvs_sim.record.replay import read_recording
-from ibvs_sim.sensor.pipeline import WrappingStage
+from ibvs_sim.sensor.stage import WrappingStage
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -15,7 +15,7 @@ from ibvs_sim.experiment.runner import ServoLoop, run_scenario
 from ibvs_sim.experiment.scenario import load_scenario
 from ibvs_sim.experiment.setup_pose import initial_state
 from ibvs_sim.experiment.summary import RUN_KEYS
-from ibvs_sim.sensor.pipeline import WrappingStage
+from ibvs_sim.sensor.stage import WrappingStage
 from ibvs_sim.sim.render import RgbdRenderer
 from ibvs_sim.sim.scene import CAMERA, build_scene, set_joint_positions
 from ibvs_sim.sim.target import TagSpec

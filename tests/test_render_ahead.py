@@ -20,8 +20,8 @@ import pytest
 from ibvs_sim.experiment.runner import ServoLoop
 from ibvs_sim.experiment.scenario import Scenario, load_scenario
 from ibvs_sim.experiment.trajectory import STEP_FIELDS, Trajectory
-from ibvs_sim.sensor.pipeline import WrappingStage
 from ibvs_sim.sensor.render_ahead import RenderAhead
+from ibvs_sim.sensor.stage import WrappingStage
 from ibvs_sim.sim import render as render_module
 from ibvs_sim.sim.render import RgbdRenderer
 from ibvs_sim.sim.scene import CAMERA

@@ -15,7 +15,8 @@ from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.sensor.corruption import SensorCorruption
 from ibvs_sim.sensor.feature_source import FeatureSource
 from ibvs_sim.sensor.latency_buffer import LatencyBuffer
-from ibvs_sim.sensor.pipeline import SensorPipeline, WrappingStage
+from ibvs_sim.sensor.pipeline import SensorPipeline
+from ibvs_sim.sensor.stage import WrappingStage
 from ibvs_sim.vision import NoiseConfig, TagDetection
 
 CORNERS = np.array([[300.0, 200.0], [340.0, 200.0], [340.0, 240.0], [300.0, 240.0]])

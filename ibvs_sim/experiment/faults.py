@@ -30,7 +30,8 @@ import numpy as np
 
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.experiment.runner import ServoLoop
-from ibvs_sim.sensor.pipeline import WrappingStage
+from ibvs_sim.sensor.rendered_source import RenderedFeatureSource
+from ibvs_sim.sensor.stage import WrappingStage
 from ibvs_sim.sim.scene import set_tag_pose
 from ibvs_sim.vision.result import TagDetection
 
@@ -89,7 +90,8 @@ class FaultInjector(WrappingStage):
                 f"qp_failure needs a controller that solves a QP or NLP online (an MPC); "
                 f"{loop.controller_name!r} has none"
             )
-        self._filters = getattr(loop.source, "frame_filters", None)
+        src = loop.source
+        self._filters = src.frame_filters if isinstance(src, RenderedFeatureSource) else None
         self._install()
 
     def _active(self, kind: str) -> list[Fault]:

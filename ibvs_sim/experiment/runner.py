@@ -293,13 +293,12 @@ class ServoLoop(ClosesOnExit):
         without hooks or an ``on_step`` callback (which may look at the source between
         steps): all others measure each frame in turn.
         """
-        src = self.sensor.source
         return (
             self.render_ahead
             and on_step is None
             and not self._hooks
-            and can_render_ahead(self.sensor)
-            and getattr(src, "renderer", None) is self.renderer
+            and self.renderer is not None
+            and can_render_ahead(self.sensor, self.renderer)
         )
 
     def _finish_ahead(self, collect: bool = False) -> None:

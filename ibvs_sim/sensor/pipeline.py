@@ -3,7 +3,8 @@
 :class:`SensorPipeline` measures the state at every control step (the *fresh*
 measurement) and delivers the one the controller may use now (taken ``latency_steps``
 periods earlier, :class:`~ibvs_sim.sensor.latency_buffer.LatencyBuffer`). Between the
-corrupted source and the buffer sit the wrapping stages (:class:`WrappingStage`), added
+corrupted source and the buffer sit the wrapping stages
+(:class:`~ibvs_sim.sensor.stage.WrappingStage`), added
 and removed with :meth:`SensorPipeline.wrap` and :meth:`SensorPipeline.unwrap`, as
 gymnasium's wrappers compose an environment: a stage sees the state before the inner
 stages measure it and their measurement after (a scripted fault shifts the tag, replaces
@@ -12,8 +13,6 @@ the status). Nothing replaces a method on an instance.
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
-
 import mujoco
 import numpy as np
 
@@ -21,46 +20,9 @@ from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.sensor.corruption import SensorCorruption
 from ibvs_sim.sensor.feature_source import FeatureSource
 from ibvs_sim.sensor.latency_buffer import LatencyBuffer
+from ibvs_sim.sensor.stage import MeasurementStage, WrappingStage
 from ibvs_sim.vision.noise import NoiseConfig
 from ibvs_sim.vision.result import TagDetection
-
-
-@runtime_checkable
-class MeasurementStage(Protocol):
-    """A stage of the pipeline: the measurement of a forwarded state, noise included."""
-
-    def measure(self, data: mujoco.MjData, rng: np.random.Generator | None) -> TagDetection:
-        """The measurement of ``data`` (drawing from ``rng`` as the inner stages do)."""
-        ...
-
-    def reset(self) -> None:
-        """Forget the last episode."""
-        ...
-
-
-class WrappingStage:
-    """A stage around the inner ones; by itself it passes their measurement through.
-
-    Subclasses override :meth:`measure` (calling ``self.inner.measure``) and, if they keep
-    state, :meth:`reset`.
-    """
-
-    def __init__(self) -> None:
-        self.inner: MeasurementStage | None = None
-
-    def measure(self, data: mujoco.MjData, rng: np.random.Generator | None) -> TagDetection:
-        """The inner stages' measurement."""
-        return self._inner.measure(data, rng)
-
-    def reset(self) -> None:
-        """Reset the inner stages."""
-        self._inner.reset()
-
-    @property
-    def _inner(self) -> MeasurementStage:
-        if self.inner is None:
-            raise ConfigError(f"{type(self).__name__} is not in a pipeline (SensorPipeline.wrap)")
-        return self.inner
 
 
 class SensorPipeline:
@@ -127,4 +89,4 @@ class SensorPipeline:
         self.buffer.clear()
 
 
-__all__ = ["MeasurementStage", "SensorPipeline", "WrappingStage"]
+__all__ = ["SensorPipeline"]

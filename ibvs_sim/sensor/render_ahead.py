@@ -20,15 +20,18 @@ from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.sensor.feature_source import Frame
 from ibvs_sim.sensor.pipeline import SensorPipeline
 from ibvs_sim.sensor.rendered_source import RenderedFeatureSource
+from ibvs_sim.sim.render import RgbdRenderer
 from ibvs_sim.vision.result import TagDetection
 
 
-def can_render_ahead(pipeline: SensorPipeline) -> bool:
+def can_render_ahead(pipeline: SensorPipeline, renderer: RgbdRenderer | None = None) -> bool:
     """Whether :class:`RenderAhead` gives ``pipeline``'s measurements: a rendered source
-    without frame filters, no wrapping stages, a latency of at least one period."""
+    (drawing with ``renderer``, when given) without frame filters, no wrapping stages, a
+    latency of at least one period."""
     src = pipeline.source
     return (
         type(src) is RenderedFeatureSource
+        and (renderer is None or src.renderer is renderer)
         and not src.frame_filters
         and not pipeline.stages
         and pipeline.latency_steps >= 1
