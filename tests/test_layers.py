@@ -7,7 +7,8 @@ third-party packages (:data:`EXTERNAL`; the standard library is always allowed).
 package root (``ibvs_sim/__init__.py``) is a layer of its own that imports nothing. A
 second test looks for import circles between modules (top-level imports outside
 ``TYPE_CHECKING`` blocks); a third imports the controllers and the detector in a fresh
-interpreter and checks what that loads. The README's layer table is this table.
+interpreter and checks what that loads. The layer table of ``docs/architecture.md`` is
+this table (``tests/test_docs.py`` compares them).
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ EXTERNAL: dict[str, set[str]] = {
     ROOT: set(),
     "core": {"numpy", "scipy", "cv2"},
     "utils": {"numpy", "scipy", "tqdm", "matplotlib"},
-    "control": {"numpy", "scipy", "osqp", "casadi", "skfuzzy"},
+    "control": {"numpy", "scipy", "osqp", "daqp", "casadi", "skfuzzy"},
     "vision": {"numpy", "scipy", "cv2", "pupil_apriltags"},
     "sim": {"numpy", "scipy", "mujoco", "mink"},
     "plant": {"numpy", "mujoco"},
@@ -202,16 +203,3 @@ def test_control_and_vision_run_without_the_simulator_or_gymnasium():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
-
-
-def test_the_readme_layer_table_names_every_layer():
-    """The README's architecture table has a row for each layer folder and the root."""
-    import re
-
-    readme = (PKG.parent / "README.md").read_text()
-    section = readme[readme.index("## Architecture") :]
-    section = section[: section.index("\n## ", 1)]
-    rows = [ln for ln in section.splitlines() if ln.startswith("| ") and "---" not in ln][1:]
-    named = {m for row in rows for m in re.findall(r"`(\w+)/`", row.split("|")[1])}
-    assert named == set(ALLOWED) - {ROOT}
-    assert any(row.startswith("| package root") for row in rows)

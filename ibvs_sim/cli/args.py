@@ -16,6 +16,11 @@ CONTROLLER_SPEC_HELP = (
 )
 
 
+#: The errors of outside controllers met while the command line was read (their module
+#: failed to import), for ``--traceback`` (argparse keeps only the message).
+PARSE_FAILURES: list[BaseException] = []
+
+
 def controller_spec(value: str) -> str:
     """A controller spec (:func:`ibvs_sim.control.resolve_controller`) in canonical form.
 
@@ -23,11 +28,13 @@ def controller_spec(value: str) -> str:
     spec fails before any work; the spec string itself is what the jobs get.
     """
     from ibvs_sim.control import resolve_controller
-    from ibvs_sim.core.errors import ConfigError
+    from ibvs_sim.core.errors import ConfigError, ControllerError
 
     try:
         return resolve_controller(value).spec
     except ConfigError as exc:
+        if isinstance(exc, ControllerError):
+            PARSE_FAILURES.append(exc)
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
@@ -73,6 +80,20 @@ def positive_float(value: str) -> float:
     v = _number(value, float)
     if not (math.isfinite(v) and v > 0):
         raise argparse.ArgumentTypeError(f"{value!r} must be a positive number")
+    return v
+
+
+def duration(value: str) -> float:
+    """A run length in seconds: > 0 and at most an hour of simulated time
+    (:data:`ibvs_sim.experiment.scenario.MAX_DURATION_S`)."""
+    from ibvs_sim.experiment.scenario import MAX_DURATION_S
+
+    v = positive_float(value)
+    if v > MAX_DURATION_S:
+        raise argparse.ArgumentTypeError(
+            f"{value!r} s is longer than the longest run, {MAX_DURATION_S:g} s (the "
+            "trajectory is kept in memory)"
+        )
     return v
 
 

@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ibvs_sim.control.arm import ArmState
 from ibvs_sim.control.config import ControllerConfig
+from ibvs_sim.control.delay_compensator import DelayCompensator
 from ibvs_sim.control.target_motion_estimator import TargetMotionEstimate, TargetMotionEstimator
 from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.core.errors import ConfigError
@@ -34,9 +35,10 @@ class ControlOutput:
 
     Attributes:
         twist: Commanded camera twist (6,), OpenCV camera frame, m/s and rad/s.
-        status: "ok" (solved, output bounds held), "soft" (solved with a positive
-            output-bound slack) or "fallback" (no usable solution: the previous command
-            was decelerated toward zero within the velocity-change bounds).
+        status: One of :data:`STATUSES`: "ok" (the default: solved, output bounds held),
+            "soft" (solved with a positive output-bound slack) or "fallback" (no usable
+            solution: the previous command was decelerated toward zero within the
+            velocity-change bounds). Any other value raises :class:`ConfigError`.
         alpha: Input weight used this step (nan for controllers without one).
         S: Predicted error level of Eq. 22 (px), nan where not computed.
         M: Its rate ``|S(k) - S(k-1)| / Ts`` (px/s), nan where not computed.
@@ -52,7 +54,7 @@ class ControlOutput:
     """
 
     twist: NDArray[np.float64]
-    status: str
+    status: str = "ok"
     alpha: float = math.nan
     S: float = math.nan
     M: float = math.nan
@@ -62,6 +64,12 @@ class ControlOutput:
     solver_status: str = ""
     iterations: int = 0
     clip: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.status, str) and self.status in STATUSES):
+            raise ConfigError(
+                f"ControlOutput status {self.status!r} is not one of {', '.join(STATUSES)}"
+            )
 
 
 class Controller(abc.ABC):
@@ -85,6 +93,11 @@ class Controller(abc.ABC):
     #: Whether each step solves an optimization problem (QP, NLP) that can fail; only
     #: such controllers take :meth:`set_solver_fault`.
     solves_online: bool = False
+    #: Whether :meth:`step` carries a late measurement forward to the current step when
+    #: told the sensor's latency (:meth:`set_latency`; it calls :meth:`_feedforward_step`).
+    compensates_latency: bool = False
+    #: The delay compensation while on (see :meth:`set_latency`).
+    delay_compensator: DelayCompensator | None = None
     _solver_fault: Callable[[], bool] | None = None
     #: The target-motion estimator while feed-forward is on (see :meth:`enable_feedforward`).
     feedforward: TargetMotionEstimator | None = None
@@ -119,15 +132,35 @@ class Controller(abc.ABC):
         )
         self.last_feedforward = None
 
+    def set_latency(self, latency_steps: int) -> None:
+        """Tell the controller the age of the features given to :meth:`step` (periods).
+
+        A controller with :attr:`compensates_latency` then predicts the current features
+        from the late ones through the twists applied since
+        (:class:`~ibvs_sim.control.delay_compensator.DelayCompensator`), unless the
+        configuration's ``delay_compensation`` is off; with feed-forward on, the
+        target-motion estimator's own delay compensation takes precedence while it has a
+        state.
+        """
+        if self.compensates_latency and self.config.delay_compensation and latency_steps:
+            self.delay_compensator = DelayCompensator(
+                self.intrinsics, self.config.Ts, latency_steps
+            )
+        else:
+            self.delay_compensator = None
+
     def disable_feedforward(self) -> None:
         """Model the target as static again (no estimator)."""
         self.feedforward = None
         self.last_feedforward = None
 
     def _reset_feedforward(self) -> None:
-        """Forget the estimator's state (part of every :meth:`reset`)."""
+        """Forget the estimators' state: feed-forward and delay compensation (part of
+        every :meth:`reset`)."""
         if self.feedforward is not None:
             self.feedforward.reset()
+        if self.delay_compensator is not None:
+            self.delay_compensator.reset()
         self.last_feedforward = None
 
     def _feedforward_step(
@@ -139,18 +172,24 @@ class Controller(abc.ABC):
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None, bool]:
         """Features (N, 2), depths (N,), target-induced velocity (2N,) px/s and usability.
 
-        Advances the estimator (when feed-forward is on) with this step's measurement
-        and the twist applied over the last period (``u_prev``). With a valid estimate the
-        features are the estimated current ones, and a missing frame (``usable`` False)
+        Advances the estimators with this step's measurement and the twist applied over
+        the last period (``u_prev``): the delay compensation (when the latency is known,
+        :meth:`set_latency`) and the feed-forward (when on). With a valid feed-forward
+        estimate the features are its estimated current ones, and a missing frame (``usable`` False)
         is bridged by the prediction (the estimator restarts after
-        ``feedforward_max_missing`` of them); otherwise ``(p, Z, None, usable)``.
+        ``feedforward_max_missing`` of them); otherwise the delay-compensated features
+        (the measured ones without latency) with ``d = None``.
         """
+        if self.delay_compensator is not None:
+            p_now, Z_now = self.delay_compensator.step(p, Z, self._u_prev)
+        else:
+            p_now, Z_now = p, Z
         if self.feedforward is None:
-            return p, Z, None, usable
+            return p_now, Z_now, None, usable
         est = self.feedforward.step(p, Z, self._u_prev)
         self.last_feedforward = est
         if not est.valid:
-            return p, Z, None, usable
+            return p_now, Z_now, None, usable
         bridged = usable or bool(np.isfinite(ref).all())  # the reference must still be valid
         return est.features, est.depths, est.velocity.reshape(-1), bridged
 

@@ -47,7 +47,13 @@ from numpy.typing import NDArray
 
 from ibvs_sim.control.arm import ArmState, limiting_joint, lookahead_time
 from ibvs_sim.control.config import feedforward_enabled
-from ibvs_sim.control.protocol import ServoController, uses_feedforward, wants_arm
+from ibvs_sim.control.guard import checked_reset, checked_step
+from ibvs_sim.control.protocol import (
+    ServoController,
+    compensates_latency,
+    uses_feedforward,
+    wants_arm,
+)
 from ibvs_sim.control.resolve import build_controller
 from ibvs_sim.control.types import ControlOutput
 from ibvs_sim.core.errors import ConfigError
@@ -119,6 +125,9 @@ class ServoLoop(ClosesOnExit):
             self.controller.enable_feedforward(scenario.sensor.latency_steps)
         elif hasattr(self.controller, "disable_feedforward"):
             self.controller.disable_feedforward()
+        if compensates_latency(self.controller):
+            # the controller carries the late features forward to the current step
+            self.controller.set_latency(scenario.sensor.latency_steps)
         self.oracle = scenario.sensor.source == "oracle" if oracle is None else bool(oracle)
         self.seed = scenario.seed if seed is None else int(seed)
         self.rng = np.random.default_rng(self.seed)
@@ -142,7 +151,11 @@ class ServoLoop(ClosesOnExit):
             scenario.ik,
             lookahead_s=lookahead_time(c.v_max, c.w_max, c.a_lin_max, c.a_ang_max),
         )
-        self.stall = StallDetector(scenario.stall)
+        self.stall = StallDetector(scenario.stall, noise_px=scenario.sensor.pixel_noise_px)
+        self._moving_fraction = scenario.stall.moving_fraction
+        #: The ``limiting_joint`` code of a no-progress stall's steps (after the joints and
+        #: the manipulability damper, :meth:`Trajectory.limit_names`).
+        self.no_progress_code = self.robot.n_joints + 1
         self._takes_arm = wants_arm(self.controller)
         self._set_applied = getattr(self.controller, "set_applied", None)
         s = scenario.sensor
@@ -219,7 +232,7 @@ class ServoLoop(ClosesOnExit):
         self.plant.reset(self.q0 if q0 is None else q0, self.T_world_tag0)
         if self.target_motion is not None:
             self.plant.set_target_pose(self.target_motion(0.0))
-        self.controller.reset()
+        checked_reset(self.controller, self.controller_name)
         self.stall.reset()
         self._finish_ahead()
         self.sensor.reset()
@@ -380,15 +393,14 @@ class ServoLoop(ClosesOnExit):
             else:
                 feats, deps = np.full((4, 2), np.nan), np.full(4, np.nan)
             arm = self.last_arm = self.arm_state()
-            if self._takes_arm:
-                out = self.controller.step(feats, deps, desired, arm=arm)
-            else:
-                out = self.controller.step(feats, deps, desired)
-            if not (isinstance(out, ControlOutput) and _finite_twist(out.twist)):
-                raise ConfigError(
-                    f"controller {self.controller_name!r}: step() returned {out!r:.80}, not a "
-                    "ControlOutput with a finite twist of 6 numbers"
-                )
+            out = checked_step(
+                self.controller,
+                self.controller_name,
+                feats,
+                deps,
+                desired,
+                arm if self._takes_arm else None,
+            )
             self.last_output = out
             q = plant.q
             T0 = plant.camera_pose()
@@ -401,8 +413,16 @@ class ServoLoop(ClosesOnExit):
             limited = a.scaled or joint >= 0
             err = float(mean_pixel_error(feats[None], desired)[0])
             arm_status = "limited" if limited else "ok"
-            if self.stall.update(t, err, limited):
+            # a static goal has a best error to beat: the no-progress test applies
+            moving = (
+                bool(np.max(np.abs(out.twist) / cfg.twist_max) > self._moving_fraction)
+                if self.target_motion is None
+                else None
+            )
+            if self.stall.update(t, err, limited, moving):
                 arm_status = "stalled"
+                if self.stall.reason == "no_progress" and joint < 0:
+                    joint = self.no_progress_code
             row = self.last_row = StepRecord(
                 t=t,
                 features=feats,
@@ -461,15 +481,6 @@ class ServoLoop(ClosesOnExit):
             "feedforward": self.feedforward,
             "sensor": asdict(sc.sensor),
         }
-
-
-def _finite_twist(twist: object) -> bool:
-    """Whether ``twist`` is 6 finite numbers."""
-    try:
-        u = np.asarray(twist, dtype=float)
-    except (TypeError, ValueError):
-        return False
-    return u.shape == (6,) and bool(np.isfinite(u).all())
 
 
 def run_scenario(

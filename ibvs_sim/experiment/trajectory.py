@@ -11,9 +11,10 @@ from numpy.typing import NDArray
 
 from ibvs_sim.experiment.metrics import MetricSettings, RunMetrics, compute_metrics
 
-#: Name of the limit after the joints in :attr:`Trajectory.limiting_joint`: the
-#: controllers' manipulability damper.
-MANIPULABILITY_LIMIT = "manipulability"
+#: Names of the values of :attr:`Trajectory.limiting_joint` after the robot's joints: the
+#: controllers' manipulability damper, then "no_progress": nothing held the step back, but
+#: the run made no progress while moving (a no-progress stall).
+EXTRA_LIMITS: tuple[str, ...] = ("manipulability", "no_progress")
 
 
 @dataclass
@@ -40,8 +41,9 @@ class Trajectory:
             ``J(q) qdot`` in the OpenCV camera frame.
         ik_scale: Uniform scale the IK applied to the command (K,); 1 when realized.
         limiting_joint: What held the command back (K,): a joint index (its speed or
-            acceleration limit), the joint count for the manipulability damper
-            (:meth:`Trajectory.limit_names`), -1 when nothing did.
+            acceleration limit), the joint count for the manipulability damper, one more
+            at the steps of a no-progress stall (:meth:`Trajectory.limit_names`), -1 when
+            nothing did.
         arm_status: "ok", "limited" (scaled, or planned at a joint's limit) or "stalled"
             (see :mod:`ibvs_sim.experiment.stall`) (K,).
         manipulability: Manipulability of the camera Jacobian at ``t`` (K,).
@@ -85,15 +87,16 @@ class Trajectory:
 
     def limit_names(self) -> tuple[str, ...]:
         """Names of the values of :attr:`limiting_joint`: the robot's joints (``meta
-        ["joint_names"]``; "joint 1", ... when absent), then "manipulability"."""
+        ["joint_names"]``; "joint 1", ... when absent), then :data:`EXTRA_LIMITS`."""
         joints = self.meta.get("joint_names")
         if joints is None:
             n = int(np.shape(self.q)[1]) if np.ndim(self.q) == 2 else 0
             joints = [f"joint {i + 1}" for i in range(n)]
-        return (*joints, MANIPULABILITY_LIMIT)
+        return (*joints, *EXTRA_LIMITS)
 
     def stall_limit(self) -> str | None:
-        """What held the first stalled step back (a joint name or "manipulability"), or None."""
+        """What held the first stalled step back (a joint name, "manipulability", or
+        "no_progress" when nothing did but the run stopped getting closer), or None."""
         k = np.flatnonzero(self.arm_status == "stalled")
         if not k.size:
             return None

@@ -55,6 +55,9 @@ class RobotSpec:
             top (with the camera), those the arm's motion can bring down to it.
         camera_kinematics: Closed-form forward kinematics of the camera, when the arm has one
             (the set-up's least squares then uses it; MuJoCo's kinematics otherwise).
+        camera_lever_arms: Upper bounds (n,) m of the camera's distance from each joint's
+            axis over every configuration, when known (they bound how fast and how far
+            the camera can go: :mod:`ibvs_sim.experiment.arm_bounds`).
     """
 
     name: str
@@ -74,6 +77,7 @@ class RobotSpec:
     home_tag_pose: tuple[tuple[float, ...], ...]
     clearance_bodies: tuple[str, ...] = ()
     camera_kinematics: CameraKinematics | None = None
+    camera_lever_arms: Callable[[], NDArray[np.float64]] | None = None
 
     def __post_init__(self) -> None:
         n = len(self.joint_names)
@@ -183,6 +187,7 @@ def _ur3() -> RobotSpec:
         home_tag_pose=tuple(map(tuple, make_T(np.eye(3), [0.30, 0.10, 0.004]))),
         clearance_bodies=("forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link", "flange"),
         camera_kinematics=ur3_dh.fk_camera,
+        camera_lever_arms=ur3_dh.camera_lever_arms,
     )
 
 

@@ -79,3 +79,20 @@ def fk_flange(q: ArrayLike, T_world_base: ArrayLike | None = None) -> NDArray[np
 def fk_camera(q: ArrayLike, T_world_base: ArrayLike | None = None) -> NDArray[np.float64]:
     """Wrist camera pose ``T_world_cam`` (4, 4, OpenCV camera frame) for joint angles ``q``."""
     return fk_flange(q, T_world_base) @ T_FLANGE_CAM
+
+
+def camera_lever_arms() -> NDArray[np.float64]:
+    """Upper bounds (6,) m of the camera's distance from each joint's axis, any ``q``.
+
+    The camera is at most the length of the chain beyond joint i's axis from it,
+    ``r_i = |a_i| + sum_{j>i} (|d_j| + |a_j|) + |p_cam|`` (``d_i`` runs along axis i itself
+    and adds nothing); for the last joint only the camera's offset across the flange's
+    axis counts.
+    """
+    cam = float(np.linalg.norm(P_FLANGE_CAM))
+    out = np.empty(6)
+    for i in range(6):
+        beyond = sum(abs(DH_D[j]) + abs(DH_A[j]) for j in range(i + 1, 6))
+        out[i] = abs(DH_A[i]) + beyond + cam
+    out[5] = abs(DH_A[5]) + float(np.hypot(P_FLANGE_CAM[0], P_FLANGE_CAM[1]))
+    return out
