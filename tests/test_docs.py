@@ -134,13 +134,13 @@ def test_layer_table_is_the_one_test_layers_enforces() -> None:
         m = re.match(r"\| `(\w+)/` \|", line)
         if m:
             rows[m.group(1)] = [c.strip() for c in line.strip("|").split("|")]
-    assert set(rows) == set(layers.ALLOWED) | {"cli"}
+    assert set(rows) == set(layers.ALLOWED) - {layers.ROOT}
     assert rows["cli"][2] == "everything"
-    for layer, (_, modules, may, never) in rows.items():
+    for layer, (_, modules, may, external) in rows.items():
         names = set(re.findall(r"`(\w+)`", may))
         if layer != "cli":
             assert names == layers.ALLOWED[layer], layer
-        assert set(re.findall(r"`(\w+)`", never)) == layers.FORBIDDEN_EXTERNAL.get(layer, set())
+        assert set(re.findall(r"`(\w+)`", external)) == layers.EXTERNAL[layer], layer
         for module in re.findall(r"`(\w+)`", modules):
             assert (REPO / "ibvs_sim" / layer / f"{module}.py").is_file(), f"{layer}/{module}"
 

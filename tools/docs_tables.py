@@ -43,6 +43,7 @@ UNIT_OVERRIDES: dict[str, str] = {
     "sensor.detector": "-",
     "sensor.drop_probability": "-",
     "sensor.latency_steps": "control periods",
+    "robot.model": "-",
     "robot.q_seed": "rad",
     "controller.Np": "steps",
     "controller.Nc": "steps",

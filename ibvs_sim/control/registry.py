@@ -24,26 +24,25 @@ class ControllerInfo:
     Attributes:
         label: Display name in tables and legends.
         colour: Matplotlib colour of its lines and bars.
-        alpha_surface: Whether its input weight comes from the fuzzy table, which the run
-            figures can draw as a surface over (S, M).
         description: One line on what it is.
+
+    What a controller can do is its class's to say (``wants_arm``, ``uses_feedforward``,
+    ``compensates_latency``, ``solves_online``, ``has_alpha_surface``; see
+    :mod:`ibvs_sim.control.protocol`), for outside controllers as for these.
     """
 
     label: str
     colour: str
-    alpha_surface: bool = False
     description: str = ""
 
 
 #: The package's controllers, in the order tables list them.
 BUILTIN_CONTROLLERS: dict[str, ControllerInfo] = {
-    "fampc": ControllerInfo(
-        "FAMPC", "tab:green", True, "linear MPC with the fuzzy input weight (the paper's)"
-    ),
-    "mpc-l": ControllerInfo("MPC-L", "tab:blue", False, "linear MPC, low fixed input weight"),
-    "mpc-h": ControllerInfo("MPC-H", "tab:orange", False, "linear MPC, high fixed input weight"),
-    "ibvs": ControllerInfo("classic IBVS", "tab:red", False, "the classic law -lambda L^+ e"),
-    "nmpc": ControllerInfo("NMPC", "tab:purple", False, "nonlinear MPC (CasADi and IPOPT)"),
+    "fampc": ControllerInfo("FAMPC", "tab:green", "linear MPC, fuzzy input weight (the paper's)"),
+    "mpc-l": ControllerInfo("MPC-L", "tab:blue", "linear MPC, low fixed input weight"),
+    "mpc-h": ControllerInfo("MPC-H", "tab:orange", "linear MPC, high fixed input weight"),
+    "ibvs": ControllerInfo("classic IBVS", "tab:red", "the classic law -lambda L^+ e"),
+    "nmpc": ControllerInfo("NMPC", "tab:purple", "nonlinear MPC (CasADi and IPOPT)"),
 }
 #: Colours of outside controllers, in the order they appear.
 _OUTSIDE_COLOURS = ("tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
@@ -73,16 +72,9 @@ def controller_style(name: str, index: int = 0) -> tuple[str, str]:
     return name, _OUTSIDE_COLOURS[index % len(_OUTSIDE_COLOURS)]
 
 
-def has_alpha_surface_name(name: str) -> bool:
-    """Whether the built-in controller ``name`` draws its input weight from the fuzzy table."""
-    info = BUILTIN_CONTROLLERS.get(name)
-    return bool(info and info.alpha_surface)
-
-
 __all__ = [
     "BUILTIN_CONTROLLERS",
     "ControllerInfo",
     "builtin_factory",
     "controller_style",
-    "has_alpha_surface_name",
 ]

@@ -21,6 +21,7 @@ from ibvs_sim.core.tag_geometry import corners_in_tag
 from ibvs_sim.experiment.arm_bounds import camera_reach_m
 from ibvs_sim.experiment.scenario import Scenario
 from ibvs_sim.experiment.setup_pose import camera_pose_for_features, solve_joint_angles, target_pose
+from ibvs_sim.sim.robots import DEFAULT_ROBOT, robot_spec
 
 
 @dataclass(frozen=True)
@@ -46,10 +47,11 @@ class PoseNoise:
                 raise ConfigError(f"PoseNoise.{name}={v!r} must be a finite number >= 0")
         if int(self.max_tries) != self.max_tries or self.max_tries < 1:
             raise ConfigError(f"PoseNoise.max_tries={self.max_tries!r} must be a positive integer")
-        reach = camera_reach_m()
+        arm = robot_spec(DEFAULT_ROBOT)  # the scenarios' robot unless they name another
+        reach = camera_reach_m(arm)
         if self.sigma_t_m > reach:
             raise ConfigError(
-                f"PoseNoise.sigma_t_m={self.sigma_t_m!r} m exceeds the UR3's whole reach "
+                f"PoseNoise.sigma_t_m={self.sigma_t_m!r} m exceeds the {arm.label}'s whole reach "
                 f"({reach:.2f} m): nearly every draw would put the camera out of it"
             )
         if self.sigma_r_deg > 180.0:
@@ -92,7 +94,11 @@ def sample_initial_features(
         if not inside.all():
             continue
         try:
-            solve_joint_angles(T_world_tag @ T_tag_cam, np.asarray(scenario.robot.q_seed))
+            solve_joint_angles(
+                T_world_tag @ T_tag_cam,
+                np.asarray(scenario.robot.q_seed),
+                robot=scenario.robot.model,
+            )
         except ScenarioError:
             continue
         return px
