@@ -155,6 +155,7 @@ def test_traceback_shows_the_users_own_frame_then_the_line(
     assert f'File "{faulty / "faulty.py"}", line {bug}, in step' in text
     assert err[-2] == "ZeroDivisionError: division by zero"
     assert err[-1].startswith("ibvs-sim: error: controller 'good' (faulty:Divides): step()")
+    assert "--traceback" not in err[-1]  # no hint to ask for what was just shown
 
 
 def test_a_module_that_fails_to_import_is_one_line_and_traceback_shows_where(

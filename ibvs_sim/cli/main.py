@@ -115,9 +115,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         with sigterm_as_interrupt():
             return func(args)
     except IbvsSimError as exc:
+        message = str(exc)
         if _wants_traceback(args):
             _print_traceback(exc)
-        sys.stderr.write(f"ibvs-sim: error: {exc}\n")
+            from ibvs_sim.control.guard import TRACEBACK_HINT
+
+            message = message.replace(f" ({TRACEBACK_HINT})", "")  # it was just shown
+        sys.stderr.write(f"ibvs-sim: error: {message}\n")
         return EXIT_USAGE
     except Terminated:
         sys.stderr.write("ibvs-sim: terminated (SIGTERM)\n")
