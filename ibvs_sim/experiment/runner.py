@@ -345,7 +345,11 @@ class ServoLoop(ClosesOnExit):
         sc = self.scenario
         duration = sc.duration_s if duration_s is None else float(duration_s)
         if not np.isfinite(duration) or duration < self.Ts:
-            raise ConfigError(f"duration={duration!r} s must be at least one period ({self.Ts} s)")
+            where = f"{sc.path}: " if sc.path else ""
+            raise ConfigError(
+                f"{where}duration {duration!r} s is shorter than one control period "
+                f"(controller.Ts = {self.Ts} s)"
+            )
         n = round(duration / self.Ts)
         rows: list[StepRecord] = []
         self.reset()

@@ -30,6 +30,13 @@ from ibvs_sim.experiment.arm_bounds import camera_speed_limits
 from ibvs_sim.experiment.stall import StallConfig
 from ibvs_sim.experiment.target_motion import TargetMotionConfig
 from ibvs_sim.experiment.task_check import check_task
+from ibvs_sim.sensor.camera_config import (
+    PROFILE_NAMES,
+    PROFILES,
+    CalibrationConfig,
+    CameraConfig,
+    DepthConfig,
+)
 from ibvs_sim.sim.ik import IkConfig
 from ibvs_sim.sim.robots import DEFAULT_ROBOT, ROBOTS
 from ibvs_sim.utils.resources import scenarios_dir
@@ -132,6 +139,8 @@ class Scenario:
     ik: IkConfig = field(default_factory=IkConfig)
     stall: StallConfig = field(default_factory=StallConfig)
     intrinsics: Intrinsics = PAPER_INTRINSICS
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
     path: str = ""
 
     def __post_init__(self) -> None:
@@ -140,6 +149,10 @@ class Scenario:
         it was built."""
         c = self.controller
         _check_speed_bounds(c, self.path, self.robot.model)
+        try:
+            self.camera.check_timing(c.Ts)
+        except ConfigError as exc:
+            raise ScenarioError(f"{self.path}: {exc}" if self.path else str(exc)) from exc
         check_task(
             self.initial_px,
             self.desired_px,
@@ -186,6 +199,8 @@ _TOP_KEYS = {
     "controller",
     "ik",
     "stall",
+    "camera",
+    "calibration",
 }
 
 
@@ -348,6 +363,8 @@ def _parse(raw: dict[str, Any], where: str, default_name: str) -> Scenario:
     controller = dataclasses.replace(controller, feedforward=feedforward)
     ik = _dataclass_from(ctx, "ik", IkConfig, _table(ctx, "ik", raw.get("ik", {})))
     stall = _dataclass_from(ctx, "stall", StallConfig, _table(ctx, "stall", raw.get("stall", {})))
+    camera = _camera(ctx, _table(ctx, "camera", raw.get("camera", {})))
+    calibration = _calibration(ctx, _table(ctx, "calibration", raw.get("calibration", {})))
     if duration < controller.Ts:
         raise ctx.fail(
             "duration_s", duration, f"must cover at least one period ({controller.Ts} s)"
@@ -366,8 +383,45 @@ def _parse(raw: dict[str, Any], where: str, default_name: str) -> Scenario:
         ik=ik,
         stall=stall,
         intrinsics=K,
+        camera=camera,
+        calibration=calibration,
         path=where,
     )
+
+
+def _camera(ctx: _Ctx, table: dict[str, Any]) -> CameraConfig:
+    """``[camera]``: the profile's values, then the keys set beside it."""
+    table = dict(table)
+    profile = table.pop("profile", "ideal")
+    if not isinstance(profile, str) or profile not in PROFILE_NAMES:
+        raise ctx.fail("camera.profile", profile, f"allowed: {', '.join(PROFILE_NAMES)}")
+    base = PROFILES[profile]
+    depth_raw = _table(ctx, "camera.depth", table.pop("depth", {}))
+    rate = table.pop("frame_rate_hz", base.frame_rate_hz)
+    if rate is not None:
+        rate = float(_number(ctx, "camera.frame_rate_hz", rate, lo=0.0, lo_open=True))
+    _check_keys(ctx, "camera", table, {f.name for f in dataclasses.fields(CameraConfig)})
+    cam = _dataclass_from(ctx, "camera", CameraConfig, table, base)
+    typed = _dataclass_from(ctx, "camera.depth", DepthConfig, depth_raw, base.depth)
+    changes = {f: getattr(cam, f) for f in table}
+    try:
+        depth = dataclasses.replace(base.depth, **{f: getattr(typed, f) for f in depth_raw})
+        return dataclasses.replace(base, **changes, frame_rate_hz=rate, depth=depth)
+    except ConfigError as exc:
+        raise ScenarioError(f"{ctx.where}: {exc}") from exc
+
+
+def _calibration(ctx: _Ctx, table: dict[str, Any]) -> CalibrationConfig:
+    """``[calibration]``: what the detector, the controller and the IK believe."""
+    table = dict(table)
+    dist = table.pop("distortion", None)
+    if dist is not None:
+        dist = _vector(ctx, "calibration.distortion", dist, 5)
+    cal = _dataclass_from(ctx, "calibration", CalibrationConfig, table)
+    try:
+        return dataclasses.replace(cal, distortion=dist)
+    except ConfigError as exc:
+        raise ScenarioError(f"{ctx.where}: {exc}") from exc
 
 
 #: Folder of the generality suite's tasks, under the scenarios folder; also the prefix
