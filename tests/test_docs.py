@@ -111,6 +111,9 @@ def test_documented_defaults_are_the_loaders_and_are_accepted() -> None:
         for part in section.split("."):
             obj = getattr(obj, part)
         for key, cell in keys.items():
+            if cell == "unset":  # the key absent: None
+                assert getattr(obj, key) is None, f"{section}.{key}"
+                continue
             value = _value(cell)
             actual = getattr(obj, key)
             expected = tuple(value) if isinstance(value, list) else value

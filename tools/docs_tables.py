@@ -57,6 +57,16 @@ UNIT_OVERRIDES: dict[str, str] = {
     "controller.osqp_polishing": "-",
     "controller.qp_solver": "-",
     "controller.delay_compensation": "-",
+    "camera.profile": "-",
+    "camera.distortion": "-",
+    "camera.frame_rate_hz": "Hz",
+    "camera.subframes": "renders per frame",
+    "camera.full_well_e": "electrons",
+    "camera.read_noise_e": "electrons",
+    "camera.illumination": "-",
+    "camera.depth.model": "-",
+    "calibration.intrinsics_scale": "-",
+    "calibration.distortion": "-",
     "stall.moving_fraction": "-",
     "stall.no_progress_min_drop": "-",
     "controller.fuzzy_s_centers": "normalized",
@@ -118,6 +128,8 @@ def docstring_attributes(cls: type) -> dict[str, str]:
 
 
 def _toml(value: Any) -> str:
+    if value is None:
+        return "unset"
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):
@@ -132,6 +144,8 @@ def _toml(value: Any) -> str:
 def _type_name(value: Any, key: str) -> str:
     if key == "controller.feedforward":
         return '"auto" or bool'
+    if key in NONE_TYPES:
+        return NONE_TYPES[key]
     if isinstance(value, bool):
         return "bool"
     if isinstance(value, str):
@@ -143,6 +157,9 @@ def _type_name(value: Any, key: str) -> str:
         return "int"
     return "float"
 
+
+#: The types of the keys whose default is to be absent.
+NONE_TYPES = {"camera.frame_rate_hz": "float", "calibration.distortion": "5 floats"}
 
 #: Units that a key's name ends in.
 _SUFFIX_UNITS = (("_m_s", "m/s"), ("_deg", "deg"), ("_px", "px"), ("_m", "m"), ("_s", "s"))
@@ -210,6 +227,7 @@ def scenario_sections() -> list[tuple[str, type, str]]:
     from ibvs_sim.experiment.scenario import RobotConfig, SensorConfig, TargetConfig
     from ibvs_sim.experiment.stall import StallConfig
     from ibvs_sim.experiment.target_motion import TargetMotionConfig
+    from ibvs_sim.sensor.camera_config import CalibrationConfig, CameraConfig, DepthConfig
     from ibvs_sim.sim.ik import IkConfig
 
     return [
@@ -220,6 +238,9 @@ def scenario_sections() -> list[tuple[str, type, str]]:
         ("controller", ControllerConfig, "every controller's parameters"),
         ("ik", IkConfig, "the inverse kinematics"),
         ("stall", StallConfig, "when a run counts as stalled"),
+        ("camera", CameraConfig, "the true camera (ideal unless set)"),
+        ("camera.depth", DepthConfig, "the depth image"),
+        ("calibration", CalibrationConfig, "what the detector, the controller and the IK believe"),
     ]
 
 
@@ -255,7 +276,8 @@ def scenario_keys_markdown() -> str:
         out += ["| key | type | default | unit | meaning |", "|---|---|---|---|---|"]
         for key, typ, default, unit, meaning in mine:
             name = key.split(".")[-1] if section else key
-            cell = f"`{default}`" if default not in ("required", "the file name") else default
+            plain = ("required", "the file name", "unset")
+            cell = f"`{default}`" if default not in plain else default
             out.append(f"| `{name}` | {typ} | {cell} | {unit} | {_md(meaning)} |")
         out.append("")
     return "\n".join(out).rstrip() + "\n"
