@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 #: Help text of every option that takes a controller spec.
 CONTROLLER_SPEC_HELP = (
@@ -202,6 +204,17 @@ def add_seeds_and_reference(parser: argparse.ArgumentParser, seeds_help: str) ->
     )
 
 
+def print_report(args: argparse.Namespace, info: Any, text: str) -> int:
+    """Print ``info`` as one JSON object (``--json``) or ``text`` and the plots folder; 0."""
+    if args.json:
+        print(json.dumps(info))
+    else:
+        print(text)
+        if getattr(args, "plots", None):
+            print(f"plots: {args.plots}")
+    return 0
+
+
 def add_json_and_plots(
     parser: argparse.ArgumentParser,
     plots_help: str,
@@ -210,3 +223,45 @@ def add_json_and_plots(
     """The ``--json`` switch and the ``--plots DIR`` folder most commands take."""
     parser.add_argument("--json", action="store_true", help=json_help)
     add_output_dir(parser, "--plots", plots_help)
+
+
+#: What a parser or a mutually exclusive group of it takes (``add_argument``).
+ArgumentTarget = argparse.ArgumentParser | argparse._ActionsContainer
+
+
+def add_workers(parser: ArgumentTarget, help: str, metavar: str = "N") -> None:
+    """``--workers N``: a pool of N processes."""
+    parser.add_argument("--workers", type=positive_int, default=None, metavar=metavar, help=help)
+
+
+def add_duration(parser: ArgumentTarget, help: str = "simulated seconds") -> None:
+    """``--duration S``: the run length, at least one period (checked on use)."""
+    parser.add_argument("--duration", type=duration, default=None, help=help)
+
+
+def add_seed(parser: ArgumentTarget, help: str) -> None:
+    """``--seed N``: the sensor-noise seed."""
+    parser.add_argument("--seed", type=seed, default=None, help=help)
+
+
+def add_oracle(parser: ArgumentTarget) -> None:
+    """``--oracle``: exact projected features instead of rendering."""
+    parser.add_argument(
+        "--oracle", action="store_true", help="exact projected features instead of rendering"
+    )
+
+
+def add_save_npz(parser: ArgumentTarget, help: str) -> None:
+    """``--save FILE.npz`` (checked writable before work)."""
+    parser.add_argument("--save", type=output_npz, default=None, metavar="FILE.npz", help=help)
+
+
+def add_controller(parser: ArgumentTarget, default: str, help: str | None = None) -> None:
+    """``--controller SPEC``: one controller (see :data:`CONTROLLER_SPEC_HELP`)."""
+    parser.add_argument(
+        "--controller",
+        type=controller_spec,
+        default=default,
+        metavar="SPEC",
+        help=help or f"{CONTROLLER_SPEC_HELP} (default: {default})",
+    )

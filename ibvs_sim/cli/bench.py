@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
@@ -33,13 +32,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from ibvs_sim.bench.plots import save_bench_plots
 
         save_bench_plots(res, Path(args.plots))
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        print(format_summary(summary))
-        if args.plots:
-            print(f"plots: {args.plots}")
-    return 0
+    return cli_args.print_report(args, summary, format_summary(summary))
 
 
 def register(subparsers: Any) -> None:
@@ -48,31 +41,19 @@ def register(subparsers: Any) -> None:
         "bench", help="time FAMPC and NMPC on the same recorded problems (Sec. 4.4)"
     )
     p.add_argument("scenario", nargs="?", default="test1", help="run to record (default: test1)")
-    p.add_argument(
-        "--controller",
-        type=cli_args.controller_spec,
-        default="nmpc",
-        metavar="SPEC",
-        help="the controller timed against FAMPC (default: nmpc): " + cli_args.CONTROLLER_SPEC_HELP,
+    cli_args.add_controller(
+        p,
+        "nmpc",
+        "the controller timed against FAMPC (default: nmpc): " + cli_args.CONTROLLER_SPEC_HELP,
     )
     p.add_argument(
         "--n", type=cli_args.positive_int, default=5000, help="solves per controller (default 5000)"
     )
     cli_args.add_json_and_plots(p, "write the Fig. 14 analogue")
-    p.add_argument(
-        "--save",
-        type=cli_args.output_npz,
-        default=None,
-        metavar="FILE.npz",
-        help="save the per-solve records",
-    )
-    p.add_argument(
-        "--duration", type=cli_args.duration, default=None, help="recorded run length (s)"
-    )
+    cli_args.add_save_npz(p, "save the per-solve records")
+    cli_args.add_duration(p, "recorded run length (s)")
     p.add_argument(
         "--rendered", action="store_true", help="record from rendered features (default: exact)"
     )
-    p.add_argument(
-        "--seed", type=cli_args.seed, default=None, help="sensor-noise seed of the recording"
-    )
+    cli_args.add_seed(p, "sensor-noise seed of the recording")
     p.set_defaults(func=_cmd_bench)

@@ -127,12 +127,8 @@ def _add_seed_args(p: argparse.ArgumentParser) -> None:
         "run every controller on N noise seeds (from --seed or the scenario's) and print "
         "each metric's mean and 95 %% interval and paired tests",
     )
-    p.add_argument(
-        "--workers",
-        type=cli_args.positive_int,
-        default=None,
-        metavar="W",
-        help="with --seeds: episodes in a pool of W processes (default: the CPU count)",
+    cli_args.add_workers(
+        p, "with --seeds: episodes in a pool of W processes (default: the CPU count)", "W"
     )
 
 

@@ -52,16 +52,9 @@ def add_episode_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "scenario", nargs="?", default="test1", help="built-in name or TOML path (default: test1)"
     )
-    p.add_argument(
-        "--oracle", action="store_true", help="exact projected features instead of rendering"
-    )
-    p.add_argument(
-        "--seed",
-        type=cli_args.seed,
-        default=None,
-        help="sensor-noise seed (default: the scenario's)",
-    )
-    p.add_argument("--duration", type=cli_args.duration, default=None, help="simulated seconds")
+    cli_args.add_oracle(p)
+    cli_args.add_seed(p, "sensor-noise seed (default: the scenario's)")
+    cli_args.add_duration(p)
     cli_args.add_json_and_plots(p, "write PNG figures into DIR")
     p.add_argument(
         "--record",

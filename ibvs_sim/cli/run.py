@@ -60,18 +60,6 @@ def register(sub: Any) -> None:
     """Add ``run`` to the ``ibvs-sim`` subcommands."""
     p = sub.add_parser("run", help="run one scenario with one controller (the default job)")
     add_episode_args(p)
-    p.add_argument(
-        "--controller",
-        type=cli_args.controller_spec,
-        default="fampc",
-        metavar="SPEC",
-        help=cli_args.CONTROLLER_SPEC_HELP + " (default: fampc)",
-    )
-    p.add_argument(
-        "--save",
-        type=cli_args.output_npz,
-        default=None,
-        metavar="FILE.npz",
-        help="save the trajectory",
-    )
+    cli_args.add_controller(p, "fampc")
+    cli_args.add_save_npz(p, "save the trajectory")
     p.set_defaults(func=_cmd_run)

@@ -34,17 +34,9 @@ def register(subparsers: Any) -> None:
     )
     cli_args.add_controller_set(p, SUITE_CONTROLLERS)
     p.add_argument("--tasks", nargs="+", default=None, metavar="NAME", help="only these tasks")
-    p.add_argument(
-        "--oracle", action="store_true", help="exact projected features instead of rendering"
-    )
-    p.add_argument("--duration", type=cli_args.duration, default=None, help="simulated seconds")
-    p.add_argument(
-        "--workers",
-        type=cli_args.positive_int,
-        default=None,
-        metavar="N",
-        help="run tasks in a pool of N processes (default: one after another here)",
-    )
+    cli_args.add_oracle(p)
+    cli_args.add_duration(p)
+    cli_args.add_workers(p, "run tasks in a pool of N processes (default: one after another here)")
     cli_args.add_seeds_and_reference(
         p,
         "run every task and controller on N noise seeds (each task's seed and the next "

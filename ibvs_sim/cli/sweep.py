@@ -51,13 +51,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.formatter_class = argparse.RawDescriptionHelpFormatter
     p.add_argument("spec", metavar="SPEC", help="sweep spec TOML or built-in name (see above)")
     where = p.add_mutually_exclusive_group()
-    where.add_argument(
-        "--workers",
-        type=cli_args.positive_int,
-        default=None,
-        metavar="N",
-        help="worker processes of a local Dask cluster (default: the CPU count)",
-    )
+    cli_args.add_workers(where, "worker processes of a local Dask cluster (default: the CPU count)")
     where.add_argument(
         "--scheduler",
         default=None,

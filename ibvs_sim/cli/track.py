@@ -105,18 +105,10 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "scenario", nargs="?", default="moving", help="built-in name or TOML path (default: moving)"
     )
-    p.add_argument(
-        "--controller",
-        type=cli_args.controller_spec,
-        default="fampc",
-        metavar="SPEC",
-        help=cli_args.CONTROLLER_SPEC_HELP + " (default: fampc)",
-    )
-    p.add_argument(
-        "--oracle", action="store_true", help="exact projected features instead of rendering"
-    )
-    p.add_argument("--seed", type=cli_args.seed, default=None, help="sensor-noise seed")
-    p.add_argument("--duration", type=cli_args.duration, default=None, help="simulated seconds")
+    cli_args.add_controller(p, "fampc")
+    cli_args.add_oracle(p)
+    cli_args.add_seed(p, "sensor-noise seed")
+    cli_args.add_duration(p)
     p.add_argument(
         "--start",
         type=cli_args.nonneg_float,

@@ -6,7 +6,6 @@ See :mod:`ibvs_sim.experiment.workspace` for the grid, the branches and the reac
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -168,10 +167,4 @@ def _cmd_workspace(args: argparse.Namespace) -> int:
     res, info = workspace_report(scenario, progress=ProgressBar("workspace"))
     if args.plots:
         info["plots"] = [str(p) for p in save_workspace_plots(res, Path(args.plots))]
-    if args.json:
-        print(json.dumps(info))
-    else:
-        print(format_report(info))
-        if args.plots:
-            print(f"plots: {args.plots}")
-    return 0
+    return cli_args.print_report(args, info, format_report(info))

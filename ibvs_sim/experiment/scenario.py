@@ -40,7 +40,13 @@ from ibvs_sim.sensor.camera_config import (
 from ibvs_sim.sim.ik import IkConfig
 from ibvs_sim.sim.robots import DEFAULT_ROBOT, ROBOTS
 from ibvs_sim.utils.resources import scenarios_dir
-from ibvs_sim.utils.toml_files import builtin_tomls, parse_toml, read_text, resolve_toml
+from ibvs_sim.utils.toml_files import (
+    builtin_tomls,
+    name_and_description,
+    parse_toml,
+    read_text,
+    resolve_toml,
+)
 from ibvs_sim.vision.backends import BACKENDS
 
 FEATURE_SOURCES = ("rendered", "oracle")
@@ -308,12 +314,7 @@ def _parse(raw: dict[str, Any], where: str, default_name: str) -> Scenario:
     ctx = _Ctx(where)
     _check_keys(ctx, "", raw, _TOP_KEYS)
     K = PAPER_INTRINSICS
-    name = raw.get("name", default_name)
-    if not isinstance(name, str) or not name:
-        raise ctx.fail("name", name, "expected a non-empty string")
-    desc = raw.get("description", "")
-    if not isinstance(desc, str):
-        raise ctx.fail("description", desc, "expected a string")
+    name, desc = name_and_description(raw, default_name, ctx.fail)
     duration = float(
         _number(
             ctx, "duration_s", raw.get("duration_s", 12.0), lo=0.0, lo_open=True, hi=MAX_DURATION_S

@@ -52,7 +52,13 @@ from ibvs_sim.experiment.scenario import (
 )
 from ibvs_sim.sweep.grid import GridAxis, grid_cells, grid_variant, parse_grid
 from ibvs_sim.utils.resources import scenarios_dir
-from ibvs_sim.utils.toml_files import builtin_tomls, parse_toml, read_text, resolve_toml
+from ibvs_sim.utils.toml_files import (
+    builtin_tomls,
+    name_and_description,
+    parse_toml,
+    read_text,
+    resolve_toml,
+)
 
 _KEYS = (
     "name",
@@ -215,12 +221,7 @@ def _parse(raw: dict[str, Any], where: str, default_name: str, base_dir: Path | 
             raise ConfigError(
                 f"{where}: missing key {k!r}; required: scenarios, controllers, poses"
             )
-    name = raw.get("name", default_name)
-    if not isinstance(name, str) or not name:
-        raise ctx.fail("name", name, "expected a non-empty string")
-    desc = raw.get("description", "")
-    if not isinstance(desc, str):
-        raise ctx.fail("description", desc, "expected a string")
+    name, desc = name_and_description(raw, default_name, ctx.fail)
     seed = _int(ctx, "seed", raw.get("seed", 0), 0)
 
     controllers_raw = _str_list(ctx, "controllers", raw["controllers"])

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import difflib
 import tomllib
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -73,3 +73,26 @@ def parse_toml(text: str, where: str, error: type[ConfigError]) -> dict[str, Any
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{where}: invalid TOML ({exc})") from exc
+
+
+def name_and_description(
+    raw: dict[str, Any], default_name: str, fail: Callable[[str, Any, str], Exception]
+) -> tuple[str, str]:
+    """A file's ``name`` (non-empty; ``default_name`` when absent) and ``description``.
+
+    Args:
+        raw: The file's top-level table.
+        default_name: The name when the key is absent (the file's stem).
+        fail: Makes the error for ``(key, value, what is allowed)``.
+
+    Raises:
+        Exception: What ``fail`` makes, for a name that is not a non-empty string or a
+            description that is not a string.
+    """
+    name = raw.get("name", default_name)
+    if not isinstance(name, str) or not name:
+        raise fail("name", name, "expected a non-empty string")
+    desc = raw.get("description", "")
+    if not isinstance(desc, str):
+        raise fail("description", desc, "expected a string")
+    return name, desc
