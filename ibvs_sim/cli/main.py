@@ -65,7 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The full argument parser (one subcommand per job)."""
     parser = _Parser(
         prog="ibvs-sim",
-        description="Image-based visual servoing of a simulated UR3 with fuzzy adaptive MPC.",
+        description="Image-based visual servoing of a simulated robot arm with fuzzy adaptive MPC.",
     )
     parser.add_argument("--version", action="version", version=f"ibvs-sim {__version__}")
     parser.add_argument("--traceback", action="store_true", help=_TRACEBACK_HELP)

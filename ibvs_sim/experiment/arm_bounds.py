@@ -1,7 +1,7 @@
 """What an arm can do at all: the fastest its wrist camera can move and how far it reaches.
 
 Both are upper bounds from the arm's geometry (its spec's camera lever arms,
-:attr:`~ibvs_sim.sim.robots.RobotSpec.camera_lever_arms`: for the UR3 from its DH table
+:attr:`~ibvs_sim.sim.robots.RobotSpec.camera_lever_arms`: from the arm's DH table
 and the camera's offset on the flange) and its joint speed limits, valid in every
 configuration:
 
