@@ -72,3 +72,32 @@ def test_speeds_and_accelerations_of_the_measured_twist() -> None:
 def test_mean_pixel_error_is_the_mean_euclidean_distance() -> None:
     f = DESIRED + np.array([[3, 4], [0, 0], [0, 0], [0, 0]])
     assert mean_pixel_error(f[None], DESIRED)[0] == pytest.approx(5.0 / 4)
+
+
+def test_command_jitter_is_the_rms_step_change_inside_the_mse_window() -> None:
+    t = np.arange(0.0, 12.0, 0.04)
+    e = np.where(t < 2.0, 100.0, 0.5)  # settles at t = 2 s: the window is [2, 7] s
+    cmd = np.zeros((len(t), 6))
+    a, w = 0.003, 0.01
+    inside = (t >= 2.0) & (t <= 7.0)
+    # a command chattering +-a (linear x, y) and +-w (angular z) about zero near the goal:
+    # every step changes it by 2a along x and y (norm 2a sqrt 2) and by 2w about z
+    sign = np.where(np.arange(len(t)) % 2 == 0, 1.0, -1.0)
+    cmd[inside, 0] = cmd[inside, 1] = a * sign[inside]
+    cmd[inside, 5] = w * sign[inside]
+    cmd[t < 2.0, 2] = 0.3 * np.sin(7 * t[t < 2.0])  # the transient does not count
+    cmd[t > 7.0, 2] = 0.3 * np.sin(7 * t[t > 7.0])  # nor what comes after the window
+    m = compute_metrics(t, _offset_run(t, e), DESIRED, np.zeros((len(t), 6)), UB, VB, twist_cmd=cmd)
+    assert m.rt_s == pytest.approx(2.0, abs=1e-9)
+    assert m.jitter_linear == pytest.approx(2 * a * np.sqrt(2), rel=1e-9)
+    assert m.jitter_angular == pytest.approx(2 * w, rel=1e-9)
+    # a steady command has no jitter; a run that never settles has none defined
+    steady = np.tile([0.01, 0, 0, 0, 0, 0.02], (len(t), 1))
+    m0 = compute_metrics(
+        t, _offset_run(t, e), DESIRED, steady * 0 + steady, UB, VB, twist_cmd=steady
+    )
+    assert m0.jitter_linear == 0.0 and m0.jitter_angular == 0.0
+    never = compute_metrics(
+        t, _offset_run(t, np.full(len(t), 50.0)), DESIRED, steady, UB, VB, twist_cmd=steady
+    )
+    assert np.isnan(never.jitter_linear) and np.isnan(never.jitter_angular)

@@ -17,6 +17,10 @@ All indices are computed on the control-rate samples of a trajectory:
 * **final error** (px): mean of ``e`` over the last ``final_window_s`` (0.5 s).
 * **visibility violation** (px): the largest distance by which any feature went beyond
   the output bounds (0 when every feature stayed inside).
+* **command jitter** (m/s, rad/s): the root mean square, over the MSE window, of the
+  change of the commanded twist from one period to the next (the Euclidean norm of its
+  linear and of its angular part); ``nan`` without an RT or a command. It measures the
+  energy a controller spends near the goal on noise and model error.
 * **largest speed / acceleration**: the largest absolute component of the measured
   camera twist (linear m/s, angular rad/s; the bounds are per component) and of its
   finite-difference rate (m/s^2, rad/s^2).
@@ -61,6 +65,8 @@ class RunMetrics:
     max_angular_speed: float
     max_linear_accel: float
     max_angular_accel: float
+    jitter_linear: float = float("nan")
+    jitter_angular: float = float("nan")
 
     def as_dict(self) -> dict[str, float | bool]:
         """Plain dict (JSON-ready: ``nan`` becomes ``None``)."""
@@ -124,6 +130,7 @@ def compute_metrics(
     u_bounds: tuple[float, float],
     v_bounds: tuple[float, float],
     settings: MetricSettings = MetricSettings(),
+    twist_cmd: ArrayLike | None = None,
 ) -> RunMetrics:
     """Indices of a run.
 
@@ -135,6 +142,8 @@ def compute_metrics(
         u_bounds: Output bounds on u (px).
         v_bounds: Output bounds on v (px).
         settings: Windows and thresholds.
+        twist_cmd: Commanded camera twist of each period (K, 6), OpenCV frame; None: no
+            jitter indices.
     """
     t = np.asarray(t, dtype=float)
     f = np.asarray(features, dtype=float)
@@ -147,10 +156,13 @@ def compute_metrics(
     win = (t0 <= settings.itae_window_s) & np.isfinite(e)
     itae = float(np.trapezoid(t0[win] * e[win], t0[win])) if win.sum() > 1 else float("nan")
 
+    jitter = (float("nan"), float("nan"))
     if np.isfinite(rt):
         sel = (t0 >= rt) & (t0 <= rt + settings.mse_window_s)
         sq = (f[sel] - d[None]) ** 2
         mse = float(np.nanmean(sq)) if sq.size else float("nan")
+        if twist_cmd is not None:
+            jitter = command_jitter(np.asarray(twist_cmd, dtype=float), sel)
     else:
         mse = float("nan")
 
@@ -171,7 +183,31 @@ def compute_metrics(
         max_angular_speed=_absmax(tw[:, 3:]),
         max_linear_accel=_absmax(acc[:, :3]),
         max_angular_accel=_absmax(acc[:, 3:]),
+        jitter_linear=jitter[0],
+        jitter_angular=jitter[1],
     )
+
+
+def command_jitter(
+    twist_cmd: NDArray[np.float64], window: NDArray[np.bool_]
+) -> tuple[float, float]:
+    """RMS change of the commanded twist between consecutive periods inside ``window``.
+
+    Args:
+        twist_cmd: Commanded twist of each period (K, 6): m/s then rad/s.
+        window: Which samples (K,) count; a change counts when both of its periods do.
+
+    Returns:
+        ``(linear m/s, angular rad/s)``; nan when fewer than two samples count.
+    """
+    both = window[1:] & window[:-1]
+    du = np.diff(twist_cmd, axis=0)[both]
+    du = du[np.all(np.isfinite(du), axis=1)]
+    if not len(du):
+        return float("nan"), float("nan")
+    lin = float(np.sqrt(np.mean(np.sum(du[:, :3] ** 2, axis=1))))
+    ang = float(np.sqrt(np.mean(np.sum(du[:, 3:] ** 2, axis=1))))
+    return lin, ang
 
 
 def cut_windows(

@@ -32,8 +32,9 @@ RUN_KEYS = (
 #: the run cut short (see :func:`windows_cut`).
 WINDOWS_CUT_KEY = "windows_cut"
 
-#: Keys of a ``compare --json`` entry: the ``run`` keys and the settling time.
-COMPARE_KEYS = (*RUN_KEYS, "settle_s")
+#: Keys of a ``compare --json`` entry: the ``run`` keys, the settling time and the
+#: command jitter near the goal.
+COMPARE_KEYS = (*RUN_KEYS, "settle_s", "jitter_linear", "jitter_angular")
 #: Keys that name the episode or describe it in words, not measure it.
 LABEL_KEYS = ("scenario", "controller", "stall_limit", "sim_time_s")
 

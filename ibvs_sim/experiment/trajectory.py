@@ -127,6 +127,7 @@ class Trajectory:
             (m["u_min_px"], m["u_max_px"]),
             (m["v_min_px"], m["v_max_px"]),
             settings or MetricSettings(),
+            twist_cmd=self.twist_cmd,
         )
 
     def save(self, path: str | Path) -> Path:

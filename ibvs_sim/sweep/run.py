@@ -202,7 +202,7 @@ def run_episode(ep: Episode) -> dict[str, Any]:
     from ibvs_sim.experiment.metrics import mean_pixel_error
     from ibvs_sim.experiment.perturb import perturbed_scenario
     from ibvs_sim.experiment.runner import run_scenario
-    from ibvs_sim.experiment.summary import run_summary
+    from ibvs_sim.experiment.summary import compare_summary
 
     sc = ep.scenario
     row: dict[str, Any] = {name: None for name in SCHEMA.names}
@@ -239,8 +239,7 @@ def run_episode(ep: Episode) -> dict[str, Any]:
     except IbvsSimError as exc:
         row["error"] = str(exc)
         return row
-    row.update(run_summary(tr))
-    row["settle_s"] = tr.metrics().as_dict()["settle_s"]
+    row.update(compare_summary(tr))
     return row
 
 

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from ibvs_sim.core.extras import require_extra
-from ibvs_sim.experiment.summary import RUN_KEYS
+from ibvs_sim.experiment.summary import COMPARE_KEYS
 
 pa = require_extra("pyarrow", "sweep")
 pq = require_extra("pyarrow.parquet", "sweep")
@@ -61,18 +61,18 @@ _METRIC_TYPES = {
     "controller": pa.string(),
 }
 _CONFIG_NAMES = {f.name for f in CONFIG_FIELDS}
-#: Schema of a row: configuration, then every ``run --json`` key not already there, then
-#: the settling time below 1 px (``settle_s`` of ``compare``). A spec with a ``[grid]``
+#: Schema of a row: configuration, then every ``compare --json`` key not already there
+#: (the ``run --json`` keys, the settling time below 1 px and the command jitter). A spec
+#: with a ``[grid]``
 #: appends one column per grid field (:func:`spec_schema`).
 SCHEMA = pa.schema(
     [
         *CONFIG_FIELDS,
         *(
             pa.field(k, _METRIC_TYPES.get(k, pa.float64()))
-            for k in RUN_KEYS
+            for k in COMPARE_KEYS
             if k not in _CONFIG_NAMES
         ),
-        pa.field("settle_s", pa.float64()),
     ]
 )
 

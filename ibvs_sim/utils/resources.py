@@ -34,5 +34,5 @@ def scenarios_dir() -> Path:
 
 
 def asset_path(name: str) -> Path:
-    """Path of one shipped asset file (e.g. an arm's MJCF, named by its :class:`~ibvs_sim.sim.robots.RobotSpec`)."""
+    """Path of one shipped asset file (e.g. an arm's MJCF)."""
     return assets_dir() / name
