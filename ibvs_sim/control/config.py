@@ -25,14 +25,23 @@ FEEDFORWARD_SWITCH = ("auto", True, False)
 FEEDFORWARD_MODELS = ("velocity", "acceleration")
 
 
+#: Longest prediction horizon (steps): 8 s at 25 Hz, far beyond a servoing transient; the
+#: QP's rows and the NMPC's graph grow with it, and a horizon of 10^5 would build for hours.
+MAX_NP = 200
+#: Longest control horizon (steps): the dense QP has 6 Nc variables.
+MAX_NC = 50
+#: Most iterations OSQP may be given.
+MAX_OSQP_ITER = 1_000_000
+
+
 @dataclass(frozen=True)
 class ControllerConfig:
     """Parameters of every controller (MPC-L, MPC-H, FAMPC, classic IBVS).
 
     Attributes:
         Ts: Control period (s).
-        Np: Prediction horizon (steps).
-        Nc: Control horizon (steps), ``1 <= Nc <= Np``.
+        Np: Prediction horizon (steps), at most :data:`MAX_NP`.
+        Nc: Control horizon (steps), ``1 <= Nc <= Np``, at most :data:`MAX_NC`.
         v_max: Linear speed bound per component (m/s).
         w_max: Angular speed bound per component (rad/s).
         a_lin_max: Linear acceleration bound per component (m/s^2); ``|du| <= a Ts``.
@@ -245,14 +254,18 @@ class ControllerConfig:
                 raise ConfigError(f"ControllerConfig.{name}={getattr(self, name)!r} must be > 0")
         if self.osqp_eps_rel < 0:
             raise ConfigError(f"ControllerConfig.osqp_eps_rel={self.osqp_eps_rel!r} must be >= 0")
-        if self.Np < 1:
-            raise ConfigError(f"ControllerConfig.Np={self.Np!r} must be >= 1")
-        if not 1 <= self.Nc <= self.Np:
+        if not 1 <= self.Np <= MAX_NP:
+            raise ConfigError(f"ControllerConfig.Np={self.Np!r} must be 1 to {MAX_NP}")
+        if not 1 <= self.Nc <= min(self.Np, MAX_NC):
             raise ConfigError(
-                f"ControllerConfig.Nc={self.Nc!r} must satisfy 1 <= Nc <= Np (Np={self.Np})"
+                f"ControllerConfig.Nc={self.Nc!r} must satisfy 1 <= Nc <= Np (Np={self.Np}) "
+                f"and Nc <= {MAX_NC}"
             )
-        if self.osqp_max_iter < 1:
-            raise ConfigError(f"ControllerConfig.osqp_max_iter={self.osqp_max_iter!r} must be >= 1")
+        if not 1 <= self.osqp_max_iter <= MAX_OSQP_ITER:
+            raise ConfigError(
+                f"ControllerConfig.osqp_max_iter={self.osqp_max_iter!r} must be 1 to "
+                f"{MAX_OSQP_ITER}"
+            )
         for lo, hi in (
             ("u_min_px", "u_max_px"),
             ("v_min_px", "v_max_px"),
