@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import copy
 import os
 import threading
 import weakref
@@ -28,7 +29,13 @@ from ibvs_sim.sim.gl_thread import GLThread, run_now
 from ibvs_sim.sim.zbuffer import Box, ZBufferDepth, ZReader
 from ibvs_sim.utils.closing import ClosesOnExit
 
-__all__ = ["FORK_HELP", "RgbdRenderer", "ZBufferDepth", "intrinsics_from_model"]
+__all__ = [
+    "FORK_HELP",
+    "RgbdRenderer",
+    "ZBufferDepth",
+    "intrinsics_from_model",
+    "model_with_camera",
+]
 
 #: Id of the process that created this process's first GL context (inherited by a fork).
 _GL_PID: int | None = None
@@ -94,6 +101,28 @@ def intrinsics_from_model(model: mujoco.MjModel, camera: str) -> Intrinsics:
         width=w,
         height=h,
     )
+
+
+def model_with_camera(model: mujoco.MjModel, camera: str, intrinsics: Intrinsics) -> mujoco.MjModel:
+    """A copy of ``model`` whose camera ``camera`` has other pinhole ``intrinsics`` (e.g. a
+    wider view to remap through a lens); its offscreen buffer is grown to fit. The copy
+    renders the states of ``model``'s ``MjData`` (the same bodies and cameras).
+    """
+    out = copy.deepcopy(model)
+    cid = out.camera(camera).id
+    w, h = intrinsics.width, intrinsics.height
+    # A sensor of 1 mm per pixel, as add_pinhole_camera sets it (intrinsics_from_model).
+    out.cam_resolution[cid] = (w, h)
+    out.cam_sensorsize[cid] = (w * 1e-3, h * 1e-3)
+    out.cam_intrinsic[cid] = (
+        intrinsics.fx * 1e-3,
+        intrinsics.fy * 1e-3,
+        (w / 2 - 0.5 - intrinsics.cx) * 1e-3,
+        (h / 2 - 0.5 - intrinsics.cy) * 1e-3,
+    )
+    out.vis.global_.offwidth = max(int(out.vis.global_.offwidth), w)
+    out.vis.global_.offheight = max(int(out.vis.global_.offheight), h)
+    return out
 
 
 class RgbdRenderer(ClosesOnExit):

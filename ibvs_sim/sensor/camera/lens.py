@@ -1,0 +1,164 @@
+"""A lens: pinhole intrinsics and OpenCV's Brown-Conrady distortion ``[k1, k2, p1, p2, k3]``.
+
+An *ideal* pixel is where the pinhole camera of the same intrinsics would image a point; the
+lens moves it to its *distorted* pixel. With normalized coordinates ``(x, y)`` of the ideal
+pixel and ``r^2 = x^2 + y^2`` (OpenCV's model)::
+
+    x_d = x (1 + k1 r^2 + k2 r^4 + k3 r^6) + 2 p1 x y + p2 (r^2 + 2 x^2)
+    y_d = y (1 + k1 r^2 + k2 r^4 + k3 r^6) + p1 (r^2 + 2 y^2) + 2 p2 x y
+
+MuJoCo renders an ideal pinhole, so a distorted frame is rendered by a wider pinhole camera
+(:meth:`Lens.render_intrinsics`) and remapped (:meth:`Lens.remap_maps`): every pixel of the
+distorted image reads the render where its ray lands, so the frame has no black border.
+Pixels follow OpenCV (the centre of the top-left pixel is (0, 0)).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ibvs_sim.core.camera import Intrinsics
+
+#: Iterations and tolerance (normalized units) of the inverse of the distortion.
+_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
+
+
+@dataclass(frozen=True)
+class Lens:
+    """A camera's intrinsics and lens distortion.
+
+    Attributes:
+        intrinsics: The pinhole intrinsics (px) of the ideal pixels.
+        distortion: OpenCV's ``(k1, k2, p1, p2, k3)``.
+    """
+
+    intrinsics: Intrinsics
+    distortion: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+    @property
+    def is_pinhole(self) -> bool:
+        """Whether the lens does not distort."""
+        return not any(self.distortion)
+
+    @property
+    def coeffs(self) -> NDArray[np.float64]:
+        """The coefficients as OpenCV takes them (5,)."""
+        return np.asarray(self.distortion, dtype=np.float64)
+
+    def distort_normalized(self, xy: ArrayLike) -> NDArray[np.float64]:
+        """Distorted pixels (N, 2) of ideal normalized coordinates ``xy`` (N, 2)."""
+        q = np.atleast_2d(np.asarray(xy, dtype=np.float64))
+        k1, k2, p1, p2, k3 = self.distortion
+        x, y = q[:, 0], q[:, 1]
+        r2 = x * x + y * y
+        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+        yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+        return self.intrinsics.normalized_to_pixel(np.column_stack([xd, yd]))
+
+    def distort(self, pixels: ArrayLike) -> NDArray[np.float64]:
+        """Distorted pixels (N, 2) of ideal pixels (N, 2) of this lens's intrinsics."""
+        return self.distort_normalized(self.intrinsics.pixel_to_normalized(pixels))
+
+    def normalized(self, pixels: ArrayLike) -> NDArray[np.float64]:
+        """Ideal normalized coordinates (N, 2) of distorted pixels (N, 2): the rays."""
+        p = np.atleast_2d(np.asarray(pixels, dtype=np.float64))
+        if self.is_pinhole:
+            return self.intrinsics.pixel_to_normalized(p)
+        out = cv2.undistortPoints(
+            p.reshape(-1, 1, 2), self.intrinsics.K, self.coeffs, criteria=_UNDISTORT_CRITERIA
+        )
+        return out.reshape(-1, 2)
+
+    def undistort(self, pixels: ArrayLike, to: Intrinsics | None = None) -> NDArray[np.float64]:
+        """Ideal pixels (N, 2) of distorted pixels (N, 2), in the intrinsics ``to`` (this
+        lens's by default), as ``cv2.undistortPoints`` with ``P = to.K``."""
+        return (to or self.intrinsics).normalized_to_pixel(self.normalized(pixels))
+
+    def render_intrinsics(self, margin_px: int = 3) -> Intrinsics:
+        """The pinhole camera (same focal lengths) whose image holds every ray of this
+        lens's image, with ``margin_px`` to spare on each side (for the interpolation)."""
+        return _render_intrinsics(self, margin_px)
+
+    def remap_maps(self, render: Intrinsics) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """``cv2.remap`` maps (H, W) float32: the pixel of a ``render`` (a pinhole image
+        from :meth:`render_intrinsics`) that each pixel of the distorted image reads."""
+        return _remap_maps(self, render)
+
+
+@functools.lru_cache(maxsize=16)
+def _render_intrinsics(lens: Lens, margin_px: int) -> Intrinsics:
+    K = lens.intrinsics
+    w, h = K.width, K.height
+    # The image's outline (pixel edges) and a coarse grid inside it: the rays' extent.
+    edge_u = np.arange(-0.5, w, 1.0)
+    edge_v = np.arange(-0.5, h, 1.0)
+    outline = np.concatenate(
+        [
+            np.column_stack([edge_u, np.full_like(edge_u, -0.5)]),
+            np.column_stack([edge_u, np.full_like(edge_u, h - 0.5)]),
+            np.column_stack([np.full_like(edge_v, -0.5), edge_v]),
+            np.column_stack([np.full_like(edge_v, w - 0.5), edge_v]),
+        ]
+    )
+    gu, gv = np.meshgrid(np.arange(0, w, 16.0), np.arange(0, h, 16.0))
+    pts = np.concatenate([outline, np.column_stack([gu.ravel(), gv.ravel()])])
+    ideal = lens.undistort(pts)
+    lo = np.floor(ideal.min(axis=0)) - margin_px
+    hi = np.ceil(ideal.max(axis=0)) + margin_px
+    lo = np.minimum(lo, 0.0)  # never smaller than the pinhole image itself
+    hi = np.maximum(hi, (w - 1.0, h - 1.0))
+    width, height = (int(x) for x in (hi - lo + 1.0))
+    return Intrinsics(
+        fx=K.fx, fy=K.fy, cx=K.cx - float(lo[0]), cy=K.cy - float(lo[1]), width=width, height=height
+    )
+
+
+@functools.lru_cache(maxsize=16)
+def _remap_maps(lens: Lens, render: Intrinsics) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    K = lens.intrinsics
+    u, v = np.meshgrid(np.arange(K.width, dtype=np.float64), np.arange(K.height, dtype=np.float64))
+    ideal = lens.undistort(np.column_stack([u.ravel(), v.ravel()]), to=render)
+    map_x = ideal[:, 0].reshape(K.height, K.width).astype(np.float32)
+    map_y = ideal[:, 1].reshape(K.height, K.width).astype(np.float32)
+    if not (
+        map_x.min() >= 0
+        and map_y.min() >= 0
+        and map_x.max() <= render.width - 1
+        and map_y.max() <= render.height - 1
+    ):  # pragma: no cover - render_intrinsics makes the render hold every ray
+        raise ValueError("the render does not hold every ray of the lens's image")
+    map_x.setflags(write=False)
+    map_y.setflags(write=False)
+    return map_x, map_y
+
+
+def remap_rgb(rgb: NDArray, maps: tuple[NDArray[np.float32], NDArray[np.float32]]) -> NDArray:
+    """The distorted image of a render (bilinear; any dtype OpenCV remaps)."""
+    return cv2.remap(rgb, maps[0], maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+def remap_depth(
+    depth: NDArray[np.float32], maps: tuple[NDArray[np.float32], NDArray[np.float32]]
+) -> NDArray[np.float32]:
+    """The distorted depth image of a render's depth: each pixel takes the nearest render
+    pixel's depth, so no depth is mixed across a discontinuity."""
+    return cv2.remap(depth, maps[0], maps[1], cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+
+
+def max_displacement_px(lens: Lens) -> float:
+    """Largest distance (px) between a pixel of the image and its ideal pixel."""
+    K = lens.intrinsics
+    u, v = np.meshgrid(np.linspace(0, K.width - 1, 33), np.linspace(0, K.height - 1, 25))
+    px = np.column_stack([u.ravel(), v.ravel()])
+    d = lens.undistort(px) - px
+    return float(math.sqrt(float((d * d).sum(axis=1).max())))
+
+
+__all__ = ["Lens", "max_displacement_px", "remap_depth", "remap_rgb"]
