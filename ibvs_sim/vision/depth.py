@@ -8,10 +8,12 @@ the tag), then a few rounds of least squares on the points within a robust thres
 the least-squares plane of all the pixels already explains each within the trimming floor
 (a clean view), that plane is the result and the robust rounds are skipped. Each
 corner's depth is the planar Z where the ray through the corner pixel meets the plane.
-Depth pixels that are NaN, inf, zero or negative are invalid. The same plane tells whether
-something in front of the tag covers a corner or an edge: there the depth pixels lie on
-the tag plane (the printed face has a white margin beyond the black square), an occluder
-is nearer.
+Depth pixels that are NaN, inf, zero or negative are invalid. Through a lens (a
+:class:`~ibvs_sim.sensor.camera.lens.Lens`, the believed one), the quad is the tag's
+outline in the distorted image and each depth pixel's ray comes from the lens's inverse.
+The same plane tells whether something in front of the tag covers a corner or an edge:
+there the depth pixels lie on the tag plane (the printed face has a white margin beyond
+the black square), an occluder is nearer.
 """
 
 from __future__ import annotations
@@ -305,8 +307,20 @@ def _weighted_plane(
         return np.linalg.lstsq(Aw, rhs, rcond=None)[0]
 
 
+class Rays(Protocol):
+    """A lens's inverse: the ideal normalized coordinates of distorted pixels."""
+
+    def normalized(self, pixels: Any) -> NDArray[np.float64]:
+        """Normalized ``(x, y)`` (N, 2) of pixels (N, 2)."""
+        ...
+
+
 def fit_tag_plane(
-    depth: DepthImage, corners_px: NDArray, intrinsics: Intrinsics, options: DepthOptions
+    depth: DepthImage,
+    corners_px: NDArray,
+    intrinsics: Intrinsics,
+    options: DepthOptions,
+    lens: Rays | None = None,
 ) -> PlaneFit:
     """Fit the tag plane to the valid depth pixels inside the tag, trimming outliers.
 
@@ -315,6 +329,7 @@ def fit_tag_plane(
         corners_px: Tag corners (4, 2), px, cyclic order.
         intrinsics: Camera intrinsics of the depth image.
         options: Fit settings.
+        lens: The pixels' rays through a lens (None: the pinhole of ``intrinsics``).
 
     Returns:
         The plane, or a failed fit whose ``detail`` says why.
@@ -335,8 +350,11 @@ def fit_tag_plane(
         )
     z = z[valid]
     A = np.empty((n_valid, 3))
-    A[:, 0] = (u[valid] - intrinsics.cx) / intrinsics.fx
-    A[:, 1] = (v[valid] - intrinsics.cy) / intrinsics.fy
+    if lens is None:
+        A[:, 0] = (u[valid] - intrinsics.cx) / intrinsics.fx
+        A[:, 1] = (v[valid] - intrinsics.cy) / intrinsics.fy
+    else:
+        A[:, :2] = lens.normalized(np.column_stack([u[valid], v[valid]]))
     A[:, 2] = 1.0
     # When the least-squares plane of all the pixels explains every one of them within
     # the trimming floor, the robust start and the trimming would keep them all and end
@@ -399,6 +417,7 @@ def _nearer_than_plane(
     intrinsics: Intrinsics,
     coef: NDArray,
     tol: float,
+    lens: Rays | None = None,
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
     """Which pixels ``(uu, vv)`` (any shape) are inside the image, and nearer than the
     plane by ``tol`` (m)."""
@@ -408,8 +427,12 @@ def _nearer_than_plane(
     z = read_depth(
         depth, np.minimum(np.maximum(vv, 0), h - 1), np.minimum(np.maximum(uu, 0), w - 1)
     )
-    au, bv, k = _plane_inverse_depth(intrinsics, coef)
-    inv = au * uu + bv * vv + k  # 1 / plane Z
+    if lens is None:
+        au, bv, k = _plane_inverse_depth(intrinsics, coef)
+        inv = au * uu + bv * vv + k  # 1 / plane Z
+    else:
+        xy = lens.normalized(np.column_stack([uu.ravel(), vv.ravel()]))
+        inv = (xy @ np.asarray(coef[:2], dtype=float) + float(coef[2])).reshape(uu.shape)
     # z < 1/inv - tol, for a plane ahead (inv > 0) and z > 0; NaN and inf compare False.
     near = in_img & (inv > 0) & (z > 0) & (inv * (z + tol) < 1.0)
     return in_img, near
@@ -469,6 +492,7 @@ def check_occlusion(
     intrinsics: Intrinsics,
     plane: PlaneFit,
     options: DepthOptions,
+    lens: Rays | None = None,
 ) -> Occlusion:
     """Whether something in front of the tag covers a corner or the edges that locate it.
 
@@ -483,6 +507,7 @@ def check_occlusion(
         intrinsics: Camera intrinsics.
         plane: A successful :func:`fit_tag_plane` result.
         options: Test settings.
+        lens: The pixels' rays through a lens (None: the pinhole of ``intrinsics``).
     """
     if plane.coef is None:
         raise ConfigError("check_occlusion needs a successful plane fit")
@@ -515,7 +540,7 @@ def check_occlusion(
     rounded = np.round(pts)
     uu[n_win:] = rounded[..., 0].ravel()
     vv[n_win:] = rounded[..., 1].ravel()
-    in_img, near = _nearer_than_plane(depth, uu, vv, intrinsics, plane.coef, tol)
+    in_img, near = _nearer_than_plane(depth, uu, vv, intrinsics, plane.coef, tol, lens)
     if not near.any():  # nothing in front of the plane: no occluder
         none = np.zeros(4)
         return Occlusion(none, none.copy(), np.zeros(4, dtype=bool))

@@ -16,6 +16,12 @@ Pipeline of :meth:`TagDetector.detect`:
 4. A plane fitted to the depth pixels inside the tag gives each corner's depth on its ray
    (:mod:`ibvs_sim.vision.depth`); only the depth pixels the fit and the occlusion test
    sample are read.
+
+Through a lens (``detect(..., lens=)``, the believed one) the tag is decoded in the
+distorted image, its edge points are undistorted before the lines are fitted, and the
+corners come back as ideal pinhole pixels of the lens's intrinsics (``cv2.undistortPoints``
+with ``P = K``); the plane fit reads the depth pixels inside the distorted outline and
+unprojects them through the lens.
 5. Each corner is trusted only if it is at least ``border_margin_px`` inside the image,
    both its edges are straight and well supported, the refined and the backend's corner
    agree, no occluder is in front of it in the depth image and, when the tag side is
@@ -32,7 +38,7 @@ import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
@@ -61,6 +67,9 @@ from ibvs_sim.vision.edges import EdgeFit, refine_corners_by_edges
 from ibvs_sim.vision.orientation import orient_quad, reference_bits
 from ibvs_sim.vision.result import APRILTAG_TO_FEATURE, TagDetection
 from ibvs_sim.vision.robust import NEXT, PREV
+
+if TYPE_CHECKING:
+    from ibvs_sim.sensor.camera.lens import Lens
 
 #: ``DetectorOptions.refinement`` choices (OpenCV's method behind each for "opencv").
 REFINEMENTS = OPENCV_REFINEMENTS
@@ -306,6 +315,7 @@ class TagDetector:
         depth: DepthImage | None,
         intrinsics: Intrinsics,
         near: NDArray | None = None,
+        lens: Lens | None = None,
     ) -> TagDetection:
         """Detect the tag and measure its four corner features.
 
@@ -317,7 +327,10 @@ class TagDetector:
             intrinsics: Camera intrinsics of ``image``.
             near: Where the corners are expected (N, 2) px, the first four a quad (e.g.
                 the previous frame's corners, then the predicted ones): the tag is
-                searched in a window around them first. None: full frame.
+                searched in a window around them first. None: full frame. Ideal pixels
+                when ``lens`` is given.
+            lens: The lens of ``image`` (with ``intrinsics`` as its intrinsics): the
+                corners come back as ideal pinhole pixels. None: a pinhole image.
 
         Returns:
             The measurement; see :data:`ibvs_sim.vision.result.STATUSES`.
@@ -335,11 +348,13 @@ class TagDetector:
             raise ConfigError(
                 f"depth image shape {getattr(depth, 'shape', None)} differs from the image {shape}"
             )
+        if lens is not None and near is not None:
+            near = lens.distort(np.asarray(near, dtype=float).reshape(-1, 2))
         found = self._locate(image, near)
         self.last_windowed = found is not None and found.windowed
         if found is None:
             return TagDetection.empty("not_found", o.tag_id, f"tag id {o.tag_id} not decoded")
-        det = self._measure(found, depth, intrinsics)
+        det = self._measure(found, depth, intrinsics, lens)
         if found.windowed and det.status != "ok":
             # Only a clean measurement is taken from the window; anything the checks flag
             # is judged on the full frame, as without tracking.
@@ -347,24 +362,41 @@ class TagDetector:
             full = self._find_in(_gray(image), np.zeros(2))
             if full is None:
                 return TagDetection.empty("not_found", o.tag_id, f"tag id {o.tag_id} not decoded")
-            det = self._measure(full, depth, intrinsics)
+            det = self._measure(full, depth, intrinsics, lens)
         return det
 
     def _measure(
-        self, found: _Found, depth: DepthImage | None, intrinsics: Intrinsics
+        self,
+        found: _Found,
+        depth: DepthImage | None,
+        intrinsics: Intrinsics,
+        lens: Lens | None = None,
     ) -> TagDetection:
         """Refine a decoded tag's corners, measure their depths and check them."""
         o = self.options
         raw = found.corners
-        fit = refine_corners_by_edges(
-            found.gray, raw - found.offset, max_half_width=o.edge_half_width_px
-        )
-        fit.corners[:] += found.offset  # back to full-image pixels
-        corners = fit.corners if o.refinement == "edges" else raw
+        if lens is None:
+            fit = refine_corners_by_edges(
+                found.gray, raw - found.offset, max_half_width=o.edge_half_width_px
+            )
+            fit.corners[:] += found.offset  # back to full-image pixels
+            corners = fit.corners if o.refinement == "edges" else raw
+            seen = corners
+        else:
+            offset = found.offset
+            fit = refine_corners_by_edges(
+                found.gray,
+                raw - offset,
+                max_half_width=o.edge_half_width_px,
+                undistort=lambda p: lens.undistort(p + offset, to=intrinsics),
+            )
+            raw = lens.undistort(raw, to=intrinsics)
+            corners = fit.corners if o.refinement == "edges" else raw
+            seen = lens.distort(corners)  # where the corners are in the image
 
-        bad_image, reasons = self._check_image_evidence(fit, raw, corners, intrinsics)
+        bad_image, reasons = self._check_image_evidence(fit, raw, corners, intrinsics, seen)
         depths, bad_depth, depth_reasons, depth_detail = self._measure_depth(
-            depth, corners, intrinsics
+            depth, corners, intrinsics, lens, seen
         )
         ok = ~(bad_image | bad_depth)
         if not ok.all():
@@ -384,9 +416,15 @@ class TagDetector:
         )
 
     def _check_image_evidence(
-        self, fit: EdgeFit, cv_corners: NDArray, corners: NDArray, intrinsics: Intrinsics
+        self,
+        fit: EdgeFit,
+        cv_corners: NDArray,
+        corners: NDArray,
+        intrinsics: Intrinsics,
+        seen: NDArray,
     ) -> tuple[NDArray[np.bool_], list[str]]:
-        """Untrusted corners (4,), OpenCV order, from the edges and the image border."""
+        """Untrusted corners (4,), OpenCV order, from the edges and the image border
+        (``seen``: where the corners are in the image)."""
         o = self.options
         edge_good = (
             fit.side_ok
@@ -395,7 +433,7 @@ class TagDetector:
         ).tolist()
         diff = fit.corners - cv_corners
         shift = np.sqrt((diff * diff).sum(axis=1)).tolist()
-        inside = intrinsics.in_image(corners, margin=o.border_margin_px).tolist()
+        inside = intrinsics.in_image(seen, margin=o.border_margin_px).tolist()
         bad = [False] * 4
         reasons: list[str] = []
         for k in range(4):
@@ -419,11 +457,17 @@ class TagDetector:
         return np.array(bad), reasons
 
     def _measure_depth(
-        self, depth: DepthImage | None, corners: NDArray, intrinsics: Intrinsics
+        self,
+        depth: DepthImage | None,
+        corners: NDArray,
+        intrinsics: Intrinsics,
+        lens: Lens | None,
+        seen: NDArray,
     ) -> tuple[NDArray[np.float64], NDArray[np.bool_], list[str], str]:
         """Corner depths (4,), untrusted corners (4,) with reasons, and why depth failed.
 
         All in OpenCV corner order; the last item is empty when the depths are valid.
+        ``seen``: the corners in the (distorted) depth image.
         """
         o = self.options
         depths = np.full(4, np.nan)
@@ -431,11 +475,17 @@ class TagDetector:
         reasons: list[str] = []
         if depth is None:
             return depths, bad, reasons, "no depth image"
-        prefetch_depth(depth, corners, o.depth)
-        plane = fit_tag_plane(depth, corners, intrinsics, o.depth)
+        prefetch_depth(depth, seen, o.depth)
+        if lens is None:
+            plane = fit_tag_plane(depth, seen, intrinsics, o.depth)
+        else:
+            plane = fit_tag_plane(depth, seen, intrinsics, o.depth, lens)
         if not plane.ok:
             return depths, bad, reasons, plane.detail
-        occ = check_occlusion(depth, corners, intrinsics, plane, o.depth)
+        if lens is None:
+            occ = check_occlusion(depth, seen, intrinsics, plane, o.depth)
+        else:
+            occ = check_occlusion(depth, seen, intrinsics, plane, o.depth, lens)
         limit = o.depth.occluded_fraction
         bad |= occ.corner_occluded
         if bad.any():

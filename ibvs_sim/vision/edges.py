@@ -8,7 +8,9 @@ to vertical) or columns (edges closer to horizontal), so no interpolation is nee
 with a pixel value proportional to the white area it covers, the sum of the normalized
 values from the outer end of a profile is the distance from that end to the edge.
 Perspective maps straight edges to straight lines, so the intersection is exact for an
-undistorted pinhole image.
+undistorted pinhole image. Through a lens the edges curve: given the lens's ``undistort``
+map, the edge points found in the distorted image are mapped to ideal pinhole pixels first
+and the lines fitted and intersected there, so the corners come out as ideal pixels.
 
 Pixel coordinates follow OpenCV: the centre of the top-left pixel is (0, 0).
 """
@@ -16,6 +18,7 @@ Pixel coordinates follow OpenCV: the centre of the top-left pixel is (0, 0).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -213,6 +216,26 @@ def _intersect(
     return np.array(out, dtype=np.float64)
 
 
+def _undistorted(
+    s: NDArray,
+    pos: NDArray,
+    rows: NDArray[np.bool_],
+    corners: list[list[float]],
+    undistort: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], list[list[float]]]:
+    """Edge points ``(s, pos)`` (4, L) and ``corners`` mapped through ``undistort``, in
+    the same scan roles (``s`` = v and ``pos`` = u for a row-scanned side)."""
+    r = rows[:, None]
+    s = np.broadcast_to(s, pos.shape).astype(np.float64)
+    u = np.where(r, pos, s)
+    v = np.where(r, s, pos)
+    ideal = undistort(np.column_stack([u.ravel(), v.ravel()])).reshape(*pos.shape, 2)
+    s_new = np.where(r, ideal[..., 1], ideal[..., 0])
+    pos_new = np.where(r, ideal[..., 0], ideal[..., 1])
+    c_new = undistort(np.asarray(corners, dtype=np.float64)).tolist()
+    return s_new, pos_new, c_new
+
+
 def refine_corners_by_edges(
     gray: NDArray,
     corners: NDArray[np.float64],
@@ -222,6 +245,7 @@ def refine_corners_by_edges(
     min_points: int = 4,
     min_contrast: float = 20.0,
     iterations: int = 3,
+    undistort: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None,
 ) -> EdgeFit:
     """Refine the corners of a dark convex quadrilateral by intersecting fitted edge lines.
 
@@ -239,6 +263,9 @@ def refine_corners_by_edges(
         min_points: Fewest edge points a side needs to be fitted.
         min_contrast: Smallest white-minus-black level (gray levels) of a usable side.
         iterations: Robust line-fit iterations (refit after dropping outliers).
+        undistort: Maps pixels (N, 2) of ``gray`` to ideal pinhole pixels (a lens's
+            inverse): the edge points are mapped before the lines are fitted, and the
+            corners (and the RMS) are then in those ideal pixels. None: a pinhole image.
 
     Returns:
         The refined corners and per-side fit statistics.
@@ -279,6 +306,8 @@ def refine_corners_by_edges(
     c_safe = np.where(enough, contrast, 1.0)
     white_len = (prof.sum(axis=2) - offsets.size * black[:, None]) / c_safe[:, None]
     pos = np.where(clean, base - sd.step[:, None] * (half + 0.5 - white_len), 0.0)
+    if undistort is not None:
+        s, pos, c = _undistorted(s, pos, sd.rows, c, undistort)
     slope, icpt, keep, rms = _fit_lines(s, pos, clean, iterations)
     n_inliers = keep.sum(axis=1)
     side_ok = enough & (n_inliers >= min_points)

@@ -11,6 +11,8 @@ the full frame. After a lost tag (or before the first frame) the full frame is s
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -18,6 +20,9 @@ from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.vision.depth import DepthImage
 from ibvs_sim.vision.detector import DetectorOptions, TagDetector
 from ibvs_sim.vision.result import TagDetection
+
+if TYPE_CHECKING:
+    from ibvs_sim.sensor.camera.lens import Lens
 
 
 class TagTracker:
@@ -64,10 +69,18 @@ class TagTracker:
         return np.concatenate([self._last, ahead])
 
     def detect(
-        self, image: NDArray[np.uint8], depth: DepthImage | None, intrinsics: Intrinsics
+        self,
+        image: NDArray[np.uint8],
+        depth: DepthImage | None,
+        intrinsics: Intrinsics,
+        lens: Lens | None = None,
     ) -> TagDetection:
-        """Detect the tag near its predicted corners (full frame when needed)."""
-        det = self.detector.detect(image, depth, intrinsics, near=self.predict())
+        """Detect the tag near its predicted corners (full frame when needed); ``lens``
+        as :meth:`TagDetector.detect` takes it."""
+        if lens is None:
+            det = self.detector.detect(image, depth, intrinsics, near=self.predict())
+        else:
+            det = self.detector.detect(image, depth, intrinsics, near=self.predict(), lens=lens)
         if self.detector.last_windowed:
             self.windowed += 1
         else:

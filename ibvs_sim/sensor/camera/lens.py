@@ -93,23 +93,21 @@ class Lens:
 
 
 @functools.lru_cache(maxsize=16)
+def _ideal_grid(lens: Lens) -> NDArray[np.float64]:
+    """Ideal pixels (H, W, 2) of every pixel centre of the lens's image."""
+    K = lens.intrinsics
+    u, v = np.meshgrid(np.arange(K.width, dtype=np.float64), np.arange(K.height, dtype=np.float64))
+    ideal = lens.undistort(np.column_stack([u.ravel(), v.ravel()]))
+    out = ideal.reshape(K.height, K.width, 2)
+    out.setflags(write=False)
+    return out
+
+
+@functools.lru_cache(maxsize=16)
 def _render_intrinsics(lens: Lens, margin_px: int) -> Intrinsics:
     K = lens.intrinsics
     w, h = K.width, K.height
-    # The image's outline (pixel edges) and a coarse grid inside it: the rays' extent.
-    edge_u = np.arange(-0.5, w, 1.0)
-    edge_v = np.arange(-0.5, h, 1.0)
-    outline = np.concatenate(
-        [
-            np.column_stack([edge_u, np.full_like(edge_u, -0.5)]),
-            np.column_stack([edge_u, np.full_like(edge_u, h - 0.5)]),
-            np.column_stack([np.full_like(edge_v, -0.5), edge_v]),
-            np.column_stack([np.full_like(edge_v, w - 0.5), edge_v]),
-        ]
-    )
-    gu, gv = np.meshgrid(np.arange(0, w, 16.0), np.arange(0, h, 16.0))
-    pts = np.concatenate([outline, np.column_stack([gu.ravel(), gv.ravel()])])
-    ideal = lens.undistort(pts)
+    ideal = _ideal_grid(lens).reshape(-1, 2)
     lo = np.floor(ideal.min(axis=0)) - margin_px
     hi = np.ceil(ideal.max(axis=0)) + margin_px
     lo = np.minimum(lo, 0.0)  # never smaller than the pinhole image itself
@@ -123,16 +121,15 @@ def _render_intrinsics(lens: Lens, margin_px: int) -> Intrinsics:
 @functools.lru_cache(maxsize=16)
 def _remap_maps(lens: Lens, render: Intrinsics) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     K = lens.intrinsics
-    u, v = np.meshgrid(np.arange(K.width, dtype=np.float64), np.arange(K.height, dtype=np.float64))
-    ideal = lens.undistort(np.column_stack([u.ravel(), v.ravel()]), to=render)
-    map_x = ideal[:, 0].reshape(K.height, K.width).astype(np.float32)
-    map_y = ideal[:, 1].reshape(K.height, K.width).astype(np.float32)
+    xy = (_ideal_grid(lens) - (K.cx, K.cy)) / (K.fx, K.fy)  # normalized rays
+    map_x = (xy[..., 0] * render.fx + render.cx).astype(np.float32)
+    map_y = (xy[..., 1] * render.fy + render.cy).astype(np.float32)
     if not (
         map_x.min() >= 0
         and map_y.min() >= 0
         and map_x.max() <= render.width - 1
         and map_y.max() <= render.height - 1
-    ):  # pragma: no cover - render_intrinsics makes the render hold every ray
+    ):
         raise ValueError("the render does not hold every ray of the lens's image")
     map_x.setflags(write=False)
     map_y.setflags(write=False)
