@@ -68,6 +68,7 @@ from ibvs_sim.experiment.target_motion import motion_function
 from ibvs_sim.experiment.trajectory import Trajectory
 from ibvs_sim.plant.arm_plant import ArmPlant
 from ibvs_sim.plant.plant import Actuation
+from ibvs_sim.sensor.camera_source import CameraFeatureSource
 from ibvs_sim.sensor.feature_source import FeatureSource
 from ibvs_sim.sensor.oracle_source import OracleFeatureSource
 from ibvs_sim.sensor.pipeline import SensorPipeline
@@ -164,6 +165,16 @@ class ServoLoop(ClosesOnExit):
         source: FeatureSource
         if self.oracle:
             source = OracleFeatureSource(self.model, CAMERA, self.tag.side_m, scenario.intrinsics)
+        elif not scenario.camera.is_ideal:
+            camera_source = CameraFeatureSource(
+                self.model,
+                CAMERA,
+                scenario.camera,
+                scenario.calibration,
+                self.tag.side_m,
+                DetectorOptions(backend=s.detector),
+            )
+            self.renderer, source = camera_source.renderer, camera_source
         else:
             self.renderer = RgbdRenderer(self.model, CAMERA)
             source = RenderedFeatureSource(

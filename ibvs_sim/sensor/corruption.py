@@ -5,7 +5,8 @@ source's ideal measurement with the sensor model of :mod:`ibvs_sim.vision.noise`
 is dropped with probability ``drop_prob`` (decided before the source measures, so a
 dropped frame is not rendered), otherwise the source measures it and noise is added to its
 corners (px) and depths (m). The generator is drawn in that order (the drop decision, then
-the noise), the same for every source and whether the frame was rendered now or ahead.
+the noise), the same for every source and whether the frame was rendered now or ahead; a
+source that forms a noisy image (``takes_rng``) draws it between the two.
 """
 
 from __future__ import annotations
@@ -36,6 +37,8 @@ class SensorCorruption:
     def measure(self, data: mujoco.MjData, rng: np.random.Generator | None) -> TagDetection:
         """The measurement of the forwarded state ``data`` (``rng`` may be None only for
         an ideal noise config)."""
+        if getattr(self.source, "takes_rng", False):  # a camera with image or depth noise
+            return self._corrupt(lambda: self.source.measure(data, rng), rng)  # type: ignore[call-arg]
         return self._corrupt(lambda: self.source.measure(data), rng)
 
     def measure_rendered(

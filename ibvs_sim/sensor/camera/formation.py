@@ -92,12 +92,13 @@ class FrameFormer:
             wide = model_with_camera(model, camera_name, self.render_intrinsics)
             self.renderer = RgbdRenderer(wide, camera_name)
 
-    def times(self, t0: float) -> NDArray[np.float64]:
-        """The instants (s) a frame starting at ``t0`` renders."""
+    def times(self, t0: float, renders: int | None = None) -> NDArray[np.float64]:
+        """The instants (s) a frame starting at ``t0`` renders (``renders`` of them;
+        ``camera.subframes`` by default, one for a frame that spans no time)."""
         c = self.camera
-        n = c.subframes if c.integrates_time else 1
         if not c.integrates_time:
             return np.array([float(t0)])
+        n = c.subframes if renders is None else int(renders)
         return ex.subframe_times(t0, c.exposure_s, c.readout_s, n)
 
     def frame_time_s(self, t0: float) -> float:
@@ -105,7 +106,11 @@ class FrameFormer:
         return ex.frame_time_s(t0, self.camera.exposure_s, self.camera.readout_s)
 
     def form(
-        self, scene_at: SceneAt, t0: float, rng: np.random.Generator | None = None
+        self,
+        scene_at: SceneAt,
+        t0: float,
+        rng: np.random.Generator | None = None,
+        renders: int | None = None,
     ) -> FormedFrame:
         """The frame whose first row starts its exposure at ``t0`` (s).
 
@@ -113,12 +118,20 @@ class FrameFormer:
             scene_at: The scene at a time (s); called once per render, in time order.
             t0: Start of row 0's exposure (s).
             rng: The generator of the image and depth noise (needed only with noise).
+            renders: Renders over the frame (``camera.subframes`` by default; 1 for a
+                scene that stands still during the frame).
         """
-        return self.renderer.call(lambda: self._form(scene_at, float(t0), rng))
+        return self.renderer.call(lambda: self._form(scene_at, float(t0), rng, renders))
 
-    def _form(self, scene_at: SceneAt, t0: float, rng: np.random.Generator | None) -> FormedFrame:
+    def _form(
+        self,
+        scene_at: SceneAt,
+        t0: float,
+        rng: np.random.Generator | None,
+        renders: int | None,
+    ) -> FormedFrame:
         c = self.camera
-        times = self.times(t0)
+        times = self.times(t0, renders)
         rgbs: list[NDArray] = []
         depths: list[NDArray[np.float32]] = []
         blend = times.size > 1 or c.has_image_noise
