@@ -19,12 +19,17 @@ def _cmd_render(args: argparse.Namespace) -> int:
         from ibvs_sim.experiment.scenario import load_scenario
 
         scenario = load_scenario(args.scenario)
-    info = render_snapshot(Path(args.out), scenario=scenario, camera=args.camera)
+    twist = None if args.camera_twist is None else tuple(args.camera_twist)
+    info = render_snapshot(
+        Path(args.out), scenario=scenario, camera=args.camera, camera_twist=twist
+    )
     if args.json:
         print(json.dumps(info))
     else:
         k = info["intrinsics"]
         print(f"wrote {info['rgb_png']} and {info['depth_png']}")
+        if "depth_npy" in info:
+            print(f"depth (m, 0 = invalid): {info['depth_npy']}")
         lo, hi = info["depth_range_m"]
         print(f"depth colour bar: {lo:.3f} to {hi:.3f} m")
         print(
@@ -56,5 +61,19 @@ def register(sub: Any) -> None:
         default="wrist",
         help="view to render (default: wrist)",
     )
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument(
+        "--camera-twist",
+        type=float,
+        nargs=6,
+        metavar=("VX", "VY", "VZ", "WX", "WY", "WZ"),
+        default=None,
+        help="the wrist camera moves at this twist through the exposure and readout "
+        "(m/s, rad/s, OpenCV camera frame)",
+    )
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print one JSON object (with the scenario's camera or a twist also "
+        "tag_corners_distorted_px and depth_npy)",
+    )
     p.set_defaults(func=_cmd_render)

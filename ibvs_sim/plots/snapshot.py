@@ -4,6 +4,14 @@ The default scene (the default robot at its home joint angles, default tag), or 
 scenario's start (its tag, the arm at the joint angles that see ``initial_px``), from the
 wrist or the overview camera. Writes ``{view}_rgb.png`` and ``{view}_depth.png``, the
 metric depth with a colour bar in metres.
+
+The wrist view of a scenario whose ``[camera]`` is not ideal, or of a camera moving at a
+twist (``camera_twist``), is formed as that camera takes it (lens, exposure, rolling
+shutter, noise, stereo depth: :class:`~ibvs_sim.sensor.camera.formation.FrameFormer`),
+and its depth is also written as ``wrist_depth.npy`` (m, 0 or inf = invalid). The arm
+moves the camera at the twist with constant joint velocities ``qdot = J^+ xi`` (exact to
+first order over the frame's few milliseconds); the frame's middle row is exposed at the
+start pose.
 """
 
 from __future__ import annotations
@@ -18,7 +26,7 @@ import numpy as np
 
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.frames import inv_T, transform_points
-from ibvs_sim.sim.render import RgbdRenderer
+from ibvs_sim.sim.render import RgbdRenderer, intrinsics_from_model
 from ibvs_sim.sim.scene import (
     VIEW_CAMERAS,
     build_scene,
@@ -137,6 +145,7 @@ def render_snapshot(
     *,
     scenario: Scenario | None = None,
     camera: str = "wrist",
+    camera_twist: tuple[float, ...] | None = None,
 ) -> dict[str, Any]:
     """Render a view and write its RGB and depth PNGs into ``out_dir``.
 
@@ -145,6 +154,8 @@ def render_snapshot(
         tag: Tag of the default scene (ignored with a scenario, which has its own).
         scenario: Render this scenario's start instead of the default scene.
         camera: "wrist" or "overview".
+        camera_twist: ``(vx, vy, vz, wx, wy, wz)`` of the wrist camera during the frame
+            (m/s, rad/s, OpenCV camera frame); None: still.
 
     Returns:
         A JSON-ready summary: file paths, the view and MuJoCo camera name, its intrinsics
@@ -161,6 +172,12 @@ def render_snapshot(
     else:
         model, data, tag = _scenario_scene(scenario)
     cam = VIEW_CAMERAS[camera]
+    camera_cfg = scenario.camera if scenario is not None else None
+    formed = camera_twist is not None or (camera_cfg is not None and not camera_cfg.is_ideal)
+    if formed and camera != "wrist":
+        raise ConfigError("--camera-twist and a scenario's [camera] apply to the wrist view only")
+    if formed:
+        return _formed_snapshot(out_dir, model, data, tag, scenario, camera_twist)
     with RgbdRenderer(model, cam) as renderer:
         rgb, depth = renderer.render(data)
         T_world_cam = renderer.T_world_cam(data)
@@ -185,4 +202,94 @@ def render_snapshot(
         "tag_corners_px": np.round(K.project(corners_cam), 2).tolist(),
         "center_depth_m": float(depth[K.height // 2, K.width // 2]),
         "depth_range_m": list(depth_range_m(depth)),
+    }
+
+
+def _arm_qdot(
+    model: mujoco.MjModel, data: mujoco.MjData, cam: str, twist: np.ndarray
+) -> np.ndarray:
+    """Joint velocities (nv,) that move camera ``cam`` at the body ``twist`` (OpenCV frame):
+    the least-squares solution through the camera's Jacobian."""
+    from ibvs_sim.core.frames import T_world_cv_from_mjcam
+
+    mujoco.mj_forward(model, data)
+    cid = model.camera(cam).id
+    T = T_world_cv_from_mjcam(data.cam_xpos[cid], data.cam_xmat[cid])
+    jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    mujoco.mj_jac(model, data, jacp, jacr, data.cam_xpos[cid], model.cam_bodyid[cid])
+    R = T[:3, :3]
+    xi_world = np.concatenate([R @ twist[:3], R @ twist[3:]])
+    return np.linalg.pinv(np.vstack([jacp, jacr])) @ xi_world
+
+
+def _formed_snapshot(
+    out_dir: Path,
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    tag: TagSpec,
+    scenario: Scenario | None,
+    camera_twist: tuple[float, ...] | None,
+) -> dict[str, Any]:
+    """The wrist view formed by the scenario's camera while it moves at ``camera_twist``."""
+    from ibvs_sim.core.frames import T_world_cv_from_mjcam
+    from ibvs_sim.sensor.camera.formation import FrameFormer
+    from ibvs_sim.sensor.camera.lens import Lens
+    from ibvs_sim.sensor.camera_config import CameraConfig
+
+    cam = VIEW_CAMERAS["wrist"]
+    camera_cfg = scenario.camera if scenario is not None else CameraConfig()
+    twist = np.zeros(6) if camera_twist is None else np.asarray(camera_twist, dtype=float)
+    if twist.shape != (6,) or not np.isfinite(twist).all():
+        raise ConfigError(f"--camera-twist {list(twist)!r} must be 6 finite numbers")
+    mujoco.mj_forward(model, data)
+    qdot = _arm_qdot(model, data, cam, twist)
+    q_start = data.qpos.copy()
+    t_mid = 0.5 * (camera_cfg.exposure_s + camera_cfg.readout_s)
+
+    def scene_at(t: float) -> mujoco.MjData:
+        data.qpos[:] = q_start
+        mujoco.mj_integratePos(model, data.qpos, qdot, t - t_mid)  # keeps quaternions valid
+        mujoco.mj_forward(model, data)
+        return data
+
+    former = FrameFormer(model, cam, camera_cfg)
+    try:
+        seed = scenario.seed if scenario is not None else 0
+        frame = former.form(scene_at, 0.0, np.random.default_rng(seed))
+    finally:
+        former.close()
+    scene_at(t_mid)  # the pose at the frame's time
+    cid = model.camera(cam).id
+    T_world_cam = T_world_cv_from_mjcam(data.cam_xpos[cid], data.cam_xmat[cid])
+    K = intrinsics_from_model(model, cam)
+    lens = Lens(K, tuple(float(c) for c in camera_cfg.distortion))  # type: ignore[arg-type]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rgb_path, depth_path = out_dir / "wrist_rgb.png", out_dir / "wrist_depth.png"
+    npy_path = out_dir / "wrist_depth.npy"
+    cv2.imwrite(str(rgb_path), cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
+    np.save(npy_path, frame.depth)
+    import matplotlib.pyplot as plt
+
+    name = scenario.name if scenario is not None else "default scene"
+    fig = depth_figure(frame.depth, f"{name}: wrist camera depth ({camera_cfg.profile})")
+    fig.savefig(depth_path)
+    plt.close(fig)
+    corners_cam = transform_points(inv_T(T_world_cam), corners_world(model, data, tag.side_m))
+    px = K.project(corners_cam)
+    centre = float(frame.depth[K.height // 2, K.width // 2])
+    return {
+        "rgb_png": str(rgb_path),
+        "depth_png": str(depth_path),
+        "depth_npy": str(npy_path),
+        "scenario": None if scenario is None else scenario.name,
+        "view": "wrist",
+        "camera": cam,
+        "camera_profile": camera_cfg.profile,
+        "camera_twist": twist.tolist(),
+        "frame_time_s": frame.frame_time_s,
+        "intrinsics": asdict(K),
+        "tag_corners_px": np.round(px, 2).tolist(),
+        "tag_corners_distorted_px": np.round(lens.distort(px), 2).tolist(),
+        "center_depth_m": centre,
+        "depth_range_m": list(depth_range_m(frame.depth)),
     }
