@@ -88,6 +88,7 @@ nav:
   - Internals:
       - Architecture: architecture.md
       - Vision: vision.md
+      - A camera that is not ideal: camera.md
       - Faults, robustness and limits: robustness.md
       - Performance: performance.md
   - API reference:
