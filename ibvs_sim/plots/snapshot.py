@@ -232,8 +232,8 @@ def _formed_snapshot(
 ) -> dict[str, Any]:
     """The wrist view formed by the scenario's camera while it moves at ``camera_twist``."""
     from ibvs_sim.core.frames import T_world_cv_from_mjcam
+    from ibvs_sim.core.lens import Lens
     from ibvs_sim.sensor.camera.formation import FrameFormer
-    from ibvs_sim.sensor.camera.lens import Lens
     from ibvs_sim.sensor.camera_config import CameraConfig
 
     cam = VIEW_CAMERAS["wrist"]

@@ -20,8 +20,8 @@ import mujoco
 import numpy as np
 
 from ibvs_sim.core.camera import Intrinsics
+from ibvs_sim.core.lens import Lens
 from ibvs_sim.sensor.camera.formation import FormedFrame, FrameFormer, SceneAt
-from ibvs_sim.sensor.camera.lens import Lens
 from ibvs_sim.sensor.camera_config import CalibrationConfig, CameraConfig
 from ibvs_sim.vision.detector import DetectorOptions, TagDetector
 from ibvs_sim.vision.result import TagDetection

@@ -9,7 +9,7 @@ the least-squares plane of all the pixels already explains each within the trimm
 (a clean view), that plane is the result and the robust rounds are skipped. Each
 corner's depth is the planar Z where the ray through the corner pixel meets the plane.
 Depth pixels that are NaN, inf, zero or negative are invalid. Through a lens (a
-:class:`~ibvs_sim.sensor.camera.lens.Lens`, the believed one), the quad is the tag's
+:class:`~ibvs_sim.core.lens.Lens`, the believed one), the quad is the tag's
 outline in the distorted image and each depth pixel's ray comes from the lens's inverse.
 The same plane tells whether something in front of the tag covers a corner or an edge:
 there the depth pixels lie on the tag plane (the printed face has a white margin beyond

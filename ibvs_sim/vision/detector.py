@@ -69,7 +69,7 @@ from ibvs_sim.vision.result import APRILTAG_TO_FEATURE, TagDetection
 from ibvs_sim.vision.robust import NEXT, PREV
 
 if TYPE_CHECKING:
-    from ibvs_sim.sensor.camera.lens import Lens
+    from ibvs_sim.core.lens import Lens
 
 #: ``DetectorOptions.refinement`` choices (OpenCV's method behind each for "opencv").
 REFINEMENTS = OPENCV_REFINEMENTS

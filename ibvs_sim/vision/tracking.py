@@ -22,7 +22,7 @@ from ibvs_sim.vision.detector import DetectorOptions, TagDetector
 from ibvs_sim.vision.result import TagDetection
 
 if TYPE_CHECKING:
-    from ibvs_sim.sensor.camera.lens import Lens
+    from ibvs_sim.core.lens import Lens
 
 
 class TagTracker:

@@ -6,7 +6,7 @@
    (:func:`~ibvs_sim.sensor.camera.exposure.subframe_times`, one render when the frame spans
    no time), each through a pinhole camera wide enough to hold the lens's rays;
 2. **Lens**: each render remapped to the distorted image (RGB bilinear, in linear floats;
-   depth nearest, so no depth is mixed across an edge), :mod:`~ibvs_sim.sensor.camera.lens`;
+   depth nearest, so no depth is mixed across an edge), :mod:`~ibvs_sim.core.lens`;
 3. **Exposure and rolling shutter**: each image row the average of the renders over its
    exposure window; each depth row from the render nearest its exposure middle
    (:mod:`~ibvs_sim.sensor.camera.exposure`);
@@ -29,10 +29,10 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+import ibvs_sim.sensor.camera.exposure as ex
 from ibvs_sim.core.camera import Intrinsics
-from ibvs_sim.sensor.camera import exposure as ex
+from ibvs_sim.core.lens import Lens, remap_depth, remap_rgb
 from ibvs_sim.sensor.camera.image_noise import add_image_noise, quantize
-from ibvs_sim.sensor.camera.lens import Lens, remap_depth, remap_rgb
 from ibvs_sim.sensor.camera.stereo import stereo_depth
 from ibvs_sim.sensor.camera_config import CameraConfig
 from ibvs_sim.sim.render import RgbdRenderer, intrinsics_from_model, model_with_camera
