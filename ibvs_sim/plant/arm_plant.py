@@ -22,7 +22,7 @@ from ibvs_sim.control.arm import ArmState
 from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.core.frames import T_world_cv_from_mjcam, body_twist_between, inv_T, transform_points
 from ibvs_sim.plant.plant import Actuation
-from ibvs_sim.sim.ik import CameraTwistIK, IkConfig, site_body_jacobian
+from ibvs_sim.sim.ik import CameraTwistIK, IkConfig
 from ibvs_sim.sim.robots import RobotSpec
 from ibvs_sim.sim.scene import CAMERA, build_scene, set_joint_positions, set_tag_pose, tag_pose
 from ibvs_sim.sim.servo import VelocityServo
@@ -119,9 +119,11 @@ class ArmPlant:
     def arm_state(self) -> ArmState:
         """The arm now: camera Jacobian (OpenCV frame) here and one look-ahead time on
         at the last joint velocities, those velocities, limits, manipulability."""
-        J = site_body_jacobian(self.model, self.data, self._site_id)[:, self._dof]
         q = self.servo.q
         ik = self.ik.config
+        # the IK's kinematics at q (the same numbers as the simulation's state at q), which
+        # its solve at this q reuses
+        J = self.ik.kinematics(q).jacobian[:, self._dof]
         m, grad = self.ik.manipulability_and_gradient(q)
         q_ahead = q + self.ik.last_joint_velocity * self.lookahead_s
         return ArmState(

@@ -173,6 +173,15 @@ class CameraTwistIK:
         for name, amax in (accel_limits or {}).items():
             self._amax[model.joint(name).dofadr[0]] = amax
         self._accel = _AccelerationLimit(self._amax)
+        self._direct = _DirectQP.for_model(model, self.limits[0], self.config)
+        # the camera site's kinematics on the finite-difference data, and its last point
+        d = self._fd_data
+        self._fd_qpos = d.qpos
+        self._fd_R = d.site_xmat[self.site_id].reshape(3, 3)
+        self._fd_p = d.site_xpos[self.site_id]
+        self._jp = np.empty((3, model.nv))
+        self._jr = np.empty((3, model.nv))
+        self._at: _Kinematics | None = None
         self.last_manipulability = float("nan")
         self.last_term_weight = 0.0
         self.reset()
@@ -194,30 +203,56 @@ class CameraTwistIK:
     def _manipulability_at(self, q: NDArray[np.float64]) -> float:
         return manipulability(self.jacobian_at(q))
 
-    def jacobian_at(self, q: ArrayLike) -> NDArray[np.float64]:
-        """Camera body Jacobian (6, nv) at joint angles ``q`` (nq,) rad, OpenCV frame."""
+    def _jacobian_into(self, q: NDArray[np.float64], out: NDArray[np.float64]) -> None:
+        """:meth:`jacobian_at` written into ``out`` (6, nv); the site's pose is left in the
+        finite-difference data."""
         d = self._fd_data
-        d.qpos[:] = q
+        self._fd_qpos[:] = q
         mujoco.mj_kinematics(self.model, d)
         mujoco.mj_comPos(self.model, d)
-        return site_body_jacobian(self.model, d, self.site_id)
+        mujoco.mj_jacSite(self.model, d, self._jp, self._jr, self.site_id)
+        Rt = self._fd_R.T
+        np.matmul(Rt, self._jp, out=out[:3])
+        np.matmul(Rt, self._jr, out=out[3:])
+
+    def jacobian_at(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Camera body Jacobian (6, nv) at joint angles ``q`` (nq,) rad, OpenCV frame."""
+        J = np.empty((6, self.model.nv))
+        self._jacobian_into(np.asarray(q, dtype=float), J)
+        return J
+
+    def kinematics(self, q: ArrayLike) -> _Kinematics:
+        """The camera's Jacobian, pose and manipulability at ``q`` (nq,) rad, computed once
+        per ``q`` (the arm's state and the IK's solve at the same angles share them)."""
+        q = np.asarray(q, dtype=float)
+        at = self._at
+        if at is not None and np.array_equal(at.q, q):
+            return at
+        J = np.empty((6, self.model.nv))
+        self._jacobian_into(q, J)
+        at = self._at = _Kinematics(self, q.copy(), J, make_T(self._fd_R, self._fd_p))
+        return at
+
+    def _perturbed_manipulabilities(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``M(q + h e_i)`` (nv,) for the forward differences of the gradient."""
+        nv = self.model.nv
+        Js = np.empty((nv, 6, nv))
+        for i in range(nv):
+            qq = q.copy()
+            qq[i] += self.config.fd_step
+            self._jacobian_into(qq, Js[i])
+        return np.sqrt(np.maximum(np.linalg.det(Js @ Js.transpose(0, 2, 1)), 0.0))
 
     def manipulability_gradient(self, q: ArrayLike, m0: float | None = None) -> NDArray[np.float64]:
         """Gradient (nv,) of ``M`` at ``q`` by forward finite differences (``m0 = M(q)``)."""
-        q = np.asarray(q, dtype=float)
-        m0 = self._manipulability_at(q) if m0 is None else m0
-        h = self.config.fd_step
-        grad = np.empty(self.model.nv)
-        for i in range(self.model.nv):
-            qq = q.copy()
-            qq[i] += h
-            grad[i] = (self._manipulability_at(qq) - m0) / h
-        return grad
+        at = self.kinematics(q)
+        m0 = at.manipulability if m0 is None else m0
+        return (at.perturbed_manipulabilities() - m0) / self.config.fd_step
 
     def manipulability_and_gradient(self, q: ArrayLike) -> tuple[float, NDArray[np.float64]]:
         """``M(q)`` and its gradient (nv,) by forward finite differences."""
-        q = np.asarray(q, dtype=float)
-        m0 = self._manipulability_at(q)
+        at = self.kinematics(q)
+        m0 = at.manipulability
         return m0, self.manipulability_gradient(q, m0)
 
     def reset(self, joint_velocity: ArrayLike | None = None) -> None:
@@ -260,11 +295,12 @@ class CameraTwistIK:
         """
         q = np.asarray(q, dtype=float)
         xi = np.asarray(xi_cv, dtype=float)
-        self.configuration.update(q)
         self._twist.displacement = xi * dt
-        # M from the Jacobian mink already has at q; its gradient only where the term acts
-        J = self.configuration.get_frame_jacobian(self.site, "site")
-        m = manipulability(J)
+        # J and M at q, shared with the arm's state at the same q; the gradient only where
+        # the term acts
+        at = self.kinematics(q)
+        J = at.jacobian
+        m = at.manipulability
         act = max(0.0, 1.0 - m / self.config.manipulability_threshold)
         w = self.config.manipulability_weight * act**2
         self.last_manipulability = m
@@ -275,7 +311,11 @@ class CameraTwistIK:
         tasks: list[BaseTask] = [self._twist]
         if w > 0:
             tasks.append(self._manip)
-        qd_free = self._solve_qp(tasks, dt, mu, self.limits[:1])
+        if self._direct is not None:
+            qd_free = self._direct.solve(q, J, self._twist.displacement, self._manip.c, w > 0, dt, mu)
+        else:
+            self.configuration.update(q)
+            qd_free = self._solve_qp(tasks, dt, mu, self.limits[:1])
         s, joint = uniform_scale(qd_free, self._qd_prev, self._vmax, self._amax * dt)
         if s is not None:
             qd = s * qd_free
@@ -286,6 +326,7 @@ class CameraTwistIK:
                 qd, s, joint = qd * s2, s * s2, j2
         else:
             self._accel.qd_prev = self._qd_prev
+            self.configuration.update(q)
             try:
                 qd = self._solve_qp(tasks, dt, mu, [*self.limits, self._accel])
             except mink.NoSolutionFound:  # the position limits leave nothing: slow down
@@ -326,7 +367,8 @@ class CameraTwistIK:
         like the QP, so it stays continuous where the singularity terms switch on.
         """
         target = J @ qd
-        realized = body_twist_between(self._site_pose(q), self._site_pose(q + qd * dt), dt)
+        T0 = self.kinematics(q).site_pose
+        realized = body_twist_between(T0, self._site_pose(q + qd * dt), dt)
         H = J.T @ J + damping * np.eye(J.shape[1])
         return qd + np.linalg.solve(H, J.T @ (target - realized))
 
@@ -342,6 +384,114 @@ class CameraTwistIK:
             limits=limits,
             safety_break=False,
         )
+
+
+class _Kinematics:
+    """The camera site at one ``q``: its body Jacobian (6, nv), pose ``T_world_site`` (4, 4)
+    and manipulability, with the perturbed manipulabilities of the gradient made on first
+    use."""
+
+    __slots__ = ("_ik", "_perturbed", "jacobian", "manipulability", "q", "site_pose")
+
+    def __init__(
+        self,
+        ik: CameraTwistIK,
+        q: NDArray[np.float64],
+        jacobian: NDArray[np.float64],
+        site_pose: NDArray[np.float64],
+    ) -> None:
+        self._ik = ik
+        self.q = q
+        self.jacobian = jacobian
+        self.site_pose = site_pose
+        self.manipulability = manipulability(jacobian)
+        self._perturbed: NDArray[np.float64] | None = None
+
+    def perturbed_manipulabilities(self) -> NDArray[np.float64]:
+        """``M(q + h e_i)`` (nv,), ``h`` the IK's ``fd_step``."""
+        if self._perturbed is None:
+            self._perturbed = self._ik._perturbed_manipulabilities(self.q)
+        return self._perturbed
+
+
+class _DirectQP:
+    """The IK's first QP (the twist task, the linear term, the position limits) as mink
+    builds it, solved by DAQP called directly: the same arithmetic as ``mink.solve_ik``
+    with the ``daqp`` backend of qpsolvers, without rebuilding the constraint matrix and
+    the task objects every step. Only for arms of hinge and slide joints.
+    """
+
+    def __init__(self, limit: mink.ConfigurationLimit, tracking_gain: float, nv: int) -> None:
+        import daqp
+
+        self._daqp = daqp.solve
+        idx = limit.indices
+        P = limit.projection_matrix
+        self._idx = idx
+        self._gain = limit.gain
+        self._upper = limit.upper[idx]
+        self._lower = limit.lower[idx]
+        self._G = np.vstack([P, -P])
+        self._h = np.empty(2 * idx.size)
+        self._blower = np.full(2 * idx.size, -1e30)
+        self._sense = np.zeros(2 * idx.size, dtype=np.intc)
+        self._cost = np.full(6, np.sqrt(tracking_gain))  # as _TwistTask's
+        self._zeros = np.zeros((nv, nv))
+        self._diag = slice(None, None, nv + 1)
+
+    @classmethod
+    def for_model(
+        cls, model: mujoco.MjModel, limit: mink.ConfigurationLimit, config: IkConfig
+    ) -> _DirectQP | None:
+        """The direct QP of ``model``, or None where mink's own path must run (another
+        solver, joints other than hinges and slides, no position limits)."""
+        simple = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+        if (
+            config.solver != "daqp"
+            or model.nq != model.nv
+            or any(int(t) not in simple for t in model.jnt_type)
+            or limit.projection_matrix is None
+        ):
+            return None
+        return cls(limit, config.tracking_gain, model.nv)
+
+    def solve(
+        self,
+        q: NDArray[np.float64],
+        J: NDArray[np.float64],
+        displacement: NDArray[np.float64],
+        linear: NDArray[np.float64],
+        with_linear: bool,
+        dt: float,
+        damping: float,
+    ) -> NDArray[np.float64]:
+        """Joint velocities (nv,) rad/s: the QP in the step ``dq`` of the module docstring
+        at ``q``, ``J`` the Jacobian, the twist task's ``displacement`` (6,), the linear
+        term's ``linear`` (nv,) when ``with_linear``.
+
+        Raises:
+            mink.NoSolutionFound: DAQP found no solution.
+        """
+        cost = self._cost
+        # the twist task's weighted residual: error -displacement, gain 1, no LM term
+        weighted_error = cost * (-1.0 * -displacement)
+        W = cost[:, None] * J
+        H = W.T @ W
+        c = -(weighted_error @ W)
+        H.flat[self._diag] += damping + 0.0
+        if with_linear:
+            H += self._zeros
+            c += linear
+        # position limits: -gain (q - lower) <= dq <= gain (upper - q), rows +I and -I
+        qi = q[self._idx]
+        h = self._h
+        n = qi.size
+        h[:n] = self._gain * (self._upper - qi)
+        h[n:] = self._gain * (qi - self._lower)
+        x, _, exitflag, _ = self._daqp(H, c, self._G, h, self._blower, self._sense)
+        if exitflag <= 0:
+            raise mink.NoSolutionFound("daqp")
+        return x / dt
 
 
 class _AccelerationLimit(mink.Limit):

@@ -58,6 +58,11 @@ class VelocityServo:
         self._dof = arm.dof_indices(model)
         self._qpos = arm.qpos_indices(model)
         self._damping = model.dof_damping[self._dof].copy()
+        self._dof_is_all = bool(np.array_equal(self._dof, np.arange(model.nv)))
+        # views of the state's arrays (valid as long as ``data``), taken once
+        self._ctrl = data.ctrl
+        self._bias = data.qfrc_bias
+        self._applied = data.qfrc_applied
 
     def command(self, qdot_cmd: ArrayLike) -> NDArray[np.float64]:
         """Set the velocity set-point (n,) rad/s without stepping; returns the clipped command."""
@@ -89,7 +94,8 @@ class VelocityServo:
             The command actually applied (clipped to the speed limits), rad/s.
         """
         n = self.n_steps(duration)
-        start = self.data.ctrl[self._act].copy()
+        act = self._act
+        start = self.data.ctrl[act].copy()
         applied = self.command(qdot_cmd)
         # Move the set-point to the new command over ramp_s (as a robot's speed command
         # interpolates): a step would excite the coupled links at every period boundary.
@@ -99,23 +105,33 @@ class VelocityServo:
         qdd = np.zeros(self.model.nv)
         qdd[self._dof] = (applied - start) / (n_ramp * self.dt)
         ff = np.zeros(self.model.nv)
-        d = self.data
+        model, d = self.model, self.data
+        ctrl, bias, qfrc = self._ctrl, self._bias, self._applied
         gravity = self._gravity() if self.feedforward else None
+        held: NDArray[np.float64] | None = None  # the damping torque once the ramp is over
+        step = mujoco.mj_step
         for i in range(n):
             if i < n_ramp:
-                d.ctrl[self._act] = start + (i + 1) / n_ramp * (applied - start)
+                ctrl[act] = start + (i + 1) / n_ramp * (applied - start)
             if gravity is not None:
                 # Coriolis and centrifugal torques: the bias (of the last step) less gravity
-                np.subtract(d.qfrc_bias, gravity, out=d.qfrc_applied)
+                np.subtract(bias, gravity, out=qfrc)
                 # and the joints' viscous damping at the set-point, which the servo would
                 # otherwise hold against with a steady velocity error (d qd / kv)
-                d.qfrc_applied[self._dof] += self._damping * d.ctrl[self._act]
                 if i < n_ramp:
-                    mujoco.mj_mulM(self.model, d, ff, qdd)
-                    d.qfrc_applied[:] += ff
-            mujoco.mj_step(self.model, d)
-        self.data.qfrc_applied[:] = 0.0
-        mujoco.mj_forward(self.model, self.data)
+                    qfrc[self._dof] += self._damping * ctrl[act]
+                    mujoco.mj_mulM(model, d, ff, qdd)
+                    qfrc[:] += ff
+                else:
+                    if held is None:
+                        held = self._damping * ctrl[act]  # the set-point holds from here on
+                    if self._dof_is_all:
+                        np.add(qfrc, held, out=qfrc)
+                    else:
+                        qfrc[self._dof] += held
+            step(model, d)
+        qfrc[:] = 0.0
+        mujoco.mj_forward(model, d)
         return applied
 
     def _gravity(self) -> NDArray[np.float64]:
