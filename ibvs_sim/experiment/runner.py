@@ -78,6 +78,7 @@ from ibvs_sim.sim.robots import robot_spec
 from ibvs_sim.sim.scene import CAMERA
 from ibvs_sim.sim.target import TagSpec
 from ibvs_sim.utils.closing import ClosesOnExit
+from ibvs_sim.utils.loop_timer import ARM, CONTROLLER, FEATURES, LoopTimer
 from ibvs_sim.vision import DetectorOptions, NoiseConfig, TagDetection
 
 #: Called after every step with (step index, number of steps).
@@ -186,6 +187,7 @@ class ServoLoop(ClosesOnExit):
         self.render_ahead = True
         self._hooks: list[LoopHook] = []
         self._ahead: RenderAhead | None = None
+        self._timer: LoopTimer | None = None
         self.k = 0
         self.reset()
 
@@ -210,6 +212,17 @@ class ServoLoop(ClosesOnExit):
     def hooks(self) -> tuple[LoopHook, ...]:
         """The hooks attached, in the order they are called."""
         return tuple(self._hooks)
+
+    @property
+    def timer(self) -> LoopTimer | None:
+        """The per-stage timer of :meth:`run`'s periods (None: not timed); the plant's
+        IK and physics report to it too."""
+        return self._timer
+
+    @timer.setter
+    def timer(self, timer: LoopTimer | None) -> None:
+        self._timer = timer
+        self.plant.timer = timer
 
     def add_hook(self, hook: LoopHook) -> None:
         """Attach an observer (see :mod:`ibvs_sim.experiment.loop_hooks`)."""
@@ -386,14 +399,21 @@ class ServoLoop(ClosesOnExit):
         K = sc.intrinsics
         plant = self.plant
         no_prediction = np.full((cfg.Np, 8), np.nan)
+        timer = self._timer
         for k in range(n):
+            if timer is not None:
+                timer.start_period()
             t = self.t
             meas = observe()
             if meas.status == "ok":
                 feats, deps = meas.corners_px, meas.depths
             else:
                 feats, deps = np.full((4, 2), np.nan), np.full(4, np.nan)
+            if timer is not None:
+                timer.mark(FEATURES)
             arm = self.last_arm = self.arm_state()
+            if timer is not None:
+                timer.mark(ARM)
             out = checked_step(
                 self.controller,
                 self.controller_name,
@@ -403,6 +423,8 @@ class ServoLoop(ClosesOnExit):
                 arm if self._takes_arm else None,
             )
             self.last_output = out
+            if timer is not None:
+                timer.mark(CONTROLLER)
             q = plant.q
             T0 = plant.camera_pose()
             exact = plant.exact_corners()
@@ -458,6 +480,8 @@ class ServoLoop(ClosesOnExit):
                 on_step(self, k)
             if progress is not None:
                 progress(k + 1, n)
+            if timer is not None:
+                timer.end_period()
 
     def static_meta(self) -> dict[str, object]:
         """The trajectory meta entries known before the run (scenario, bounds, sensor)."""

@@ -27,6 +27,7 @@ from ibvs_sim.sim.robots import RobotSpec
 from ibvs_sim.sim.scene import CAMERA, build_scene, set_joint_positions, set_tag_pose, tag_pose
 from ibvs_sim.sim.servo import VelocityServo
 from ibvs_sim.sim.target import TagSpec, corners_world
+from ibvs_sim.utils.loop_timer import IK, PHYSICS, LoopTimer
 
 
 class ArmPlant:
@@ -65,6 +66,8 @@ class ArmPlant:
         self._site_id = model.site(robot.camera_site).id
         self._dof = robot.dof_indices(model)
         self._cam_id = model.camera(CAMERA).id
+        #: Told when the IK and the physics of each period end (None: not timed).
+        self.timer: LoopTimer | None = None
 
     @classmethod
     def build(
@@ -149,7 +152,12 @@ class ArmPlant:
         T0 = self.camera_pose()
         ik = self.ik
         qdot = ik.solve(self.servo.q, twist_cv, dt)
+        timer = self.timer
+        if timer is not None:
+            timer.mark(IK)
         applied = self.servo.step(qdot, dt)
+        if timer is not None:
+            timer.mark(PHYSICS)
         return Actuation(
             qdot=applied,
             twist_measured=body_twist_between(T0, self.camera_pose(), dt),

@@ -312,7 +312,9 @@ class CameraTwistIK:
         if w > 0:
             tasks.append(self._manip)
         if self._direct is not None:
-            qd_free = self._direct.solve(q, J, self._twist.displacement, self._manip.c, w > 0, dt, mu)
+            qd_free = self._direct.solve(
+                q, J, self._twist.displacement, self._manip.c, w > 0, dt, mu
+            )
         else:
             self.configuration.update(q)
             qd_free = self._solve_qp(tasks, dt, mu, self.limits[:1])
