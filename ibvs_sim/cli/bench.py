@@ -1,5 +1,6 @@
 """``ibvs-sim bench``: FAMPC against NMPC on the same recorded problems (see
-:mod:`ibvs_sim.bench.controllers`)."""
+:mod:`ibvs_sim.bench.controllers`); ``ibvs-sim bench loop``: where a control period's
+time goes (see :mod:`ibvs_sim.bench.loop`)."""
 
 from __future__ import annotations
 
@@ -13,18 +14,31 @@ from ibvs_sim.cli import args as cli_args
 # command line ------------------------------------------------------------------------
 
 
+#: The first positional argument that picks the loop's per-stage timing.
+LOOP = "loop"
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
+    from ibvs_sim.core.errors import ConfigError
+
+    if args.target == LOOP:
+        return _cmd_bench_loop(args)
+    if args.scenario is not None:
+        raise ConfigError(
+            f"bench takes one scenario, got {args.target!r} and {args.scenario!r} "
+            f"(the per-stage timing of the loop is 'bench {LOOP} SCENARIO')"
+        )
     from ibvs_sim.bench.controllers import format_summary, run_bench
     from ibvs_sim.experiment.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.target or "test1")
     res = run_bench(
         scenario,
         args.n,
         oracle=not args.rendered,
         duration_s=args.duration,
         seed=args.seed,
-        controller=args.controller,
+        controller=args.controller or "nmpc",
     )
     summary = res.summary()
     if args.save:
@@ -42,18 +56,55 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench_loop(args: argparse.Namespace) -> int:
+    from ibvs_sim.bench.loop import format_loop_summary, run_loop_bench
+    from ibvs_sim.control.resolve import check_controllers
+    from ibvs_sim.experiment.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario or "test1")
+    if args.seed is not None:
+        scenario = scenario.replace(seed=args.seed)
+    (ctrl,) = check_controllers(
+        [args.controller or "fampc"], [(scenario.controller, scenario.intrinsics)]
+    )
+    res = run_loop_bench(
+        scenario,
+        ctrl.spec,
+        oracle=not args.rendered,
+        duration_s=args.duration,
+        repeat=args.repeat,
+    )
+    summary = res.summary()
+    print(json.dumps(summary) if args.json else format_loop_summary(summary))
+    return 0
+
+
 def register(subparsers: Any) -> None:
     """Add ``bench`` to the ``ibvs-sim`` command line."""
     p = subparsers.add_parser(
         "bench", help="time FAMPC and NMPC on the same recorded problems (Sec. 4.4)"
     )
-    p.add_argument("scenario", nargs="?", default="test1", help="run to record (default: test1)")
+    p.add_argument(
+        "target",
+        nargs="?",
+        default=None,
+        metavar="SCENARIO | loop",
+        help=f"run to record (default: test1); '{LOOP} [SCENARIO]': time the loop's stages",
+    )
+    p.add_argument("scenario", nargs="?", default=None, help=argparse.SUPPRESS)
     p.add_argument(
         "--controller",
         type=cli_args.controller_spec,
-        default="nmpc",
+        default=None,
         metavar="SPEC",
-        help="the controller timed against FAMPC (default: nmpc): " + cli_args.CONTROLLER_SPEC_HELP,
+        help="the controller timed against FAMPC (default: nmpc; with loop: the loop's "
+        "controller, default fampc): " + cli_args.CONTROLLER_SPEC_HELP,
+    )
+    p.add_argument(
+        "--repeat",
+        type=cli_args.positive_int,
+        default=3,
+        help="with loop: runs, the first a warm-up when more than one (default 3)",
     )
     p.add_argument(
         "--n", type=cli_args.positive_int, default=5000, help="solves per controller (default 5000)"
