@@ -196,7 +196,8 @@ def test_control_and_vision_run_without_the_simulator_or_gymnasium():
     and the layers above it, nor gymnasium (the environment registers through its entry
     point, not at import)."""
     code = (
-        "import sys; import ibvs_sim.control, ibvs_sim.vision, ibvs_sim.core.pose; "
+        "import sys; import ibvs_sim.control as c, ibvs_sim.vision, ibvs_sim.core.pose; "
+        "c.FuzzyAdaptiveMPC, c.LinearMPC, c.NonlinearMPC, c.ClassicIBVS, c.make_controller; "
         "bad = [m for m in sys.modules if m.split('.')[0] in ('mujoco', 'mink', 'gymnasium') "
         "or m.startswith(('ibvs_sim.sim', 'ibvs_sim.experiment', 'ibvs_sim.gym', "
         "'ibvs_sim.plant', 'ibvs_sim.sensor'))]; print(bad)"

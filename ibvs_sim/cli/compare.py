@@ -140,7 +140,7 @@ def register(sub: Any) -> None:
     """Add ``compare`` to the ``ibvs-sim`` subcommands."""
     p = sub.add_parser("compare", help="run MPC-L, MPC-H, FAMPC and the classic law; Table 5")
     add_episode_args(p)
-    from ibvs_sim.studies.episode import COMPARE_CONTROLLERS
+    from ibvs_sim.control.registry import COMPARE_CONTROLLERS
 
     cli_args.add_controller_set(p, COMPARE_CONTROLLERS)
     _add_seed_args(p)

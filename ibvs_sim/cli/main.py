@@ -96,9 +96,7 @@ def _print_traceback(exc: BaseException) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     try:
-        # MuJoCo first, through the package's GL guard: a broken backend is one line too.
-        importlib.import_module("ibvs_sim.sim").backend.check_backend()
-        parser = build_parser()
+        parser = build_parser()  # imports no simulator, solver or vision library
     except IbvsSimError as exc:
         if _wants_traceback(None):
             _print_traceback(exc)
@@ -107,9 +105,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     PARSE_FAILURES.clear()
     words = sys.argv[1:] if argv is None else list(argv)
     _Parser.traceback_wanted = "--traceback" in words or _wants_traceback(None)
-    args = parser.parse_args(argv)
-    if args.command is None:  # the default job, with the global flags given
-        args = parser.parse_args([*words, "run"])
+    args = None
+    try:
+        args = parser.parse_args(argv)  # --version and --help end here
+        if args.command is None:  # the default job, with the global flags given
+            args = parser.parse_args([*words, "run"])
+        # MuJoCo first, through the package's GL guard: a broken backend is one line too
+        # (a value's check may have imported it already, through the same guard).
+        importlib.import_module("ibvs_sim.sim").backend.check_backend()
+    except IbvsSimError as exc:
+        if _wants_traceback(args):
+            _print_traceback(exc)
+        sys.stderr.write(f"ibvs-sim: error: {exc}\n")
+        return EXIT_USAGE
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         with sigterm_as_interrupt():

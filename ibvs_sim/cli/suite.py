@@ -24,7 +24,7 @@ start, the tag in view). The last line is "N of M runs pass"."""
 
 def register(subparsers: Any) -> None:
     """Add ``suite`` to the ``ibvs-sim`` command line."""
-    from ibvs_sim.studies.suite import SUITE_CONTROLLERS
+    from ibvs_sim.control.registry import SUITE_CONTROLLERS
 
     p = subparsers.add_parser("suite", help="the generality suite: many tasks x controllers")
     p.description = HELP

@@ -9,12 +9,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from ibvs_sim.control.config import ControllerConfig
-from ibvs_sim.core.camera import Intrinsics
+if TYPE_CHECKING:  # the registry itself imports no controller (the command line's help reads it)
+    from ibvs_sim.control.config import ControllerConfig
+    from ibvs_sim.core.camera import Intrinsics
 
-Factory = Callable[[ControllerConfig, Intrinsics], Any]
+Factory = Callable[["ControllerConfig", "Intrinsics"], Any]
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,10 @@ BUILTIN_CONTROLLERS: dict[str, ControllerInfo] = {
     "ibvs": ControllerInfo("classic IBVS", "tab:red", "the classic law -lambda L^+ e"),
     "nmpc": ControllerInfo("NMPC", "tab:purple", "nonlinear MPC (CasADi and IPOPT)"),
 }
+#: Controllers of ``compare``: the paper's three, then the classic law.
+COMPARE_CONTROLLERS = ("mpc-l", "mpc-h", "fampc", "ibvs")
+#: Controllers of a suite run unless others are named.
+SUITE_CONTROLLERS = ("fampc", "mpc-l", "mpc-h", "nmpc")
 #: Colours of outside controllers, in the order they appear.
 _OUTSIDE_COLOURS = ("tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
 
@@ -74,6 +79,8 @@ def controller_style(name: str, index: int = 0) -> tuple[str, str]:
 
 __all__ = [
     "BUILTIN_CONTROLLERS",
+    "COMPARE_CONTROLLERS",
+    "SUITE_CONTROLLERS",
     "ControllerInfo",
     "builtin_factory",
     "controller_style",

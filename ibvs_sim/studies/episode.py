@@ -17,9 +17,6 @@ if TYPE_CHECKING:
     from ibvs_sim.record.recording import Recording
     from ibvs_sim.video.writer import VideoComposer
 
-#: Controllers of ``compare``: the paper's three, then the classic law.
-COMPARE_CONTROLLERS = ("mpc-l", "mpc-h", "fampc", "ibvs")
-
 
 def run_job(
     scenario: Scenario,

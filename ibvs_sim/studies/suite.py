@@ -24,13 +24,12 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from ibvs_sim.control.registry import SUITE_CONTROLLERS
 from ibvs_sim.core.errors import IbvsSimError, ScenarioError
 from ibvs_sim.experiment.scenario import Scenario, load_scenario
 from ibvs_sim.experiment.trajectory import Trajectory
 from ibvs_sim.utils.process_pool import Progress, run_jobs
 
-#: Controllers of a suite run unless others are named.
-SUITE_CONTROLLERS = ("fampc", "mpc-l", "mpc-h", "nmpc")
 #: Largest measured speed / bound of a passing run (per component).
 SPEED_TOLERANCE = 1.02
 #: Largest measured acceleration / bound of a passing run (per component).
