@@ -128,3 +128,74 @@ def test_invalid_fuzzy_settings_are_rejected() -> None:
         ControllerConfig(fuzzy_m_centers=(0.0, 0.5, 1.5))
     with pytest.raises(ConfigError, match="fuzzy_table_size"):
         ControllerConfig(fuzzy_table_size=2)
+
+
+# the table cache --------------------------------------------------------------------
+
+_BUILD_TABLE = (
+    "import sys; from ibvs_sim.control.config import ControllerConfig; "
+    "from ibvs_sim.control.fuzzy import FuzzyAlphaTable; "
+    "t = FuzzyAlphaTable.from_config(ControllerConfig()); "
+    "print('skfuzzy' in sys.modules, float(t.table.sum()).hex())"
+)
+
+
+def _fresh_table(sets: FuzzySets, size: int) -> np.ndarray:
+    """The inference on the table's grid, computed here with scikit-fuzzy's memberships."""
+    from ibvs_sim.control.fuzzy import axis_grid
+
+    S, M = np.meshgrid(
+        axis_grid(sets.s_centers, size), axis_grid(sets.m_centers, size), indexing="ij"
+    )
+    return mamdani_alpha(S, M, sets)
+
+
+def test_cached_table_is_the_computed_one(tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A table read back from the cache file equals the inference computed afresh, bit for
+    bit; a damaged file is computed again."""
+    from ibvs_sim.control import fuzzy
+
+    monkeypatch.setenv(fuzzy.CACHE_ENV, str(tmp_path))
+    sets = FuzzySets(s_centers=(0.0, 0.2, 0.9), m_centers=(0.0, 0.25, 1.0), alpha_max=150.0)
+    monkeypatch.setattr(fuzzy, "_TABLES", {})
+    first = FuzzyAlphaTable(sets, 41).table
+    files = list(tmp_path.glob("fuzzy_alpha_*.npy"))
+    assert len(files) == 1
+    monkeypatch.setattr(fuzzy, "_TABLES", {})  # a new process: only the file is left
+    again = FuzzyAlphaTable(sets, 41).table
+    fresh = _fresh_table(sets, 41)
+    assert np.array_equal(first, fresh) and np.array_equal(again, fresh)
+    files[0].write_bytes(b"not a table")
+    monkeypatch.setattr(fuzzy, "_TABLES", {})
+    assert np.array_equal(FuzzyAlphaTable(sets, 41).table, fresh)
+
+
+def test_another_definition_is_another_table(tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from ibvs_sim.control import fuzzy
+
+    monkeypatch.setenv(fuzzy.CACHE_ENV, str(tmp_path))
+    a = FuzzyAlphaTable(FuzzySets(alpha_max=200.0), 21).table
+    b = FuzzyAlphaTable(FuzzySets(alpha_max=100.0), 21).table
+    assert len(list(tmp_path.glob("fuzzy_alpha_*.npy"))) == 2
+    assert np.allclose(b, 0.5 * a, rtol=1e-9)  # the output universe scales with alpha_max
+
+
+def test_a_cached_table_needs_no_skfuzzy(tmp_path) -> None:
+    """scikit-fuzzy is imported to build a table, not to read a cached one."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "IBVS_SIM_CACHE_DIR": str(tmp_path)}
+    runs = [
+        subprocess.run(
+            [sys.executable, "-c", _BUILD_TABLE],
+            capture_output=True,
+            text=True,
+            env=env,
+            check=True,
+        ).stdout.split()
+        for _ in range(2)
+    ]
+    assert runs[0][0] == "True" and runs[1][0] == "False"
+    assert runs[0][1] == runs[1][1]

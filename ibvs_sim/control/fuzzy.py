@@ -12,22 +12,29 @@ evenly spaced triangles O1..O5 over ``[alpha_min, alpha_max]`` (O1 peaks at
 ``alpha_min``, O5 at ``alpha_max``). Rules follow Table 1 (min for AND and implication,
 max for aggregation), and the crisp value is the centroid of the aggregated set.
 
-:class:`FuzzyAlphaTable` evaluates the inference once on a grid at construction (own
-vectorized Mamdani with scikit-fuzzy's membership functions) and answers each query by
-bilinear interpolation; :func:`build_skfuzzy_system` builds the same system with
-scikit-fuzzy's control API as an independent reference.
+:class:`FuzzyAlphaTable` evaluates the inference once on a grid (own vectorized Mamdani
+with scikit-fuzzy's membership functions) and answers each query by bilinear
+interpolation; :func:`build_skfuzzy_system` builds the same system with scikit-fuzzy's
+control API as an independent reference. A table is computed once per fuzzy definition
+(the sets, the grids and the scikit-fuzzy version) and kept in a cache file
+(:func:`table_cache_dir`), so scikit-fuzzy is imported only when a table must be built.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
+import os
+import tempfile
 from bisect import bisect_right
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
+from importlib import metadata
 from itertools import pairwise
+from pathlib import Path
 from typing import Any
 
 import numpy as np
-import skfuzzy as fuzz
 from numpy.typing import ArrayLike, NDArray
 
 from ibvs_sim.control.config import ControllerConfig
@@ -78,6 +85,8 @@ class FuzzySets:
 
 def input_memberships(x: ArrayLike, centers: tuple[float, float, float]) -> NDArray[np.float64]:
     """Memberships (3, K) of values ``x`` (K,) in [0, 1] to the three sets with ``centers``."""
+    import skfuzzy as fuzz  # only where a table is built
+
     xv = np.atleast_1d(np.asarray(x, dtype=float))
     c0, c1, c2 = centers
     low = fuzz.trapmf(xv, [-1.0, -1.0, c0, c1])
@@ -88,6 +97,8 @@ def input_memberships(x: ArrayLike, centers: tuple[float, float, float]) -> NDAr
 
 def output_memberships(sets: FuzzySets, universe: ArrayLike | None = None) -> NDArray[np.float64]:
     """Memberships (5, U) of O1..O5 on the output universe."""
+    import skfuzzy as fuzz  # only where a table is built
+
     x = sets.universe if universe is None else np.asarray(universe, dtype=float)
     pk = sets.output_peaks
     out = np.empty((5, x.size))
@@ -186,6 +197,87 @@ def axis_grid(centers: tuple[float, float, float], size: int) -> NDArray[np.floa
     return pts
 
 
+#: Environment variable naming the folder of the table cache ("" turns the file cache off).
+CACHE_ENV = "IBVS_SIM_CACHE_DIR"
+#: Version of the table's file format and computation (part of the cache key).
+_TABLE_FORMAT = 1
+_TABLES: dict[str, NDArray[np.float64]] = {}
+
+
+def table_cache_dir() -> Path | None:
+    """Folder of the cached tables: ``$IBVS_SIM_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/ibvs_sim`` (``~/.cache/ibvs_sim``); None when the variable is set
+    empty (tables are then kept in memory only)."""
+    env = os.environ.get(CACHE_ENV)
+    if env is not None:
+        return Path(env).expanduser() if env.strip() else None
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "ibvs_sim"
+
+
+def table_key(sets: FuzzySets, s_grid: NDArray[np.float64], m_grid: NDArray[np.float64]) -> str:
+    """The cache key of a table: a hash of the sets, the grids and scikit-fuzzy's version."""
+    try:
+        skfuzzy_version = metadata.version("scikit-fuzzy")
+    except metadata.PackageNotFoundError:
+        skfuzzy_version = "unknown"
+    spec = {
+        "format": _TABLE_FORMAT,
+        "sets": asdict(sets),
+        "s_grid": [float(v).hex() for v in s_grid],
+        "m_grid": [float(v).hex() for v in m_grid],
+        "scikit-fuzzy": skfuzzy_version,
+    }
+    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:32]
+
+
+def alpha_table(
+    sets: FuzzySets, s_grid: NDArray[np.float64], m_grid: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """``alpha`` (len(s_grid), len(m_grid)) of the inference on the grid, indexed [s, m]:
+    from memory or the cache file when this definition was computed before, else
+    computed (:func:`mamdani_alpha`) and stored. A copy the caller may keep."""
+    key = table_key(sets, s_grid, m_grid)
+    table = _TABLES.get(key)
+    if table is None:
+        table = _read_table(key, (s_grid.size, m_grid.size))
+        if table is None:
+            S, M = np.meshgrid(s_grid, m_grid, indexing="ij")
+            table = mamdani_alpha(S, M, sets)
+            _write_table(key, table)
+        _TABLES[key] = table
+    return table.copy()
+
+
+def _read_table(key: str, shape: tuple[int, int]) -> NDArray[np.float64] | None:
+    folder = table_cache_dir()
+    if folder is None:
+        return None
+    try:
+        table = np.load(folder / f"fuzzy_alpha_{key}.npy", allow_pickle=False)
+    except (OSError, ValueError):
+        return None
+    if table.shape != shape or table.dtype != np.float64 or not np.isfinite(table).all():
+        return None
+    return table
+
+
+def _write_table(key: str, table: NDArray[np.float64]) -> None:
+    """Store a table (atomically: a reader sees a whole file or none); a folder that
+    cannot be written leaves the table in memory only."""
+    folder = table_cache_dir()
+    if folder is None:
+        return
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".npy.tmp")
+        with os.fdopen(fd, "wb") as f:
+            np.save(f, table, allow_pickle=False)
+        os.replace(tmp, folder / f"fuzzy_alpha_{key}.npy")
+    except OSError:
+        return
+
+
 class FuzzyAlphaTable:
     """Precomputed fuzzy surface ``alpha(s, m)`` with bilinear interpolation.
 
@@ -198,9 +290,8 @@ class FuzzyAlphaTable:
         self.sets = sets
         self.s_grid = axis_grid(sets.s_centers, size)
         self.m_grid = axis_grid(sets.m_centers, size)
-        S, M = np.meshgrid(self.s_grid, self.m_grid, indexing="ij")
         #: Table (len(s_grid), len(m_grid)), indexed [s, m].
-        self.table = mamdani_alpha(S, M, sets)
+        self.table = alpha_table(sets, self.s_grid, self.m_grid)
         self._flat = self.table.reshape(-1).tolist()
         self._sg = self.s_grid.tolist()
         self._mg = self.m_grid.tolist()
