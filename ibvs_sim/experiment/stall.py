@@ -27,8 +27,6 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-import numpy as np
-
 from ibvs_sim.core.errors import ConfigError
 
 #: Values of the per-step arm status.
@@ -140,12 +138,12 @@ class StallDetector:
         errors = [e for e, _ in window if math.isfinite(e)]
         if not before or not errors:
             return False
-        now = float(np.median(errors))
+        now = _median(errors)
         if now <= c.converged_px + 2.0 * self.noise_floor_px:
             return False
         moving_share = sum(m for _, m in window) / len(window)
         drop = 1.0 - c.no_progress_min_drop
-        return moving_share >= 0.5 and now >= drop * float(np.median(before))
+        return moving_share >= 0.5 and now >= drop * _median(before)
 
     def _limits_stall(self, t: float, error_px: float, limited: bool) -> bool:
         c = self.config
@@ -161,3 +159,12 @@ class StallDetector:
         progressed = min(errors) < (1.0 - c.min_progress) * first
         limited_share = sum(lim for _, _, lim in self._hist) / len(self._hist)
         return (not progressed) and limited_share >= c.limited_fraction
+
+
+def _median(values: list[float]) -> float:
+    """The median of finite numbers (as ``np.median``: the mean of the middle two for an
+    even count), without the array round trip."""
+    v = sorted(values)
+    n = len(v)
+    mid = n // 2
+    return v[mid] if n % 2 else (v[mid - 1] + v[mid]) / 2.0

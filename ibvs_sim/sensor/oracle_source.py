@@ -89,6 +89,18 @@ class OracleFeatureSource:
             return TagDetection.empty("not_found", self.tag_id, "tag faces away from the camera")
         P = self.true_corners(data)  # (4, 3), camera frame
         in_front = P[:, 2] > 1e-6
+        if in_front.all():  # the usual case: every corner projects (the same numbers)
+            px = self.intrinsics.project(P)
+            ok = self.intrinsics.in_image(px, self.border_margin_px)
+            if ok.all():
+                return TagDetection(
+                    status="ok",
+                    corners_px=px,
+                    depths=P[:, 2].copy(),
+                    corner_ok=ok,
+                    tag_id=self.tag_id,
+                    detail="",
+                )
         px = np.full((4, 2), np.nan)
         px[in_front] = self.intrinsics.project(P[in_front])
         ok = in_front & self.intrinsics.in_image(np.nan_to_num(px, nan=-1e9), self.border_margin_px)

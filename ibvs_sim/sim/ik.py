@@ -532,11 +532,17 @@ def uniform_scale(
     """
     lo = np.zeros_like(qd)
     hi = np.ones_like(qd)
-    moving = np.abs(qd) > 1e-12
-    with np.errstate(divide="ignore", invalid="ignore"):
-        spd = np.where(moving, speed_limits / np.abs(qd), np.inf)
-        a = np.where(moving, (qd_prev - max_change) / qd, -np.inf)
-        b = np.where(moving, (qd_prev + max_change) / qd, np.inf)
+    aqd = np.abs(qd)
+    moving = aqd > 1e-12
+    if moving.all():  # no division by zero: the same numbers without the error state
+        spd = speed_limits / aqd
+        a = (qd_prev - max_change) / qd
+        b = (qd_prev + max_change) / qd
+    else:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            spd = np.where(moving, speed_limits / aqd, np.inf)
+            a = np.where(moving, (qd_prev - max_change) / qd, -np.inf)
+            b = np.where(moving, (qd_prev + max_change) / qd, np.inf)
     hi = np.minimum(hi, np.minimum(spd, np.maximum(a, b)))
     lo = np.maximum(lo, np.minimum(a, b))
     # a joint that does not move must already be within reach of zero
