@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ibvs_sim.control import ControllerConfig, NonlinearMPC, ServoController
+from ibvs_sim.control import ControllerConfig, ServoController
 from ibvs_sim.control.arm import ArmState
 from ibvs_sim.control.guard import call_failed, check_output, checked_reset, is_outside
 from ibvs_sim.control.protocol import wants_arm
@@ -119,7 +119,8 @@ class BenchResult:
             to the latter: 0 when FAMPC found the nonlinear optimum too.
         du_max: Velocity-change bound per component (6,).
         twist_max: Speed bound per component (6,).
-        names: The two compared controllers' names, the reference (FAMPC) first.
+        names: The compared controllers' names, the reference (FAMPC) first; the
+            agreement and the ratios compare the reference with the last one.
     """
 
     states: RecordedStates
@@ -131,7 +132,7 @@ class BenchResult:
     cost_excess: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     du_max: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
     twist_max: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
-    names: tuple[str, str] = BENCH_CONTROLLERS
+    names: tuple[str, ...] = BENCH_CONTROLLERS
 
     @property
     def n(self) -> int:
@@ -145,7 +146,7 @@ class BenchResult:
 
     def agreement(self) -> NDArray[np.float64]:
         """``max_j |du_other_j - du_fampc_j| / (a_j Ts)`` per solve (n,), in [0, 2]."""
-        a, b = (self.twists[name] for name in self.names)
+        a, b = (self.twists[name] for name in (self.names[0], self.names[-1]))
         return (np.abs(a - b) / self.du_max).max(axis=1)
 
     def summary(self) -> dict[str, Any]:
@@ -164,12 +165,13 @@ class BenchResult:
             }
         if FREE in self.times_ms:
             out[FREE] = time_stats(self.times_ms[FREE])
-            out["arm_rows_ms_median"] = out["fampc"]["median_ms"] - out[FREE]["median_ms"]
-        f, m = (out[name] for name in self.names)
+            ref = out[self.names[0]]["median_ms"]
+            out["arm_rows_ms_median"] = ref - out[FREE]["median_ms"]
+        f, m = (out[name] for name in (self.names[0], self.names[-1]))
         out["ratio_mean"] = m["mean_ms"] / f["mean_ms"]
         out["ratio_median"] = m["median_ms"] / f["median_ms"]
         d = self.agreement()
-        a, b = (self.twists[name] for name in self.names)
+        a, b = (self.twists[name] for name in (self.names[0], self.names[-1]))
         diff = np.abs(a - b)
         out["agreement"] = {
             "median_du_diff": float(np.median(d)),
@@ -246,11 +248,12 @@ def solve_sequence(
         index=index,
         du_max=cfg.du_max,
         twist_max=cfg.twist_max,
-        names=tuple(controllers)[:2],  # type: ignore[arg-type]
+        names=tuple(controllers),
     )
     runs = [(name, ctrl, True) for name, ctrl in controllers.items()]
-    if "fampc" in controllers and states.arms is not None:
-        runs.append((FREE, controllers["fampc"], False))
+    ref = controllers[res.names[0]]
+    if states.arms is not None and wants_arm(ref):  # the reference again, without the arm
+        runs.append((FREE, ref, False))
     for name, ctrl, with_arm in runs:
         give_arm = with_arm and states.arms is not None and wants_arm(ctrl)
         times = np.empty(n)
@@ -284,8 +287,9 @@ def solve_sequence(
         res.twists[name] = twists
         res.statuses[name] = np.array(statuses)
         res.alphas[name] = alphas
-    other = controllers.get(res.names[-1])
-    if isinstance(other, NonlinearMPC) and "fampc" in controllers:
+    other = controllers[res.names[-1]]
+    if len(res.names) > 1 and callable(getattr(other, "objective", None)):
+        # a controller that exposes its objective scores the reference's commands too
         res.cost_excess = _cost_excess(res, other)
     return res
 
@@ -300,8 +304,9 @@ def _check_settable(controllers: dict[str, ServoController]) -> None:
             )
 
 
-def _cost_excess(res: BenchResult, nmpc: NonlinearMPC) -> NDArray[np.float64]:
-    """Relative NMPC-objective excess of the FAMPC command over the NMPC command per solve."""
+def _cost_excess(res: BenchResult, nmpc: Any) -> NDArray[np.float64]:
+    """Relative excess, in the last controller's objective (its ``objective``), of the
+    reference's command over its own per solve."""
     st = res.states
     out = np.empty(res.n)
     for i, j in enumerate(res.index):
@@ -311,7 +316,7 @@ def _cost_excess(res: BenchResult, nmpc: NonlinearMPC) -> NDArray[np.float64]:
             out[i] = np.nan
             continue
         jn = nmpc.objective(*args, res.twists[res.names[-1]][i], st.desired, a)
-        jf = nmpc.objective(*args, res.twists["fampc"][i], st.desired, a)
+        jf = nmpc.objective(*args, res.twists[res.names[0]][i], st.desired, a)
         out[i] = (jf - jn) / max(jn, 1e-12)
     return out
 
@@ -348,8 +353,9 @@ def format_summary(s: dict[str, Any]) -> str:
         f"({src}), ms per solve:",
         f"{'controller':<10} {'mean':>8} {'median':>8} {'p99':>8} {'max':>8} {'ok':>6}",
     ]
-    ref, other = s["controllers"]
-    for name in (ref, other):
+    names = s["controllers"]
+    ref, other = names[0], names[-1]
+    for name in names:
         r = s[name]
         lines.append(
             f"{name:<10} {r['mean_ms']:>8.3f} {r['median_ms']:>8.3f} {r['p99_ms']:>8.3f} "
@@ -364,8 +370,8 @@ def format_summary(s: dict[str, Any]) -> str:
         )
     a = s["agreement"]
     paper = ""
-    if other == "nmpc":
-        p_n, p_f = SOLVE_TIME_MS["nmpc"]["mean_ms"], SOLVE_TIME_MS["fampc"]["mean_ms"]
+    if other in SOLVE_TIME_MS and ref in SOLVE_TIME_MS:  # the paper measured both
+        p_n, p_f = SOLVE_TIME_MS[other]["mean_ms"], SOLVE_TIME_MS[ref]["mean_ms"]
         paper = f" (paper: {p_n} / {p_f} ms = {p_n / p_f:.1f}x)"
     lines += [
         f"{other} / {ref}: mean {s['ratio_mean']:.1f}x, median {s['ratio_median']:.1f}x{paper}",
