@@ -31,9 +31,10 @@ BARE = "import mujoco, numpy, cv2, osqp, mink"
 
 
 def _wall(cmd: list[str], cwd: Path) -> float:
+    """Wall time of a process (s); nan when it fails (e.g. an option the checkout lacks)."""
     t0 = time.perf_counter()
-    subprocess.run(cmd, cwd=cwd, check=True, capture_output=True)
-    return time.perf_counter() - t0
+    r = subprocess.run(cmd, cwd=cwd, capture_output=True)
+    return time.perf_counter() - t0 if r.returncode == 0 else float("nan")
 
 
 def _loop(ibvs: Path, cwd: Path, oracle: bool) -> float:
