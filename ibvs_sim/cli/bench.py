@@ -68,8 +68,7 @@ def _cmd_bench_loop(args: argparse.Namespace) -> int:
         repeat=args.repeat,
     )
     summary = res.summary()
-    print(json.dumps(summary) if args.json else format_loop_summary(summary))
-    return 0
+    return cli_args.print_report(args, summary, format_loop_summary(summary))
 
 
 def register(subparsers: Any) -> None:
