@@ -45,6 +45,8 @@ ROOT = Path(__file__).resolve().parents[1]
 CONTROLLERS = ("fampc", "mpc-l", "mpc-h", "nmpc", "ibvs")
 #: Arrays that hold wall-clock times, not results.
 SKIP = {"solve_time_s"}
+#: Step fields added after older references: compared where both have them.
+ADDED = {"frame_time_s", "frame_age_s"}
 #: Sensor variants: noise, drops, and latencies 0 and 2 (the scenarios' own is 1).
 NOISY = {"pixel_noise_px": 0.5, "depth_noise_k_per_m": 0.01, "drop_probability": 0.15}
 
@@ -279,6 +281,8 @@ def first_difference(a: Path, b: Path) -> str | None:
         names = sorted(set(x.files) | set(y.files))
         for name in names:
             if name.split(".")[-1] in SKIP:
+                continue
+            if name.split(".")[-1] in ADDED and (name not in x.files) != (name not in y.files):
                 continue
             if name not in x.files or name not in y.files:
                 return f"{name}: only in {'reference' if name in x.files else 'this checkout'}"

@@ -52,6 +52,8 @@ class Controller(abc.ABC):
     compensates_latency: bool = False
     #: The delay compensation while on (see :meth:`set_latency`).
     delay_compensator: DelayCompensator | None = None
+    #: The age (s) of the next step's frame while frames vary in age (:meth:`set_frame_ages`).
+    _frame_age_s: float | None = None
     _solver_fault: Callable[[], bool] | None = None
     #: The target-motion estimator while feed-forward is on (see :meth:`enable_feedforward`).
     feedforward: TargetMotionEstimator | None = None
@@ -103,6 +105,36 @@ class Controller(abc.ABC):
         else:
             self.delay_compensator = None
 
+    def set_frame_ages(self, latency_steps: int, max_age_s: float) -> None:
+        """Frames of varying age (a camera with its own frame rate): each step's frame age
+        comes with :meth:`set_frame_age`, at most ``max_age_s``.
+
+        Replaces :meth:`set_latency`: the delay compensation (unless the configuration's
+        ``delay_compensation`` is off) carries every frame forward by its own age, the
+        feed-forward (when on) takes it at the step nearest to its time.
+        """
+        self._frame_age_s = None
+        if self.compensates_latency and self.config.delay_compensation:
+            self.delay_compensator = DelayCompensator(
+                self.intrinsics, self.config.Ts, latency_steps, max_age_s=max_age_s
+            )
+        else:
+            self.delay_compensator = None
+        if self.feedforward is not None:
+            self.feedforward = TargetMotionEstimator.from_config(
+                self.config,
+                self.intrinsics,
+                max(latency_steps, math.ceil(max_age_s / self.config.Ts)),
+                self.n_points,
+            )
+
+    def set_frame_age(self, age_s: float) -> None:
+        """The age (s) of the frame given to the next :meth:`step` (see
+        :meth:`set_frame_ages`)."""
+        self._frame_age_s = float(age_s)
+        if self.feedforward is not None:
+            self.feedforward.set_frame_age(age_s)
+
     def disable_feedforward(self) -> None:
         """Model the target as static again (no estimator)."""
         self.feedforward = None
@@ -135,7 +167,9 @@ class Controller(abc.ABC):
         (the measured ones without latency) with ``d = None``.
         """
         if self.delay_compensator is not None:
-            p_now, Z_now = self.delay_compensator.step(p, Z, self._u_prev)
+            p_now, Z_now = self.delay_compensator.step(
+                p, Z, self._u_prev, age_s=self._frame_age_s
+            )
         else:
             p_now, Z_now = p, Z
         if self.feedforward is None:

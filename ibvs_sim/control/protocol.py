@@ -31,6 +31,11 @@ members, read with defaults when absent:
   controller the sensor's latency in periods before an episode, so that it can carry the
   late features forward to the current step (delay compensation; the built-in MPCs and
   the NMPC do, through ``_feedforward_step``).
+* ``set_frame_ages(latency_steps, max_age_s)`` and ``set_frame_age(age_s)``: with a
+  camera that has its own frame rate the frames vary in age; the loop calls the first
+  before an episode (in place of ``set_latency``) and the second before every ``step``
+  with the age (s) of the frame it gets. Without them the controller gets the frames as
+  they are.
 
 Subclassing :class:`~ibvs_sim.control.base.Controller` provides ``set_applied``, the
 speed and velocity-change bounds and the safe fallback.
@@ -68,6 +73,14 @@ def compensates_latency(controller: Any) -> bool:
     )
 
 
+def tracks_frame_age(controller: Any) -> bool:
+    """Whether the loop tells the controller each frame's age (``set_frame_ages`` and
+    ``set_frame_age``)."""
+    return callable(getattr(controller, "set_frame_ages", None)) and callable(
+        getattr(controller, "set_frame_age", None)
+    )
+
+
 def wants_arm(controller: Any) -> bool:
     """Whether the loop passes the arm state to ``controller.step`` (its ``wants_arm``)."""
     return bool(getattr(controller, "wants_arm", False))
@@ -94,6 +107,7 @@ __all__ = [
     "compensates_latency",
     "display_name",
     "is_controller",
+    "tracks_frame_age",
     "uses_feedforward",
     "wants_arm",
 ]

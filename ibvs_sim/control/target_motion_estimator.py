@@ -31,6 +31,12 @@ than ``max_missing`` missing frames in a row (the tag is lost) or an innovation 
 ``gate_px`` (the detection jumped), the filter restarts from the next frame with
 ``d = 0``; until it has one, the estimate is invalid and the controller servoes on the
 raw features without feed-forward.
+
+A camera with its own frame rate delivers frames of varying age (:meth:`set_frame_age`
+before each step): the filter then takes each frame at the control step nearest to its
+time (the age rounded to whole periods), and a frame that falls on the same step as the
+one before it is not used; built with ``latency_steps`` at least the largest age in
+periods.
 """
 
 from __future__ import annotations
@@ -172,6 +178,7 @@ class TargetMotionEstimator:
         self._k = 0
         self._twists: deque[tuple[int, NDArray[np.float64]]] = deque(maxlen=self.latency_steps + 2)
         self._last_frame = -1
+        self._age_steps: int | None = None
         self._restart()
 
     def _restart(self) -> None:
@@ -180,6 +187,19 @@ class TargetMotionEstimator:
         self._t = -1  # frame index of the filter's state
         self._missing = 0
         self._Z: NDArray[np.float64] | None = None
+
+    def set_frame_age(self, age_s: float | None) -> None:
+        """The age (s) of the frame given at the next :meth:`step` (None: ``latency_steps``
+        periods), at most ``latency_steps`` periods once rounded."""
+        if age_s is None:
+            self._age_steps = None
+            return
+        n = int(round(float(age_s) / self.Ts))
+        if not 0 <= n <= self.latency_steps:
+            raise ConfigError(
+                f"frame age {age_s!r} s is outside [0, {self.latency_steps * self.Ts:g}] s"
+            )
+        self._age_steps = n
 
     @property
     def valid(self) -> bool:
@@ -226,7 +246,8 @@ class TargetMotionEstimator:
         self._k += 1
         if k > 0:
             self._twists.append((k - 1, u.copy()))
-        frame = max(0, k - self.latency_steps)
+        age = self.latency_steps if self._age_steps is None else self._age_steps
+        frame = max(0, k - age)
         new = frame > self._last_frame
         self._last_frame = frame
         ok = bool(np.isfinite(p).all() and np.isfinite(Z).all() and (Z > 0).all())

@@ -31,6 +31,18 @@ One control step k (time ``t = k Ts``):
    shrinking while the arm's limits held the command back, or while the camera kept
    moving.
 
+A camera with its own frame rate (``[camera] frame_rate_hz``, or a frame that spans time:
+``exposure_s``, ``readout_s``) takes its frames on its own clock
+(:mod:`ibvs_sim.sensor.frame_clock`): at step 1 the controller gets the newest frame
+complete ``latency_steps`` periods before ``t``, measured from the plant's state history
+at the frame's exposure middle (:meth:`~ibvs_sim.plant.state_history.StateHistory.scene_at`),
+and a controller that tracks frame ages is told its age. What the controller and the IK
+believe of the camera (``[calibration]``) is theirs: the controller is built with the
+believed intrinsics, the IK maps its twist through the believed mount, the oracle
+undistorts with the believed lens; the measured motion, the true features and every bound
+check use the true camera. Each row records the frame's time and age (``frame_time_s``,
+``frame_age_s``).
+
 Observers (recordings, videos) attach as :class:`~ibvs_sim.experiment.loop_hooks.LoopHook`
 objects, sensor faults as wrapping stages of the pipeline. Everything is recorded in a
 :class:`~ibvs_sim.experiment.trajectory.Trajectory`.
@@ -53,6 +65,7 @@ from ibvs_sim.control.output import ControlOutput
 from ibvs_sim.control.protocol import (
     ServoController,
     compensates_latency,
+    tracks_frame_age,
     uses_feedforward,
     wants_arm,
 )
@@ -69,7 +82,8 @@ from ibvs_sim.experiment.trajectory import Trajectory
 from ibvs_sim.plant.arm_plant import ArmPlant
 from ibvs_sim.plant.plant import Actuation
 from ibvs_sim.sensor.feature_source import FeatureSource
-from ibvs_sim.sensor.oracle_source import OracleFeatureSource
+from ibvs_sim.sensor.frame_clock import FrameClock
+from ibvs_sim.sensor.oracle_source import Lens, OracleFeatureSource
 from ibvs_sim.sensor.pipeline import SensorPipeline
 from ibvs_sim.sensor.render_ahead import RenderAhead, can_render_ahead
 from ibvs_sim.sensor.rendered_source import RenderedFeatureSource
@@ -113,9 +127,14 @@ class ServoLoop(ClosesOnExit):
         target_motion: TargetMotion | None = None,
     ) -> None:
         self.scenario = scenario
+        cam, cal = scenario.camera, scenario.calibration
+        #: The intrinsics the controller believes (the true ones unless ``[calibration]``).
+        self.believed_intrinsics = cal.believed_intrinsics(scenario.intrinsics)
         self.controller, self.controller_name = build_controller(
-            controller, scenario.controller, scenario.intrinsics
+            controller, scenario.controller, self.believed_intrinsics
         )
+        #: The camera's frame clock (None: one frame per control step, at the step).
+        self.clock = frame_clock(scenario)
         #: Whether the controller feeds the target's estimated image motion forward
         #: (``controller.feedforward``; "auto": when the scenario's target moves; only
         #: controllers with ``uses_feedforward``, as every built-in one has).
@@ -126,7 +145,11 @@ class ServoLoop(ClosesOnExit):
             self.controller.enable_feedforward(scenario.sensor.latency_steps)
         elif hasattr(self.controller, "disable_feedforward"):
             self.controller.disable_feedforward()
-        if compensates_latency(self.controller):
+        self._tracks_age = self.clock is not None and tracks_frame_age(self.controller)
+        if self._tracks_age:
+            # frames of varying age: the controller is told each one's
+            self.controller.set_frame_ages(scenario.sensor.latency_steps, self.clock.max_age_s)  # type: ignore[union-attr]
+        elif compensates_latency(self.controller):
             # the controller carries the late features forward to the current step
             self.controller.set_latency(scenario.sensor.latency_steps)
         self.oracle = scenario.sensor.source == "oracle" if oracle is None else bool(oracle)
@@ -152,6 +175,8 @@ class ServoLoop(ClosesOnExit):
             scenario.ik,
             lookahead_s=lookahead_time(c.v_max, c.w_max, c.a_lin_max, c.a_ang_max),
         )
+        if self.clock is not None:
+            self.plant.keep_history(self.target_motion)
         self.stall = StallDetector(scenario.stall, noise_px=scenario.sensor.pixel_noise_px)
         self._moving_fraction = scenario.stall.moving_fraction
         #: The ``limiting_joint`` code of a no-progress stall's steps (after the joints and
@@ -163,7 +188,10 @@ class ServoLoop(ClosesOnExit):
         self.renderer: RgbdRenderer | None = None
         source: FeatureSource
         if self.oracle:
-            source = OracleFeatureSource(self.model, CAMERA, self.tag.side_m, scenario.intrinsics)
+            lens = Lens(cam.distortion, self.believed_intrinsics, cal.believed_distortion(cam))
+            source = OracleFeatureSource(
+                self.model, CAMERA, self.tag.side_m, scenario.intrinsics, lens=lens
+            )
         else:
             self.renderer = RgbdRenderer(self.model, CAMERA)
             source = RenderedFeatureSource(
@@ -187,7 +215,14 @@ class ServoLoop(ClosesOnExit):
         self._hooks: list[LoopHook] = []
         self._ahead: RenderAhead | None = None
         self.k = 0
+        #: The frame the controller uses at the current step: its index on the clock, its
+        #: time (exposure middle, s) and its measurement.
+        self.frame_index = 0
+        self.frame_time_s = 0.0
+        self._frame: tuple[int, TagDetection] | None = None
         self.reset()
+        if cal.has_mount_error:
+            self.plant.set_mount_error(cal.mount_error(self._R_flange_cam()))
 
     # ------------------------------------------------------------------ the parts
 
@@ -237,6 +272,7 @@ class ServoLoop(ClosesOnExit):
         self.stall.reset()
         self._finish_ahead()
         self.sensor.reset()
+        self._frame = None
         self.k = 0
         self.last_measurement = None
         self.last_output = None
@@ -245,6 +281,18 @@ class ServoLoop(ClosesOnExit):
     def t(self) -> float:
         """Time of the current control step (s)."""
         return self.k * self.Ts
+
+    def _R_flange_cam(self) -> NDArray[np.float64]:
+        """The camera frame's orientation (3, 3) in the flange frame (a rigid mount)."""
+        d, m = self.data, self.model
+        R_wf = d.site_xmat[m.site(self.robot.flange_site).id].reshape(3, 3)
+        R_wc = d.site_xmat[m.site(self.robot.camera_site).id].reshape(3, 3)
+        return R_wf.T @ R_wc
+
+    @property
+    def frame_age_s(self) -> float:
+        """Age (s) of the frame the controller uses at the current step."""
+        return self.t - self.frame_time_s
 
     def arm_state(self) -> ArmState:
         """The arm now (see :meth:`ArmPlant.arm_state`)."""
@@ -265,10 +313,33 @@ class ServoLoop(ClosesOnExit):
         (taken ``latency_steps`` periods earlier; the oldest one at the start)."""
         if self.target_motion is not None:
             self.plant.set_target_pose(self.target_motion(self.t))
+        if self.clock is not None:
+            return self._observe_clocked(self.clock)
         fresh = self.sensor.measure(self.data, self.rng)
         for hook in self._hooks:
             hook.on_measure(self, fresh)
         meas = self.last_measurement = self.sensor.deliver(self.k, fresh)
+        self._frame_of_step()
+        return meas
+
+    def _frame_of_step(self) -> None:
+        """One frame per step: the one of step ``max(0, k - latency_steps)``."""
+        self.frame_index = max(0, self.k - self.sensor.latency_steps)
+        self.frame_time_s = self.frame_index * self.Ts
+
+    def _observe_clocked(self, clock: FrameClock) -> TagDetection:
+        """The newest frame complete ``latency_steps`` periods ago, measured once from the
+        state history at its exposure middle (the hooks' ``on_measure`` sees each frame
+        measured; frames no step uses are not measured)."""
+        n = clock.newest(self.t)
+        self.frame_index, self.frame_time_s = n, clock.middle(n)
+        if self._frame is None or self._frame[0] != n:
+            scene = self.plant.history.scene_at(self.frame_time_s)  # type: ignore[union-attr]
+            fresh = self.sensor.measure(scene, self.rng)
+            for hook in self._hooks:
+                hook.on_measure(self, fresh)
+            self._frame = (n, fresh)
+        meas = self.last_measurement = self._frame[1]
         return meas
 
     def _observe_ahead(self) -> TagDetection:
@@ -276,6 +347,7 @@ class ServoLoop(ClosesOnExit):
         if self.target_motion is not None:
             self.plant.set_target_pose(self.target_motion(self.t))
         meas = self.last_measurement = self._ahead.take(self.k, self.data, self.rng)  # type: ignore[union-attr]
+        self._frame_of_step()
         return meas
 
     def act(self, twist_cv: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -309,6 +381,7 @@ class ServoLoop(ClosesOnExit):
         """
         return (
             self.render_ahead
+            and self.clock is None
             and on_step is None
             and not self._hooks
             and self.renderer is not None
@@ -398,6 +471,8 @@ class ServoLoop(ClosesOnExit):
             else:
                 feats, deps = np.full((4, 2), np.nan), np.full(4, np.nan)
             arm = self.last_arm = self.arm_state()
+            if self._tracks_age:
+                self.controller.set_frame_age(self.frame_age_s)  # type: ignore[attr-defined]
             out = checked_step(
                 self.controller,
                 self.controller_name,
@@ -454,6 +529,8 @@ class ServoLoop(ClosesOnExit):
                 manipulability=a.manipulability,
                 T_world_cam=T0,
                 T_world_tag=tag,
+                frame_time_s=self.frame_time_s,
+                frame_age_s=t - self.frame_time_s,
             )
             rows.append(row)
             for hook in self._hooks:
@@ -485,7 +562,33 @@ class ServoLoop(ClosesOnExit):
             "latency_steps": sc.sensor.latency_steps,
             "feedforward": self.feedforward,
             "sensor": asdict(sc.sensor),
+            **self._camera_meta(),
         }
+
+    def _camera_meta(self) -> dict[str, object]:
+        """The camera and calibration entries of the meta (none for the ideal camera known
+        exactly, whose meta stays as it was)."""
+        sc = self.scenario
+        out: dict[str, object] = {}
+        if not sc.camera.is_ideal:
+            out["camera"] = asdict(sc.camera)
+        if not sc.calibration.is_exact:
+            out["calibration"] = asdict(sc.calibration)
+        return out
+
+
+def frame_clock(scenario: Scenario) -> FrameClock | None:
+    """The scenario camera's frame clock; None for one instantaneous frame per control
+    step (no ``frame_rate_hz``, no exposure or readout)."""
+    cam, Ts = scenario.camera, scenario.controller.Ts
+    if cam.frame_rate_hz is None and not cam.integrates_time:
+        return None
+    return FrameClock(
+        period_s=cam.frame_period_s(Ts),
+        exposure_s=cam.exposure_s,
+        readout_s=cam.readout_s,
+        latency_s=scenario.sensor.latency_steps * Ts,
+    )
 
 
 def run_scenario(
@@ -512,4 +615,4 @@ def run_scenario(
         return loop.run(duration_s, progress, on_step)
 
 
-__all__ = ["ServoLoop", "run_scenario"]
+__all__ = ["ServoLoop", "frame_clock", "run_scenario"]

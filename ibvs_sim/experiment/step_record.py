@@ -45,6 +45,8 @@ class StepRecord(Mapping[str, Any]):
     manipulability: float
     T_world_cam: np.ndarray
     T_world_tag: np.ndarray
+    frame_time_s: float = float("nan")
+    frame_age_s: float = float("nan")
 
     def __getitem__(self, name: str) -> Any:
         if name not in _NAMES:

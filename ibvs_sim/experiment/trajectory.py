@@ -51,6 +51,11 @@ class Trajectory:
         desired: Desired features (4, 2), px.
         meta: Scenario name, controller, robot and its ``joint_names``, seed, bounds, and
             anything else scalar.
+        frame_time_s: Time the camera frame the controller used at the step stands for
+            (K,), s: its exposure middle (:mod:`ibvs_sim.sensor.frame_clock`); with one
+            frame per step, the step the measurement was taken at. NaN where unknown
+            (a trajectory written before these fields).
+        frame_age_s: ``t - frame_time_s`` (K,), s: how old that frame was.
     """
 
     t: NDArray[np.float64]
@@ -79,6 +84,13 @@ class Trajectory:
     T_world_tag: NDArray[np.float64]
     desired: NDArray[np.float64]
     meta: dict[str, Any] = field(default_factory=dict)
+    frame_time_s: NDArray[np.float64] | None = None
+    frame_age_s: NDArray[np.float64] | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("frame_time_s", "frame_age_s"):
+            if getattr(self, name) is None:
+                setattr(self, name, np.full(len(self.t), np.nan))
 
     @property
     def stalled(self) -> bool:

@@ -10,6 +10,13 @@ physics (2 ms steps).
 Frames: world (table top z = 0, z up); the camera's OpenCV frame (the robot's camera
 site); twists ``[v; w]`` in the camera frame, m/s and rad/s; joint angles rad in the
 robot's joint order.
+
+A hand-eye calibration error (:meth:`ArmPlant.set_mount_error`) makes the commanded
+twists, the reported realized twists and the controllers' camera Jacobians those of the
+*believed* camera frame, rigidly attached to the flange beside the true one; the measured
+twist and the camera pose stay the true camera's. A state history
+(:meth:`ArmPlant.keep_history`) keeps the scene of every physics step, for a camera that
+takes its frames between the control steps.
 """
 
 from __future__ import annotations
@@ -20,8 +27,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from ibvs_sim.control.arm import ArmState
 from ibvs_sim.core.camera import Intrinsics
-from ibvs_sim.core.frames import T_world_cv_from_mjcam, body_twist_between, inv_T, transform_points
+from ibvs_sim.core.frames import (
+    T_world_cv_from_mjcam,
+    adjoint,
+    body_twist_between,
+    inv_T,
+    transform_points,
+)
 from ibvs_sim.plant.plant import Actuation
+from ibvs_sim.plant.state_history import StateHistory, TargetAt
 from ibvs_sim.sim.ik import CameraTwistIK, IkConfig, site_body_jacobian
 from ibvs_sim.sim.robots import RobotSpec
 from ibvs_sim.sim.scene import CAMERA, build_scene, set_joint_positions, set_tag_pose, tag_pose
@@ -65,6 +79,11 @@ class ArmPlant:
         self._site_id = model.site(robot.camera_site).id
         self._dof = robot.dof_indices(model)
         self._cam_id = model.camera(CAMERA).id
+        #: The scene at past times (None: not kept; :meth:`keep_history`).
+        self.history: StateHistory | None = None
+        # twist maps of a hand-eye error: believed frame -> true camera frame, and back
+        self._to_true: NDArray[np.float64] | None = None
+        self._to_believed: NDArray[np.float64] | None = None
 
     @classmethod
     def build(
@@ -82,6 +101,25 @@ class ArmPlant:
         model = build_scene(tag, T_world_tag, intrinsics=intrinsics, robot=robot)
         return cls(robot, model, tag, Ts, ik, lookahead_s)
 
+    def keep_history(self, target_at: TargetAt | None = None) -> StateHistory:
+        """Keep the state of every physics step from the next :meth:`reset` on (see
+        :mod:`ibvs_sim.plant.state_history`; ``target_at``: the target's pose at a time,
+        None: the poses :meth:`set_target_pose` sets)."""
+        self.history = StateHistory(self.model, target_at)
+        self.servo.on_substep = self.history.record
+        return self.history
+
+    def set_mount_error(self, T_cam_believed: ArrayLike | None) -> None:
+        """The believed camera frame in the true one (4, 4), a hand-eye calibration error
+        (None or the identity: none). Commands, realized twists and the arm state's
+        Jacobians are then the believed frame's (module docstring)."""
+        if T_cam_believed is None or np.array_equal(T_cam_believed, np.eye(4)):
+            self._to_true = self._to_believed = None
+            return
+        T = np.asarray(T_cam_believed, dtype=float)
+        self._to_true = adjoint(T)
+        self._to_believed = adjoint(inv_T(T))
+
     # ------------------------------------------------------------------ state
 
     def reset(self, q0: ArrayLike, T_world_tag: ArrayLike) -> None:
@@ -91,6 +129,8 @@ class ArmPlant:
         set_tag_pose(self.model, self.data, T_world_tag)
         set_joint_positions(self.model, self.data, q0, robot=self.robot)
         self.ik.reset()
+        if self.history is not None:
+            self.history.reset(self.data, T_world_tag)
 
     @property
     def q(self) -> NDArray[np.float64]:
@@ -106,6 +146,8 @@ class ArmPlant:
     def set_target_pose(self, T_world_tag: ArrayLike) -> None:
         """Move the target to ``T_world_tag`` (4, 4) and update the kinematics."""
         set_tag_pose(self.model, self.data, T_world_tag)
+        if self.history is not None and self.history.target_at is None:
+            self.history.set_target(self.history.newest_s, T_world_tag)
 
     def target_pose(self) -> NDArray[np.float64]:
         """``T_world_tag`` (4, 4) of the target now."""
@@ -124,6 +166,9 @@ class ArmPlant:
         ik = self.ik.config
         m, grad = self.ik.manipulability_and_gradient(q)
         q_ahead = q + self.ik.last_joint_velocity * self.lookahead_s
+        J_ahead = self.ik.jacobian_at(q_ahead)[:, self._dof]
+        if self._to_believed is not None:
+            J, J_ahead = self._to_believed @ J, self._to_believed @ J_ahead
         return ArmState(
             J,
             self.ik.last_joint_velocity,
@@ -135,7 +180,7 @@ class ArmPlant:
             manipulability_min_at_rest=min(ik.manipulability_threshold, ik.manipulability_floor),
             joint_positions=q,
             position_limits=self.position_limits,
-            jacobian_ahead=self.ik.jacobian_at(q_ahead)[:, self._dof],
+            jacobian_ahead=J_ahead,
             lookahead_s=self.lookahead_s,
         )
 
@@ -143,15 +188,21 @@ class ArmPlant:
 
     def act(self, twist_cv: ArrayLike, dt: float) -> Actuation:
         """Realise a camera twist (6,) for ``dt`` s: the IK's joint velocities, then ``dt``
-        of physics (see the module docstring)."""
+        of physics (see the module docstring). With a mount error the twist and the
+        realized one are the believed camera frame's, the measured one the true camera's."""
         T0 = self.camera_pose()
         ik = self.ik
+        if self._to_true is not None:
+            twist_cv = self._to_true @ np.asarray(twist_cv, dtype=float)
         qdot = ik.solve(self.servo.q, twist_cv, dt)
         applied = self.servo.step(qdot, dt)
+        realized = ik.last_twist_realized
+        if self._to_believed is not None:
+            realized = self._to_believed @ realized
         return Actuation(
             qdot=applied,
             twist_measured=body_twist_between(T0, self.camera_pose(), dt),
-            twist_realized=ik.last_twist_realized,
+            twist_realized=realized,
             scale=ik.last_scale,
             limiting_joint=ik.last_limiting_joint,
             manipulability=ik.last_manipulability,

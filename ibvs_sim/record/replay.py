@@ -55,7 +55,11 @@ _SHAPES: dict[str, tuple[int, ...]] = {
     "manipulability": (),
     "T_world_cam": (4, 4),
     "T_world_tag": (4, 4),
+    "frame_time_s": (),
+    "frame_age_s": (),
 }
+#: Step fields a recording may lack (written before they existed): NaN then.
+_OPTIONAL = frozenset({"frame_time_s", "frame_age_s"})
 
 
 @dataclass
@@ -239,7 +243,10 @@ def _trajectory(
     for rb in batches:
         steps.extend(_column(rb, "step"))
         for k in cols:
-            cols[k].extend(_column(rb, k))
+            if k in _OPTIONAL and k not in rb.schema.names:
+                cols[k].extend([[float("nan")]] * rb.num_rows)
+            else:
+                cols[k].extend(_column(rb, k))
     if not steps:
         return None
     # first row of each step (a flush interrupted half-way and resumed may repeat rows)

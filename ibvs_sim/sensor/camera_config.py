@@ -276,6 +276,25 @@ class CalibrationConfig:
         """The lens the detector undistorts with."""
         return true.distortion if self.distortion is None else self.distortion
 
+    @property
+    def has_mount_error(self) -> bool:
+        """Whether the believed camera mount differs from the true one."""
+        return self.hand_eye_xyz_m != (0.0, 0.0, 0.0) or self.hand_eye_rpy_deg != (0.0, 0.0, 0.0)
+
+    def mount_error(self, R_flange_cam: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The believed camera frame in the true one, ``T_cam_believed`` (4, 4).
+
+        Args:
+            R_flange_cam: Orientation (3, 3) of the true camera frame in the flange frame,
+                in which :attr:`hand_eye_xyz_m` is given.
+        """
+        from scipy.spatial.transform import Rotation
+
+        T = np.eye(4)
+        T[:3, :3] = Rotation.from_euler("xyz", self.hand_eye_rpy_deg, degrees=True).as_matrix()
+        T[:3, 3] = np.asarray(R_flange_cam, dtype=float).T @ np.asarray(self.hand_eye_xyz_m)
+        return T
+
 
 __all__ = [
     "DEPTH_MODELS",

@@ -9,12 +9,24 @@ outside the image ("partial") but not one cut further ("not_found"), while the o
 reports "partial" with the projected (out-of-image) corners as long as one corner is
 visible; the oracle ignores occluders, image resolution (a tag too small to decode) and
 depth-sensor failures.
+
+With a lens that distorts, or a calibration the controller believes that is not the true
+one (:class:`Lens`), the corners go where a real camera would put them and back through
+what it is told: the exact projection through the true intrinsics and lens (OpenCV's
+Brown-Conrady model) is the image point, whose visibility is classified, and the
+measurement is that point undistorted with the believed lens and intrinsics
+(``cv2.undistortPoints`` with ``P`` = the believed camera matrix, iterated to 1e-12).
+An ideal lens known exactly skips the round trip: the exact projection as it is.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import cv2
 import mujoco
 import numpy as np
+from numpy.typing import NDArray
 
 from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.core.frames import T_world_cv_from_mjcam, inv_T, transform_points
@@ -22,6 +34,58 @@ from ibvs_sim.sim.render import intrinsics_from_model
 from ibvs_sim.sim.target import TAG_BODY, corners_world
 from ibvs_sim.vision.detector import DetectorOptions
 from ibvs_sim.vision.result import TagDetection
+
+
+#: ``cv2.undistortPoints``'s iterations: to well below 1e-6 px for |k1| <= 1 in the image.
+_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
+
+
+@dataclass(frozen=True)
+class Lens:
+    """The true lens and what the measurement is undistorted with.
+
+    Attributes:
+        distortion: The true lens ``[k1, k2, p1, p2, k3]`` (OpenCV).
+        believed_intrinsics: The intrinsics the corners are undistorted with.
+        believed_distortion: The lens they are undistorted with.
+    """
+
+    distortion: tuple[float, ...]
+    believed_intrinsics: Intrinsics
+    believed_distortion: tuple[float, ...]
+
+    def is_exact_pinhole(self, true: Intrinsics) -> bool:
+        """Whether the round trip is the identity: no distortion, known exactly."""
+        zero = (0.0,) * 5
+        return (
+            tuple(self.distortion) == zero
+            and tuple(self.believed_distortion) == zero
+            and self.believed_intrinsics == true
+        )
+
+    def image_points(self, true: Intrinsics, P: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Where points (N, 3) in the camera frame (in front of it) fall in the image (N, 2)."""
+        px, _ = cv2.projectPoints(
+            np.ascontiguousarray(P, dtype=np.float64),
+            np.zeros(3),
+            np.zeros(3),
+            true.K,
+            np.asarray(self.distortion, dtype=np.float64),
+        )
+        return px.reshape(-1, 2)
+
+    def undistort(self, px: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Image points (N, 2) undistorted with the believed lens, in believed pixels."""
+        K = self.believed_intrinsics.K
+        out = cv2.undistortPoints(
+            np.ascontiguousarray(px, dtype=np.float64).reshape(-1, 1, 2),
+            K,
+            np.asarray(self.believed_distortion, dtype=np.float64),
+            None,
+            K,
+            criteria=_UNDISTORT_CRITERIA,
+        )
+        return out.reshape(-1, 2)
 
 
 class OracleFeatureSource:
@@ -35,6 +99,8 @@ class OracleFeatureSource:
         border_margin_px: Corners closer than this to the image border are not trusted
             (the detector's default when None).
         tag_id: Id reported in the measurements.
+        lens: The true lens and the believed calibration (None: an ideal lens known
+            exactly).
     """
 
     def __init__(
@@ -45,6 +111,7 @@ class OracleFeatureSource:
         intrinsics: Intrinsics | None = None,
         border_margin_px: float | None = None,
         tag_id: int = 0,
+        lens: Lens | None = None,
     ) -> None:
         self.model = model
         self.cam_id = model.camera(camera_name).id
@@ -55,6 +122,8 @@ class OracleFeatureSource:
             DetectorOptions().border_margin_px if border_margin_px is None else border_margin_px
         )
         self.tag_id = tag_id
+        #: The lens round trip (None: the exact projection as it is).
+        self.lens = None if lens is None or lens.is_exact_pinhole(self.intrinsics) else lens
 
     #: The tag out of view is not measured: nothing to add noise to.
     lost_draws_noise = False
@@ -90,7 +159,11 @@ class OracleFeatureSource:
         P = self.true_corners(data)  # (4, 3), camera frame
         in_front = P[:, 2] > 1e-6
         px = np.full((4, 2), np.nan)
-        px[in_front] = self.intrinsics.project(P[in_front])
+        lens = self.lens
+        if lens is None:
+            px[in_front] = self.intrinsics.project(P[in_front])
+        elif in_front.any():
+            px[in_front] = lens.image_points(self.intrinsics, P[in_front])
         ok = in_front & self.intrinsics.in_image(np.nan_to_num(px, nan=-1e9), self.border_margin_px)
         visible = in_front & self.intrinsics.in_image(np.nan_to_num(px, nan=-1e9))
         if not visible.any():
@@ -104,6 +177,8 @@ class OracleFeatureSource:
             )
             for k in np.flatnonzero(~ok)
         ]
+        if lens is not None and in_front.any():
+            px[in_front] = lens.undistort(px[in_front])
         return TagDetection(
             status="ok" if ok.all() else "partial",
             corners_px=px,
@@ -114,4 +189,4 @@ class OracleFeatureSource:
         )
 
 
-__all__ = ["OracleFeatureSource"]
+__all__ = ["Lens", "OracleFeatureSource"]

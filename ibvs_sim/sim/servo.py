@@ -8,6 +8,8 @@ tracked without sag. Commands are joint velocities (rad/s) in the robot's
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -33,6 +35,8 @@ class VelocityServo:
         speed_limits: Joint speed limits (n,) rad/s; commands are clipped to them.
         dt: Physics timestep (s).
         saturated: Whether the last command had to be clipped.
+        on_substep: Called with ``data`` after every physics step of :meth:`step` (a
+            state history, :mod:`ibvs_sim.plant.state_history`); None: nothing is called.
     """
 
     def __init__(
@@ -54,6 +58,7 @@ class VelocityServo:
         self.speed_limits = arm.speed_limit_array()
         self.dt = float(model.opt.timestep)
         self.saturated = False
+        self.on_substep: Callable[[mujoco.MjData], None] | None = None
         self._act = arm.actuator_indices(model)
         self._dof = arm.dof_indices(model)
         self._qpos = arm.qpos_indices(model)
@@ -114,6 +119,8 @@ class VelocityServo:
                     mujoco.mj_mulM(self.model, d, ff, qdd)
                     d.qfrc_applied[:] += ff
             mujoco.mj_step(self.model, d)
+            if self.on_substep is not None:
+                self.on_substep(d)
         self.data.qfrc_applied[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
         return applied
