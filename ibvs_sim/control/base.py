@@ -167,9 +167,7 @@ class Controller(abc.ABC):
         (the measured ones without latency) with ``d = None``.
         """
         if self.delay_compensator is not None:
-            p_now, Z_now = self.delay_compensator.step(
-                p, Z, self._u_prev, age_s=self._frame_age_s
-            )
+            p_now, Z_now = self.delay_compensator.step(p, Z, self._u_prev, age_s=self._frame_age_s)
         else:
             p_now, Z_now = p, Z
         if self.feedforward is None:

@@ -194,7 +194,7 @@ class TargetMotionEstimator:
         if age_s is None:
             self._age_steps = None
             return
-        n = int(round(float(age_s) / self.Ts))
+        n = round(float(age_s) / self.Ts)
         if not 0 <= n <= self.latency_steps:
             raise ConfigError(
                 f"frame age {age_s!r} s is outside [0, {self.latency_steps * self.Ts:g}] s"

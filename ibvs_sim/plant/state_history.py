@@ -88,13 +88,11 @@ class StateHistory:
         if self._n == 0:
             raise ConfigError("the state history is empty (no episode started)")
         if not math.isfinite(t) or t > self.newest_s + _EPS_S:
-            raise ConfigError(
-                f"no state at t = {t!r} s: the history ends at {self.newest_s:.6g} s"
-            )
+            raise ConfigError(f"no state at t = {t!r} s: the history ends at {self.newest_s:.6g} s")
         if t <= 0.0:
             return self._q[0].copy()
         x = t / self.dt
-        i = min(int(math.floor(x + _EPS_S)), self._n - 1)
+        i = min(math.floor(x + _EPS_S), self._n - 1)
         f = x - i
         if f <= _EPS_S or i + 1 >= self._n:
             return self._q[i].copy()

@@ -35,7 +35,6 @@ from ibvs_sim.sim.target import TAG_BODY, corners_world
 from ibvs_sim.vision.detector import DetectorOptions
 from ibvs_sim.vision.result import TagDetection
 
-
 #: ``cv2.undistortPoints``'s iterations: to well below 1e-6 px for |k1| <= 1 in the image.
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
 
