@@ -87,7 +87,7 @@ def test_the_used_oracle_frame_is_the_exact_projection_at_the_frame_time() -> No
     # (the camera moves smoothly): within the motion of one period
     k = int(np.argmax((tr.frame_time_s % sc.controller.Ts > 0.01) & (tr.frame_time_s > 0.2)))
     tf = tr.frame_time_s[k]
-    j = int(math.floor(tf / sc.controller.Ts))
+    j = math.floor(tf / sc.controller.Ts)
     lo, hi = tr.features_true[j], tr.features_true[j + 1]
     assert np.all(np.minimum(lo, hi) - 0.05 <= tr.features[k])
     assert np.all(tr.features[k] <= np.maximum(lo, hi) + 0.05)
@@ -145,7 +145,9 @@ def _exact_motion(u: np.ndarray, s: float) -> np.ndarray:
 def test_delay_compensation_by_a_fractional_age_is_exact_for_a_held_twist() -> None:
     K, Ts = PAPER_INTRINSICS, 0.04
     u = np.array([0.05, -0.03, 0.04, 0.1, -0.2, 0.15])
-    P = np.array([[0.03, 0.02, 0.3], [-0.03, 0.02, 0.32], [-0.03, -0.02, 0.31], [0.02, -0.03, 0.29]])
+    P = np.array(
+        [[0.03, 0.02, 0.3], [-0.03, 0.02, 0.32], [-0.03, -0.02, 0.31], [0.02, -0.03, 0.29]]
+    )
     comp = DelayCompensator(K, Ts, 0, max_age_s=0.1)
     p, Z = K.project(P), P[:, 2]
     for k in range(6):
