@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 
 from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.frames import so3_exp
 
 #: Names of ``[camera] profile``.
 PROFILE_NAMES = ("ideal", "realsense")
@@ -288,10 +289,10 @@ class CalibrationConfig:
             R_flange_cam: Orientation (3, 3) of the true camera frame in the flange frame,
                 in which :attr:`hand_eye_xyz_m` is given.
         """
-        from scipy.spatial.transform import Rotation
-
+        r, p, y = np.radians(self.hand_eye_rpy_deg)
         T = np.eye(4)
-        T[:3, :3] = Rotation.from_euler("xyz", self.hand_eye_rpy_deg, degrees=True).as_matrix()
+        # roll, pitch, yaw about the fixed camera axes x, y, z: Rz(yaw) Ry(pitch) Rx(roll)
+        T[:3, :3] = so3_exp([0.0, 0.0, y]) @ so3_exp([0.0, p, 0.0]) @ so3_exp([r, 0.0, 0.0])
         T[:3, 3] = np.asarray(R_flange_cam, dtype=float).T @ np.asarray(self.hand_eye_xyz_m)
         return T
 
