@@ -88,6 +88,7 @@ nav:
   - Internals:
       - Architecture: architecture.md
       - Vision: vision.md
+      - Frame clock and calibration errors: camera-calibration.md
       - Faults, robustness and limits: robustness.md
       - Performance: performance.md
   - API reference:

@@ -6,7 +6,9 @@ fixed points of every control step, so an observer needs to replace nothing. Eac
 is optional (the base class does nothing). Within step k (time ``loop.t``):
 
 1. :meth:`LoopHook.on_measure`: the sensor has measured the current state (``loop.data``
-   is that state; the source's ``last_frame`` is its image);
+   is that state; the source's ``last_frame`` is its image); with a camera on its own
+   frame clock, once per frame measured, of the scene at ``loop.frame_time_s`` (the
+   plant's state history), and not at steps that reuse a frame;
 2. :meth:`LoopHook.before_act`: the controller has decided; the plant is about to move
    (``loop.data`` is the state the step's row records);
 3. :meth:`LoopHook.on_step`: the step is done; ``loop.last_row`` is its trajectory row.
