@@ -16,6 +16,7 @@ with the largest error on each side of zero up to which every run passed. Writes
 from __future__ import annotations
 
 import argparse
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -76,7 +77,8 @@ def summarize(sweeps: Path) -> dict[str, dict[str, list[tuple[float, bool, bool,
         rows = pq.read_table(path).to_pylist()
         per: dict[str, dict[float, list[dict[str, Any]]]] = {}
         for r in rows:
-            e = round(float(size(r[col])), 6)
+            v = json.loads(r[col]) if isinstance(r[col], str) else r[col]
+            e = round(float(size(v)), 6)
             per.setdefault(r["controller"], {}).setdefault(e, []).append(_row(r))
         out[name] = {
             c: [
