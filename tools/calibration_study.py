@@ -110,8 +110,8 @@ def _span(cells: list[tuple[float, bool, bool, float]], k: int, unit: str) -> st
     """The range of errors around zero up to which flag ``k`` held in every cell."""
     hi = largest_passing(cells, +1, k)
     if not any(e < 0 for e, *_ in cells):
-        return f"{hi:g} {unit}"
-    return f"{largest_passing(cells, -1, k):+g} .. {hi:+g} {unit}"
+        return f"{hi:.3g} {unit}"
+    return f"{largest_passing(cells, -1, k):+.3g} .. {hi:+.3g} {unit}"
 
 
 def markdown(summary: dict[str, dict[str, list[tuple[float, bool, bool, float]]]]) -> str:
