@@ -89,6 +89,7 @@ nav:
       - Architecture: architecture.md
       - Vision: vision.md
       - A camera that is not ideal: camera.md
+      - Frame clock and calibration errors: camera-calibration.md
       - Faults, robustness and limits: robustness.md
       - Performance: performance.md
   - API reference:

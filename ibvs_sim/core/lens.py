@@ -92,6 +92,34 @@ class Lens:
         return _remap_maps(self, render)
 
 
+@dataclass(frozen=True)
+class LensBelief:
+    """A camera's true lens and the one its user believes: where points fall in the image,
+    and the believed ideal pixels the measurement becomes.
+
+    Attributes:
+        true: The camera's intrinsics and lens.
+        believed: The intrinsics and lens the image points are undistorted with.
+    """
+
+    true: Lens
+    believed: Lens
+
+    @property
+    def is_exact_pinhole(self) -> bool:
+        """Whether the round trip is the identity: no distortion, known exactly."""
+        return self.true.is_pinhole and self.believed == self.true
+
+    def image_points(self, points_cv: ArrayLike) -> NDArray[np.float64]:
+        """Where points (N, 3) in the OpenCV camera frame (m, in front) fall in the image
+        (N, 2): the true intrinsics' projection, moved by the true lens."""
+        return self.true.distort(self.true.intrinsics.project(points_cv))
+
+    def undistort(self, pixels: ArrayLike) -> NDArray[np.float64]:
+        """Image points (N, 2) undistorted with the believed lens, in believed pixels."""
+        return self.believed.undistort(pixels)
+
+
 @functools.lru_cache(maxsize=16)
 def _ideal_grid(lens: Lens) -> NDArray[np.float64]:
     """Ideal pixels (H, W, 2) of every pixel centre of the lens's image."""

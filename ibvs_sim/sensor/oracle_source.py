@@ -9,6 +9,15 @@ outside the image ("partial") but not one cut further ("not_found"), while the o
 reports "partial" with the projected (out-of-image) corners as long as one corner is
 visible; the oracle ignores occluders, image resolution (a tag too small to decode) and
 depth-sensor failures.
+
+With a lens that distorts, or a calibration the controller believes that is not the true
+one (:class:`~ibvs_sim.core.lens.LensBelief`), the corners go where a real camera would put
+them and back through what it is told: the exact projection through the true intrinsics
+and lens (OpenCV's Brown-Conrady model) is the image point, whose visibility is
+classified, and the measurement is that point undistorted with the believed lens and
+intrinsics (``cv2.undistortPoints`` with ``P`` = the believed camera matrix, iterated to
+1e-12).
+An ideal lens known exactly skips the round trip: the exact projection as it is.
 """
 
 from __future__ import annotations
@@ -18,6 +27,7 @@ import numpy as np
 
 from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.core.frames import T_world_cv_from_mjcam, inv_T, transform_points
+from ibvs_sim.core.lens import LensBelief
 from ibvs_sim.sim.render import intrinsics_from_model
 from ibvs_sim.sim.target import TAG_BODY, corners_world
 from ibvs_sim.vision.detector import DetectorOptions
@@ -35,6 +45,8 @@ class OracleFeatureSource:
         border_margin_px: Corners closer than this to the image border are not trusted
             (the detector's default when None).
         tag_id: Id reported in the measurements.
+        lens: The true lens and the believed calibration (None: an ideal lens known
+            exactly).
     """
 
     def __init__(
@@ -45,6 +57,7 @@ class OracleFeatureSource:
         intrinsics: Intrinsics | None = None,
         border_margin_px: float | None = None,
         tag_id: int = 0,
+        lens: LensBelief | None = None,
     ) -> None:
         self.model = model
         self.cam_id = model.camera(camera_name).id
@@ -55,6 +68,8 @@ class OracleFeatureSource:
             DetectorOptions().border_margin_px if border_margin_px is None else border_margin_px
         )
         self.tag_id = tag_id
+        #: The lens round trip (None: the exact projection as it is).
+        self.lens = None if lens is None or lens.is_exact_pinhole else lens
 
     #: The tag out of view is not measured: nothing to add noise to.
     lost_draws_noise = False
@@ -102,7 +117,11 @@ class OracleFeatureSource:
                     detail="",
                 )
         px = np.full((4, 2), np.nan)
-        px[in_front] = self.intrinsics.project(P[in_front])
+        lens = self.lens
+        if lens is None:
+            px[in_front] = self.intrinsics.project(P[in_front])
+        elif in_front.any():
+            px[in_front] = lens.image_points(P[in_front])
         ok = in_front & self.intrinsics.in_image(np.nan_to_num(px, nan=-1e9), self.border_margin_px)
         visible = in_front & self.intrinsics.in_image(np.nan_to_num(px, nan=-1e9))
         if not visible.any():
@@ -116,6 +135,8 @@ class OracleFeatureSource:
             )
             for k in np.flatnonzero(~ok)
         ]
+        if lens is not None and in_front.any():
+            px[in_front] = lens.undistort(px[in_front])
         return TagDetection(
             status="ok" if ok.all() else "partial",
             corners_px=px,
