@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import cv2
 import numpy as np
 import pytest
 
@@ -44,8 +45,11 @@ def test_oracle_undistorted_with_the_true_lens_is_the_exact_pinhole_projection(k
             exact = sc.intrinsics.project(loop.exact_corners())
             assert det.status == "ok"
             np.testing.assert_allclose(det.corners_px, exact, atol=1e-6)
-            # the image points themselves are not the pinhole ones
-            img = loop.source.lens.image_points(sc.intrinsics, loop.exact_corners())
+            # the image points themselves (OpenCV's projection through the lens) are not
+            img, _ = cv2.projectPoints(
+                loop.exact_corners(), np.zeros(3), np.zeros(3), sc.intrinsics.K, np.array(lens)
+            )
+            img = img.reshape(-1, 2)
             assert np.abs(img - exact).max() > 0.5
             loop.act(np.array([0.02, -0.01, 0.01, 0.05, 0.03, -0.04]))
 

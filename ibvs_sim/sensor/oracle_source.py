@@ -104,7 +104,7 @@ class OracleFeatureSource:
             return TagDetection.empty("not_found", self.tag_id, "tag faces away from the camera")
         P = self.true_corners(data)  # (4, 3), camera frame
         in_front = P[:, 2] > 1e-6
-        if in_front.all():  # the usual case: every corner projects (the same numbers)
+        if self.lens is None and in_front.all():  # the usual case (the same numbers)
             px = self.intrinsics.project(P)
             ok = self.intrinsics.in_image(px, self.border_margin_px)
             if ok.all():
