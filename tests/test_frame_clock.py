@@ -177,3 +177,24 @@ def test_delay_compensation_by_whole_periods_matches_the_latency_steps_one() -> 
     np.testing.assert_array_equal(out, p)
     with pytest.raises(ConfigError, match="outside"):
         c.step(p, Z, np.zeros(6), age_s=0.5)
+
+
+def test_a_rendered_frame_integrates_the_scene_over_its_own_exposure_and_readout() -> None:
+    """The loop announces each frame's span to a camera whose frame spans time: the frame
+    is formed from the state history at the subframe instants of that frame (not from a
+    still scene at its middle), and its time is the clock's."""
+    exposure, readout = 0.008, 0.012
+    sc = _scenario(1, frame_rate_hz=FPS, exposure_s=exposure, readout_s=readout, subframes=3)
+    clock = FrameClock(1.0 / FPS, exposure, readout)
+    with ServoLoop(sc, "fampc") as loop:
+        for _ in range(6):
+            loop.observe()
+            formed = loop.sensor.source.last_formed
+            n = loop.frame_index
+            assert formed is not None
+            np.testing.assert_allclose(
+                formed.times, np.linspace(clock.start(n), clock.complete(n), 3), atol=1e-12
+            )
+            assert formed.frame_time_s == pytest.approx(clock.middle(n), abs=1e-12)
+            assert loop.frame_time_s == pytest.approx(clock.middle(n), abs=1e-12)
+            loop.act(np.array([0.02, -0.01, 0.0, 0.0, 0.0, 0.05]))

@@ -362,7 +362,11 @@ class ServoLoop(ClosesOnExit):
         n = clock.newest(self.t)
         self.frame_index, self.frame_time_s = n, clock.middle(n)
         if self._frame is None or self._frame[0] != n:
-            scene = self.plant.history.scene_at(self.frame_time_s)  # type: ignore[union-attr]
+            history = self.plant.history
+            scene = history.scene_at(self.frame_time_s)  # type: ignore[union-attr]
+            if getattr(self.sensor.source, "forms_over_time", False):
+                # the frame integrates the scene over its exposure and readout
+                self.sensor.source.expose(history.scene_at, clock.start(n))  # type: ignore[attr-defined,union-attr]
             fresh = self.sensor.measure(scene, self.rng)
             for hook in self._hooks:
                 hook.on_measure(self, fresh)

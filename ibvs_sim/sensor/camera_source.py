@@ -48,6 +48,8 @@ class CameraFeatureSource:
     lost_draws_noise = True
     #: :meth:`measure` takes the sensor's generator (image and depth noise).
     takes_rng = True
+    #: A frame spans time: a loop with a frame clock calls :meth:`expose` before measuring.
+    forms_over_time = True
 
     def __init__(
         self,
@@ -75,6 +77,7 @@ class CameraFeatureSource:
         self.detector = TagDetector(options)
         self.tracker = TagTracker(self.detector) if track else None
         self.last_formed: FormedFrame | None = None
+        self._span: tuple[SceneAt, float] | None = None
 
     @property
     def intrinsics(self) -> Intrinsics:
@@ -100,13 +103,24 @@ class CameraFeatureSource:
     def reset(self) -> None:
         """Forget the tracked tag and the last frame (a new episode)."""
         self.last_formed = None
+        self._span = None
         if self.tracker is not None:
             self.tracker.reset()
 
     def measure(self, data: mujoco.MjData, rng: np.random.Generator | None = None) -> TagDetection:
         """The frame of the forwarded state ``data``, standing still during the frame,
-        starting at ``data.time``."""
+        starting at ``data.time``; after :meth:`expose`, the frame it announced."""
+        span, self._span = self._span, None
+        if span is not None:
+            return self.measure_frame(span[0], span[1], rng)
         return self.measure_frame(lambda _t: data, float(data.time), rng, still=True)
+
+    def expose(self, scene_at: SceneAt, t0: float) -> None:
+        """Have the next :meth:`measure` form the frame whose row 0 starts its exposure at
+        ``t0`` (s), from the scene at each subframe's time (``scene_at``), instead of a
+        still scene. A loop with a frame clock announces each frame so; the ``data`` that
+        measure then gets is the scene at the frame's middle, and only names the frame."""
+        self._span = (scene_at, float(t0))
 
     def measure_frame(
         self,
