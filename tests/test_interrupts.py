@@ -45,7 +45,51 @@ def test_signal_inside_the_block_is_delivered_after_it():
         signal.signal(signal.SIGINT, old_int)
 
 
+class _InterruptedAfter:
+    """An OSQP solver object whose solves report the SIGINT status from the ``n``-th on."""
+
+    def __init__(self, real, n):
+        self._real, self._n = real, n
+
+    def __getattr__(self, name):
+        return getattr(self._real, name)
+
+    def solve(self, *args, **kwargs):
+        self._n -= 1
+        return self._real.solve(*args, **kwargs)
+
+    @property
+    def info(self):
+        info = self._real.info
+        if self._n > 0:
+            return info
+        return SimpleNamespace(status_val=OSQP_SIGINT, status="interrupted", iter=info.iter)
+
+
 def test_mpc_raises_when_osqp_caught_ctrl_c(monkeypatch):
+    import ibvs_sim.control.condensed_qp as cqp
+
+    real_ext = cqp._osqp_ext
+    solvers = []
+
+    def wrapped(solver):
+        ext = _InterruptedAfter(real_ext(solver), 2)
+        solvers.append(ext)
+        return ext
+
+    monkeypatch.setattr(cqp, "_osqp_ext", wrapped)
+    cam = paper_scenario("test1")
+    ctrl = make_controller("fampc")
+    assert solvers, "the MPC's QPs solve through OSQP's solver object"
+    assert ctrl.step(cam.features(), cam.depths(), DESIRED_FEATURES).status == "ok"
+    with pytest.raises(KeyboardInterrupt):
+        ctrl.step(cam.features(), cam.depths(), DESIRED_FEATURES)
+
+
+def test_mpc_raises_when_osqp_caught_ctrl_c_through_its_interface(monkeypatch):
+    import ibvs_sim.control.condensed_qp as cqp
+
+    monkeypatch.setattr(cqp, "_osqp_ext", lambda solver: None)  # an OSQP without one
     cam = paper_scenario("test1")
     ctrl = make_controller("fampc")
     assert ctrl.step(cam.features(), cam.depths(), DESIRED_FEATURES).status == "ok"

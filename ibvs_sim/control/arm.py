@@ -52,6 +52,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.utils import small_linalg
 
 #: Damping (in the units of J's singular values) of the Jacobian inverse.
 INVERSE_DAMPING = 1.0e-6
@@ -66,6 +67,8 @@ POSITION_MARGIN = 0.05
 #: drift over the look-ahead time (the rest is left for the command's own changes).
 DRIFT_FRACTION = 0.5
 _INF = 1.0e30
+#: ``d^2 I`` (6, 6) of the damped inverse.
+_DAMPING_EYE = INVERSE_DAMPING**2 * np.eye(6)
 
 
 @dataclass(frozen=True)
@@ -149,6 +152,40 @@ class ArmState:
             object.__setattr__(self, "joint_positions", q)
             object.__setattr__(self, "position_limits", lim)
 
+    @classmethod
+    def unchecked(
+        cls,
+        jacobian: NDArray[np.float64],
+        joint_velocity: NDArray[np.float64],
+        speed_limits: NDArray[np.float64],
+        accel_limits: NDArray[np.float64],
+        manipulability: float,
+        manipulability_gradient: NDArray[np.float64] | None,
+        manipulability_min: float,
+        manipulability_min_at_rest: float | None,
+        joint_positions: NDArray[np.float64] | None,
+        position_limits: NDArray[np.float64] | None,
+        jacobian_ahead: NDArray[np.float64] | None,
+        lookahead_s: float,
+    ) -> ArmState:
+        """An arm state from arrays already of the right shapes, float64 and finite (the
+        plant's own, every control period), without the checks of the constructor."""
+        self = object.__new__(cls)
+        f = self.__dict__
+        f["jacobian"] = jacobian
+        f["joint_velocity"] = joint_velocity
+        f["speed_limits"] = speed_limits
+        f["accel_limits"] = accel_limits
+        f["manipulability"] = manipulability
+        f["manipulability_gradient"] = manipulability_gradient
+        f["manipulability_min"] = manipulability_min
+        f["manipulability_min_at_rest"] = manipulability_min_at_rest
+        f["joint_positions"] = joint_positions
+        f["position_limits"] = position_limits
+        f["jacobian_ahead"] = jacobian_ahead
+        f["lookahead_s"] = lookahead_s
+        return self
+
     @functools.cached_property
     def _planned_speed(self) -> NDArray[np.float64]:
         return SPEED_MARGIN * self.speed_limits
@@ -219,7 +256,7 @@ class ArmState:
 
 def _damped_inverse(J: NDArray[np.float64]) -> NDArray[np.float64]:
     """``J^T (J J^T + d^2 I)^-1`` (n, 6), finite at a singularity."""
-    return J.T @ np.linalg.inv(J @ J.T + INVERSE_DAMPING**2 * np.eye(6))
+    return J.T @ small_linalg.inv(J @ J.T + _DAMPING_EYE)
 
 
 def lookahead_time(v_max: float, w_max: float, a_lin_max: float, a_ang_max: float) -> float:

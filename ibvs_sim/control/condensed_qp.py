@@ -19,6 +19,7 @@ is the MPC's business.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import daqp
 import numpy as np
@@ -47,6 +48,16 @@ _DAQP_STATUS = {
     -6: "overdetermined initial active set",
 }
 _RHO0 = 0.1  # OSQP's default initial ADMM step size
+_OSQP_INF = float(osqp.constant("OSQP_INFTY"))
+
+
+def _osqp_ext(solver: osqp.OSQP) -> Any:
+    """The extension's solver object behind ``solver`` (its ``update_data_vec``,
+    ``update_data_mat``, ``solve``, ``info`` and ``solution``), or None where this OSQP
+    has none (then its Python interface is used)."""
+    ext = getattr(solver, "_solver", None)
+    names = ("update_data_vec", "update_data_mat", "solve", "info", "solution")
+    return ext if ext is not None and all(hasattr(ext, n) for n in names) else None
 
 
 @dataclass(frozen=True)
@@ -125,6 +136,7 @@ class CondensedQP:
         csc.sort_indices()
         self._a_rows = csc.indices.copy()
         self._a_cols = np.repeat(np.arange(nz), np.diff(csc.indptr))
+        self._a_flat = self._a_rows * nz + self._a_cols  # A[rows, cols] == A.flat[flat]
         self._a_ind = (csc.indices.copy(), csc.indptr.copy())
 
         pmask = np.triu(np.ones((nz, nz), dtype=bool))
@@ -133,6 +145,7 @@ class CondensedQP:
         pcsc.sort_indices()
         self._p_rows = pcsc.indices.copy()
         self._p_cols = np.repeat(np.arange(nz), np.diff(pcsc.indptr))
+        self._p_flat = self._p_rows * nz + self._p_cols
         self._p_ind = (pcsc.indices.copy(), pcsc.indptr.copy())
         self.P = np.zeros((nz, nz))
         self.P[nu, nu] = 2.0 * c.slack_quadratic
@@ -148,6 +161,7 @@ class CondensedQP:
         self._zhi = np.ones(nu)
         self._reach_margin = 1.0e-6  # px
         self._solver: osqp.OSQP | None = None
+        self._ext: Any = None
 
     def fill(
         self,
@@ -242,6 +256,7 @@ class CondensedQP:
             check_termination=5,
             adaptive_rho_interval=50,
         )
+        self._ext = _osqp_ext(self._solver)
 
     def restart(self) -> None:
         """Initial step size and a zero warm start (OSQP), so a run does not depend on the last."""
@@ -253,7 +268,9 @@ class CondensedQP:
     def cap_slack(self, cap_px: float) -> None:
         """Bound the slack from above (px) and pass the new bound to the solver."""
         self.u[self.rs] = cap_px
-        if self._solver is not None:
+        if self._ext is not None:
+            self._ext.update_data_vec(q=None, l=None, u=np.minimum(self.u, _OSQP_INF))
+        elif self._solver is not None:
             self._solver.update(u=self.u)
 
     def warm_start(self, x: NDArray[np.float64]) -> None:
@@ -273,13 +290,34 @@ class CondensedQP:
         solver = self._solver
         if solver is None:
             raise RuntimeError("CondensedQP.setup() must run before solve()")
+        ext = self._ext
+        if ext is None:
+            return self._solve_osqp(solver, update)
+        if update:
+            # as OSQP.update(q=, l=, u=, Px=, Ax=) does, without its bookkeeping for
+            # derivatives (the same data reach the same solver)
+            ext.update_data_vec(
+                q=self.q, l=np.maximum(self.l, -_OSQP_INF), u=np.minimum(self.u, _OSQP_INF)
+            )
+            ext.update_data_mat(
+                P_x=self.P.take(self._p_flat), P_i=None, A_x=self.A.take(self._a_flat), A_i=None
+            )
+        ext.solve()
+        info = ext.info
+        raise_if_interrupted(ext)  # a Ctrl-C that OSQP caught during the solve
+        x = np.asarray(ext.solution.x, dtype=float)
+        ok = info.status_val in _OSQP_OK and bool(np.isfinite(x).all())
+        return QPResult(x, ok, info.status, int(info.iter))
+
+    def _solve_osqp(self, solver: osqp.OSQP, update: bool) -> QPResult:
+        """:meth:`solve` through OSQP's Python interface."""
         if update:
             solver.update(
                 q=self.q,
                 l=self.l,
                 u=self.u,
-                Px=self.P[self._p_rows, self._p_cols],
-                Ax=self.A[self._a_rows, self._a_cols],
+                Px=self.P.take(self._p_flat),
+                Ax=self.A.take(self._a_flat),
             )
         res = solver.solve(raise_error=False)
         raise_if_interrupted(res)  # a Ctrl-C that OSQP caught during the solve

@@ -15,11 +15,15 @@ Conventions:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 #: Rotation taking OpenCV-camera coordinates into MuJoCo-camera coordinates (its own inverse).
 R_MJCAM_CV: NDArray[np.float64] = np.diag([1.0, -1.0, -1.0])
+_EYE3 = np.eye(3)
+_EYE4 = np.eye(4)
 
 
 def quat_wxyz_to_xyzw(q: ArrayLike) -> NDArray[np.float64]:
@@ -36,19 +40,19 @@ def quat_xyzw_to_wxyz(q: ArrayLike) -> NDArray[np.float64]:
 
 def make_T(R: ArrayLike, p: ArrayLike) -> NDArray[np.float64]:
     """Homogeneous transform from a rotation matrix (3, 3) and a translation (3,) in metres."""
-    T = np.eye(4)
-    T[:3, :3] = np.asarray(R, dtype=float)
-    T[:3, 3] = np.asarray(p, dtype=float)
+    T = _EYE4.copy()
+    T[:3, :3] = R
+    T[:3, 3] = p
     return T
 
 
 def inv_T(T: ArrayLike) -> NDArray[np.float64]:
     """Inverse of a rigid transform: ``inv_T(T_a_b) == T_b_a``."""
     T = np.asarray(T, dtype=float)
-    R = T[:3, :3]
-    out = np.eye(4)
-    out[:3, :3] = R.T
-    out[:3, 3] = -R.T @ T[:3, 3]
+    Rt = T[:3, :3].T
+    out = _EYE4.copy()
+    out[:3, :3] = Rt
+    out[:3, 3] = -Rt @ T[:3, 3]
     return out
 
 
@@ -68,11 +72,20 @@ def hat(w: ArrayLike) -> NDArray[np.float64]:
 def so3_exp(w: ArrayLike) -> NDArray[np.float64]:
     """Rotation matrix of the rotation vector ``w`` (rad), by Rodrigues' formula."""
     w = np.asarray(w, dtype=float)
-    th = float(np.linalg.norm(w))
-    W = hat(w)
+    th = _norm(w)
+    return _so3_exp(th, hat(w))
+
+
+def _norm(x: NDArray[np.float64]) -> float:
+    """``np.linalg.norm`` of a float vector (the same: the square root of ``x . x``)."""
+    return math.sqrt(x.dot(x))
+
+
+def _so3_exp(th: float, W: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rodrigues' formula for the angle ``th`` and ``W = hat(w)``."""
     if th < 1e-8:
-        return np.eye(3) + W + 0.5 * W @ W
-    return np.eye(3) + np.sin(th) / th * W + (1.0 - np.cos(th)) / th**2 * W @ W
+        return _EYE3 + W + 0.5 * W @ W
+    return _EYE3 + np.sin(th) / th * W + (1.0 - np.cos(th)) / th**2 * W @ W
 
 
 def se3_exp(xi: ArrayLike) -> NDArray[np.float64]:
@@ -82,13 +95,13 @@ def se3_exp(xi: ArrayLike) -> NDArray[np.float64]:
     """
     xi = np.asarray(xi, dtype=float)
     v, w = xi[:3], xi[3:]
-    th = float(np.linalg.norm(w))
+    th = _norm(w)
     W = hat(w)
-    R = so3_exp(w)
+    R = _so3_exp(th, W)
     if th < 1e-8:
-        V = np.eye(3) + 0.5 * W + W @ W / 6.0
+        V = _EYE3 + 0.5 * W + W @ W / 6.0
     else:
-        V = np.eye(3) + (1.0 - np.cos(th)) / th**2 * W + (th - np.sin(th)) / th**3 * W @ W
+        V = _EYE3 + (1.0 - np.cos(th)) / th**2 * W + (th - np.sin(th)) / th**3 * W @ W
     return make_T(R, V @ v)
 
 
@@ -134,8 +147,8 @@ def so3_log(R: ArrayLike) -> NDArray[np.float64]:
     """Rotation vector (rad) of a rotation matrix; inverse of :func:`so3_exp`."""
     R = np.asarray(R, dtype=float)
     w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    s = 0.5 * float(np.linalg.norm(w))  # sin(theta)
-    c = 0.5 * (float(np.trace(R)) - 1.0)  # cos(theta)
+    s = 0.5 * _norm(w)  # sin(theta)
+    c = 0.5 * (float(R.trace()) - 1.0)  # cos(theta)
     th = float(np.arctan2(s, c))  # accurate at every angle, unlike arccos(c)
     if th < 1e-4:
         return (0.5 + th**2 / 12.0) * w
@@ -155,14 +168,17 @@ def se3_log(T: ArrayLike) -> NDArray[np.float64]:
     """Twist displacement ``[v; w]`` of a rigid transform; inverse of :func:`se3_exp`."""
     T = np.asarray(T, dtype=float)
     w = so3_log(T[:3, :3])
-    th = float(np.linalg.norm(w))
+    th = _norm(w)
     W = hat(w)
     if th < 1e-3:
         a = 1.0 / 12.0 + th**2 / 720.0  # series: the closed form cancels badly here
     else:
         a = (1.0 - th / 2.0 * np.sin(th) / (1.0 - np.cos(th))) / th**2
-    V_inv = np.eye(3) - 0.5 * W + a * W @ W
-    return np.concatenate([V_inv @ T[:3, 3], w])
+    V_inv = _EYE3 - 0.5 * W + a * W @ W
+    out = np.empty(6)
+    out[:3] = V_inv @ T[:3, 3]
+    out[3:] = w
+    return out
 
 
 def body_twist_between(T_w_a: ArrayLike, T_w_b: ArrayLike, dt: float) -> NDArray[np.float64]:

@@ -66,6 +66,9 @@ class ArmPlant:
         self._site_id = model.site(robot.camera_site).id
         self._dof = robot.dof_indices(model)
         self._cam_id = model.camera(CAMERA).id
+        c = self.ik.config
+        self._m_floor = c.manipulability_floor
+        self._m_floor_at_rest = min(c.manipulability_threshold, c.manipulability_floor)
         #: Told when the IK and the physics of each period end (None: not timed).
         self.timer: LoopTimer | None = None
 
@@ -123,24 +126,24 @@ class ArmPlant:
         """The arm now: camera Jacobian (OpenCV frame) here and one look-ahead time on
         at the last joint velocities, those velocities, limits, manipulability."""
         q = self.servo.q
-        ik = self.ik.config
+        ik = self.ik
         # the IK's kinematics at q (the same numbers as the simulation's state at q), which
         # its solve at this q reuses
-        J = self.ik.kinematics(q).jacobian[:, self._dof]
-        m, grad = self.ik.manipulability_and_gradient(q)
-        q_ahead = q + self.ik.last_joint_velocity * self.lookahead_s
-        return ArmState(
+        J = ik.kinematics(q).jacobian[:, self._dof]
+        m, grad = ik.manipulability_and_gradient(q)
+        qd = ik.last_joint_velocity
+        return ArmState.unchecked(
             J,
-            self.ik.last_joint_velocity,
+            qd,
             self.speed_limits,
             self.accel_limits,
             manipulability=m,
             manipulability_gradient=grad,
-            manipulability_min=ik.manipulability_floor,
-            manipulability_min_at_rest=min(ik.manipulability_threshold, ik.manipulability_floor),
+            manipulability_min=self._m_floor,
+            manipulability_min_at_rest=self._m_floor_at_rest,
             joint_positions=q,
             position_limits=self.position_limits,
-            jacobian_ahead=self.ik.jacobian_at(q_ahead)[:, self._dof],
+            jacobian_ahead=ik.jacobian_at(q + qd * self.lookahead_s)[:, self._dof],
             lookahead_s=self.lookahead_s,
         )
 

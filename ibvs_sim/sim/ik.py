@@ -28,6 +28,7 @@ The solver keeps its own ``MjData`` (inside ``mink.Configuration``), never the s
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -41,6 +42,7 @@ from numpy.typing import ArrayLike, NDArray
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.frames import body_twist_between, make_T
 from ibvs_sim.sim.robots import RobotSpec
+from ibvs_sim.utils import small_linalg
 
 
 @dataclass(frozen=True)
@@ -106,7 +108,7 @@ def site_body_jacobian(
 def manipulability(J: ArrayLike) -> float:
     """Yoshikawa manipulability ``sqrt(det(J J^T))`` of a Jacobian (m, n), m <= n."""
     J = np.asarray(J, dtype=float)
-    return float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
+    return math.sqrt(max(small_linalg.det(J @ J.T), 0.0))
 
 
 class _TwistTask(mink.Task):
@@ -169,6 +171,7 @@ class CameraTwistIK:
         self._vmax = np.full(model.nv, np.inf)
         for name, vmax in velocity_limits.items():
             self._vmax[model.joint(name).dofadr[0]] = vmax
+        self._neg_vmax = -self._vmax
         self._amax = np.full(model.nv, np.inf)
         for name, amax in (accel_limits or {}).items():
             self._amax[model.joint(name).dofadr[0]] = amax
@@ -182,6 +185,7 @@ class CameraTwistIK:
         self._jp = np.empty((3, model.nv))
         self._jr = np.empty((3, model.nv))
         self._at: _Kinematics | None = None
+        self._eye = np.eye(model.nv)
         self.last_manipulability = float("nan")
         self.last_term_weight = 0.0
         self.reset()
@@ -237,11 +241,13 @@ class CameraTwistIK:
         """``M(q + h e_i)`` (nv,) for the forward differences of the gradient."""
         nv = self.model.nv
         Js = np.empty((nv, 6, nv))
+        h = self.config.fd_step
+        qq = q.copy()
         for i in range(nv):
-            qq = q.copy()
-            qq[i] += self.config.fd_step
+            qq[i] = q[i] + h
             self._jacobian_into(qq, Js[i])
-        return np.sqrt(np.maximum(np.linalg.det(Js @ Js.transpose(0, 2, 1)), 0.0))
+            qq[i] = q[i]
+        return np.sqrt(np.maximum(small_linalg.det(Js @ Js.transpose(0, 2, 1)), 0.0))
 
     def manipulability_gradient(self, q: ArrayLike, m0: float | None = None) -> NDArray[np.float64]:
         """Gradient (nv,) of ``M`` at ``q`` by forward finite differences (``m0 = M(q)``)."""
@@ -335,12 +341,13 @@ class CameraTwistIK:
                 qd = self._qd_prev - np.clip(self._qd_prev, -self._amax * dt, self._amax * dt)
             joint = int(np.argmax(np.abs(qd - self._qd_prev) / (self._amax * dt)))
         # The limits hold to solver precision; make them exact.
-        qd = np.clip(qd, -self._vmax, self._vmax)
+        qd = small_linalg.clip(qd, self._neg_vmax, self._vmax)
         realized = J @ qd
-        nxi = float(xi @ xi)
-        self.last_scale = 1.0 if nxi == 0.0 else float(np.clip(realized @ xi / nxi, 0.0, 1.0))
         if s is not None:
             self.last_scale = float(s)
+        else:
+            nxi = float(xi @ xi)
+            self.last_scale = 1.0 if nxi == 0.0 else float(np.clip(realized @ xi / nxi, 0.0, 1.0))
         self.last_limiting_joint = joint
         self.last_twist_realized = realized
         self._qd_prev = qd
@@ -371,8 +378,8 @@ class CameraTwistIK:
         target = J @ qd
         T0 = self.kinematics(q).site_pose
         realized = body_twist_between(T0, self._site_pose(q + qd * dt), dt)
-        H = J.T @ J + damping * np.eye(J.shape[1])
-        return qd + np.linalg.solve(H, J.T @ (target - realized))
+        H = J.T @ J + damping * self._eye
+        return qd + small_linalg.solve(H, J.T @ (target - realized))
 
     def _solve_qp(
         self, tasks: list[BaseTask], dt: float, damping: float, limits: list[mink.Limit]
