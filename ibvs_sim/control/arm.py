@@ -427,10 +427,10 @@ def limiting_joint(
     use = np.abs(qd) / (SPEED_MARGIN * arm.speed_limits)
     if arm.joint_positions is not None:
         q, lim = arm.joint_positions, arm.position_limits
-        with np.errstate(invalid="ignore", divide="ignore"):
-            up = np.maximum((lim[:, 1] - POSITION_MARGIN - q) / DAMPER_TIME_S, 1e-9)
-            down = np.minimum((lim[:, 0] + POSITION_MARGIN - q) / DAMPER_TIME_S, -1e-9)
-            use = np.maximum(use, np.where(qd > 0, qd / up, qd / down))
+        # up >= 1e-9 and down <= -1e-9: no division by zero (an unlimited joint's is inf)
+        up = np.maximum((lim[:, 1] - POSITION_MARGIN - q) / DAMPER_TIME_S, 1e-9)
+        down = np.minimum((lim[:, 0] + POSITION_MARGIN - q) / DAMPER_TIME_S, -1e-9)
+        use = np.maximum(use, np.where(qd > 0, qd / up, qd / down))
     if arm._drift is not None:
         drift = np.abs(arm._drift @ np.asarray(twist, dtype=float))
         use = np.maximum(use, drift / arm._drift_bound)

@@ -87,7 +87,11 @@ class DelayCompensator:
             # the camera frame at j + 1 is the one at j moved by exp(Ts u^)
             self._motions.append((k - 1, inv_T(se3_exp(u * self.Ts))))
         frame = max(0, k - self.latency_steps)
-        steps = [T for j, T in self._motions if j >= frame]
+        motions = self._motions
+        if motions and motions[0][0] >= frame:  # every motion held is after the frame
+            steps = [T for _, T in motions]
+        else:
+            steps = [T for j, T in motions if j >= frame]
         if not steps:
             return p, Z
         T = steps[0]
@@ -97,6 +101,8 @@ class DelayCompensator:
         P_now = P @ T[:3, :3].T + T[:3, 3]
         Z_now = P_now[:, 2]
         ahead = Z_now > 1e-6
+        if ahead.all():  # the usual case (the same numbers as below)
+            return self.intrinsics.project(P_now), Z_now
         p_now = p.copy()
         p_now[ahead] = self.intrinsics.project(P_now[ahead])
         return p_now, np.where(ahead, Z_now, Z)

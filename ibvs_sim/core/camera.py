@@ -59,13 +59,21 @@ class Intrinsics:
         """Project points (N, 3) in the OpenCV camera frame (m) to pixels (N, 2)."""
         P = np.atleast_2d(np.asarray(points_cv, dtype=float))
         Z = P[:, 2]
-        return np.column_stack([self.fx * P[:, 0] / Z + self.cx, self.fy * P[:, 1] / Z + self.cy])
+        out = np.empty((P.shape[0], 2))
+        out[:, 0] = self.fx * P[:, 0] / Z + self.cx
+        out[:, 1] = self.fy * P[:, 1] / Z + self.cy
+        return out
 
     def unproject(self, pixels: ArrayLike, depths: ArrayLike) -> NDArray[np.float64]:
         """Points (N, 3) in the OpenCV camera frame from pixels (N, 2) and planar depths Z (N,)."""
-        xy = self.pixel_to_normalized(pixels)
+        p = np.atleast_2d(np.asarray(pixels, dtype=float))
         Z = np.asarray(depths, dtype=float).reshape(-1)
-        return np.column_stack([xy[:, 0] * Z, xy[:, 1] * Z, Z])
+        out = np.empty((p.shape[0], 3))
+        # the normalized coordinates of pixel_to_normalized, times Z
+        out[:, 0] = (p[:, 0] - self.cx) / self.fx * Z
+        out[:, 1] = (p[:, 1] - self.cy) / self.fy * Z
+        out[:, 2] = Z
+        return out
 
     def pixel_to_normalized(self, pixels: ArrayLike) -> NDArray[np.float64]:
         """Normalized image coordinates (N, 2) of pixels (N, 2)."""

@@ -83,7 +83,10 @@ def _absmax(a: NDArray[np.float64]) -> float:
 def mean_pixel_error(features: ArrayLike, desired: ArrayLike) -> NDArray[np.float64]:
     """Mean Euclidean pixel error (K,) of features (K, 4, 2) to the desired (4, 2)."""
     f = np.asarray(features, dtype=float)
-    return np.linalg.norm(f - np.asarray(desired, dtype=float)[None], axis=-1).mean(axis=-1)
+    d = f - np.asarray(desired, dtype=float)[None]
+    # np.linalg.norm(d, axis=-1) of pairs (the same sum of squares, written out)
+    du, dv = d[..., 0], d[..., 1]
+    return np.sqrt(du * du + dv * dv).mean(axis=-1)
 
 
 def response_time(t: ArrayLike, e: ArrayLike, settings: MetricSettings = MetricSettings()) -> float:

@@ -20,13 +20,20 @@ from numpy.typing import ArrayLike, NDArray
 
 from ibvs_sim.control.arm import ArmState
 from ibvs_sim.core.camera import Intrinsics
-from ibvs_sim.core.frames import T_world_cv_from_mjcam, body_twist_between, inv_T, transform_points
+from ibvs_sim.core.frames import (
+    T_world_cv_from_mjcam,
+    body_twist_between,
+    inv_T,
+    make_T,
+    transform_points,
+)
+from ibvs_sim.core.tag_geometry import corners_in_tag
 from ibvs_sim.plant.plant import Actuation
 from ibvs_sim.sim.ik import CameraTwistIK, IkConfig
 from ibvs_sim.sim.robots import RobotSpec
-from ibvs_sim.sim.scene import CAMERA, build_scene, set_joint_positions, set_tag_pose, tag_pose
+from ibvs_sim.sim.scene import CAMERA, build_scene, set_joint_positions, set_tag_pose
 from ibvs_sim.sim.servo import VelocityServo
-from ibvs_sim.sim.target import TagSpec, corners_world
+from ibvs_sim.sim.target import TAG_BODY, TagSpec
 from ibvs_sim.utils.loop_timer import IK, PHYSICS, LoopTimer
 
 
@@ -66,6 +73,8 @@ class ArmPlant:
         self._site_id = model.site(robot.camera_site).id
         self._dof = robot.dof_indices(model)
         self._cam_id = model.camera(CAMERA).id
+        self._tag_id = model.body(TAG_BODY).id
+        self._tag_corners = corners_in_tag(tag.side_m)
         c = self.ik.config
         self._m_floor = c.manipulability_floor
         self._m_floor_at_rest = min(c.manipulability_threshold, c.manipulability_floor)
@@ -115,12 +124,16 @@ class ArmPlant:
 
     def target_pose(self) -> NDArray[np.float64]:
         """``T_world_tag`` (4, 4) of the target now."""
-        return tag_pose(self.model, self.data)
+        d = self.data
+        return make_T(d.xmat[self._tag_id].reshape(3, 3), d.xpos[self._tag_id])
 
     def exact_corners(self) -> NDArray[np.float64]:
         """The tag's corners p1..p4 (4, 3) in the camera's OpenCV frame now (m)."""
         T_cv_world = inv_T(self.camera_pose())
-        return transform_points(T_cv_world, corners_world(self.model, self.data, self.tag.side_m))
+        # corners_world(model, data, side) with the tag's body and corners looked up once
+        R = self.data.xmat[self._tag_id].reshape(3, 3)
+        corners = self._tag_corners @ R.T + self.data.xpos[self._tag_id]
+        return transform_points(T_cv_world, corners)
 
     def arm_state(self) -> ArmState:
         """The arm now: camera Jacobian (OpenCV frame) here and one look-ahead time on

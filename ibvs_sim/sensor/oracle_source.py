@@ -18,8 +18,9 @@ import numpy as np
 
 from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.core.frames import T_world_cv_from_mjcam, inv_T, transform_points
+from ibvs_sim.core.tag_geometry import corners_in_tag
 from ibvs_sim.sim.render import intrinsics_from_model
-from ibvs_sim.sim.target import TAG_BODY, corners_world
+from ibvs_sim.sim.target import TAG_BODY
 from ibvs_sim.vision.detector import DetectorOptions
 from ibvs_sim.vision.result import TagDetection
 
@@ -50,6 +51,7 @@ class OracleFeatureSource:
         self.cam_id = model.camera(camera_name).id
         self.tag_body_id = model.body(TAG_BODY).id
         self.tag_side_m = float(tag_side_m)
+        self._corners_tag = corners_in_tag(self.tag_side_m)
         self.intrinsics = intrinsics or intrinsics_from_model(model, camera_name)
         self.border_margin_px = (
             DetectorOptions().border_margin_px if border_margin_px is None else border_margin_px
@@ -78,7 +80,10 @@ class OracleFeatureSource:
     def true_corners(self, data: mujoco.MjData) -> np.ndarray:
         """Exact corners p1..p4 (4, 3) in the OpenCV camera frame (m)."""
         T_cv_world = inv_T(self.T_world_cam(data))
-        return transform_points(T_cv_world, corners_world(self.model, data, self.tag_side_m))
+        # corners_world(model, data, side) with the tag's corners made once
+        R = data.xmat[self.tag_body_id].reshape(3, 3)
+        corners = self._corners_tag @ R.T + data.xpos[self.tag_body_id]
+        return transform_points(T_cv_world, corners)
 
     def measure(self, data: mujoco.MjData) -> TagDetection:
         """Project the true corners of the forwarded state ``data`` and classify them like
