@@ -24,6 +24,7 @@ from ibvs_sim.control.output import ControlOutput
 from ibvs_sim.control.target_motion_estimator import TargetMotionEstimate, TargetMotionEstimator
 from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.utils.small_linalg import clip
 
 
 class Controller(abc.ABC):
@@ -70,6 +71,8 @@ class Controller(abc.ABC):
         self.n_points = int(n_points)
         self._twist_max = config.twist_max
         self._du_max = config.du_max
+        self._neg_twist_max = -self._twist_max
+        self._neg_du_max = -self._du_max
         self._u_prev = np.zeros(6)
         if config.feedforward is True:
             self.enable_feedforward(0)
@@ -200,7 +203,7 @@ class Controller(abc.ABC):
         u = np.asarray(twist, dtype=float).reshape(-1)
         if u.shape != (6,) or not np.isfinite(u).all():
             raise ConfigError(f"twist must be 6 finite numbers, got {np.asarray(twist).tolist()}")
-        self._u_prev = np.clip(u, -self._twist_max, self._twist_max)
+        self._u_prev = clip(u, self._neg_twist_max, self._twist_max)
 
     def set_solver_fault(self, active: Callable[[], bool] | None) -> None:
         """Make every solve fail while ``active()`` is true (a fault hook for testing).
@@ -271,9 +274,8 @@ class Controller(abc.ABC):
     def _decelerate(self) -> NDArray[np.float64]:
         """The previous command moved toward zero by at most the velocity-change bound."""
         u = self._u_prev
-        return np.clip(
-            u - np.clip(u, -self._du_max, self._du_max), -self._twist_max, self._twist_max
-        )
+        du = clip(u, self._neg_du_max, self._du_max)
+        return clip(u - du, self._neg_twist_max, self._twist_max)
 
     def _fallback_output(
         self,
@@ -340,8 +342,8 @@ class Controller(abc.ABC):
     def _clip_command(self, u_raw: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
         """Command clipped into the velocity-change box around ``u_prev`` and the speed box."""
         up = self._u_prev
-        du = np.clip(u_raw - up, -self._du_max, self._du_max)
-        u = np.clip(up + du, -self._twist_max, self._twist_max)
+        du = clip(u_raw - up, self._neg_du_max, self._du_max)
+        u = clip(up + du, self._neg_twist_max, self._twist_max)
         return u, float(np.abs(u - u_raw).max())
 
 
