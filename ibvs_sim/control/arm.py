@@ -51,8 +51,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ibvs_sim.core import small_linalg
 from ibvs_sim.core.errors import ConfigError
-from ibvs_sim.utils import small_linalg
 
 #: Damping (in the units of J's singular values) of the Jacobian inverse.
 INVERSE_DAMPING = 1.0e-6

@@ -24,7 +24,7 @@ from ibvs_sim.control.output import ControlOutput
 from ibvs_sim.control.target_motion_estimator import TargetMotionEstimate, TargetMotionEstimator
 from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.core.errors import ConfigError
-from ibvs_sim.utils.small_linalg import clip
+from ibvs_sim.core.small_linalg import clip
 
 
 class Controller(abc.ABC):

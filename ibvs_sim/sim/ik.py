@@ -39,10 +39,10 @@ from mink.limits import Constraint
 from mink.tasks import BaseTask, Objective
 from numpy.typing import ArrayLike, NDArray
 
+from ibvs_sim.core import small_linalg
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.frames import body_twist_between, make_T
 from ibvs_sim.sim.robots import RobotSpec
-from ibvs_sim.utils import small_linalg
 
 
 @dataclass(frozen=True)
