@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.frames import make_T
-from ibvs_sim.sim import ur3_dh
+from ibvs_sim.sim import dh_tables, ur3_dh
 from ibvs_sim.utils.resources import asset_path
 
 #: Analytic forward kinematics: ``(q (n,) rad, T_world_base (4, 4) or None) -> T_world_cam``.
@@ -191,8 +191,63 @@ def _ur3() -> RobotSpec:
     )
 
 
+def _ur5e() -> RobotSpec:
+    t = dh_tables
+    return RobotSpec(
+        name="ur5e",
+        label="UR5e",
+        mjcf="ur5e.xml",
+        joint_names=("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3"),
+        joint_ranges=t.UR5E_RANGES,
+        limited=(True,) * 6,
+        speed_limits=t.UR5E_SPEEDS,
+        accel_limits=(15.0,) * 6,
+        base_body="base",
+        flange_site="flange_site",
+        camera_body="camera_mount",
+        camera_site="camera_site",
+        q_seed=UR5E_Q_SEED,
+        home_q=UR5E_HOME_Q,
+        home_tag_pose=tuple(map(tuple, make_T(np.eye(3), UR5E_HOME_TAG))),
+        clearance_bodies=("link3", "link4", "link5", "link6", "flange"),
+        camera_kinematics=t.ur5e_fk_camera,
+        camera_lever_arms=t.UR5E.camera_lever_arms,
+    )
+
+
+def _panda() -> RobotSpec:
+    t = dh_tables
+    return RobotSpec(
+        name="panda",
+        label="Panda",
+        mjcf="panda.xml",
+        joint_names=tuple(f"joint{i}" for i in range(1, 8)),
+        joint_ranges=t.PANDA_RANGES,
+        limited=(True,) * 7,
+        speed_limits=t.PANDA_SPEEDS,
+        accel_limits=t.PANDA_ACCELS,
+        base_body="base",
+        flange_site="flange_site",
+        camera_body="camera_mount",
+        camera_site="camera_site",
+        q_seed=PANDA_Q_SEED,
+        home_q=PANDA_HOME_Q,
+        home_tag_pose=tuple(map(tuple, make_T(np.eye(3), PANDA_HOME_TAG))),
+        clearance_bodies=("link4", "link5", "link6", "link7", "flange"),
+        camera_kinematics=t.panda_fk_camera,
+        camera_lever_arms=t.PANDA.camera_lever_arms,
+    )
+
+
+UR5E_Q_SEED = (0.05, -1.93, -1.86, -0.34, 1.84, 0.19)
+UR5E_HOME_Q = (0.0, -1.9, 1.9, -1.57, -1.57, 0.0)
+UR5E_HOME_TAG = (0.45, 0.10, 0.004)
+PANDA_Q_SEED = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
+PANDA_HOME_Q = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
+PANDA_HOME_TAG = (0.45, 0.10, 0.004)
+
 #: The shipped robots by name.
-ROBOTS: dict[str, RobotSpec] = {"ur3": _ur3()}
+ROBOTS: dict[str, RobotSpec] = {"ur3": _ur3(), "ur5e": _ur5e(), "panda": _panda()}
 #: The robot of a scenario that names none.
 DEFAULT_ROBOT = "ur3"
 
