@@ -1,4 +1,4 @@
-"""Search the tag placement whose viewing poses the UR3 reaches best.
+"""Search the tag placement whose viewing poses an arm (the UR3 by default) reaches best.
 
 The robot base stays at the world origin. By the base joint's symmetry (its range is
 +-2 pi) only the tag's distance ``x`` (m, along the world x axis), height ``z`` (m above
@@ -18,13 +18,14 @@ differential evolution (seeded, so the result is reproducible).
 The optimum is rounded (1 mm, 0.1 deg) and the tag's in-plane turn chosen by
 :func:`choose_in_plane_yaw`; the IK seed is the branch's solution of the reference pose.
 
-    python tools/choose_setup.py [--workers 2] [--maxiter 12] [--json]
+    python tools/choose_setup.py [--robot ur3] [--workers 2] [--maxiter 12] [--json]
     python tools/choose_setup.py --only 0.543 0.042 36.2 209.6   # skip the search
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 
@@ -44,8 +45,10 @@ SEARCH_GRID = ws.WorkspaceGrid(
     tilts_deg=(0.0, 15.0, 30.0),
     directions_deg=tuple(np.arange(0.0, 359.0, 45.0)),
 )
-#: Search bounds: x (m), z (m), elev (deg), az (deg).
+#: Search bounds: x (m), z (m), elev (deg), az (deg) (the UR3's; a longer arm's x goes to
+#: the table's far end, 0.75 m).
 BOUNDS = [(0.15, 0.65), (0.0, 0.45), (0.0, 90.0), (0.0, 360.0)]
+LONG_ARM_BOUNDS = [(0.15, 0.75), (0.0, 0.45), (0.0, 90.0), (0.0, 360.0)]
 THRESHOLD = IkConfig().manipulability_threshold
 
 
@@ -55,7 +58,7 @@ def tag_pose(x: float, z: float, elev: float, az: float, psi: float = -90.0) -> 
     return make_T(R, [x, 0.0, z])
 
 
-def choose_in_plane_yaw(p: np.ndarray, q_root: np.ndarray) -> dict:
+def choose_in_plane_yaw(p: np.ndarray, q_root: np.ndarray, robot: str = "ur3") -> dict:
     """The tag's in-plane turn ``psi`` (deg) for a placement ``(x, z, elev, az)``.
 
     It does not change the envelope (every roll is in it). It is chosen so that Test 2's
@@ -68,7 +71,7 @@ def choose_in_plane_yaw(p: np.ndarray, q_root: np.ndarray) -> dict:
     from ibvs_sim.experiment.scenario import load_scenario
     from ibvs_sim.experiment.setup_pose import camera_pose_for_features, solve_joint_angles
 
-    t2 = load_scenario("test2")
+    t2 = load_scenario("test2", robot=robot)
     T_tag_cam2 = camera_pose_for_features(t2, t2.initial_px)
 
     def yaw_err(psi: float) -> float:
@@ -83,22 +86,26 @@ def choose_in_plane_yaw(p: np.ndarray, q_root: np.ndarray) -> dict:
         for a, b, va, vb in zip(grid[:-1], grid[1:], vals[:-1], vals[1:], strict=True)
         if va * vb < 0 and abs(va - vb) < 1.0
     ]
-    q_range = ws.model_joint_ranges()
+    q_range = ws.model_joint_ranges(robot)
     best: dict = {"psi": None, "min_start_manipulability": -1.0}
     for psi in roots:
         T = tag_pose(*p, psi=psi)
-        seeds = ws.find_branches(T @ ws.viewing_pose(0.2, 0, 0, 0), q_root, q_range, n_seeds=0)
+        seeds = ws.find_branches(
+            T @ ws.viewing_pose(0.2, 0, 0, 0), q_root, q_range, n_seeds=0, robot=robot
+        )
         if not seeds:
             continue
         ms = []
         for name in ("test1", "test2", "visibility"):
-            sc = load_scenario(name)
+            sc = load_scenario(name, robot=robot)
             try:
-                q = solve_joint_angles(T @ camera_pose_for_features(sc, sc.initial_px), seeds[0])
+                q = solve_joint_angles(
+                    T @ camera_pose_for_features(sc, sc.initial_px), seeds[0], robot=robot
+                )
             except Exception:
                 ms.append(0.0)
                 continue
-            chain = arm_kinematics()
+            chain = arm_kinematics(robot)
             ms.append(float(manipulability_batch(chain.camera_jacobian(chain.poses(q)))[0]))
         if min(ms) > best["min_start_manipulability"]:
             best = {
@@ -109,10 +116,16 @@ def choose_in_plane_yaw(p: np.ndarray, q_root: np.ndarray) -> dict:
     return best
 
 
-def score(p: np.ndarray) -> dict:
+def score(p: np.ndarray, robot: str = "ur3") -> dict:
     """Best branch's envelope coverage for one placement ``(x, z, elev, az)``."""
     res = ws.analyse_workspace(
-        tag_pose(*p), None, grid=SEARCH_GRID, threshold=THRESHOLD, ref_depth_m=0.2, exact=False
+        tag_pose(*p),
+        None,
+        grid=SEARCH_GRID,
+        threshold=THRESHOLD,
+        ref_depth_m=0.2,
+        exact=False,
+        robot=robot,
     )
     env = ws.envelope_mask(res.grid, 0.45, 30.0, 0.15)
     best = {"box_points": 0, "good": 0.0, "q_root": None}
@@ -129,13 +142,14 @@ def score(p: np.ndarray) -> dict:
     return {"x": float(p[0]), "z": float(p[1]), "elev": float(p[2]), "az": float(p[3]), **best}
 
 
-def objective(p: np.ndarray) -> float:
-    s = score(p)
+def objective(p: np.ndarray, robot: str = "ur3") -> float:
+    s = score(p, robot)
     return -(s["box_points"] + s["good"])
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robot", default="ur3", help="the arm (a key of ROBOTS)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--maxiter", type=int, default=12)
     ap.add_argument("--popsize", type=int, default=8)
@@ -148,8 +162,8 @@ def main(argv: list[str] | None = None) -> int:
         sol = SimpleNamespace(x=np.array(a.only), nfev=0)
     else:
         sol = differential_evolution(
-            objective,
-            BOUNDS,
+            functools.partial(objective, robot=a.robot),
+            BOUNDS if a.robot == "ur3" else LONG_ARM_BOUNDS,
             seed=0,
             maxiter=a.maxiter,
             popsize=a.popsize,
@@ -160,8 +174,8 @@ def main(argv: list[str] | None = None) -> int:
             disp=not a.json,
         )
     x = np.array([round(float(v), n) for v, n in zip(sol.x, (3, 3, 1, 1), strict=True)])
-    best = score(x)
-    yaw = choose_in_plane_yaw(x, np.array(best["q_root"]))
+    best = score(x, a.robot)
+    yaw = choose_in_plane_yaw(x, np.array(best["q_root"]), a.robot)
     best |= yaw
     T = tag_pose(*x, psi=yaw["psi"])
     best["position_m"] = T[:3, 3].round(4).tolist()

@@ -316,7 +316,15 @@ def _parse(raw: dict[str, Any], where: str, default_name: str) -> Scenario:
     initial = _points(ctx, "features.initial_px", feats["initial_px"], K)
     desired = _points(ctx, "features.desired_px", feats["desired_px"], K)
 
+    robot_raw = _table(ctx, "robot", raw.get("robot", {}))
+    model = robot_raw.get("model", DEFAULT_ROBOT)
+    if not isinstance(model, str) or model not in ROBOTS:
+        raise ctx.fail("robot.model", model, f"allowed: {', '.join(ROBOTS)}")
+    robot = _dataclass_from(ctx, "robot", RobotConfig, robot_raw, RobotConfig(model=model))
     target_raw = dict(_table(ctx, "target", raw.get("target", {})))
+    spec = ROBOTS[model]
+    target_raw.setdefault("position_m", list(spec.target_position_m))
+    target_raw.setdefault("rpy_deg", list(spec.target_rpy_deg))
     motion_raw = target_raw.pop("motion", {})
     target = _dataclass_from(ctx, "target", TargetConfig, target_raw)
     motion = _dataclass_from(
@@ -335,11 +343,6 @@ def _parse(raw: dict[str, Any], where: str, default_name: str) -> Scenario:
     _number(ctx, "sensor.latency_steps", sensor.latency_steps, lo=0, hi=50, integer=True)
     if sensor.detector not in BACKENDS:
         raise ctx.fail("sensor.detector", sensor.detector, f"allowed: {', '.join(BACKENDS)}")
-    robot_raw = _table(ctx, "robot", raw.get("robot", {}))
-    model = robot_raw.get("model", DEFAULT_ROBOT)
-    if not isinstance(model, str) or model not in ROBOTS:
-        raise ctx.fail("robot.model", model, f"allowed: {', '.join(ROBOTS)}")
-    robot = _dataclass_from(ctx, "robot", RobotConfig, robot_raw, RobotConfig(model=model))
     controller_raw = dict(_table(ctx, "controller", raw.get("controller", {})))
     feedforward = controller_raw.pop("feedforward", "auto")
     if not (isinstance(feedforward, bool) or feedforward == "auto"):
@@ -424,15 +427,64 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
     )
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
+def load_scenario(name_or_path: str | Path, robot: str | None = None) -> Scenario:
     """Load and validate a scenario by built-in name or path.
+
+    Args:
+        name_or_path: A built-in name or a file.
+        robot: Run it on this robot instead of its own (:func:`with_robot`).
 
     Raises:
         ScenarioError: With the file, the key, the value and what is allowed.
     """
     path = resolve_scenario_path(name_or_path)
     text = read_text(path, "scenario", ScenarioError)
-    return loads_scenario(text, where=str(path), default_name=path.stem)
+    if robot is None:
+        return loads_scenario(text, where=str(path), default_name=path.stem)
+    raw = with_robot(parse_toml(text, str(path), ScenarioError), robot)
+    return scenario_from_table(raw, str(path), default_name=path.stem)
+
+
+def with_robot(raw: dict[str, Any], robot: str) -> dict[str, Any]:
+    """A parsed scenario table moved onto another robot.
+
+    The image-space task stays; the set-up follows the robot: ``[robot]`` becomes
+    ``model = robot`` (the file's ``q_seed`` picks a branch of its own robot, so it goes),
+    and a target pose that is the file robot's default set-up (absent, or equal to it)
+    becomes the new robot's. Any other target pose is a place in the world and stays.
+
+    Raises:
+        ScenarioError: ``robot`` is not a shipped robot.
+    """
+    if robot not in ROBOTS:
+        raise ScenarioError(f"robot {robot!r} is unknown; valid: {', '.join(ROBOTS)}")
+    out = dict(raw)
+    own_raw = raw.get("robot", {})
+    own = own_raw.get("model", DEFAULT_ROBOT) if isinstance(own_raw, dict) else DEFAULT_ROBOT
+    if own == robot or own not in ROBOTS:
+        out["robot"] = {**(own_raw if isinstance(own_raw, dict) else {}), "model": robot}
+        return out
+    out["robot"] = {"model": robot}
+    target = raw.get("target", {})
+    if isinstance(target, dict):
+        target = dict(target)
+        spec = ROBOTS[own]
+        for key, default in (
+            ("position_m", spec.target_position_m),
+            ("rpy_deg", spec.target_rpy_deg),
+        ):
+            value = target.get(key)
+            if isinstance(value, list) and len(value) == 3 and _same_vector(value, default):
+                del target[key]
+        out["target"] = target
+    return out
+
+
+def _same_vector(value: list[Any], default: tuple[float, ...]) -> bool:
+    try:
+        return bool(np.allclose(np.asarray(value, dtype=float), default, rtol=0, atol=1e-9))
+    except (TypeError, ValueError):
+        return False
 
 
 def loads_scenario(text: str, where: str = "<string>", default_name: str = "scenario") -> Scenario:

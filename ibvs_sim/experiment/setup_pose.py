@@ -56,10 +56,13 @@ def solve_joint_angles(
     T_world_cam: NDArray[np.float64],
     q_seed: NDArray[np.float64],
     T_world_base: NDArray[np.float64] | None = None,
-    q_bounds: tuple[float, float] = (-2 * np.pi, 2 * np.pi),
+    q_bounds: tuple[float, float] | NDArray[np.float64] | None = None,
     robot: str | RobotSpec = DEFAULT_ROBOT,
 ) -> NDArray[np.float64]:
     """Joint angles (n,) that put the wrist camera's OpenCV frame at ``T_world_cam``.
+
+    ``q_bounds``: ``(lower, upper)`` of every joint, or (n, 2) per joint (rad); None: the
+    robot's joint ranges.
 
     Raises:
         ScenarioError: If the pose is out of the arm's reach from this seed.
@@ -71,9 +74,13 @@ def solve_joint_angles(
     def residual(q: NDArray[np.float64]) -> NDArray[np.float64]:
         return se3_log(inv_T(fk_camera(q, None)) @ T_base_cam)
 
-    sol = least_squares(
-        residual, np.asarray(q_seed, dtype=float), bounds=q_bounds, xtol=1e-14, ftol=1e-14
-    )
+    if q_bounds is None:
+        q_bounds = arm.range_array()
+    bounds = q_bounds
+    if isinstance(q_bounds, np.ndarray) and q_bounds.ndim == 2:
+        bounds = (q_bounds[:, 0], q_bounds[:, 1])
+    seed = np.clip(np.asarray(q_seed, dtype=float), *bounds)
+    sol = least_squares(residual, seed, bounds=bounds, xtol=1e-14, ftol=1e-14)
     err = float(np.linalg.norm(sol.fun))
     if err > REACH_TOL:
         p = np.round(T_world_cam[:3, 3], 3).tolist()

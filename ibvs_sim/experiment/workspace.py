@@ -252,7 +252,7 @@ def find_branches(
     seeds = [] if q_seed is None else [np.asarray(q_seed, dtype=float)]
     rng = np.random.default_rng(rng_seed)
     seeds += list(rng.uniform(-np.pi, np.pi, size=(n_seeds, arm.n_joints)))
-    bounds = (float(q_range[:, 0].max()), float(q_range[:, 1].min()))
+    bounds = np.asarray(q_range, dtype=float)
     if fast:
         targets = np.repeat(T_base_cam[None], len(seeds), 0)
         qs, errs = solve_batch(targets, np.array(seeds), q_range, arm_kinematics(arm))
@@ -267,7 +267,8 @@ def find_branches(
             except ScenarioError:
                 continue
         if k > 0 or q_seed is None:
-            q = _wrap(q)
+            w = _wrap(q)  # the same pose; kept where the range allows it
+            q = np.where((w >= q_range[:, 0]) & (w <= q_range[:, 1]), w, q)
         if all(np.abs(_wrap(q - o)).max() > 1e-3 for o in out):
             out.append(q)
     return out
@@ -361,7 +362,7 @@ class _Setting:
         q_range = self.q_range
         q, err = solve_batch(targets, seeds, q_range, self.chain)
         if self.exact:
-            bounds = (float(q_range[:, 0].max()), float(q_range[:, 1].min()))
+            bounds = np.asarray(q_range, dtype=float)
             for i in np.flatnonzero(parent_ok & (err > REACH_TOL)):
                 try:
                     q[i] = solve_joint_angles(targets[i], seeds[i], q_bounds=bounds, robot=self.arm)

@@ -23,6 +23,16 @@ over one period) are then met by scaling the solution uniformly (:func:`uniform_
 the realized camera twist keeps the commanded direction, so the image moves along the
 planned path, only slower; the scale and the limiting joint are reported.
 
+On a redundant arm (more joints than the twist's six components, the Panda) the QP has a
+null space: joint motions ``N qd`` (``N = n n^T``, ``n`` the unit null vector of ``J``)
+that leave the camera still. A posture term ``1/2 ||N qd - qd_c||^2`` fills it with joint
+centring, ``qd_c = N (-k (q - q_mid))`` (``k``: :attr:`IkConfig.nullspace_gain`, 1/s;
+``q_mid`` the middle of each limited joint's range), capped so that no joint's share
+exceeds :attr:`IkConfig.nullspace_speed_fraction` of its speed limit: the part of the
+limits the controllers leave free (they plan with 95 %). The term acts only in the null
+space, so the camera twist is tracked as without it; it keeps the joints away from their
+position limits (Liegeois' joint-range criterion). On a six-joint arm it is absent.
+
 The solver keeps its own ``MjData`` (inside ``mink.Configuration``), never the simulation's.
 """
 
@@ -56,6 +66,10 @@ class IkConfig:
         position_limit_gain: mink's configuration-limit gain in (0, 1].
         solver: qpsolvers backend.
         fd_step: Finite-difference step (rad) of the manipulability gradient.
+        nullspace_gain: ``k`` (1/s) of the joint centring in the Jacobian's null space
+            (a redundant arm only; 0 turns it off).
+        nullspace_speed_fraction: Largest joint speed of that centring, as a fraction
+            of each joint's speed limit.
         manipulability_floor: Floor of the controllers' manipulability damper
             (:mod:`ibvs_sim.control.arm`) for a camera at its speed bound: they keep the
             arm above it, so the IK's own singularity terms (below
@@ -72,6 +86,8 @@ class IkConfig:
     solver: str = "daqp"
     fd_step: float = 1e-6
     manipulability_floor: float = 0.0125
+    nullspace_gain: float = 1.0
+    nullspace_speed_fraction: float = 0.05
 
     def __post_init__(self) -> None:
         for name in ("tracking_gain", "manipulability_threshold", "fd_step"):
@@ -85,6 +101,12 @@ class IkConfig:
         if not np.isfinite(self.manipulability_weight) or self.manipulability_weight < 0:
             raise ConfigError(
                 f"ik.manipulability_weight={self.manipulability_weight!r} must be >= 0"
+            )
+        if not np.isfinite(self.nullspace_gain) or self.nullspace_gain < 0:
+            raise ConfigError(f"ik.nullspace_gain={self.nullspace_gain!r} must be >= 0")
+        if not 0 <= self.nullspace_speed_fraction <= 1:
+            raise ConfigError(
+                f"ik.nullspace_speed_fraction={self.nullspace_speed_fraction!r} must be in [0, 1]"
             )
         if not 0 < self.position_limit_gain <= 1:
             raise ConfigError(
@@ -173,6 +195,7 @@ class CameraTwistIK:
         for name, amax in (accel_limits or {}).items():
             self._amax[model.joint(name).dofadr[0]] = amax
         self._accel = _AccelerationLimit(self._amax)
+        self._posture = _NullSpacePosture(model, self._vmax, self.config)
         self.last_manipulability = float("nan")
         self.last_term_weight = 0.0
         self.reset()
@@ -275,6 +298,9 @@ class CameraTwistIK:
         tasks: list[BaseTask] = [self._twist]
         if w > 0:
             tasks.append(self._manip)
+        if self._posture.active:
+            self._posture.update(q, J, dt)
+            tasks.append(self._posture)
         qd_free = self._solve_qp(tasks, dt, mu, self.limits[:1])
         s, joint = uniform_scale(qd_free, self._qd_prev, self._vmax, self._amax * dt)
         if s is not None:
@@ -342,6 +368,45 @@ class CameraTwistIK:
             limits=limits,
             safety_break=False,
         )
+
+
+class _NullSpacePosture(BaseTask):
+    """Joint centring in the null space of a redundant arm's Jacobian (module docstring).
+
+    Its objective in the step ``dq = qd dt`` is ``1/2 ||N dq - qd_c dt||^2``, i.e.
+    ``H = N`` and ``c = -qd_c dt`` (``N`` is a projector and ``N qd_c = qd_c``).
+    """
+
+    def __init__(self, model: mujoco.MjModel, vmax: NDArray[np.float64], config: IkConfig) -> None:
+        nv = model.nv
+        self.active = nv > 6 and config.nullspace_gain > 0 and config.nullspace_speed_fraction > 0
+        self.gain = config.nullspace_gain
+        self.cap = config.nullspace_speed_fraction * vmax
+        self.mid = np.zeros(nv)
+        self.limited = np.zeros(nv, dtype=bool)
+        for j in range(model.njnt):
+            if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE and model.jnt_limited[j]:
+                dof = model.jnt_dofadr[j]
+                self.mid[dof] = 0.5 * (model.jnt_range[j, 0] + model.jnt_range[j, 1])
+                self.limited[dof] = True
+        self._H = np.zeros((nv, nv))
+        self.c = np.zeros(nv)
+        self.velocity = np.zeros(nv)
+
+    def update(self, q: NDArray[np.float64], J: NDArray[np.float64], dt: float) -> None:
+        """Set the term for joint angles ``q`` (rad), camera Jacobian ``J`` (6, nv)."""
+        n = np.linalg.svd(J)[2][-1]  # right singular vector of the smallest singular value
+        N = np.outer(n, n)
+        qd = N @ np.where(self.limited, -self.gain * (q - self.mid), 0.0)
+        with np.errstate(divide="ignore"):
+            s = float(np.min(np.where(np.abs(qd) > 0, self.cap / np.abs(qd), np.inf)))
+        self.velocity = qd * min(1.0, s)
+        self._H = N
+        self.c = -self.velocity * dt
+
+    def compute_qp_objective(self, configuration: mink.Configuration) -> Objective:
+        del configuration
+        return Objective(self._H, self.c)
 
 
 class _AccelerationLimit(mink.Limit):

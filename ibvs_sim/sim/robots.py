@@ -51,6 +51,11 @@ class RobotSpec:
         home_q: Joint angles (rad) of the default set-up: the camera looks straight down at
             the default tag (:attr:`home_tag_pose`).
         home_tag_pose: Default target pose ``T_world_tag`` (4, 4) (m), for :attr:`home_q`.
+        target_position_m: The default set-up's tag position (m, world; the base stands at
+            the world origin): a scenario's ``target.position_m`` when it gives none.
+        target_rpy_deg: The default set-up's tag orientation (deg, fixed axes x-y-z): a
+            scenario's ``target.rpy_deg`` when it gives none. The set-up (with
+            :attr:`q_seed`) is chosen by the workspace analysis (``tools/choose_setup.py``).
         clearance_bodies: Bodies whose origins the workspace analysis keeps above the table
             top (with the camera), those the arm's motion can bring down to it.
         camera_kinematics: Closed-form forward kinematics of the camera, when the arm has one
@@ -75,6 +80,8 @@ class RobotSpec:
     q_seed: tuple[float, ...]
     home_q: tuple[float, ...]
     home_tag_pose: tuple[tuple[float, ...], ...]
+    target_position_m: tuple[float, float, float] = (0.543, 0.0, 0.042)
+    target_rpy_deg: tuple[float, float, float] = (31.576, 18.702, -87.951)
     clearance_bodies: tuple[str, ...] = ()
     camera_kinematics: CameraKinematics | None = None
     camera_lever_arms: Callable[[], NDArray[np.float64]] | None = None
@@ -209,6 +216,8 @@ def _ur5e() -> RobotSpec:
         q_seed=UR5E_Q_SEED,
         home_q=UR5E_HOME_Q,
         home_tag_pose=tuple(map(tuple, make_T(np.eye(3), UR5E_HOME_TAG))),
+        target_position_m=UR5E_TARGET[0],
+        target_rpy_deg=UR5E_TARGET[1],
         clearance_bodies=("link3", "link4", "link5", "link6", "flange"),
         camera_kinematics=t.ur5e_fk_camera,
         camera_lever_arms=t.UR5E.camera_lever_arms,
@@ -233,6 +242,8 @@ def _panda() -> RobotSpec:
         q_seed=PANDA_Q_SEED,
         home_q=PANDA_HOME_Q,
         home_tag_pose=tuple(map(tuple, make_T(np.eye(3), PANDA_HOME_TAG))),
+        target_position_m=PANDA_TARGET[0],
+        target_rpy_deg=PANDA_TARGET[1],
         clearance_bodies=("link4", "link5", "link6", "link7", "flange"),
         camera_kinematics=t.panda_fk_camera,
         camera_lever_arms=t.PANDA.camera_lever_arms,
@@ -245,6 +256,8 @@ UR5E_HOME_TAG = (0.45, 0.10, 0.004)
 PANDA_Q_SEED = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
 PANDA_HOME_Q = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
 PANDA_HOME_TAG = (0.45, 0.10, 0.004)
+UR5E_TARGET = ((0.543, 0.0, 0.042), (31.576, 18.702, -87.951))
+PANDA_TARGET = ((0.543, 0.0, 0.042), (31.576, 18.702, -87.951))
 
 #: The shipped robots by name.
 ROBOTS: dict[str, RobotSpec] = {"ur3": _ur3(), "ur5e": _ur5e(), "panda": _panda()}
