@@ -210,3 +210,29 @@ def add_json_and_plots(
     """The ``--json`` switch and the ``--plots DIR`` folder most commands take."""
     parser.add_argument("--json", action="store_true", help=json_help)
     add_output_dir(parser, "--plots", plots_help)
+
+
+def robot_name(value: str) -> str:
+    """A shipped robot's name (a key of :data:`ibvs_sim.sim.robots.ROBOTS`)."""
+    from ibvs_sim.sim.robots import ROBOTS
+
+    if value not in ROBOTS:
+        raise argparse.ArgumentTypeError(
+            f"robot {value!r} is unknown; valid: {', '.join(ROBOTS)}"
+        )
+    return value
+
+
+def add_robot_option(parser: argparse.ArgumentParser) -> None:
+    """``--robot NAME``: the scenario on that arm instead of its own, with the arm's default
+    set-up where the scenario has its robot's (:func:`ibvs_sim.experiment.scenario.with_robot`)."""
+    from ibvs_sim.sim.robots import ROBOTS
+
+    parser.add_argument(
+        "--robot",
+        type=robot_name,
+        default=None,
+        metavar="NAME",
+        help=f"run on this arm instead of the scenario's ({', '.join(ROBOTS)}), "
+        "with its own default set-up",
+    )

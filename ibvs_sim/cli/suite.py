@@ -55,6 +55,7 @@ def register(subparsers: Any) -> None:
     cli_args.add_output_dir(
         p, "--video", "one video per run into DIR/TASK__C.mp4 (wrist and overview views)"
     )
+    cli_args.add_robot_option(p)
     p.set_defaults(func=_cmd_suite)
 
 
@@ -102,6 +103,7 @@ def _cmd_suite(args: argparse.Namespace) -> int:
         duration_s=args.duration,
         progress=ProgressBar("suite", unit="run", lines=True),
         seeds=args.seeds,
+        robot=args.robot,
     )
     n = sum(1 for r in rows if r["passed"])
     seeded = None

@@ -40,6 +40,7 @@ def register(subparsers: Any) -> None:
         "scenario", nargs="?", default="test1", help="built-in name or TOML path (default: test1)"
     )
     cli_args.add_json_and_plots(p, "write PNG maps into DIR")
+    cli_args.add_robot_option(p)
     p.set_defaults(func=_cmd_workspace)
 
 
@@ -164,7 +165,7 @@ def _cmd_workspace(args: argparse.Namespace) -> int:
     from ibvs_sim.plots.workspace import save_workspace_plots
     from ibvs_sim.utils.progress import ProgressBar
 
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario, robot=args.robot)
     res, info = workspace_report(scenario, progress=ProgressBar("workspace"))
     if args.plots:
         info["plots"] = [str(p) for p in save_workspace_plots(res, Path(args.plots))]

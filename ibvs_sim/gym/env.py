@@ -144,6 +144,9 @@ class ArmServoEnv(gym.Env[Any, NDArray[np.float32]]):
             None: none (the loop holds the classic law, which it never calls).
         flat_obs: The observation as one flat ``Box`` vector instead of the ``Dict``
             (see the module docstring); not with ``image_obs``.
+        robot: Run the scenario on this arm (a key of
+            :data:`~ibvs_sim.sim.robots.ROBOTS`) with its default set-up, instead of the
+            scenario's own (:func:`~ibvs_sim.experiment.scenario.with_robot`).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
@@ -165,6 +168,7 @@ class ArmServoEnv(gym.Env[Any, NDArray[np.float32]]):
         reward_weights: RewardWeights | None = None,
         controller: str | ServoController | None = None,
         flat_obs: bool = False,
+        robot: str | None = None,
     ) -> None:
         if flat_obs and image_obs:
             raise ConfigError(
@@ -181,7 +185,16 @@ class ArmServoEnv(gym.Env[Any, NDArray[np.float32]]):
             raise ConfigError(f"success_px={success_px!r} must be a positive number of pixels")
         if int(lost_steps) != lost_steps or lost_steps < 1:
             raise ConfigError(f"lost_steps={lost_steps!r} must be a positive integer")
-        sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+        if isinstance(scenario, Scenario):
+            sc = scenario
+            if robot is not None and robot != sc.robot.model:
+                sc = load_scenario(sc.path, robot=robot) if sc.path else sc
+                if sc.robot.model != robot:
+                    raise ConfigError(
+                        f"robot={robot!r} needs a scenario loaded from a file (or by name)"
+                    )
+        else:
+            sc = load_scenario(scenario, robot=robot)
         self.scenario = sc
         self.render_mode = render_mode
         self.render_camera = render_camera

@@ -32,7 +32,12 @@ from typing import Any
 
 from ibvs_sim.core.errors import ConfigError, ScenarioError
 from ibvs_sim.core.extras import require_extra
-from ibvs_sim.experiment.scenario import Scenario, scenario_from_table, scenario_table
+from ibvs_sim.experiment.scenario import (
+    Scenario,
+    scenario_from_table,
+    scenario_table,
+    with_robot,
+)
 
 pa = require_extra("pyarrow", "sweep")
 
@@ -156,6 +161,8 @@ def grid_variant(base: Scenario, cell: dict[str, Any], where: str) -> Scenario:
     try:
         raw, path = scenario_table(base.path)
         raw = copy.deepcopy(raw)
+        if "robot.model" in cell:  # the set-up follows the robot
+            raw = with_robot(raw, cell["robot.model"])
         for k, v in cell.items():
             set_field(raw, k, v)
         return scenario_from_table(raw, str(path), default_name=path.stem)
