@@ -1,0 +1,216 @@
+"""The UR5e and the Panda beside the UR3: kinematics, limits, redundancy, set-up, suite.
+
+Oracles: roboticstoolbox-python's DH models (the UR5e built with ``rtb.DHRobot`` from UR's
+published table, since the toolbox's ``UR5`` is the CB3 arm; its ``Panda`` as shipped)
+against MuJoCo's flange and camera sites over random joint vectors; the makers' published
+limits written out here; numpy's pseudo-inverse and the Jacobian's null space for the
+7-joint arm's maps.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+import roboticstoolbox as rtb
+from spatialmath import SE3
+
+from ibvs_sim.control.arm import SPEED_MARGIN, ArmState
+from ibvs_sim.core.frames import body_twist_between, make_T
+from ibvs_sim.experiment.scenario import load_scenario, loads_scenario, with_robot
+from ibvs_sim.experiment.setup_pose import initial_state
+from ibvs_sim.sim.ik import CameraTwistIK, IkConfig
+from ibvs_sim.sim.robots import DEFAULT_ROBOT, ROBOTS
+from ibvs_sim.sim.scene import build_scene, set_joint_positions
+from ibvs_sim.sim.ur3_dh import T_FLANGE_CAM
+from ibvs_sim.studies.suite import passes, run_task
+
+ROOT = Path(__file__).resolve().parents[1]
+PI = math.pi
+
+
+def _ur5e_rtb() -> rtb.DHRobot:
+    """UR's published UR5e table (standard DH), typed in from the table."""
+    a = [0, -0.425, -0.3922, 0, 0, 0]
+    d = [0.1625, 0, 0, 0.1333, 0.0997, 0.0996]
+    alpha = [PI / 2, 0, 0, PI / 2, -PI / 2, 0]
+    return rtb.DHRobot([rtb.RevoluteDH(d=d[i], a=a[i], alpha=alpha[i]) for i in range(6)])
+
+
+def _site(model: mujoco.MjModel, data: mujoco.MjData, name: str) -> np.ndarray:
+    sid = model.site(name).id
+    return make_T(data.site_xmat[sid].reshape(3, 3), data.site_xpos[sid])
+
+
+@pytest.mark.parametrize("name", ["ur5e", "panda"])
+def test_flange_and_camera_poses_equal_the_toolbox_dh_model_to_1e6(name: str) -> None:
+    oracle = _ur5e_rtb() if name == "ur5e" else rtb.models.DH.Panda()
+    oracle.tool = SE3()  # the flange: the Panda model's default tool adds a hand
+    spec = ROBOTS[name]
+    model = build_scene(robot=name)
+    data = mujoco.MjData(model)
+    lo, hi = spec.range_array().T
+    rng = np.random.default_rng(11)
+    for q in rng.uniform(lo, hi, size=(100, spec.n_joints)):
+        set_joint_positions(model, data, q, robot=spec)
+        T = np.asarray(oracle.fkine(q).A)
+        assert np.abs(_site(model, data, spec.flange_site) - T).max() < 1e-6
+        assert np.abs(_site(model, data, spec.camera_site) - T @ T_FLANGE_CAM).max() < 1e-6
+        assert np.abs(spec.camera_kinematics(q, None) - T @ T_FLANGE_CAM).max() < 1e-6
+
+
+def test_joint_limits_are_the_makers() -> None:
+    ur5e, panda = ROBOTS["ur5e"], ROBOTS["panda"]
+    # UR5e data sheet: +-360 deg and 180 deg/s on every joint
+    assert np.array_equal(ur5e.range_array(), np.tile([-2 * PI, 2 * PI], (6, 1)))
+    assert np.allclose(np.degrees(ur5e.speed_limit_array()), 180.0, rtol=0, atol=1e-12)
+    assert all(ur5e.limited)
+    # Franka's specification
+    assert np.array_equal(
+        panda.range_array(),
+        np.array(
+            [
+                [-2.8973, 2.8973],
+                [-1.7628, 1.7628],
+                [-2.8973, 2.8973],
+                [-3.0718, -0.0698],
+                [-2.8973, 2.8973],
+                [-0.0175, 3.7525],
+                [-2.8973, 2.8973],
+            ]
+        ),
+    )
+    assert np.array_equal(panda.range_array().T, rtb.models.DH.Panda().qlim)
+    assert panda.speed_limits == (2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61)
+    assert panda.accel_limits == (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
+    for spec in (ur5e, panda):  # the MJCF says the same
+        model = mujoco.MjModel.from_xml_path(spec.mjcf_path())
+        jid = spec.joint_ids(model)
+        assert np.array_equal(model.jnt_range[jid], spec.range_array())
+        act = spec.actuator_indices(model)
+        assert np.array_equal(model.actuator_ctrlrange[act, 1], spec.speed_limit_array())
+        assert np.array_equal(model.numeric("joint_accel_limits").data, spec.accel_limit_array())
+
+
+def test_the_arm_files_are_what_their_tables_write() -> None:
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "tools" / "make_arm_mjcf.py"), "--check"],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 0, r.stderr
+
+
+def _panda_start() -> tuple[mujoco.MjModel, np.ndarray]:
+    sc = load_scenario("test1", robot="panda")
+    _, q0 = initial_state(sc)
+    return build_scene(robot="panda"), q0
+
+
+def test_the_panda_null_space_centres_its_joints_and_leaves_the_camera_twist() -> None:
+    model, q0 = _panda_start()
+    spec = ROBOTS["panda"]
+    xi = np.array([0.01, -0.006, 0.004, 0.02, -0.01, 0.016])  # no limit binds
+    on = CameraTwistIK.for_robot(model, spec)
+    off = CameraTwistIK.for_robot(model, spec, IkConfig(nullspace_gain=0.0))
+    qd_on, qd_off = on.solve(q0, xi, 0.04), off.solve(q0, xi, 0.04)
+    J = on.jacobian_at(q0)
+    assert on.last_scale == off.last_scale == 1.0
+    fk = spec.camera_kinematics
+    for qd in (qd_on, qd_off):  # the camera moves by the twist over the period, both ways
+        realized = body_twist_between(fk(q0, None), fk(q0 + qd * 0.04, None), 0.04)
+        assert np.allclose(realized, xi, rtol=0, atol=2e-5)
+    null = qd_on - qd_off
+    assert np.linalg.norm(null) > 0.05  # it moves the joints
+    n = np.linalg.svd(J)[2][-1]
+    assert np.allclose(null, n * (n @ null), atol=1e-3)  # ... in the null space
+    mid = spec.range_array().mean(axis=1)
+    # ... toward the middle of the ranges (Liegeois' criterion decreases)
+    assert (q0 - mid) @ null < 0
+    # within the share of the speed limits the controllers leave
+    # (to the 1e-3 rad/s by which the two periods' Newton corrections differ)
+    assert np.all(np.abs(null) <= (1 - SPEED_MARGIN) * spec.speed_limit_array() + 1e-3)
+
+
+def test_the_joint_rows_map_is_the_pseudo_inverse_and_bounds_the_ik_joint_speeds() -> None:
+    """The MPC and NMPC rows map a twist to the Panda's joints by the damped
+    pseudo-inverse (numpy's minimum-norm one to 1e-6); the IK adds only a null-space
+    share, so a twist the rows allow needs at most the speed limits."""
+    model, q0 = _panda_start()
+    spec = ROBOTS["panda"]
+    ik = CameraTwistIK.for_robot(model, spec)
+    J = ik.jacobian_at(q0)
+    vmax = spec.speed_limit_array()
+    K = ArmState(J, np.zeros(7), vmax, spec.accel_limit_array()).inverse()
+    assert np.allclose(K, np.linalg.pinv(J), rtol=1e-6, atol=1e-9)
+    xi = np.array([0.3, 0.1, -0.2, 0.3, 0.1, -0.3])  # at the scenarios' camera bounds
+    assert np.all(np.abs(K @ xi) <= SPEED_MARGIN * vmax)  # the rows allow it
+    ik.reset(K @ xi)  # already moving so: the acceleration limits leave it alone
+    qd = ik.solve(q0, xi, 0.04)
+    assert ik.last_scale == 1.0 and np.all(np.abs(qd) <= vmax)
+    fk = spec.camera_kinematics
+    realized = body_twist_between(fk(q0, None), fk(q0 + qd * 0.04, None), 0.04)
+    assert np.allclose(realized, xi, rtol=0, atol=1e-3)  # the O(dt^2) the IK leaves
+    n = np.linalg.svd(J)[2][-1]
+    null = n * (n @ qd)  # what the IK adds to the rows' map: the centring's share
+    assert np.linalg.norm(null) > 0.01
+    assert np.all(np.abs(null) <= (1 - SPEED_MARGIN) * vmax + 1e-6)
+
+
+def test_a_scenario_moved_onto_another_robot_takes_its_set_up() -> None:
+    for name, spec in ROBOTS.items():
+        sc = load_scenario("rot_p045", robot=name)  # the suite's tasks name no robot
+        assert sc.robot.model == name and sc.robot.q_seed == spec.q_seed
+        assert sc.target.position_m == spec.target_position_m
+        assert sc.target.rpy_deg == spec.target_rpy_deg
+    # test1 writes the UR3's set-up out: on the Panda it is the Panda's
+    assert load_scenario("test1", robot="panda").target.position_m == (
+        ROBOTS["panda"].target_position_m
+    )
+    # a target pose of its own stays where it is
+    raw = {"robot": {"model": "ur3"}, "target": {"position_m": [0.4, 0.1, 0.0]}}
+    assert with_robot(raw, "ur5e")["target"]["position_m"] == [0.4, 0.1, 0.0]
+    # a scenario file naming a robot and no set-up gets the robot's
+    text = (ROOT / "scenarios" / "suite" / "rot_p045.toml").read_text()
+    text += '\n[robot]\nmodel = "panda"\n'
+    assert loads_scenario(text).target.rpy_deg == ROBOTS["panda"].target_rpy_deg
+    assert load_scenario("test1").robot.model == DEFAULT_ROBOT
+
+
+def test_a_task_out_of_the_robots_reach_is_refused_in_one_line_naming_it(
+    tmp_path: Path,
+) -> None:
+    text = (ROOT / "scenarios" / "suite" / "rot_p045.toml").read_text()
+    text = text.replace("side_m = 0.065", "side_m = 0.065\nposition_m = [1.9, 0.0, 0.0]")
+    p = tmp_path / "far.toml"
+    p.write_text(text)
+    for name, spec in ROBOTS.items():
+        row = run_task(str(p), "fampc", True, robot=name)
+        assert not row["passed"]
+        assert spec.label in row["error"] and "reach" in row["error"]
+        assert "\n" not in row["error"]
+
+
+@pytest.mark.parametrize("name", ["ur5e", "panda"])
+@pytest.mark.parametrize("task", ["rot_p090", "scale_050"])
+def test_suite_tasks_pass_on_each_robot(name: str, task: str) -> None:
+    """A cheap subset of ``ibvs-sim suite --robot R`` (oracle features, FAMPC)."""
+    path = ROOT / "scenarios" / "suite" / f"{task}.toml"
+    row = run_task(str(path), "fampc", True, robot=name)
+    assert passes(row), row
+
+
+def test_the_command_line_takes_a_robot_and_refuses_an_unknown_one() -> None:
+    r = subprocess.run(
+        [sys.executable, "-m", "ibvs_sim.cli", "run", "test1", "--oracle", "--robot", "ur9"],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2
+    line = r.stderr.strip().splitlines()
+    assert len(line) == 1 and "'ur9'" in line[0] and "panda" in line[0], r.stderr
