@@ -79,6 +79,7 @@ nav:
   - Set-up:
       - Scenarios and their keys: scenarios.md
       - Workspace and default set-up: workspace.md
+      - Robots (UR3, UR5e, Panda): robots.md
   - Controllers:
       - Your own controller: controllers.md
       - How the controllers work: control.md
