@@ -93,7 +93,7 @@ def test_a_bad_robot_table_is_one_line_naming_the_key(line: str, words: list[str
 
 def test_the_cli_reports_an_unknown_robot_in_one_line(tmp_path: Path) -> None:
     p = tmp_path / "bad.toml"
-    p.write_text(TEST1.replace("[robot]", '[robot]\nmodel = "panda"', 1))
+    p.write_text(TEST1.replace("[robot]", '[robot]\nmodel = "ur9"', 1))
     r = subprocess.run(
         [sys.executable, "-m", "ibvs_sim.cli", "run", str(p), "--oracle"],
         capture_output=True,

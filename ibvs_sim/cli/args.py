@@ -217,9 +217,7 @@ def robot_name(value: str) -> str:
     from ibvs_sim.sim.robots import ROBOTS
 
     if value not in ROBOTS:
-        raise argparse.ArgumentTypeError(
-            f"robot {value!r} is unknown; valid: {', '.join(ROBOTS)}"
-        )
+        raise argparse.ArgumentTypeError(f"robot {value!r} is unknown; valid: {', '.join(ROBOTS)}")
     return value
 
 

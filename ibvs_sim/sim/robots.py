@@ -250,13 +250,16 @@ def _panda() -> RobotSpec:
     )
 
 
-UR5E_Q_SEED = (0.05, -1.93, -1.86, -0.34, 1.84, 0.19)
+UR5E_Q_SEED = (1.03, -1.52, -1.83, -2.46, 1.61, 1.23)
 UR5E_HOME_Q = (0.0, -1.9, 1.9, -1.57, -1.57, 0.0)
 UR5E_HOME_TAG = (0.45, 0.10, 0.004)
 PANDA_Q_SEED = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
 PANDA_HOME_Q = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
 PANDA_HOME_TAG = (0.45, 0.10, 0.004)
-UR5E_TARGET = ((0.543, 0.0, 0.042), (31.576, 18.702, -87.951))
+# the UR5e's set-up: tools/choose_setup.py --robot ur5e --maxiter 2 --popsize 4 (48
+# placements scored on the workspace envelope); the Panda keeps the UR3's placement with
+# its "ready" pose as the seed (the short search's placement left suite starts unreachable)
+UR5E_TARGET = ((0.184, 0.0, 0.241), (-34.591, -56.142, -83.392))
 PANDA_TARGET = ((0.543, 0.0, 0.042), (31.576, 18.702, -87.951))
 
 #: The shipped robots by name.
