@@ -58,8 +58,8 @@ not with each other. World: the table top is z = 0, the floor 0.75 m below.
       <body name="link1" pos="0 0 0" quat="1.0 0 0 0" gravcomp="1">
         <inertial pos="0 0 0.12187500000000001" mass="3.761" diaginertia="0.011661058854166668 0.011661058854166668 0.0067698"/>
         <joint name="shoulder_pan" range="-6.283185307179586 6.283185307179586" armature="0.2" actuatorfrcrange="-150.0 150.0"/>
-        <geom name="link1_housing" class="accent" type="cylinder" size="0.06 0.054"/>
-        <geom name="link1_link_0" type="capsule" size="0.045" fromto="0 0 0 0 0 0.1625"/>
+        <geom name="link1_housing" class="accent" type="cylinder" size="0.06 0.054" pos="0 0 0.064"/>
+        <geom name="link1_link_0" type="capsule" size="0.045" fromto="0 0 0.055 0 0 0.1625"/>
         <body name="link2" pos="0 0 0.1625" quat="0.7071067811865476 0.7071067811865475 0 0" gravcomp="1">
           <inertial pos="-0.10625 0 0" mass="8.058" diaginertia="0.12738354999999998 0.12738354999999998 0.012187725"/>
           <joint name="shoulder_lift" range="-6.283185307179586 6.283185307179586" armature="0.2" actuatorfrcrange="-150.0 150.0"/>

@@ -36,6 +36,8 @@ from ibvs_sim.sim.dh import DHTable
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
 DT = 0.002
+#: Height of the base plate (m): the arm stands on it, the table top is z = 0.
+BASE_PLATE_M = 0.01
 
 
 @dataclass(frozen=True)
@@ -137,9 +139,22 @@ def _inertial(mass: float, segs: list[tuple[np.ndarray, np.ndarray]], r: float) 
     )
 
 
-def _geoms(name: str, segs: list[tuple[np.ndarray, np.ndarray]], r: float) -> list[str]:
+def _geoms(
+    name: str, segs: list[tuple[np.ndarray, np.ndarray]], r: float, floor: float | None = None
+) -> list[str]:
+    """The housing about the joint and the capsules along ``segs`` (body frame, m).
+
+    ``floor``: the height (body z, m) the geoms must stay above, for a link whose origin
+    is on the mounting face (standard DH's first link): its housing then stands on it and
+    its capsules start one radius above it, so the turning link never rubs the table.
+    """
+    hpos = ""
+    if floor is not None:
+        hpos = f' pos="0 0 {_f(floor + 0.9 * r)}"'
+        lift = np.array([0.0, 0.0, floor + 0.75 * r])
+        segs = [(np.maximum(a, lift) if k == 0 else a, b) for k, (a, b) in enumerate(segs)]
     out = [
-        f'<geom name="{name}_housing" class="accent" type="cylinder" size="{_f(r)} {_f(0.9 * r)}"/>'
+        f'<geom name="{name}_housing" class="accent" type="cylinder" size="{_f(r)} {_f(0.9 * r)}"{hpos}/>'
     ]
     for k, (a, b) in enumerate(segs):
         if np.linalg.norm(b - a) > 1e-6:
@@ -215,7 +230,7 @@ not with each other. World: the table top is z = 0, the floor 0.75 m below.
     r0 = sheet.radii[0]
     lines.append('    <body name="base" childclass="arm">')
     lines.append(
-        f'      <geom name="base_plate" class="accent" type="cylinder" size="{_f(r0 + 0.01)} 0.005" pos="0 0 0.005"/>'
+        f'      <geom name="base_plate" class="accent" type="cylinder" size="{_f(r0 + 0.01)} {_f(BASE_PLATE_M / 2)}" pos="0 0 {_f(BASE_PLATE_M / 2)}"/>'
     )
     if t.modified and t.d[0] > 0:
         lines.append(
@@ -245,7 +260,9 @@ not with each other. World: the table top is z = 0, the floor 0.75 m below.
             f'{ind2}<joint name="{name}" range="{_f(rng[0])} {_f(rng[1])}" '
             f'armature="{_f(sheet.armature[i])}" actuatorfrcrange="{_f(-sheet.efforts[i])} {_f(sheet.efforts[i])}"/>'
         )
-        lines.extend(ind2 + g for g in _geoms(body, segs, r))
+        # standard DH: link 1's origin is on the mounting face, above the base plate
+        floor = BASE_PLATE_M if (i == 0 and not t.modified) else None
+        lines.extend(ind2 + g for g in _geoms(body, segs, r, floor))
         closers.append(indent + "</body>")
         indent = ind2
     if t.modified:
