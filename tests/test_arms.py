@@ -219,3 +219,88 @@ def test_the_command_line_takes_a_robot_and_refuses_an_unknown_one() -> None:
     assert r.returncode == 2
     line = r.stderr.strip().splitlines()
     assert len(line) == 1 and "'ur9'" in line[0] and "panda" in line[0], r.stderr
+
+
+# ----------------------------------------------------------------------------- the scene
+
+
+def _oracle_flange(name: str, q: np.ndarray) -> np.ndarray:
+    """``T_base_flange`` (4, 4) of the toolbox model of a robot (the UR3: its ``UR3``)."""
+    if name == "ur3":
+        oracle = rtb.models.DH.UR3()
+    elif name == "ur5e":
+        oracle = _ur5e_rtb()
+    else:
+        oracle = rtb.models.DH.Panda()
+    oracle.tool = SE3()
+    return np.asarray(oracle.fkine(q).A)
+
+
+LOOK_DOWN_0P32 = make_T(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, 0.32])
+
+
+@pytest.mark.parametrize("name", ["ur3", "ur5e", "panda"])
+def test_home_q_puts_the_camera_0p32_m_straight_above_the_home_tag(name: str) -> None:
+    """``home_q`` is solved, not a placeholder: the toolbox model puts the camera upright
+    and centred 0.32 m above the home tag's face, and the arm touches nothing."""
+    spec = ROBOTS[name]
+    q = np.array(spec.home_q)
+    T_cam = _oracle_flange(name, q) @ T_FLANGE_CAM
+    assert np.abs(T_cam - spec.home_tag_pose_array() @ LOOK_DOWN_0P32).max() < 1e-8
+    model = build_scene(robot=name)
+    data = mujoco.MjData(model)
+    set_joint_positions(model, data, q, robot=spec)
+    mujoco.mj_forward(model, data)
+    assert data.ncon == 0
+    lo, hi = spec.range_array().T
+    assert np.all((q > lo) & (q < hi))
+
+
+@pytest.mark.parametrize("name", ["ur5e", "panda"])
+def test_the_link_on_the_base_joint_never_touches_the_table(name: str) -> None:
+    """The link that only turns about the base axis stands clear of the table top at
+    every pan angle (a link rubbing the table holds the base joint by friction)."""
+    spec = ROBOTS[name]
+    model = build_scene(robot=name)
+    data = mujoco.MjData(model)
+    link = model.jnt_bodyid[spec.joint_ids(model)[0]]
+    lo, hi = spec.range_array().T
+    for q in np.random.default_rng(3).uniform(lo, hi, size=(200, spec.n_joints)):
+        set_joint_positions(model, data, q, robot=spec)
+        mujoco.mj_forward(model, data)
+        bodies = model.geom_bodyid[[c.geom1 for c in data.contact[: data.ncon]]].tolist()
+        bodies += model.geom_bodyid[[c.geom2 for c in data.contact[: data.ncon]]].tolist()
+        assert link not in bodies
+
+
+def _overview_box(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+    """Pixel box ``[u_min, v_min, u_max, v_max]`` of the bounding spheres of every geom on
+    a moving body, seen by the overview camera (pinhole of the paper's intrinsics)."""
+    from ibvs_sim.core.camera import PAPER_INTRINSICS as K
+    from ibvs_sim.sim.scene import OVERVIEW_CAMERA
+
+    cid = model.camera(OVERVIEW_CAMERA).id
+    R, p = data.cam_xmat[cid].reshape(3, 3), data.cam_xpos[cid]
+    geoms = np.flatnonzero(model.body_weldid[model.geom_bodyid] != 0)
+    x = (data.geom_xpos[geoms] - p) @ R  # MuJoCo camera axes: x right, y up, -z ahead
+    z = -x[:, 2]
+    assert np.all(z > 0)
+    r = K.fx * model.geom_rbound[geoms] / z
+    u, v = K.fx * x[:, 0] / z + K.cx, -K.fy * x[:, 1] / z + K.cy
+    return np.array([(u - r).min(), (v - r).min(), (u + r).max(), (v + r).max()])
+
+
+@pytest.mark.parametrize("name", ["ur3", "ur5e", "panda"])
+def test_the_overview_camera_frames_the_arm_at_the_suites_starts(name: str) -> None:
+    spec = ROBOTS[name]
+    for task in ("test1", "rot_p090", "near_top", "tilt_060_30", "scale_160"):
+        sc = load_scenario(task, robot=name)
+        T_tag, q0 = initial_state(sc)
+        model = build_scene(None, T_tag, robot=name)
+        data = mujoco.MjData(model)
+        set_joint_positions(model, data, q0, robot=spec)
+        mujoco.mj_forward(model, data)
+        u0, v0, u1, v1 = _overview_box(model, data)
+        # inside the 640 x 480 image, and big enough to see (a third of its height)
+        assert u0 > 0 and v0 > 0 and u1 < 640 and v1 < 480, (task, u0, v0, u1, v1)
+        assert max(u1 - u0, v1 - v0) > 160

@@ -63,6 +63,9 @@ class RobotSpec:
         camera_lever_arms: Upper bounds (n,) m of the camera's distance from each joint's
             axis over every configuration, when known (they bound how fast and how far
             the camera can go: :mod:`ibvs_sim.experiment.arm_bounds`).
+        overview_eye: Position (m, world) of the scene's overview camera.
+        overview_target: Point (m, world) the overview camera looks at: with
+            :attr:`overview_eye`, it frames this arm at its set-ups.
     """
 
     name: str
@@ -85,6 +88,8 @@ class RobotSpec:
     clearance_bodies: tuple[str, ...] = ()
     camera_kinematics: CameraKinematics | None = None
     camera_lever_arms: Callable[[], NDArray[np.float64]] | None = None
+    overview_eye: tuple[float, float, float] = (0.95, -0.55, 0.55)
+    overview_target: tuple[float, float, float] = (0.12, 0.05, 0.15)
 
     def __post_init__(self) -> None:
         n = len(self.joint_names)
@@ -221,6 +226,8 @@ def _ur5e() -> RobotSpec:
         clearance_bodies=("link3", "link4", "link5", "link6", "flange"),
         camera_kinematics=t.ur5e_fk_camera,
         camera_lever_arms=t.UR5E.camera_lever_arms,
+        overview_eye=LONG_ARM_OVERVIEW[0],
+        overview_target=LONG_ARM_OVERVIEW[1],
     )
 
 
@@ -247,20 +254,44 @@ def _panda() -> RobotSpec:
         clearance_bodies=("link4", "link5", "link6", "link7", "flange"),
         camera_kinematics=t.panda_fk_camera,
         camera_lever_arms=t.PANDA.camera_lever_arms,
+        overview_eye=LONG_ARM_OVERVIEW[0],
+        overview_target=LONG_ARM_OVERVIEW[1],
     )
 
 
 UR5E_Q_SEED = (1.03, -1.52, -1.83, -2.46, 1.61, 1.23)
-UR5E_HOME_Q = (0.0, -1.9, 1.9, -1.57, -1.57, 0.0)
+# home: the wrist camera 0.32 m straight above the face of a flat tag at HOME_TAG, as on
+# the UR3 (solved by setup_pose.solve_joint_angles; the UR5e from the UR3's home, so
+# elbow up and wrist down; the Panda from its ready pose, which picks its redundant angle)
+UR5E_HOME_Q = (
+    2.976128716449,
+    -1.675816294115,
+    1.937746664994,
+    -1.832726697703,
+    -1.570796326789,
+    -1.736260263933,
+)
 UR5E_HOME_TAG = (0.45, 0.10, 0.004)
 PANDA_Q_SEED = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
-PANDA_HOME_Q = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
+PANDA_HOME_Q = (
+    0.156860994117,
+    -0.22127911317,
+    -0.023848064719,
+    -2.446756693481,
+    -0.006598065822,
+    2.225527956122,
+    0.137612097527,
+)
 PANDA_HOME_TAG = (0.45, 0.10, 0.004)
 # the UR5e's set-up: tools/choose_setup.py --robot ur5e --maxiter 2 --popsize 4 (48
 # placements scored on the workspace envelope); the Panda keeps the UR3's placement with
 # its "ready" pose as the seed (the short search's placement left suite starts unreachable)
 UR5E_TARGET = ((0.184, 0.0, 0.241), (-34.591, -56.142, -83.392))
 PANDA_TARGET = ((0.543, 0.0, 0.042), (31.576, 18.702, -87.951))
+
+# the overview camera further out and higher than the UR3's: it frames the arms' bodies
+# at every start of the suite (reach 0.85 m against the UR3's 0.5 m)
+LONG_ARM_OVERVIEW = ((1.3, -0.8, 0.8), (0.15, 0.05, 0.3))
 
 #: The shipped robots by name.
 ROBOTS: dict[str, RobotSpec] = {"ur3": _ur3(), "ur5e": _ur5e(), "panda": _panda()}

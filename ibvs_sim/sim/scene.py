@@ -61,9 +61,6 @@ DEFAULT_T_WORLD_TAG: NDArray[np.float64] = robot_spec(DEFAULT_ROBOT).home_tag_po
 #: (:attr:`RobotSpec.home_q`): the wrist camera looks straight down at the tag.
 DEFAULT_Q: NDArray[np.float64] = np.array(robot_spec(DEFAULT_ROBOT).home_q)
 
-_OVERVIEW_EYE = (0.95, -0.55, 0.55)
-_OVERVIEW_TARGET = (0.12, 0.05, 0.15)
-
 
 def _quat_wxyz(R: ArrayLike) -> list[float]:
     return list(quat_xyzw_to_wxyz(Rotation.from_matrix(np.asarray(R, dtype=float)).as_quat()))
@@ -127,8 +124,8 @@ def build_scene_spec(
         spec.worldbody,
         OVERVIEW_CAMERA,
         intrinsics,
-        pos=_OVERVIEW_EYE,
-        R_body_cv=_look_at_R(_OVERVIEW_EYE, _OVERVIEW_TARGET),
+        pos=arm.overview_eye,
+        R_body_cv=_look_at_R(arm.overview_eye, arm.overview_target),
     )
     return spec
 
