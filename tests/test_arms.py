@@ -32,6 +32,18 @@ from ibvs_sim.studies.suite import passes, run_task
 
 ROOT = Path(__file__).resolve().parents[1]
 PI = math.pi
+#: Franka's published joint position limits (rad).
+PANDA_RANGES = np.array(
+    [
+        [-2.8973, 2.8973],
+        [-1.7628, 1.7628],
+        [-2.8973, 2.8973],
+        [-3.0718, -0.0698],
+        [-2.8973, 2.8973],
+        [-0.0175, 3.7525],
+        [-2.8973, 2.8973],
+    ]
+)
 
 
 def _ur5e_rtb() -> rtb.DHRobot:
@@ -71,20 +83,7 @@ def test_joint_limits_are_the_makers() -> None:
     assert np.allclose(np.degrees(ur5e.speed_limit_array()), 180.0, rtol=0, atol=1e-12)
     assert all(ur5e.limited)
     # Franka's specification
-    assert np.array_equal(
-        panda.range_array(),
-        np.array(
-            [
-                [-2.8973, 2.8973],
-                [-1.7628, 1.7628],
-                [-2.8973, 2.8973],
-                [-3.0718, -0.0698],
-                [-2.8973, 2.8973],
-                [-0.0175, 3.7525],
-                [-2.8973, 2.8973],
-            ]
-        ),
-    )
+    assert np.array_equal(panda.range_array(), PANDA_RANGES)
     assert np.array_equal(panda.range_array().T, rtb.models.DH.Panda().qlim)
     assert panda.speed_limits == (2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61)
     assert panda.accel_limits == (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
@@ -304,3 +303,139 @@ def test_the_overview_camera_frames_the_arm_at_the_suites_starts(name: str) -> N
         # inside the 640 x 480 image, and big enough to see (a third of its height)
         assert u0 > 0 and v0 > 0 and u1 < 640 and v1 < 480, (task, u0, v0, u1, v1)
         assert max(u1 - u0, v1 - v0) > 160
+
+
+def _sign_words(label: str) -> list[str]:
+    return label.split()[1:]
+
+
+def test_branch_labels_name_each_robots_own_branch_joints() -> None:
+    """A label reads the joints that pick the robot's branch: on the Panda, moving along
+    its self-motion (same camera pose, joint 3 from - to +) keeps the branch's words,
+    while bending the wrist through pi (joint 6) changes them."""
+    from ibvs_sim.experiment.setup_pose import solve_joint_angles
+    from ibvs_sim.experiment.workspace import branch_label
+
+    ur3 = np.array(ROBOTS["ur3"].home_q)  # elbow 1.24 rad, wrist 2 -pi/2
+    assert branch_label(ur3) == branch_label(ur3, "ur3") == "q1=+2.96 elbow+ wrist-"
+    spec = ROBOTS["panda"]
+    q0 = np.array(spec.home_q)
+    T = spec.camera_kinematics(q0, None)
+    seed = q0.copy()
+    seed[2] = 0.6
+    q1 = solve_joint_angles(T, seed, robot=spec)
+    assert np.abs(spec.camera_kinematics(q1, None) - T).max() < 1e-6
+    assert q0[2] < 0 < q1[2]  # joint 3 changed sign on the way
+    assert _sign_words(branch_label(q0, spec)) == _sign_words(branch_label(q1, spec))
+    assert _sign_words(branch_label(q0, spec)) == ["shoulder-", "wrist+"]
+    flipped = q0.copy()
+    flipped[5] = 3.5  # joint 6 past pi
+    assert _sign_words(branch_label(flipped, spec)) == ["shoulder-", "wrist-"]
+
+
+# ----------------------------------------------------------------------------- everywhere
+
+
+def _toolbox_camera(name: str, q: np.ndarray) -> np.ndarray:
+    return _oracle_flange(name, q) @ T_FLANGE_CAM
+
+
+def test_the_gym_env_with_robot_runs_that_arm() -> None:
+    import gymnasium as gym
+
+    from ibvs_sim.gym.registration import ARM_ENV_ID, register_envs
+
+    register_envs()
+    env = gym.make(ARM_ENV_ID, robot="panda")
+    try:
+        env.reset(seed=0)
+        loop = env.unwrapped.loop
+        spec = ROBOTS["panda"]
+        model = loop.plant.model
+        jid = spec.joint_ids(model)
+        assert model.njnt == 7 == jid.size  # the arm's hinges (the tag is a mocap body)
+        assert np.array_equal(model.jnt_range[jid], PANDA_RANGES)
+        act = spec.actuator_indices(model)
+        assert np.array_equal(model.actuator_ctrlrange[act, 1], [2.175] * 4 + [2.61] * 3)
+        q_start = loop.plant.q.copy()
+        for _ in range(3):
+            env.step(np.array([0.5, 0.0, 0.3, 0.0, 0.2, 0.4], dtype=np.float32))
+        q = loop.plant.q
+        assert q.shape == (7,) and np.abs(q - q_start).max() > 1e-3
+        # the camera the env sees is where Franka's kinematics put it
+        assert np.abs(loop.camera_pose() - _toolbox_camera("panda", q)).max() < 1e-6
+        assert env.unwrapped.scenario.target.position_m == spec.target_position_m
+    finally:
+        env.close()
+
+
+def test_a_sweep_grid_over_the_robot_runs_each_cells_arm(monkeypatch: pytest.MonkeyPatch) -> None:
+    import ibvs_sim.experiment.runner as runner
+    from ibvs_sim.sweep.run import plan_episodes, run_episode
+    from ibvs_sim.sweep.spec import loads_sweep_spec
+
+    spec = loads_sweep_spec(
+        'name = "arms"\nscenarios = ["test1"]\ncontrollers = ["fampc"]\nposes = 1\n'
+        'seeds = [0]\nduration_s = 0.12\nfeatures = "oracle"\n'
+        '[grid]\n"robot.model" = ["ur3", "ur5e", "panda"]\n'
+    )
+    runs = []
+    real = runner.run_scenario
+
+    def spy(*args, **kwargs):
+        tr = real(*args, **kwargs)
+        runs.append(tr)
+        return tr
+
+    monkeypatch.setattr(runner, "run_scenario", spy)
+    eps = plan_episodes(spec)
+    assert [dict(ep.params)["robot.model"] for ep in eps] == ["ur3", "ur5e", "panda"]
+    for ep in eps:
+        row = run_episode(ep)
+        assert row["error"] is None and row["robot.model"] == ep.scenario.robot.model
+    for ep, tr in zip(eps, runs, strict=True):
+        name = ep.scenario.robot.model
+        assert tr.meta["robot"] == name and tr.q.shape[1] == ROBOTS[name].n_joints
+        for k in (0, len(tr.t) - 1):  # the camera is where that arm's kinematics put it
+            assert np.abs(tr.T_world_cam[k] - _toolbox_camera(name, tr.q[k])).max() < 1e-6
+        assert np.allclose(tr.T_world_tag[0][:3, 3], ROBOTS[name].target_position_m)
+
+
+def test_a_recording_and_its_replay_video_show_the_runs_arm(tmp_path: Path) -> None:
+    import rerun as rr
+
+    from ibvs_sim.cli import main
+    from ibvs_sim.record.replay import read_recording
+    from ibvs_sim.video.replay import _StateRenderer
+
+    rrd = tmp_path / "panda.rrd"
+    argv = ["run", "test1", "--robot", "panda", "--oracle", "--duration", "0.2"]
+    assert main([*argv, "--record", str(rrd)]) == 0
+    ep = read_recording(rrd).episodes["fampc"]
+    tr = ep.trajectory
+    assert ep.setup["robot"] == "panda" and tr.q.shape == (5, 7)
+    # the logged flange poses are Franka's kinematics of the logged joint angles
+    flange = []
+    for ch in rr.chunk.RrdReader(str(rrd)).stream():
+        entities = ch.entity_path
+        if entities == "/fampc/world/robot/flange" and not ch.is_static:
+            rb = ch.to_record_batch()
+            if "Transform3D:translation" in rb.schema.names:
+                steps = rb.column("step").to_pylist()
+                flange += zip(steps, rb.column("Transform3D:translation").to_pylist(), strict=True)
+    assert sorted(s for s, _ in flange) == list(range(5))
+    for k, t in flange:
+        assert np.allclose(
+            np.asarray(t).ravel(), _oracle_flange("panda", tr.q[k])[:3, 3], atol=1e-6
+        )
+    # the replay's scene is the Panda in the recorded state
+    scene = _StateRenderer(ep)
+    try:
+        spec = ROBOTS["panda"]
+        assert spec.joint_ids(scene.model).size == 7
+        scene.set_state(tr.q[-1], tr.T_world_tag[-1])
+        mujoco.mj_forward(scene.model, scene.data)
+        cam = _site(scene.model, scene.data, spec.camera_site)
+        assert np.abs(cam - _toolbox_camera("panda", tr.q[-1])).max() < 1e-6
+    finally:
+        scene.close()

@@ -36,7 +36,7 @@ class Trajectory:
         predicted: Predicted features over the horizon (K, Np, 8), px.
         solve_time_s: Controller time per step (K,), s.
         slack: Output-bound slack (K,), px.
-        q: Joint angles at ``t`` (K, 6), rad; qdot: commanded joint velocities (K, 6), rad/s.
+        q: Joint angles at ``t`` (K, n), rad; qdot: commanded joint velocities (K, n), rad/s.
         twist_realized: Camera twist the joint velocities realize at ``t`` (K, 6),
             ``J(q) qdot`` in the OpenCV camera frame.
         ik_scale: Uniform scale the IK applied to the command (K,); 1 when realized.

@@ -225,11 +225,14 @@ def _wrap(q: NDArray[np.float64]) -> NDArray[np.float64]:
     return (np.asarray(q) + np.pi) % (2 * np.pi) - np.pi
 
 
-def branch_label(q: NDArray[np.float64]) -> str:
-    """Short name of an IK branch: shoulder, elbow and wrist signs of ``q`` (6,) rad."""
-    elbow = "elbow+" if np.sin(q[2]) > 0 else "elbow-"
-    wrist = "wrist+" if np.sin(q[4]) > 0 else "wrist-"
-    return f"q1={_wrap(q[0]):+.2f} {elbow} {wrist}"
+def branch_label(q: NDArray[np.float64], robot: str | RobotSpec = DEFAULT_ROBOT) -> str:
+    """Short name of an IK branch of ``q`` (n,) rad: the base joint's angle, then the sign
+    of ``sin`` of each joint the robot names in :attr:`RobotSpec.branch_joints` (e.g. a
+    UR's elbow and wrist 2), the joints whose sign picks the branch."""
+    arm = robot_spec(robot)
+    q = np.asarray(q, dtype=float)
+    signs = [f"{name}{'+' if np.sin(q[j]) > 0 else '-'}" for name, j in arm.branch_joints]
+    return " ".join([f"q1={_wrap(q[0]):+.2f}", *signs])
 
 
 def find_branches(
@@ -338,7 +341,7 @@ def analyse_workspace(
         bm = _analyse_branch(
             setting, np.asarray(q_root, dtype=float), targets, (c0, r0), T_wb, clearance_m, tick
         )
-        bm.label = branch_label(bm.q_root)
+        bm.label = branch_label(bm.q_root, arm)
         res.branches.append(bm)
     if progress and total == 0:
         progress(0, 0)

@@ -47,7 +47,7 @@ _SHAPES: dict[str, tuple[int, ...]] = {
     "M": (),
     "solve_time_s": (),
     "slack": (),
-    "q": (6,),
+    "q": (6,),  # (n,): the arm's joint count (:func:`_joint_count`)
     "qdot": (6,),
     "twist_realized": (6,),
     "ik_scale": (),
@@ -225,6 +225,16 @@ def read_recording(path: str | Path) -> RecordingContents:
     return out
 
 
+def _joint_count(setup: dict[str, Any], meta: dict[str, Any]) -> int:
+    """The recorded arm's joint count: its joint names in the meta, else its robot's."""
+    from ibvs_sim.sim.robots import DEFAULT_ROBOT, robot_spec
+
+    names = meta.get("joint_names")
+    if names:
+        return len(names)
+    return robot_spec(str(setup.get("robot", DEFAULT_ROBOT))).n_joints
+
+
 def _trajectory(
     batches: list[Any], setup: dict[str, Any], meta: dict[str, Any]
 ) -> Trajectory | None:
@@ -248,7 +258,8 @@ def _trajectory(
         raise ConfigError("the recording's steps are not 0, 1, 2, ... (a corrupt or merged file)")
     order = first
     Np = int(setup["Np"])
-    shapes = dict(_SHAPES, predicted=(Np, 8))
+    n = _joint_count(setup, meta)
+    shapes = dict(_SHAPES, predicted=(Np, 8), q=(n,), qdot=(n,))
     arrays: dict[str, Any] = {}
     for k in NUMERIC_FIELDS:
         rows = [cols[k][i] for i in order]

@@ -63,6 +63,9 @@ class RobotSpec:
         camera_lever_arms: Upper bounds (n,) m of the camera's distance from each joint's
             axis over every configuration, when known (they bound how fast and how far
             the camera can go: :mod:`ibvs_sim.experiment.arm_bounds`).
+        branch_joints: ``(name, index)`` of the joints whose sign (of ``sin``) tells the
+            arm's IK branches apart, for their labels (a UR: elbow and wrist 2; the Panda:
+            joint 2, the shoulder's lean, and joint 6, the wrist's bend).
         overview_eye: Position (m, world) of the scene's overview camera.
         overview_target: Point (m, world) the overview camera looks at: with
             :attr:`overview_eye`, it frames this arm at its set-ups.
@@ -88,6 +91,7 @@ class RobotSpec:
     clearance_bodies: tuple[str, ...] = ()
     camera_kinematics: CameraKinematics | None = None
     camera_lever_arms: Callable[[], NDArray[np.float64]] | None = None
+    branch_joints: tuple[tuple[str, int], ...] = (("elbow", 2), ("wrist", 4))
     overview_eye: tuple[float, float, float] = (0.95, -0.55, 0.55)
     overview_target: tuple[float, float, float] = (0.12, 0.05, 0.15)
 
@@ -96,6 +100,8 @@ class RobotSpec:
         for key in ("joint_ranges", "limited", "speed_limits", "accel_limits", "q_seed", "home_q"):
             if len(getattr(self, key)) != n:
                 raise ConfigError(f"robot {self.name!r}: {key} must have {n} entries")
+        if any(not 0 <= j < n for _, j in self.branch_joints):
+            raise ConfigError(f"robot {self.name!r}: branch_joints index outside 0..{n - 1}")
         if np.any(np.asarray(self.speed_limits) <= 0) or np.any(np.asarray(self.accel_limits) <= 0):
             raise ConfigError(f"robot {self.name!r}: speed and acceleration limits must be > 0")
 
@@ -254,6 +260,7 @@ def _panda() -> RobotSpec:
         clearance_bodies=("link4", "link5", "link6", "link7", "flange"),
         camera_kinematics=t.panda_fk_camera,
         camera_lever_arms=t.PANDA.camera_lever_arms,
+        branch_joints=(("shoulder", 1), ("wrist", 5)),
         overview_eye=LONG_ARM_OVERVIEW[0],
         overview_target=LONG_ARM_OVERVIEW[1],
     )
