@@ -18,7 +18,7 @@ Wrist camera: body "camera_mount" (site "camera_site") is the camera's OpenCV fr
 parallel to the flange's, at (0, -0.04, 0.06) m in the flange frame, as on the UR3.
 
 Limits: joint ranges, speeds and torques from the maker's data; accelerations:
-Franka's joint acceleration limits. One velocity servo per joint (kv 100.0 100.0 100.0 100.0 51.0 65.0 45.0: kv dt / I <= 1.8 for the
+Franka's joint acceleration limits. One velocity servo per joint (kv 220.0 642.0 181.0 599.0 51.0 65.0 45.0: kv dt / I <= 1.8 for the
 smallest joint inertia I met), ctrl limited to the speed limits, force to the torques;
 gravity compensation through the actuators. Arm geoms collide with the table and floor,
 not with each other. World: the table top is z = 0, the floor 0.75 m below.
@@ -114,10 +114,10 @@ not with each other. World: the table top is z = 0, the floor 0.75 m below.
     </body>
   </worldbody>
   <actuator>
-    <velocity name="joint1" joint="joint1" kv="100.0" ctrlrange="-2.175 2.175" forcerange="-87.0 87.0"/>
-    <velocity name="joint2" joint="joint2" kv="100.0" ctrlrange="-2.175 2.175" forcerange="-87.0 87.0"/>
-    <velocity name="joint3" joint="joint3" kv="100.0" ctrlrange="-2.175 2.175" forcerange="-87.0 87.0"/>
-    <velocity name="joint4" joint="joint4" kv="100.0" ctrlrange="-2.175 2.175" forcerange="-87.0 87.0"/>
+    <velocity name="joint1" joint="joint1" kv="220.0" ctrlrange="-2.175 2.175" forcerange="-87.0 87.0"/>
+    <velocity name="joint2" joint="joint2" kv="642.0" ctrlrange="-2.175 2.175" forcerange="-87.0 87.0"/>
+    <velocity name="joint3" joint="joint3" kv="181.0" ctrlrange="-2.175 2.175" forcerange="-87.0 87.0"/>
+    <velocity name="joint4" joint="joint4" kv="599.0" ctrlrange="-2.175 2.175" forcerange="-87.0 87.0"/>
     <velocity name="joint5" joint="joint5" kv="51.0" ctrlrange="-2.61 2.61" forcerange="-12.0 12.0"/>
     <velocity name="joint6" joint="joint6" kv="65.0" ctrlrange="-2.61 2.61" forcerange="-12.0 12.0"/>
     <velocity name="joint7" joint="joint7" kv="45.0" ctrlrange="-2.61 2.61" forcerange="-12.0 12.0"/>

@@ -17,7 +17,7 @@ Wrist camera: body "camera_mount" (site "camera_site") is the camera's OpenCV fr
 parallel to the flange's, at (0, -0.04, 0.06) m in the flange frame, as on the UR3.
 
 Limits: joint ranges, speeds and torques from the maker's data; accelerations:
-UR publishes no joint acceleration limit; 15 rad/s^2 as on the UR3. One velocity servo per joint (kv 100.0 100.0 100.0 57.0 49.0 45.0: kv dt / I <= 1.8 for the
+UR publishes no joint acceleration limit; 15 rad/s^2 as on the UR3. One velocity servo per joint (kv 382.0 560.0 460.0 57.0 49.0 45.0: kv dt / I <= 1.8 for the
 smallest joint inertia I met), ctrl limited to the speed limits, force to the torques;
 gravity compensation through the actuators. Arm geoms collide with the table and floor,
 not with each other. World: the table top is z = 0, the floor 0.75 m below.
@@ -107,9 +107,9 @@ not with each other. World: the table top is z = 0, the floor 0.75 m below.
     </body>
   </worldbody>
   <actuator>
-    <velocity name="shoulder_pan" joint="shoulder_pan" kv="100.0" ctrlrange="-3.141592653589793 3.141592653589793" forcerange="-150.0 150.0"/>
-    <velocity name="shoulder_lift" joint="shoulder_lift" kv="100.0" ctrlrange="-3.141592653589793 3.141592653589793" forcerange="-150.0 150.0"/>
-    <velocity name="elbow" joint="elbow" kv="100.0" ctrlrange="-3.141592653589793 3.141592653589793" forcerange="-150.0 150.0"/>
+    <velocity name="shoulder_pan" joint="shoulder_pan" kv="382.0" ctrlrange="-3.141592653589793 3.141592653589793" forcerange="-150.0 150.0"/>
+    <velocity name="shoulder_lift" joint="shoulder_lift" kv="560.0" ctrlrange="-3.141592653589793 3.141592653589793" forcerange="-150.0 150.0"/>
+    <velocity name="elbow" joint="elbow" kv="460.0" ctrlrange="-3.141592653589793 3.141592653589793" forcerange="-150.0 150.0"/>
     <velocity name="wrist_1" joint="wrist_1" kv="57.0" ctrlrange="-3.141592653589793 3.141592653589793" forcerange="-28.0 28.0"/>
     <velocity name="wrist_2" joint="wrist_2" kv="49.0" ctrlrange="-3.141592653589793 3.141592653589793" forcerange="-28.0 28.0"/>
     <velocity name="wrist_3" joint="wrist_3" kv="45.0" ctrlrange="-3.141592653589793 3.141592653589793" forcerange="-28.0 28.0"/>

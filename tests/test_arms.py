@@ -195,12 +195,7 @@ def test_a_task_out_of_the_robots_reach_is_refused_in_one_line_naming_it(
         assert "\n" not in row["error"]
 
 
-UR5E_SET_UP_OPEN = pytest.mark.xfail(
-    strict=True, reason="the UR5e's default set-up is not yet good enough for these tasks"
-)
-
-
-@pytest.mark.parametrize("name", [pytest.param("ur5e", marks=UR5E_SET_UP_OPEN), "panda"])
+@pytest.mark.parametrize("name", ["ur5e", "panda"])
 @pytest.mark.parametrize("task", ["rot_p090", "scale_050"])
 def test_suite_tasks_pass_on_each_robot(name: str, task: str) -> None:
     """A cheap subset of ``ibvs-sim suite --robot R`` (oracle features, FAMPC)."""

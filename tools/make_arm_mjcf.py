@@ -13,8 +13,8 @@ Visual geometry: a cylinder about each joint axis and capsules along the DH offs
 arm's geoms collide with the table and floor only (not with each other), as on the UR3.
 Inertias: the maker's link masses on solid capsules along the links (approximate; every
 link is gravity compensated). Each joint's velocity servo gain is chosen from the
-smallest joint-space inertia met over random configurations (``kv dt / I <= 1.8``, at most
-100), the UR3's rule for a stable clipped servo at the 2 ms step.
+smallest joint-space inertia met over random configurations (``kv dt / I <= 1.8``), the
+UR3's rule for a stable clipped servo at the 2 ms step (without the UR3's cap of 100).
 
     python tools/make_arm_mjcf.py            # writes assets/ur5e.xml, assets/panda.xml
     python tools/make_arm_mjcf.py --check    # exit 1 when a file differs from its table
@@ -299,8 +299,12 @@ not with each other. World: the table top is z = 0, the floor 0.75 m below.
 
 
 def servo_gains(sheet: ArmSheet, samples: int = 400, seed: int = 0) -> tuple[float, ...]:
-    """``kv`` per joint: ``min(100, 1.8 I_min / dt)`` (whole numbers), ``I_min`` the smallest
-    joint-space inertia of the joint over random configurations in its range."""
+    """``kv`` per joint: ``1.8 I_min / dt`` (whole numbers), ``I_min`` the smallest
+    joint-space inertia of the joint over random configurations in its range: the stiffest
+    servo the clipped update keeps stable (``kv dt / I < 2``). The UR3's file caps its gains
+    at 100; on these heavier arms that cap let the shoulder and elbow lag their commands by
+    about 1 % while accelerating (``I qdd / kv``), which their long links turn into
+    camera speeds 2 % above the bounds."""
     model = mujoco.MjModel.from_xml_string(mjcf(sheet, (1.0,) * sheet.table.n))
     data = mujoco.MjData(model)
     lo, hi = np.array(sheet.ranges).T
@@ -317,7 +321,7 @@ def servo_gains(sheet: ArmSheet, samples: int = 400, seed: int = 0) -> tuple[flo
             mujoco.mj_mulM(model, data, res, e)
             diag[j] = res[j]
         i_min = np.minimum(i_min, diag)
-    return tuple(float(min(100.0, math.floor(1.8 * i / DT))) for i in i_min)
+    return tuple(float(math.floor(1.8 * i / DT)) for i in i_min)
 
 
 def main(argv: list[str] | None = None) -> int:
