@@ -58,6 +58,7 @@ UNIT_OVERRIDES: dict[str, str] = {
     "controller.qp_solver": "-",
     "controller.delay_compensation": "-",
     "stall.moving_fraction": "-",
+    "ik.nullspace_speed_fraction": "-",
     "stall.no_progress_min_drop": "-",
     "controller.fuzzy_s_centers": "normalized",
     "controller.fuzzy_m_centers": "normalized",
