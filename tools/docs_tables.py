@@ -68,6 +68,7 @@ UNIT_OVERRIDES: dict[str, str] = {
     "calibration.intrinsics_scale": "-",
     "calibration.distortion": "-",
     "stall.moving_fraction": "-",
+    "ik.nullspace_speed_fraction": "-",
     "stall.no_progress_min_drop": "-",
     "controller.fuzzy_s_centers": "normalized",
     "controller.fuzzy_m_centers": "normalized",

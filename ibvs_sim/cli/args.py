@@ -265,3 +265,30 @@ def add_controller(parser: ArgumentTarget, default: str, help: str | None = None
         metavar="SPEC",
         help=help or f"{CONTROLLER_SPEC_HELP} (default: {default})",
     )
+
+
+def robot_name(value: str) -> str:
+    """A shipped robot's name (a key of :data:`ibvs_sim.sim.robots.ROBOTS`)."""
+    from ibvs_sim.sim.robots import ROBOTS
+
+    if value not in ROBOTS:
+        raise argparse.ArgumentTypeError(f"robot {value!r} is unknown; valid: {', '.join(ROBOTS)}")
+    return value
+
+
+#: The shipped robots' names, for the help text without importing the simulator
+#: (``ibvs_sim.sim.robots.ROBOTS`` has them; a test keeps the two the same).
+ROBOT_NAMES = ("ur3", "ur5e", "panda")
+
+
+def add_robot_option(parser: argparse.ArgumentParser) -> None:
+    """``--robot NAME``: the scenario on that arm instead of its own, with the arm's default
+    set-up where the scenario has its robot's (:func:`ibvs_sim.experiment.scenario.with_robot`)."""
+    parser.add_argument(
+        "--robot",
+        type=robot_name,
+        default=None,
+        metavar="NAME",
+        help=f"run on this arm instead of the scenario's ({', '.join(ROBOT_NAMES)}), "
+        "with its own default set-up",
+    )

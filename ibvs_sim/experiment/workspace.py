@@ -225,11 +225,14 @@ def _wrap(q: NDArray[np.float64]) -> NDArray[np.float64]:
     return (np.asarray(q) + np.pi) % (2 * np.pi) - np.pi
 
 
-def branch_label(q: NDArray[np.float64]) -> str:
-    """Short name of an IK branch: shoulder, elbow and wrist signs of ``q`` (6,) rad."""
-    elbow = "elbow+" if np.sin(q[2]) > 0 else "elbow-"
-    wrist = "wrist+" if np.sin(q[4]) > 0 else "wrist-"
-    return f"q1={_wrap(q[0]):+.2f} {elbow} {wrist}"
+def branch_label(q: NDArray[np.float64], robot: str | RobotSpec = DEFAULT_ROBOT) -> str:
+    """Short name of an IK branch of ``q`` (n,) rad: the base joint's angle, then the sign
+    of ``sin`` of each joint the robot names in :attr:`RobotSpec.branch_joints` (e.g. a
+    UR's elbow and wrist 2), the joints whose sign picks the branch."""
+    arm = robot_spec(robot)
+    q = np.asarray(q, dtype=float)
+    signs = [f"{name}{'+' if np.sin(q[j]) > 0 else '-'}" for name, j in arm.branch_joints]
+    return " ".join([f"q1={_wrap(q[0]):+.2f}", *signs])
 
 
 def find_branches(
@@ -252,7 +255,7 @@ def find_branches(
     seeds = [] if q_seed is None else [np.asarray(q_seed, dtype=float)]
     rng = np.random.default_rng(rng_seed)
     seeds += list(rng.uniform(-np.pi, np.pi, size=(n_seeds, arm.n_joints)))
-    bounds = (float(q_range[:, 0].max()), float(q_range[:, 1].min()))
+    bounds = np.asarray(q_range, dtype=float)
     if fast:
         targets = np.repeat(T_base_cam[None], len(seeds), 0)
         qs, errs = solve_batch(targets, np.array(seeds), q_range, arm_kinematics(arm))
@@ -267,7 +270,8 @@ def find_branches(
             except ScenarioError:
                 continue
         if k > 0 or q_seed is None:
-            q = _wrap(q)
+            w = _wrap(q)  # the same pose; kept where the range allows it
+            q = np.where((w >= q_range[:, 0]) & (w <= q_range[:, 1]), w, q)
         if all(np.abs(_wrap(q - o)).max() > 1e-3 for o in out):
             out.append(q)
     return out
@@ -337,7 +341,7 @@ def analyse_workspace(
         bm = _analyse_branch(
             setting, np.asarray(q_root, dtype=float), targets, (c0, r0), T_wb, clearance_m, tick
         )
-        bm.label = branch_label(bm.q_root)
+        bm.label = branch_label(bm.q_root, arm)
         res.branches.append(bm)
     if progress and total == 0:
         progress(0, 0)
@@ -361,7 +365,7 @@ class _Setting:
         q_range = self.q_range
         q, err = solve_batch(targets, seeds, q_range, self.chain)
         if self.exact:
-            bounds = (float(q_range[:, 0].max()), float(q_range[:, 1].min()))
+            bounds = np.asarray(q_range, dtype=float)
             for i in np.flatnonzero(parent_ok & (err > REACH_TOL)):
                 try:
                     q[i] = solve_joint_angles(targets[i], seeds[i], q_bounds=bounds, robot=self.arm)

@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.frames import make_T
-from ibvs_sim.sim import ur3_dh
+from ibvs_sim.sim import dh_tables, ur3_dh
 from ibvs_sim.utils.resources import asset_path
 
 #: Analytic forward kinematics: ``(q (n,) rad, T_world_base (4, 4) or None) -> T_world_cam``.
@@ -51,6 +51,11 @@ class RobotSpec:
         home_q: Joint angles (rad) of the default set-up: the camera looks straight down at
             the default tag (:attr:`home_tag_pose`).
         home_tag_pose: Default target pose ``T_world_tag`` (4, 4) (m), for :attr:`home_q`.
+        target_position_m: The default set-up's tag position (m, world; the base stands at
+            the world origin): a scenario's ``target.position_m`` when it gives none.
+        target_rpy_deg: The default set-up's tag orientation (deg, fixed axes x-y-z): a
+            scenario's ``target.rpy_deg`` when it gives none. The set-up (with
+            :attr:`q_seed`) is chosen by the workspace analysis (``tools/choose_setup.py``).
         clearance_bodies: Bodies whose origins the workspace analysis keeps above the table
             top (with the camera), those the arm's motion can bring down to it.
         camera_kinematics: Closed-form forward kinematics of the camera, when the arm has one
@@ -58,6 +63,12 @@ class RobotSpec:
         camera_lever_arms: Upper bounds (n,) m of the camera's distance from each joint's
             axis over every configuration, when known (they bound how fast and how far
             the camera can go: :mod:`ibvs_sim.experiment.arm_bounds`).
+        branch_joints: ``(name, index)`` of the joints whose sign (of ``sin``) tells the
+            arm's IK branches apart, for their labels (a UR: elbow and wrist 2; the Panda:
+            joint 2, the shoulder's lean, and joint 6, the wrist's bend).
+        overview_eye: Position (m, world) of the scene's overview camera.
+        overview_target: Point (m, world) the overview camera looks at: with
+            :attr:`overview_eye`, it frames this arm at its set-ups.
     """
 
     name: str
@@ -75,15 +86,22 @@ class RobotSpec:
     q_seed: tuple[float, ...]
     home_q: tuple[float, ...]
     home_tag_pose: tuple[tuple[float, ...], ...]
+    target_position_m: tuple[float, float, float] = (0.543, 0.0, 0.042)
+    target_rpy_deg: tuple[float, float, float] = (31.576, 18.702, -87.951)
     clearance_bodies: tuple[str, ...] = ()
     camera_kinematics: CameraKinematics | None = None
     camera_lever_arms: Callable[[], NDArray[np.float64]] | None = None
+    branch_joints: tuple[tuple[str, int], ...] = (("elbow", 2), ("wrist", 4))
+    overview_eye: tuple[float, float, float] = (0.95, -0.55, 0.55)
+    overview_target: tuple[float, float, float] = (0.12, 0.05, 0.15)
 
     def __post_init__(self) -> None:
         n = len(self.joint_names)
         for key in ("joint_ranges", "limited", "speed_limits", "accel_limits", "q_seed", "home_q"):
             if len(getattr(self, key)) != n:
                 raise ConfigError(f"robot {self.name!r}: {key} must have {n} entries")
+        if any(not 0 <= j < n for _, j in self.branch_joints):
+            raise ConfigError(f"robot {self.name!r}: branch_joints index outside 0..{n - 1}")
         if np.any(np.asarray(self.speed_limits) <= 0) or np.any(np.asarray(self.accel_limits) <= 0):
             raise ConfigError(f"robot {self.name!r}: speed and acceleration limits must be > 0")
 
@@ -191,8 +209,99 @@ def _ur3() -> RobotSpec:
     )
 
 
+def _ur5e() -> RobotSpec:
+    t = dh_tables
+    return RobotSpec(
+        name="ur5e",
+        label="UR5e",
+        mjcf="ur5e.xml",
+        joint_names=("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3"),
+        joint_ranges=t.UR5E_RANGES,
+        limited=(True,) * 6,
+        speed_limits=t.UR5E_SPEEDS,
+        accel_limits=(15.0,) * 6,
+        base_body="base",
+        flange_site="flange_site",
+        camera_body="camera_mount",
+        camera_site="camera_site",
+        q_seed=UR5E_Q_SEED,
+        home_q=UR5E_HOME_Q,
+        home_tag_pose=tuple(map(tuple, make_T(np.eye(3), UR5E_HOME_TAG))),
+        target_position_m=UR5E_TARGET[0],
+        target_rpy_deg=UR5E_TARGET[1],
+        clearance_bodies=("link3", "link4", "link5", "link6", "flange"),
+        camera_kinematics=t.ur5e_fk_camera,
+        camera_lever_arms=t.UR5E.camera_lever_arms,
+        overview_eye=LONG_ARM_OVERVIEW[0],
+        overview_target=LONG_ARM_OVERVIEW[1],
+    )
+
+
+def _panda() -> RobotSpec:
+    t = dh_tables
+    return RobotSpec(
+        name="panda",
+        label="Panda",
+        mjcf="panda.xml",
+        joint_names=tuple(f"joint{i}" for i in range(1, 8)),
+        joint_ranges=t.PANDA_RANGES,
+        limited=(True,) * 7,
+        speed_limits=t.PANDA_SPEEDS,
+        accel_limits=t.PANDA_ACCELS,
+        base_body="base",
+        flange_site="flange_site",
+        camera_body="camera_mount",
+        camera_site="camera_site",
+        q_seed=PANDA_Q_SEED,
+        home_q=PANDA_HOME_Q,
+        home_tag_pose=tuple(map(tuple, make_T(np.eye(3), PANDA_HOME_TAG))),
+        target_position_m=PANDA_TARGET[0],
+        target_rpy_deg=PANDA_TARGET[1],
+        clearance_bodies=("link4", "link5", "link6", "link7", "flange"),
+        camera_kinematics=t.panda_fk_camera,
+        camera_lever_arms=t.PANDA.camera_lever_arms,
+        branch_joints=(("shoulder", 1), ("wrist", 5)),
+        overview_eye=LONG_ARM_OVERVIEW[0],
+        overview_target=LONG_ARM_OVERVIEW[1],
+    )
+
+
+UR5E_Q_SEED = (1.03, -1.52, -1.83, -2.46, 1.61, 1.23)
+# home: the wrist camera 0.32 m straight above the face of a flat tag at HOME_TAG, as on
+# the UR3 (solved by setup_pose.solve_joint_angles; the UR5e from the UR3's home, so
+# elbow up and wrist down; the Panda from its ready pose, which picks its redundant angle)
+UR5E_HOME_Q = (
+    2.976128716449,
+    -1.675816294115,
+    1.937746664994,
+    -1.832726697703,
+    -1.570796326789,
+    -1.736260263933,
+)
+UR5E_HOME_TAG = (0.45, 0.10, 0.004)
+PANDA_Q_SEED = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
+PANDA_HOME_Q = (
+    0.156860994117,
+    -0.22127911317,
+    -0.023848064719,
+    -2.446756693481,
+    -0.006598065822,
+    2.225527956122,
+    0.137612097527,
+)
+PANDA_HOME_TAG = (0.45, 0.10, 0.004)
+# the UR5e's set-up: tools/choose_setup.py --robot ur5e --maxiter 2 --popsize 4 (48
+# placements scored on the workspace envelope); the Panda keeps the UR3's placement with
+# its "ready" pose as the seed (the short search's placement left suite starts unreachable)
+UR5E_TARGET = ((0.184, 0.0, 0.241), (-34.591, -56.142, -83.392))
+PANDA_TARGET = ((0.543, 0.0, 0.042), (31.576, 18.702, -87.951))
+
+# the overview camera further out and higher than the UR3's: it frames the arms' bodies
+# at every start of the suite (reach 0.85 m against the UR3's 0.5 m)
+LONG_ARM_OVERVIEW = ((1.3, -0.8, 0.8), (0.15, 0.05, 0.3))
+
 #: The shipped robots by name.
-ROBOTS: dict[str, RobotSpec] = {"ur3": _ur3()}
+ROBOTS: dict[str, RobotSpec] = {"ur3": _ur3(), "ur5e": _ur5e(), "panda": _panda()}
 #: The robot of a scenario that names none.
 DEFAULT_ROBOT = "ur3"
 
