@@ -8,9 +8,11 @@ import dataclasses
 import cv2
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from ibvs_sim.core.frames import adjoint, body_twist_between
-from ibvs_sim.experiment.runner import ServoLoop
+from ibvs_sim.experiment.robust_bounds import rotation_gain
+from ibvs_sim.experiment.runner import ServoLoop, run_scenario
 from ibvs_sim.experiment.scenario import load_scenario
 from ibvs_sim.sensor.camera_config import CalibrationConfig, CameraConfig
 from ibvs_sim.studies.suite import ACCEL_TOLERANCE, SPEED_TOLERANCE, row_from_metrics
@@ -164,3 +166,54 @@ def test_every_mpc_converges_within_the_bounds_with_a_calibration_20_percent_off
     assert row["speed_ratio_angular"] <= SPEED_TOLERANCE * ang, row
     # the error was real: the believed intrinsics are not the true ones
     assert tr.meta["calibration"]["intrinsics_scale"] == scale
+
+
+def test_the_rotation_gain_bounds_every_turned_box_and_is_nearly_reached() -> None:
+    rng = np.random.default_rng(7)
+    for theta in (0.0, np.radians(1.0), np.radians(3.0), np.radians(10.0)):
+        g = rotation_gain(theta)
+        worst = 0.0
+        for _ in range(4000):
+            n = rng.normal(size=3)
+            n /= np.linalg.norm(n)
+            R = Rotation.from_rotvec(n * theta * rng.uniform(0.0, 1.0) ** 0.1).as_matrix()
+            worst = max(worst, float(np.abs(R).sum(axis=1).max()))
+        assert worst <= g + 1e-12
+        assert worst >= 1.0 + 0.85 * (g - 1.0) - 1e-12  # an upper bound, and close
+
+
+@pytest.mark.parametrize("name", ["test1", "test2"])
+@pytest.mark.parametrize("controller", ["fampc", "mpc-l", "mpc-h", "nmpc"])
+def test_with_the_mount_uncertainty_declared_the_true_camera_keeps_the_bounds(
+    name: str, controller: str
+) -> None:
+    """The same 20 % / 3 deg / 1 cm calibration error, with the uncertainty declared: the
+    controller plans within the shrunk bounds, and the true camera keeps the scenario's
+    (the suite's 1.02x speed and 1.15x acceleration) while it converges."""
+    scale = (1.2, 1.2) if name == "test1" else (0.8, 0.8)
+    sc = load_scenario(name)
+    cal = CalibrationConfig(
+        intrinsics_scale=scale,
+        hand_eye_xyz_m=(0.01 / np.sqrt(3),) * 3,
+        hand_eye_rpy_deg=(3.0 / np.sqrt(3),) * 3,
+        mount_uncertainty_deg=3.0,
+        mount_uncertainty_m=0.01,
+    )
+    sc = sc.replace(calibration=cal)
+    tr = run_scenario(sc, controller, oracle=True)
+    m, c = tr.metrics(), sc.controller
+    row = row_from_metrics(
+        task=name,
+        controller=controller,
+        final_error_px=m.final_error_px,
+        settle_s=m.settle_s,
+        violation_px=m.visibility_violation_px,
+        speeds=(m.max_linear_speed, m.max_angular_speed),
+        accels=(m.max_linear_accel, m.max_angular_accel),
+        bounds=(c.v_max, c.w_max, c.a_lin_max, c.a_ang_max),
+        stall=tr.stalled,
+    )
+    assert row["converged"] and not row["stalled"], row
+    assert row["visibility_violation_px"] == 0.0, row
+    assert max(row["speed_ratio_linear"], row["speed_ratio_angular"]) <= SPEED_TOLERANCE, row
+    assert max(row["accel_ratio_linear"], row["accel_ratio_angular"]) <= ACCEL_TOLERANCE, row

@@ -74,6 +74,7 @@ from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.lens import Lens, LensBelief
 from ibvs_sim.experiment.loop_hooks import LoopHook
 from ibvs_sim.experiment.metrics import mean_pixel_error
+from ibvs_sim.experiment.robust_bounds import robust_controller_config
 from ibvs_sim.experiment.scenario import Scenario
 from ibvs_sim.experiment.setup_pose import initial_state
 from ibvs_sim.experiment.stall import StallDetector
@@ -134,7 +135,9 @@ class ServoLoop(ClosesOnExit):
         #: The intrinsics the controller believes (the true ones unless ``[calibration]``).
         self.believed_intrinsics = cal.believed_intrinsics(scenario.intrinsics)
         self.controller, self.controller_name = build_controller(
-            controller, scenario.controller, self.believed_intrinsics
+            controller,
+            robust_controller_config(scenario.controller, cal),
+            self.believed_intrinsics,
         )
         #: The camera's frame clock (None: one frame per control step, at the step).
         self.clock = frame_clock(scenario)

@@ -241,6 +241,12 @@ class CalibrationConfig:
             flange frame (m).
         hand_eye_rpy_deg: Believed mount's rotation error, roll-pitch-yaw about the camera's
             own axes (deg, OpenCV camera frame).
+        mount_uncertainty_deg: How far off the believed mount's rotation may be (deg, any
+            axis): the controller then plans within speed and acceleration bounds shrunk so
+            that the true camera keeps the bounds (:mod:`ibvs_sim.experiment.robust_bounds`).
+            0: the bounds as given.
+        mount_uncertainty_m: How far off the believed mount's position may be (m), with the
+            same effect.
     """
 
     intrinsics_scale: tuple[float, float] = (1.0, 1.0)
@@ -248,8 +254,22 @@ class CalibrationConfig:
     distortion: tuple[float, float, float, float, float] | None = None
     hand_eye_xyz_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     hand_eye_rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    mount_uncertainty_deg: float = 0.0
+    mount_uncertainty_m: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (
+            math.isfinite(self.mount_uncertainty_deg) and 0 <= self.mount_uncertainty_deg <= 30
+        ):
+            raise ConfigError(
+                f"calibration.mount_uncertainty_deg = {self.mount_uncertainty_deg!r} is invalid: "
+                "0 to 30 deg"
+            )
+        if not (math.isfinite(self.mount_uncertainty_m) and 0 <= self.mount_uncertainty_m <= 0.1):
+            raise ConfigError(
+                f"calibration.mount_uncertainty_m = {self.mount_uncertainty_m!r} is invalid: "
+                "0 to 0.1 m"
+            )
         for i, s in enumerate(self.intrinsics_scale):
             if not (math.isfinite(s) and s > 0.0):
                 raise ConfigError(
