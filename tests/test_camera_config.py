@@ -75,3 +75,19 @@ def test_bad_values_are_one_line_errors_naming_the_key(extra: str, key: str) -> 
         _load(extra)
     msg = str(exc.value)
     assert "\n" not in msg and key in msg and "t.toml" in msg
+
+
+def test_the_command_line_camera_profiles_are_the_shipped_ones() -> None:
+    from ibvs_sim.cli.args import CAMERA_PROFILES
+    from ibvs_sim.sensor.camera_config import PROFILE_NAMES
+
+    assert CAMERA_PROFILES == PROFILE_NAMES
+
+
+def test_a_camera_profile_replaces_the_files_camera_table(tmp_path) -> None:
+    f = tmp_path / "t.toml"
+    f.write_text(TEST1 + "\n[camera]\nexposure_s = 0.02\n")
+    assert load_scenario(f).camera.exposure_s == 0.02
+    sc = load_scenario(f, camera="realsense")
+    assert sc.camera == REALSENSE
+    assert load_scenario(f, camera="ideal").camera.is_ideal

@@ -292,3 +292,29 @@ def add_robot_option(parser: argparse.ArgumentParser) -> None:
         help=f"run on this arm instead of the scenario's ({', '.join(ROBOT_NAMES)}), "
         "with its own default set-up",
     )
+
+
+#: The camera profiles' names (``ibvs_sim.sensor.camera_config.PROFILE_NAMES``; a test keeps
+#: the two the same), for the help text without importing the simulator.
+CAMERA_PROFILES = ("ideal", "realsense")
+
+
+def camera_profile(value: str) -> str:
+    """A camera profile's name."""
+    if value not in CAMERA_PROFILES:
+        raise argparse.ArgumentTypeError(
+            f"camera profile {value!r} is unknown; valid: {', '.join(CAMERA_PROFILES)}"
+        )
+    return value
+
+
+def add_camera_option(parser: argparse.ArgumentParser) -> None:
+    """``--camera PROFILE``: the scenario with that camera instead of its ``[camera]``."""
+    parser.add_argument(
+        "--camera",
+        type=camera_profile,
+        default=None,
+        metavar="PROFILE",
+        help=f"run with this camera profile ({', '.join(CAMERA_PROFILES)}) instead of the "
+        "scenario's [camera] (with the rendered source)",
+    )

@@ -34,7 +34,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     if args.workers is not None:
         raise ConfigError("--workers runs the seeds of --seeds in parallel; give --seeds N too")
     check_video(args.video)
-    scenario = load_scenario(args.scenario, robot=args.robot)
+    scenario = load_scenario(args.scenario, robot=args.robot, camera=args.camera)
     ctrls = check_controllers(
         cli_args.controller_set(args), [(scenario.controller, scenario.intrinsics)]
     )
@@ -86,7 +86,7 @@ def _cmd_compare_seeds(args: argparse.Namespace) -> int:
     for flag in ("record", "video", "plots"):
         if getattr(args, flag):
             raise ConfigError(f"--{flag} records one episode per controller; not with --seeds")
-    scenario = load_scenario(args.scenario, robot=args.robot)
+    scenario = load_scenario(args.scenario, robot=args.robot, camera=args.camera)
     ctrls = check_controllers(
         cli_args.controller_set(args), [(scenario.controller, scenario.intrinsics)]
     )
@@ -141,4 +141,5 @@ def register(sub: Any) -> None:
     cli_args.add_controller_set(p, COMPARE_CONTROLLERS)
     _add_seed_args(p)
     cli_args.add_robot_option(p)
+    cli_args.add_camera_option(p)
     p.set_defaults(func=_cmd_compare)

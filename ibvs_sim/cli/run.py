@@ -25,7 +25,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from ibvs_sim.studies.episode import run_job, run_table, window_warnings
 
     check_video(args.video)
-    scenario = load_scenario(args.scenario, robot=args.robot)
+    scenario = load_scenario(args.scenario, robot=args.robot, camera=args.camera)
     (ctrl,) = check_controllers([args.controller], [(scenario.controller, scenario.intrinsics)])
     plots = Path(args.plots) if args.plots else None
     with (
@@ -63,4 +63,5 @@ def register(sub: Any) -> None:
     cli_args.add_controller(p, "fampc")
     cli_args.add_save_npz(p, "save the trajectory")
     cli_args.add_robot_option(p)
+    cli_args.add_camera_option(p)
     p.set_defaults(func=_cmd_run)

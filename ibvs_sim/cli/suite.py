@@ -48,6 +48,7 @@ def register(subparsers: Any) -> None:
         p, "--video", "one video per run into DIR/TASK__C.mp4 (wrist and overview views)"
     )
     cli_args.add_robot_option(p)
+    cli_args.add_camera_option(p)
     p.set_defaults(func=_cmd_suite)
 
 
@@ -96,6 +97,7 @@ def _cmd_suite(args: argparse.Namespace) -> int:
         progress=ProgressBar("suite", unit="run", lines=True),
         seeds=args.seeds,
         robot=args.robot,
+        camera=args.camera,
     )
     n = sum(1 for r in rows if r["passed"])
     seeded = None

@@ -68,7 +68,7 @@ def _cmd_track(args: argparse.Namespace) -> int:
     from ibvs_sim.studies.episode import run_job
     from ibvs_sim.studies.tracking import tracking_metrics, tracking_window_start
 
-    scenario = load_scenario(args.scenario, robot=args.robot)
+    scenario = load_scenario(args.scenario, robot=args.robot, camera=args.camera)
     check_controllers([args.controller], [(scenario.controller, scenario.intrinsics)])
     if args.compare_feedforward:
         return _cmd_compare_feedforward(args, scenario)
@@ -122,4 +122,5 @@ def register(subparsers: Any) -> None:
     )
     cli_args.add_json_and_plots(p, "write PNG figures into DIR")
     cli_args.add_robot_option(p)
+    cli_args.add_camera_option(p)
     p.set_defaults(func=_cmd_track)

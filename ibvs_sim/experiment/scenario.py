@@ -482,21 +482,29 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
     )
 
 
-def load_scenario(name_or_path: str | Path, robot: str | None = None) -> Scenario:
+def load_scenario(
+    name_or_path: str | Path, robot: str | None = None, camera: str | None = None
+) -> Scenario:
     """Load and validate a scenario by built-in name or path.
 
     Args:
         name_or_path: A built-in name or a file.
         robot: Run it on this robot instead of its own (:func:`with_robot`).
+        camera: Take this camera profile (``[camera] profile``) instead of the file's
+            ``[camera]`` table.
 
     Raises:
         ScenarioError: With the file, the key, the value and what is allowed.
     """
     path = resolve_scenario_path(name_or_path)
     text = read_text(path, "scenario", ScenarioError)
-    if robot is None:
+    if robot is None and camera is None:
         return loads_scenario(text, where=str(path), default_name=path.stem)
-    raw = with_robot(parse_toml(text, str(path), ScenarioError), robot)
+    raw = parse_toml(text, str(path), ScenarioError)
+    if robot is not None:
+        raw = with_robot(raw, robot)
+    if camera is not None:
+        raw = {**raw, "camera": {"profile": camera}}
     return scenario_from_table(raw, str(path), default_name=path.stem)
 
 

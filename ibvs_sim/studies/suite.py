@@ -173,18 +173,20 @@ def run_task(
     video: str | None = None,
     seed_offset: int | None = None,
     robot: str | None = None,
+    camera: str | None = None,
 ) -> dict[str, Any]:
     """Run one task file with one controller and return its row (picklable arguments).
 
     ``controller`` is a spec (:func:`ibvs_sim.control.resolve_controller`); rows and file
     names use its display name. With ``seed_offset`` the sensor-noise seed is the task's
     seed plus the offset (and the row gets ``seed``); video, figures and trajectories are
-    then not written. ``robot`` runs the task on that arm (:func:`load_scenario`).
+    then not written. ``robot`` runs the task on that arm, ``camera`` with that camera
+    profile (:func:`load_scenario`).
     """
     from ibvs_sim.control import resolve_controller
     from ibvs_sim.experiment.runner import run_scenario
 
-    sc = load_scenario(path, robot=robot)
+    sc = load_scenario(path, robot=robot, camera=camera)
     name = Path(path).stem
     orc = True if oracle else None
     label = controller
@@ -242,6 +244,7 @@ def run_suite(
     video: str | Path | None = None,
     seeds: int | None = None,
     robot: str | None = None,
+    camera: str | None = None,
 ) -> list[dict[str, Any]]:
     """Every task with every controller: rows in task, then controller (then seed) order.
 
@@ -253,12 +256,13 @@ def run_suite(
     the noise seeds ``s, s + 1, ..., s + N - 1`` (``s`` the task's own seed; every
     controller meets the same ones), one row each with its ``seed``; no figures, videos or
     trajectories are written then. ``robot`` runs every task on that arm instead of its
-    own (a task out of its reach is a failed row saying so).
+    own (a task out of its reach is a failed row saying so); ``camera`` runs them with that
+    camera profile.
     """
     from ibvs_sim.control.resolve import check_controllers
 
     controllers = list(controllers)
-    scenarios = [load_scenario(f, robot=robot) for f in files]
+    scenarios = [load_scenario(f, robot=robot, camera=camera) for f in files]
     check_controllers(controllers, [(sc.controller, sc.intrinsics) for sc in scenarios])
     offsets: list[int | None] = [None] if seeds is None else list(range(seeds))
     jobs = [
@@ -272,6 +276,7 @@ def run_suite(
             None if video is None else str(video),
             k,
             robot,
+            camera,
         )
         for f in files
         for c in controllers
