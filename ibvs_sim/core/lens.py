@@ -149,6 +149,19 @@ def remap_depth(
     return cv2.remap(depth, maps[0], maps[1], cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
 
 
+def nearest_pixels(
+    maps: tuple[NDArray[np.float32], NDArray[np.float32]],
+) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
+    """The render pixel ``(rows, cols)`` (H, W) int32 that :func:`remap_depth` gives each
+    pixel of the distorted image (found by remapping images of the row and column indices
+    with the same call, so the rounding is OpenCV's)."""
+    h = int(np.ceil(maps[1].max())) + 2
+    w = int(np.ceil(maps[0].max())) + 2
+    rows = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w)).copy()
+    cols = np.broadcast_to(np.arange(w, dtype=np.float32)[None, :], (h, w)).copy()
+    return remap_depth(rows, maps).astype(np.int32), remap_depth(cols, maps).astype(np.int32)
+
+
 def max_displacement_px(lens: Lens) -> float:
     """Largest distance (px) between a pixel of the image and its ideal pixel."""
     K = lens.intrinsics
@@ -158,4 +171,4 @@ def max_displacement_px(lens: Lens) -> float:
     return float(math.sqrt(float((d * d).sum(axis=1).max())))
 
 
-__all__ = ["Lens", "max_displacement_px", "remap_depth", "remap_rgb"]
+__all__ = ["Lens", "max_displacement_px", "nearest_pixels", "remap_depth", "remap_rgb"]

@@ -373,6 +373,51 @@ class RgbdRenderer(ClosesOnExit):
         if depth is not None:
             depth.detach(self._read_zbuffer)
 
+    def render_rows(
+        self, data: mujoco.MjData, v0: int, v1: int, depth: bool = True
+    ) -> tuple[NDArray[np.uint8], ZBufferDepth | None]:
+        """Render only the image rows ``v0 <= v < v1`` (top row 0) of the camera's view.
+
+        The frustum is cut to those rows (the same projection: the pixel centres are those
+        of the full image), so a band costs about its share of a full frame. Its pixels
+        equal the full render's rows but for a rare 1-level difference where an edge
+        falls on a pixel centre (the projection is rounded differently).
+
+        Args:
+            data: Forwarded simulator state.
+            v0: First row.
+            v1: Row after the last (``0 <= v0 < v1 <= height``).
+            depth: Read the band's depth back too.
+
+        Returns:
+            ``(rgb, depth)``: uint8 (v1 - v0, W, 3) top row first, and the band's depth
+            (a :class:`ZBufferDepth` of shape (v1 - v0, W), read back, converted where
+            read) or None.
+        """
+        if not 0 <= v0 < v1 <= self.height:
+            raise ValueError(f"rows {v0}:{v1} are not inside the image's {self.height}")
+        self._prepare(data)
+        return self._on_gl(lambda: self._render_rows_gl(v0, v1, depth))
+
+    def _render_rows_gl(
+        self, v0: int, v1: int, depth: bool
+    ) -> tuple[NDArray[np.uint8], ZBufferDepth | None]:
+        h, w = v1 - v0, self.width
+        if h < self.height:  # the whole image: the frustum as it is
+            for cam in self._scene.camera:  # both eyes of a stereo scene
+                # mjr_render sets left and right from the viewport's aspect: unchanged here
+                top, bottom = cam.frustum_top, cam.frustum_bottom
+                step = (top - bottom) / self.height
+                cam.frustum_top = top - v0 * step
+                cam.frustum_bottom = top - v1 * step
+        rect = mujoco.MjrRect(0, 0, w, h)
+        self._draw_gl(rect)
+        rgb = np.empty((h, w, 3), dtype=np.uint8)
+        zbuf = np.empty((h, w), dtype=np.float32) if depth else None
+        mujoco.mjr_readPixels(rgb, zbuf, rect, self._ctx)
+        band = None if zbuf is None else ZBufferDepth(zbuf, self._c, self._d)
+        return np.flipud(rgb).copy(), band
+
     def render_rgb(self, data: mujoco.MjData, scale: float = 1.0) -> NDArray[np.uint8]:
         """The RGB image alone (no depth read back), optionally at a smaller size.
 

@@ -93,6 +93,16 @@ def depth_subframe(
     return np.abs(mid[:, None] - np.asarray(times)[None, :]).argmin(axis=1)
 
 
+def row_spans(mask: NDArray[np.bool_]) -> list[tuple[int, int] | None]:
+    """For each column of ``mask`` (H, n), the rows ``(first, last + 1)`` where it is true
+    (None where it is nowhere true): the rows a render contributes to."""
+    out: list[tuple[int, int] | None] = []
+    for k in range(mask.shape[1]):
+        rows = np.flatnonzero(mask[:, k])
+        out.append(None if rows.size == 0 else (int(rows[0]), int(rows[-1]) + 1))
+    return out
+
+
 def integrate_rows(frames: list[NDArray], weights: NDArray[np.float64]) -> NDArray[np.float32]:
     """The rows of ``frames`` (n of (H, W) or (H, W, C)) mixed with ``weights`` (H, n):
     float32, in the frames' units."""
@@ -118,6 +128,7 @@ __all__ = [
     "frame_time_s",
     "integrate_rows",
     "pick_rows",
+    "row_spans",
     "row_starts_s",
     "row_weights",
     "subframe_times",

@@ -4,20 +4,28 @@
 
 1. **Renders**: the scene at the frame's subframe instants
    (:func:`~ibvs_sim.sensor.camera.exposure.subframe_times`, one render when the frame spans
-   no time), each through a pinhole camera wide enough to hold the lens's rays;
+   no time), each through a pinhole camera wide enough to hold the lens's rays. A render
+   draws only the rows that some image row takes from it (a rolling shutter's first and
+   last renders give only the first and last rows; :meth:`RgbdRenderer.render_rows`),
+   and a render no row takes from is not drawn;
 2. **Lens**: each render remapped to the distorted image (RGB bilinear, in linear floats;
    depth nearest, so no depth is mixed across an edge), :mod:`~ibvs_sim.core.lens`;
 3. **Exposure and rolling shutter**: each image row the average of the renders over its
-   exposure window; each depth row from the render nearest its exposure middle
-   (:mod:`~ibvs_sim.sensor.camera.exposure`);
+   exposure window, a weighted sum of the rows the renders give
+   (:mod:`~ibvs_sim.sensor.camera.exposure`); each depth row from the render nearest its
+   exposure middle;
 4. **Image noise**: shot and read noise, 8-bit quantization
    (:mod:`~ibvs_sim.sensor.camera.image_noise`);
 5. **Depth**: exact (``inf`` where nothing was hit) or stereo (noise, 0 where invalid,
-   :mod:`~ibvs_sim.sensor.camera.stereo`).
+   :mod:`~ibvs_sim.sensor.camera.stereo`), computed only where it is read
+   (:class:`~ibvs_sim.sensor.camera.depth_frame.FrameDepth`): the renders' depth rows are
+   kept as read back, the lens's map and the stereo noise are applied to the pixels read.
 
 The scene is given as ``scene_at(t)``: a forwarded ``MjData`` of the scene at simulated
 time ``t`` (s); the frame starts (row 0's exposure) at ``t0``. The generator is drawn for the
-image noise, then for the depth noise, and not at all by a camera without either.
+image noise, then for the depth noise, and not at all by a camera without either. A camera
+with no lens, no exposure or readout, no noise and exact depth renders its frame as
+:meth:`RgbdRenderer.render` does (the ideal render, arrays).
 """
 
 from __future__ import annotations
@@ -25,15 +33,18 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import cv2
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
 import ibvs_sim.sensor.camera.exposure as ex
 from ibvs_sim.core.camera import Intrinsics
-from ibvs_sim.core.lens import Lens, remap_depth, remap_rgb
+from ibvs_sim.core.lens import Lens, nearest_pixels, remap_rgb
+from ibvs_sim.sensor.camera.depth_frame import DepthRows, FrameDepth, StereoNoise
 from ibvs_sim.sensor.camera.image_noise import add_image_noise, quantize
-from ibvs_sim.sensor.camera.stereo import stereo_depth
+from ibvs_sim.sensor.camera.scratch import Scratch
+from ibvs_sim.sensor.camera.stereo import noise_key
 from ibvs_sim.sensor.camera_config import CameraConfig
 from ibvs_sim.sim.render import RgbdRenderer, intrinsics_from_model, model_with_camera
 
@@ -47,18 +58,41 @@ class FormedFrame:
 
     Attributes:
         rgb: uint8 (H, W, 3), top row first, the lens's (distorted) image.
-        depth: float32 (H, W), planar depth (m) registered to ``rgb``; ``inf`` (exact
-            model) or 0 (stereo) where invalid.
+        depth: Planar depth (H, W), m, registered to ``rgb``; ``inf`` (exact model) or 0
+            (stereo) where invalid: a float32 array (the plain camera) or a
+            :class:`FrameDepth` computed where read (``np.asarray`` or ``.full()`` gives
+            the array).
         t0: Start of row 0's exposure (s).
         frame_time_s: The middle of the middle row's exposure (s).
         times: The instants rendered (s).
     """
 
     rgb: NDArray[np.uint8]
-    depth: NDArray[np.float32]
+    depth: NDArray[np.float32] | FrameDepth
     t0: float
     frame_time_s: float
     times: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class _Render:
+    """One render of a frame: which rows it draws and what they give.
+
+    Attributes:
+        index: The subframe (its instant in :meth:`FrameFormer.times`).
+        rows: The render's rows ``(r0, r1)`` drawn.
+        image_rows: The image rows ``(a, b)`` it adds to (None: none).
+        weights: Its weight in each of those rows, float32 (b - a, 1, 1).
+        maps: The lens's remap maps of those rows into the drawn rows (None: no lens).
+        depth_rows: The image rows ``(a, b)`` whose depth it gives (None: none).
+    """
+
+    index: int
+    rows: tuple[int, int]
+    image_rows: tuple[int, int] | None
+    weights: NDArray[np.float32] | None
+    maps: tuple[NDArray[np.float32], NDArray[np.float32]] | None
+    depth_rows: tuple[int, int] | None
 
 
 class FrameFormer:
@@ -91,6 +125,17 @@ class FrameFormer:
             self.maps = self.lens.remap_maps(self.render_intrinsics)
             wide = model_with_camera(model, camera_name, self.render_intrinsics)
             self.renderer = RgbdRenderer(wide, camera_name)
+        #: The lens's nearest render pixel of each image pixel (the depth's remap).
+        self._nearest = None if self.maps is None else nearest_pixels(self.maps)
+        #: A camera that renders as the ideal one (no lens, time, noise or depth model).
+        self._plain = (
+            self.maps is None
+            and not camera.integrates_time
+            and not camera.has_image_noise
+            and camera.depth.model == "exact"
+        )
+        self._plans: dict[int, list[_Render]] = {}
+        self._scratch = Scratch()
 
     def times(self, t0: float, renders: int | None = None) -> NDArray[np.float64]:
         """The instants (s) a frame starting at ``t0`` renders (``renders`` of them;
@@ -115,13 +160,69 @@ class FrameFormer:
         """The frame whose first row starts its exposure at ``t0`` (s).
 
         Args:
-            scene_at: The scene at a time (s); called once per render, in time order.
+            scene_at: The scene at a time (s); called once per render drawn, in time order.
             t0: Start of row 0's exposure (s).
             rng: The generator of the image and depth noise (needed only with noise).
             renders: Renders over the frame (``camera.subframes`` by default; 1 for a
                 scene that stands still during the frame).
         """
         return self.renderer.call(lambda: self._form(scene_at, float(t0), rng, renders))
+
+    def plan(self, n: int) -> list[_Render]:
+        """The renders drawn for a frame of ``n`` subframes (the same for every frame:
+        the weights depend on the times only relative to the frame's start)."""
+        plan = self._plans.get(n)
+        if plan is None:
+            plan = self._plans[n] = self._make_plan(n)
+        return plan
+
+    def _make_plan(self, n: int) -> list[_Render]:
+        c = self.camera
+        H = self.intrinsics.height
+        if n == 1:
+            weights = np.ones((H, 1))
+            depth_index = np.zeros(H, dtype=np.int64)
+        else:
+            times = self.times(0.0, n)
+            weights = ex.row_weights(H, c.exposure_s, c.readout_s, times, 0.0)
+            depth_index = ex.depth_subframe(H, c.exposure_s, c.readout_s, times, 0.0)
+        image_spans = ex.row_spans(weights > 0.0)
+        depth_spans = ex.row_spans(depth_index[:, None] == np.arange(n)[None, :])
+        Hr = self.renderer.height
+        out: list[_Render] = []
+        for k in range(n):
+            span, dspan = image_spans[k], depth_spans[k]
+            needed: list[tuple[int, int]] = []
+            maps = None
+            if span is not None:
+                a, b = span
+                if self.maps is None:
+                    needed.append(span)
+                else:
+                    ys = self.maps[1][a:b]
+                    needed.append((int(np.floor(ys.min())), int(np.floor(ys.max())) + 3))
+            if dspan is not None:
+                a, b = dspan
+                if self._nearest is None:
+                    needed.append(dspan)
+                else:
+                    rows = self._nearest[0][a:b]
+                    needed.append((int(rows.min()), int(rows.max()) + 1))
+            if not needed:
+                continue
+            r0 = max(0, min(r[0] for r in needed))
+            r1 = min(Hr, max(r[1] for r in needed))
+            w = None
+            if span is not None:
+                a, b = span
+                w = weights[a:b, k].astype(np.float32)[:, None, None]
+                if self.maps is not None:
+                    maps = (
+                        np.ascontiguousarray(self.maps[0][a:b]),
+                        np.ascontiguousarray(self.maps[1][a:b] - np.float32(r0)),
+                    )
+            out.append(_Render(k, (r0, r1), span, w, maps, dspan))
+        return out
 
     def _form(
         self,
@@ -132,34 +233,58 @@ class FrameFormer:
     ) -> FormedFrame:
         c = self.camera
         times = self.times(t0, renders)
-        rgbs: list[NDArray] = []
-        depths: list[NDArray[np.float32]] = []
+        if self._plain:
+            rgb, depth = self.renderer.render(scene_at(float(times[0])))
+            return FormedFrame(rgb, depth, t0, self.frame_time_s(t0), times)
+        if (c.has_image_noise or c.depth.model == "stereo") and rng is None:
+            raise ValueError("a camera with image or depth noise needs a generator")
+        H, W = self.intrinsics.height, self.intrinsics.width
         blend = times.size > 1 or c.has_image_noise
-        for t in times:
-            rgb, depth = self.renderer.render(scene_at(float(t)))
-            if self.maps is not None:
-                rgb = remap_rgb(rgb.astype(np.float32) if blend else rgb, self.maps)
-                depth = remap_depth(depth, self.maps)
-            rgbs.append(rgb)
-            depths.append(depth)
-        H = self.intrinsics.height
-        if times.size > 1:
-            weights = ex.row_weights(H, c.exposure_s, c.readout_s, times, t0)
-            linear: NDArray = ex.integrate_rows(rgbs, weights)
-            depth = ex.pick_rows(depths, ex.depth_subframe(H, c.exposure_s, c.readout_s, times, t0))
-        else:
-            linear, depth = rgbs[0], depths[0]
-        if c.has_image_noise:
-            if rng is None:
-                raise ValueError("a camera with image noise needs a generator")
-            rgb_out = add_image_noise(linear, c, rng)
-        else:
-            rgb_out = linear if linear.dtype == np.uint8 else quantize(linear)
+        scratch = self._scratch
+        if blend:
+            linear = scratch.get("linear", (H, W, 3))
+            linear.fill(0.0)
+            src_all = scratch.get("render", (self.renderer.height, self.renderer.width, 3))
+            band_all = scratch.get("band", (H, W, 3))
+        rgb_out: NDArray[np.uint8] | None = None
+        depth_rows: list[DepthRows] = []
+        for r in self.plan(times.size):
+            rgb, zband = self.renderer.render_rows(
+                scene_at(float(times[r.index])), *r.rows, depth=r.depth_rows is not None
+            )
+            if zband is not None and r.depth_rows is not None:
+                depth_rows.append(DepthRows(*r.depth_rows, zband, r.rows[0]))
+            if r.image_rows is None:
+                continue
+            a, b = r.image_rows
+            if not blend:  # one render, no noise: the 8-bit image remapped as it is
+                rgb_out = rgb if r.maps is None else remap_rgb(rgb, r.maps)
+                continue
+            src = src_all[: rgb.shape[0]]
+            np.copyto(src, rgb)
+            if r.maps is None:
+                band = src
+            else:
+                band = cv2.remap(
+                    src,
+                    r.maps[0],
+                    r.maps[1],
+                    cv2.INTER_LINEAR,
+                    dst=band_all[: b - a],
+                    borderMode=cv2.BORDER_REPLICATE,
+                )
+            band *= r.weights
+            linear[a:b] += band
+        if blend:
+            if c.has_image_noise:
+                rgb_out = add_image_noise(linear, c, rng, scratch)  # type: ignore[arg-type]
+            else:
+                rgb_out = quantize(linear)
+        stereo = None
         if c.depth.model == "stereo":
-            if rng is None:
-                raise ValueError("a stereo depth camera needs a generator")
-            depth = stereo_depth(depth, c.depth, self.intrinsics.fx, rng)
-        return FormedFrame(rgb_out, depth, t0, self.frame_time_s(t0), times)
+            stereo = StereoNoise(c.depth, self.intrinsics.fx, noise_key(rng))  # type: ignore[arg-type]
+        depth = FrameDepth((H, W), depth_rows, self._nearest, stereo)
+        return FormedFrame(rgb_out, depth, t0, self.frame_time_s(t0), times)  # type: ignore[arg-type]
 
     def close(self) -> None:
         """Free the renderer."""

@@ -17,7 +17,8 @@ Exact Poisson draws cost about 160 ms for a 640x480 RGB image, so a sample of
 Gaussian of variance ``S + read_noise_e^2`` (the Poisson's normal approximation, whose
 variance is exact), and only darker samples draw an exact Poisson count. Draws, from the
 generator the sensor passes: one standard normal per sample (float32, row-major, channel
-last), then the Poisson counts of the dark samples in the same order.
+last, :func:`~ibvs_sim.sensor.camera.gaussian.standard_normal`), then the Poisson counts
+of the dark samples in the same order.
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from ibvs_sim.sensor.camera.gaussian import standard_normal
+from ibvs_sim.sensor.camera.scratch import Scratch
 from ibvs_sim.sensor.camera_config import CameraConfig
 
 #: Mean electron count from which shot noise is drawn as a Gaussian.
@@ -46,34 +49,60 @@ def predicted_variance(camera: CameraConfig, level: float) -> float:
     return g * g * (shot + camera.read_noise_e**2) + 1.0 / 12.0
 
 
-def quantize(image: NDArray) -> NDArray[np.uint8]:
-    """Round to the nearest gray level, clipped to [0, 255]."""
-    return np.clip(np.rint(image), 0, 255).astype(np.uint8)
+def quantize(image: NDArray, scratch: Scratch | None = None) -> NDArray[np.uint8]:
+    """Round to the nearest gray level, clipped to [0, 255] (a new array).
+
+    Args:
+        image: Pixel values.
+        scratch: Where to round (None: a new array; ``image`` is never changed).
+    """
+    if scratch is None or image.dtype != np.float32:
+        return np.clip(np.rint(image), 0, 255).astype(np.uint8)
+    work = scratch.get("quantize", image.shape)
+    np.rint(image, out=work)
+    np.clip(work, 0, 255, out=work)
+    return work.astype(np.uint8)
 
 
 def add_image_noise(
-    image: NDArray, camera: CameraConfig, rng: np.random.Generator
+    image: NDArray,
+    camera: CameraConfig,
+    rng: np.random.Generator,
+    scratch: Scratch | None = None,
 ) -> NDArray[np.uint8]:
     """The 8-bit image a noisy sensor reads from the linear ``image`` (any shape, 0-255).
 
     Args:
-        image: Linear pixel values (float or uint8).
+        image: Linear pixel values (float or uint8); not changed.
         camera: Full well, read noise, illumination.
-        rng: The generator drawn (shot noise first, then read noise).
+        rng: The generator drawn (module docstring).
+        scratch: Where to keep the work arrays between frames (None: new ones).
     """
+    scratch = scratch if scratch is not None else Scratch()
     level = np.asarray(image, dtype=np.float32)
+    shape = level.shape
     g = gain_per_electron(camera)
     read2 = np.float32(camera.read_noise_e**2)
-    z = rng.standard_normal(level.shape, dtype=np.float32)
+    z = standard_normal(rng, shape, out=scratch.get("noise.z", shape), scratch=scratch)
     if camera.full_well_e <= 0.0:
-        return quantize(level + np.sqrt(read2) * z)
-    mean = np.maximum(level, 0.0) * np.float32(1.0 / g)  # electrons
-    electrons = mean + np.sqrt(mean + read2) * z
-    dark = mean < POISSON_BELOW
+        z *= np.sqrt(read2)
+        z += level
+        return quantize(z, scratch)
+    # g * (S + sqrt(S + read^2) z) with S = level / g electrons, as
+    # level + sqrt(g level + g^2 read^2) z
+    out = scratch.get("noise.out", shape)
+    np.maximum(level, np.float32(0.0), out=out)
+    out *= np.float32(g)
+    out += np.float32(g * g) * read2
+    np.sqrt(out, out=out)
+    out *= z
+    out += level
+    dark = np.less(level, np.float32(POISSON_BELOW * g), out=scratch.get("noise.dark", shape, bool))
     if dark.any():
-        counts = rng.poisson(mean[dark]).astype(np.float32)
-        electrons[dark] = counts + np.sqrt(read2) * z[dark]
-    return quantize(electrons * np.float32(g))
+        mean = np.maximum(level[dark], np.float32(0.0)) * np.float32(1.0 / g)  # electrons
+        counts = rng.poisson(mean).astype(np.float32)
+        out[dark] = (counts + np.sqrt(read2) * z[dark]) * np.float32(g)
+    return quantize(out, scratch)
 
 
 __all__ = [
