@@ -136,9 +136,16 @@ def _remap_maps(lens: Lens, render: Intrinsics) -> tuple[NDArray[np.float32], ND
     return map_x, map_y
 
 
-def remap_rgb(rgb: NDArray, maps: tuple[NDArray[np.float32], NDArray[np.float32]]) -> NDArray:
-    """The distorted image of a render (bilinear; any dtype OpenCV remaps)."""
-    return cv2.remap(rgb, maps[0], maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+def remap_rgb(
+    rgb: NDArray,
+    maps: tuple[NDArray[np.float32], NDArray[np.float32]],
+    dst: NDArray | None = None,
+) -> NDArray:
+    """The distorted image of a render (bilinear; any dtype OpenCV remaps), written into
+    ``dst`` when given (of the maps' shape, ``rgb``'s channels and dtype)."""
+    return cv2.remap(
+        rgb, maps[0], maps[1], cv2.INTER_LINEAR, dst=dst, borderMode=cv2.BORDER_REPLICATE
+    )
 
 
 def remap_depth(

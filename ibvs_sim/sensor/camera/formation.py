@@ -33,7 +33,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import cv2
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
@@ -262,17 +261,7 @@ class FrameFormer:
                 continue
             src = src_all[: rgb.shape[0]]
             np.copyto(src, rgb)
-            if r.maps is None:
-                band = src
-            else:
-                band = cv2.remap(
-                    src,
-                    r.maps[0],
-                    r.maps[1],
-                    cv2.INTER_LINEAR,
-                    dst=band_all[: b - a],
-                    borderMode=cv2.BORDER_REPLICATE,
-                )
+            band = src if r.maps is None else remap_rgb(src, r.maps, band_all[: b - a])
             band *= r.weights
             linear[a:b] += band
         if blend:
