@@ -156,6 +156,17 @@ def remap_depth(
     return cv2.remap(depth, maps[0], maps[1], cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
 
 
+def render_pixels_in_image(lens: Lens, render: Intrinsics) -> NDArray[np.float64]:
+    """Where (Hr, Wr, 2) each pixel centre of a ``render`` (a pinhole image from
+    :meth:`Lens.render_intrinsics`) lands in the lens's distorted image, px (the forward
+    model: the inverse of :meth:`Lens.remap_maps`' reading)."""
+    u, v = np.meshgrid(
+        np.arange(render.width, dtype=np.float64), np.arange(render.height, dtype=np.float64)
+    )
+    xy = np.column_stack([(u.ravel() - render.cx) / render.fx, (v.ravel() - render.cy) / render.fy])
+    return lens.distort_normalized(xy).reshape(render.height, render.width, 2)
+
+
 def nearest_pixels(
     maps: tuple[NDArray[np.float32], NDArray[np.float32]],
 ) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
@@ -178,4 +189,11 @@ def max_displacement_px(lens: Lens) -> float:
     return float(math.sqrt(float((d * d).sum(axis=1).max())))
 
 
-__all__ = ["Lens", "max_displacement_px", "nearest_pixels", "remap_depth", "remap_rgb"]
+__all__ = [
+    "Lens",
+    "max_displacement_px",
+    "nearest_pixels",
+    "remap_depth",
+    "remap_rgb",
+    "render_pixels_in_image",
+]

@@ -74,10 +74,25 @@ def row_weights(
     Row r is the average over its exposure window of the renders' linear interpolation in
     time (the interpolation at its start for a zero exposure).
     """
+    return weights_at_rows(np.arange(height), height, exposure_s, readout_s, times, t0)
+
+
+def weights_at_rows(
+    rows: NDArray[np.floating],
+    height: int,
+    exposure_s: float,
+    readout_s: float,
+    times: NDArray[np.float64],
+    t0: float,
+) -> NDArray[np.float64]:
+    """Weights (R, n) of the renders at ``times`` (n,) at image rows ``rows`` (R,), any
+    real number (a row's window starts ``rows / height * readout_s`` after ``t0``): as
+    :func:`row_weights`, for points between rows too. Each row of weights sums to 1."""
     times = np.asarray(times, dtype=np.float64)
+    rows = np.asarray(rows, dtype=np.float64).reshape(-1)
     if times.size == 1:
-        return np.ones((height, 1))
-    start = row_starts_s(height, t0, readout_s)
+        return np.ones((rows.size, 1))
+    start = t0 + rows / height * readout_s
     if exposure_s > 0.0:
         w = (_hat_integral(times, start + exposure_s) - _hat_integral(times, start)) / exposure_s
     else:
@@ -132,4 +147,5 @@ __all__ = [
     "row_starts_s",
     "row_weights",
     "subframe_times",
+    "weights_at_rows",
 ]

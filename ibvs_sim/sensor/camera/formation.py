@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 
 import ibvs_sim.sensor.camera.exposure as ex
 from ibvs_sim.core.camera import Intrinsics
-from ibvs_sim.core.lens import Lens, nearest_pixels, remap_rgb
+from ibvs_sim.core.lens import Lens, nearest_pixels, remap_rgb, render_pixels_in_image
 from ibvs_sim.sensor.camera.depth_frame import DepthRows, FrameDepth, StereoNoise
 from ibvs_sim.sensor.camera.image_noise import add_image_noise, quantize
 from ibvs_sim.sensor.camera.scratch import Scratch
@@ -80,17 +80,14 @@ class _Render:
     Attributes:
         index: The subframe (its instant in :meth:`FrameFormer.times`).
         rows: The render's rows ``(r0, r1)`` drawn.
-        image_rows: The image rows ``(a, b)`` it adds to (None: none).
-        weights: Its weight in each of those rows, float32 (b - a, 1, 1).
-        maps: The lens's remap maps of those rows into the drawn rows (None: no lens).
+        weights: Its weight in each drawn pixel, float32 (r1 - r0, 1, 1) per row (no
+            lens) or (r1 - r0, Wr, 3) per pixel; None: it gives no image rows.
         depth_rows: The image rows ``(a, b)`` whose depth it gives (None: none).
     """
 
     index: int
     rows: tuple[int, int]
-    image_rows: tuple[int, int] | None
     weights: NDArray[np.float32] | None
-    maps: tuple[NDArray[np.float32], NDArray[np.float32]] | None
     depth_rows: tuple[int, int] | None
 
 
@@ -178,49 +175,48 @@ class FrameFormer:
     def _make_plan(self, n: int) -> list[_Render]:
         c = self.camera
         H = self.intrinsics.height
-        if n == 1:
-            weights = np.ones((H, 1))
-            depth_index = np.zeros(H, dtype=np.int64)
-        else:
-            times = self.times(0.0, n)
-            weights = ex.row_weights(H, c.exposure_s, c.readout_s, times, 0.0)
-            depth_index = ex.depth_subframe(H, c.exposure_s, c.readout_s, times, 0.0)
-        image_spans = ex.row_spans(weights > 0.0)
+        times = self.times(0.0, n) if n > 1 else np.zeros(1)
+        timing = (H, c.exposure_s, c.readout_s, times, 0.0)
+        depth_index = ex.depth_subframe(*timing) if n > 1 else np.zeros(H, dtype=np.int64)
         depth_spans = ex.row_spans(depth_index[:, None] == np.arange(n)[None, :])
-        Hr = self.renderer.height
+        if self.maps is None:
+            # a render row is an image row: its weights are the row's
+            read = (0, H)
+            weights = ex.row_weights(*timing) if n > 1 else np.ones((H, 1))
+        else:
+            # each render pixel weighted at the image row where the lens puts it
+            ys = self.maps[1]
+            read = (int(np.floor(ys.min())), min(self.renderer.height, int(np.floor(ys.max())) + 2))
+            rows_in_image = render_pixels_in_image(self.lens, self.render_intrinsics)[..., 1]
+            at = rows_in_image[read[0] : read[1]]
+            weights = ex.weights_at_rows(at, *timing).reshape(*at.shape, n)
         out: list[_Render] = []
         for k in range(n):
-            span, dspan = image_spans[k], depth_spans[k]
-            needed: list[tuple[int, int]] = []
-            maps = None
-            if span is not None:
-                a, b = span
-                if self.maps is None:
-                    needed.append(span)
-                else:
-                    ys = self.maps[1][a:b]
-                    needed.append((int(np.floor(ys.min())), int(np.floor(ys.max())) + 3))
+            drawn = np.flatnonzero((weights[..., k] > 0.0).reshape(weights.shape[0], -1).any(1))
+            needed = []
+            if drawn.size:
+                needed.append((read[0] + int(drawn[0]), read[0] + int(drawn[-1]) + 1))
+            dspan = depth_spans[k]
             if dspan is not None:
-                a, b = dspan
                 if self._nearest is None:
                     needed.append(dspan)
                 else:
-                    rows = self._nearest[0][a:b]
+                    rows = self._nearest[0][dspan[0] : dspan[1]]
                     needed.append((int(rows.min()), int(rows.max()) + 1))
             if not needed:
                 continue
-            r0 = max(0, min(r[0] for r in needed))
-            r1 = min(Hr, max(r[1] for r in needed))
+            r0, r1 = min(r[0] for r in needed), max(r[1] for r in needed)
             w = None
-            if span is not None:
-                a, b = span
-                w = weights[a:b, k].astype(np.float32)[:, None, None]
-                if self.maps is not None:
-                    maps = (
-                        np.ascontiguousarray(self.maps[0][a:b]),
-                        np.ascontiguousarray(self.maps[1][a:b] - np.float32(r0)),
-                    )
-            out.append(_Render(k, (r0, r1), span, w, maps, dspan))
+            if drawn.size:
+                # the weights of the drawn rows; 0 on those outside the rows the lens reads
+                w = np.zeros(
+                    (r1 - r0, 1, 1) if self.maps is None else (r1 - r0, weights.shape[1], 3),
+                    dtype=np.float32,
+                )
+                lo, hi = max(r0, read[0]), min(r1, read[1])
+                wk = weights[lo - read[0] : hi - read[0], ..., k]
+                w[lo - r0 : hi - r0] = wk[:, None, None] if self.maps is None else wk[..., None]
+            out.append(_Render(k, (r0, r1), w, dspan))
         return out
 
     def _form(
@@ -238,37 +234,42 @@ class FrameFormer:
         if (c.has_image_noise or c.depth.model == "stereo") and rng is None:
             raise ValueError("a camera with image or depth noise needs a generator")
         H, W = self.intrinsics.height, self.intrinsics.width
+        Hr, Wr = self.renderer.height, self.renderer.width
         blend = times.size > 1 or c.has_image_noise
         scratch = self._scratch
-        if blend:
-            linear = scratch.get("linear", (H, W, 3))
-            linear.fill(0.0)
-            src_all = scratch.get("render", (self.renderer.height, self.renderer.width, 3))
-            band_all = scratch.get("band", (H, W, 3))
+        if blend:  # the weighted sum of the renders, in the render's pixels
+            summed = scratch.get("summed", (Hr, Wr, 3))
+            summed.fill(0.0)
+            term_all = scratch.get("term", (Hr, Wr, 3))
         rgb_out: NDArray[np.uint8] | None = None
         depth_rows: list[DepthRows] = []
         for r in self.plan(times.size):
+            (r0, r1), weights = r.rows, r.weights
             rgb, zband = self.renderer.render_rows(
-                scene_at(float(times[r.index])), *r.rows, depth=r.depth_rows is not None
+                scene_at(float(times[r.index])), r0, r1, depth=r.depth_rows is not None
             )
             if zband is not None and r.depth_rows is not None:
-                depth_rows.append(DepthRows(*r.depth_rows, zband, r.rows[0]))
-            if r.image_rows is None:
+                depth_rows.append(DepthRows(*r.depth_rows, zband, r0))
+            if weights is None:
                 continue
-            a, b = r.image_rows
             if not blend:  # one render, no noise: the 8-bit image remapped as it is
-                rgb_out = rgb if r.maps is None else remap_rgb(rgb, r.maps)
+                if self.maps is None:
+                    rgb_out = rgb
+                else:
+                    maps = (self.maps[0], self.maps[1] - np.float32(r0))
+                    rgb_out = remap_rgb(rgb, maps)
                 continue
-            src = src_all[: rgb.shape[0]]
-            np.copyto(src, rgb)
-            band = src if r.maps is None else remap_rgb(src, r.maps, band_all[: b - a])
-            band *= r.weights
-            linear[a:b] += band
+            term = np.multiply(rgb, weights, out=term_all[: r1 - r0])
+            summed[r0:r1] += term
         if blend:
+            if self.maps is None:
+                linear = summed
+            else:
+                linear = remap_rgb(summed, self.maps, scratch.get("linear", (H, W, 3)))
             if c.has_image_noise:
                 rgb_out = add_image_noise(linear, c, rng, scratch)  # type: ignore[arg-type]
             else:
-                rgb_out = quantize(linear)
+                rgb_out = quantize(linear, scratch)
         stereo = None
         if c.depth.model == "stereo":
             stereo = StereoNoise(c.depth, self.intrinsics.fx, noise_key(rng))  # type: ignore[arg-type]
