@@ -256,6 +256,7 @@ def _formed_snapshot(
     try:
         seed = scenario.seed if scenario is not None else 0
         frame = former.form(scene_at, 0.0, np.random.default_rng(seed))
+        depth = np.asarray(frame.depth)  # the whole image (formed where read)
     finally:
         former.close()
     scene_at(t_mid)  # the pose at the frame's time
@@ -267,16 +268,16 @@ def _formed_snapshot(
     rgb_path, depth_path = out_dir / "wrist_rgb.png", out_dir / "wrist_depth.png"
     npy_path = out_dir / "wrist_depth.npy"
     cv2.imwrite(str(rgb_path), cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
-    np.save(npy_path, frame.depth)
+    np.save(npy_path, depth)
     import matplotlib.pyplot as plt
 
     name = scenario.name if scenario is not None else "default scene"
-    fig = depth_figure(frame.depth, f"{name}: wrist camera depth ({camera_cfg.profile})")
+    fig = depth_figure(depth, f"{name}: wrist camera depth ({camera_cfg.profile})")
     fig.savefig(depth_path)
     plt.close(fig)
     corners_cam = transform_points(inv_T(T_world_cam), corners_world(model, data, tag.side_m))
     px = K.project(corners_cam)
-    centre = float(frame.depth[K.height // 2, K.width // 2])
+    centre = float(depth[K.height // 2, K.width // 2])
     return {
         "rgb_png": str(rgb_path),
         "depth_png": str(depth_path),
@@ -291,5 +292,5 @@ def _formed_snapshot(
         "tag_corners_px": np.round(px, 2).tolist(),
         "tag_corners_distorted_px": np.round(lens.distort(px), 2).tolist(),
         "center_depth_m": centre,
-        "depth_range_m": list(depth_range_m(frame.depth)),
+        "depth_range_m": list(depth_range_m(depth)),
     }

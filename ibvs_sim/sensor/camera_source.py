@@ -88,9 +88,10 @@ class CameraFeatureSource:
 
     @property
     def last_frame(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """``(rgb, depth)`` of the latest frame (depth m; inf or 0 where invalid)."""
+        """``(rgb, depth)`` of the latest frame (depth m; inf or 0 where invalid); the
+        whole depth image is computed on first access."""
         f = self.last_formed
-        return None if f is None else (f.rgb, f.depth)
+        return None if f is None else (f.rgb, np.asarray(f.depth))
 
     @property
     def last_frame_time_s(self) -> float | None:
