@@ -4,6 +4,7 @@ for each detector backend (:mod:`ibvs_sim.studies.detection`).
     python tools/study_detection.py [--views 24] [--seed 0] [--out study.json]
         [--figure docs/img/detection_motion.png] [--speeds 0 0.05 0.1 0.2 0.3]
         [--exposures 0.002 0.008 0.02] [--readouts 0 0.015] [--backends opencv apriltag3]
+    python tools/study_detection.py --replot study.json --figure docs/img/detection_motion.png
 
 Writes the results as JSON (``--out``), the figure (``--figure``) and prints a Markdown
 table and the worst cases. A progress bar runs on stderr.
@@ -35,7 +36,16 @@ def main() -> int:
     ap.add_argument("--backends", nargs="+", default=list(d.backends))
     ap.add_argument("--out", default=None, help="JSON results file")
     ap.add_argument("--figure", default=None, help="figure file (PNG)")
+    ap.add_argument(
+        "--replot", default=None, metavar="JSON", help="draw the figure of a results file"
+    )
     args = ap.parse_args()
+    if args.replot:
+        with open(args.replot) as f:
+            results = json.load(f)
+        figure(results, args.figure or "detection_motion.png")
+        print(table(results))
+        return 0
     try:
         config = StudyConfig(
             views=args.views,

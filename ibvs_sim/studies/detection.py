@@ -316,7 +316,7 @@ def figure(results: dict[str, Any], path: str) -> None:
     axes[0, 0].set_ylabel("detection rate")
     axes[1, 0].set_ylabel("corner error (px)")
     axes[0, -1].legend(fontsize=7, loc="lower left")
-    axes[1, -1].legend(fontsize=6, loc="upper left")
+    axes[1, 0].legend(fontsize=6, loc="upper left", ncol=2)
     n = results["config"]["views"]
     fig.suptitle(f"Detection under motion ({n} random views per point)", fontsize=11)
     fig.tight_layout()
