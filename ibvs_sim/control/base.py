@@ -24,6 +24,7 @@ from ibvs_sim.control.output import ControlOutput
 from ibvs_sim.control.target_motion_estimator import TargetMotionEstimate, TargetMotionEstimator
 from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.small_linalg import clip
 
 
 class Controller(abc.ABC):
@@ -52,6 +53,8 @@ class Controller(abc.ABC):
     compensates_latency: bool = False
     #: The delay compensation while on (see :meth:`set_latency`).
     delay_compensator: DelayCompensator | None = None
+    #: The age (s) of the next step's frame while frames vary in age (:meth:`set_frame_ages`).
+    _frame_age_s: float | None = None
     _solver_fault: Callable[[], bool] | None = None
     #: The target-motion estimator while feed-forward is on (see :meth:`enable_feedforward`).
     feedforward: TargetMotionEstimator | None = None
@@ -70,6 +73,8 @@ class Controller(abc.ABC):
         self.n_points = int(n_points)
         self._twist_max = config.twist_max
         self._du_max = config.du_max
+        self._neg_twist_max = -self._twist_max
+        self._neg_du_max = -self._du_max
         self._u_prev = np.zeros(6)
         if config.feedforward is True:
             self.enable_feedforward(0)
@@ -103,6 +108,36 @@ class Controller(abc.ABC):
         else:
             self.delay_compensator = None
 
+    def set_frame_ages(self, latency_steps: int, max_age_s: float) -> None:
+        """Frames of varying age (a camera with its own frame rate): each step's frame age
+        comes with :meth:`set_frame_age`, at most ``max_age_s``.
+
+        Replaces :meth:`set_latency`: the delay compensation (unless the configuration's
+        ``delay_compensation`` is off) carries every frame forward by its own age, the
+        feed-forward (when on) takes it at the step nearest to its time.
+        """
+        self._frame_age_s = None
+        if self.compensates_latency and self.config.delay_compensation:
+            self.delay_compensator = DelayCompensator(
+                self.intrinsics, self.config.Ts, latency_steps, max_age_s=max_age_s
+            )
+        else:
+            self.delay_compensator = None
+        if self.feedforward is not None:
+            self.feedforward = TargetMotionEstimator.from_config(
+                self.config,
+                self.intrinsics,
+                max(latency_steps, math.ceil(max_age_s / self.config.Ts)),
+                self.n_points,
+            )
+
+    def set_frame_age(self, age_s: float) -> None:
+        """The age (s) of the frame given to the next :meth:`step` (see
+        :meth:`set_frame_ages`)."""
+        self._frame_age_s = float(age_s)
+        if self.feedforward is not None:
+            self.feedforward.set_frame_age(age_s)
+
     def disable_feedforward(self) -> None:
         """Model the target as static again (no estimator)."""
         self.feedforward = None
@@ -135,7 +170,7 @@ class Controller(abc.ABC):
         (the measured ones without latency) with ``d = None``.
         """
         if self.delay_compensator is not None:
-            p_now, Z_now = self.delay_compensator.step(p, Z, self._u_prev)
+            p_now, Z_now = self.delay_compensator.step(p, Z, self._u_prev, age_s=self._frame_age_s)
         else:
             p_now, Z_now = p, Z
         if self.feedforward is None:
@@ -200,7 +235,7 @@ class Controller(abc.ABC):
         u = np.asarray(twist, dtype=float).reshape(-1)
         if u.shape != (6,) or not np.isfinite(u).all():
             raise ConfigError(f"twist must be 6 finite numbers, got {np.asarray(twist).tolist()}")
-        self._u_prev = np.clip(u, -self._twist_max, self._twist_max)
+        self._u_prev = clip(u, self._neg_twist_max, self._twist_max)
 
     def set_solver_fault(self, active: Callable[[], bool] | None) -> None:
         """Make every solve fail while ``active()`` is true (a fault hook for testing).
@@ -271,9 +306,8 @@ class Controller(abc.ABC):
     def _decelerate(self) -> NDArray[np.float64]:
         """The previous command moved toward zero by at most the velocity-change bound."""
         u = self._u_prev
-        return np.clip(
-            u - np.clip(u, -self._du_max, self._du_max), -self._twist_max, self._twist_max
-        )
+        du = clip(u, self._neg_du_max, self._du_max)
+        return clip(u - du, self._neg_twist_max, self._twist_max)
 
     def _fallback_output(
         self,
@@ -340,8 +374,8 @@ class Controller(abc.ABC):
     def _clip_command(self, u_raw: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
         """Command clipped into the velocity-change box around ``u_prev`` and the speed box."""
         up = self._u_prev
-        du = np.clip(u_raw - up, -self._du_max, self._du_max)
-        u = np.clip(up + du, -self._twist_max, self._twist_max)
+        du = clip(u_raw - up, self._neg_du_max, self._du_max)
+        u = clip(up + du, self._neg_twist_max, self._twist_max)
         return u, float(np.abs(u - u_raw).max())
 
 

@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 
 from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.frames import so3_exp
 
 #: Names of ``[camera] profile``.
 PROFILE_NAMES = ("ideal", "realsense")
@@ -275,6 +276,25 @@ class CalibrationConfig:
     def believed_distortion(self, true: CameraConfig) -> tuple[float, ...]:
         """The lens the detector undistorts with."""
         return true.distortion if self.distortion is None else self.distortion
+
+    @property
+    def has_mount_error(self) -> bool:
+        """Whether the believed camera mount differs from the true one."""
+        return self.hand_eye_xyz_m != (0.0, 0.0, 0.0) or self.hand_eye_rpy_deg != (0.0, 0.0, 0.0)
+
+    def mount_error(self, R_flange_cam: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The believed camera frame in the true one, ``T_cam_believed`` (4, 4).
+
+        Args:
+            R_flange_cam: Orientation (3, 3) of the true camera frame in the flange frame,
+                in which :attr:`hand_eye_xyz_m` is given.
+        """
+        r, p, y = np.radians(self.hand_eye_rpy_deg)
+        T = np.eye(4)
+        # roll, pitch, yaw about the fixed camera axes x, y, z: Rz(yaw) Ry(pitch) Rx(roll)
+        T[:3, :3] = so3_exp([0.0, 0.0, y]) @ so3_exp([0.0, p, 0.0]) @ so3_exp([r, 0.0, 0.0])
+        T[:3, 3] = np.asarray(R_flange_cam, dtype=float).T @ np.asarray(self.hand_eye_xyz_m)
+        return T
 
 
 __all__ = [
