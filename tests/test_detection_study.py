@@ -14,12 +14,12 @@ import pytest
 
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.frames import inv_T, se3_exp, transform_points
+from ibvs_sim.experiment.detection_study import StudyConfig, run_study, sample_views, table
 from ibvs_sim.sensor.camera.formation import FrameFormer
 from ibvs_sim.sensor.camera.moving import moving_scene
 from ibvs_sim.sensor.camera_config import REALSENSE, CameraConfig
 from ibvs_sim.sim.freecam_scene import CAMERA, build_freecam_model, set_camera_pose
 from ibvs_sim.sim.target import TagSpec, corners_world
-from ibvs_sim.studies.detection import StudyConfig, run_study, sample_views, table
 from ibvs_sim.vision.detector import DetectorOptions, TagDetector
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,5 +1,5 @@
 """Detection rate and corner error against camera speed, exposure and rolling shutter,
-for each detector backend (:mod:`ibvs_sim.studies.detection`).
+for each detector backend (:mod:`ibvs_sim.experiment.detection_study`).
 
     python tools/study_detection.py [--views 24] [--seed 0] [--out study.json]
         [--figure docs/img/detection_motion.png] [--speeds 0 0.05 0.1 0.2 0.3]
@@ -21,7 +21,8 @@ import ibvs_sim  # noqa: F401  (selects the EGL backend)
 
 # isort: split
 from ibvs_sim.core.errors import ConfigError
-from ibvs_sim.studies.detection import StudyConfig, figure, run_study, table
+from ibvs_sim.experiment.detection_study import StudyConfig, run_study, table
+from ibvs_sim.plots.detection_study import figure
 from ibvs_sim.utils.progress import ProgressBar
 
 
