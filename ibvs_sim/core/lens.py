@@ -164,9 +164,16 @@ def _remap_maps(lens: Lens, render: Intrinsics) -> tuple[NDArray[np.float32], ND
     return map_x, map_y
 
 
-def remap_rgb(rgb: NDArray, maps: tuple[NDArray[np.float32], NDArray[np.float32]]) -> NDArray:
-    """The distorted image of a render (bilinear; any dtype OpenCV remaps)."""
-    return cv2.remap(rgb, maps[0], maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+def remap_rgb(
+    rgb: NDArray,
+    maps: tuple[NDArray[np.float32], NDArray[np.float32]],
+    dst: NDArray | None = None,
+) -> NDArray:
+    """The distorted image of a render (bilinear; any dtype OpenCV remaps), written into
+    ``dst`` when given (of the maps' shape, ``rgb``'s channels and dtype)."""
+    return cv2.remap(
+        rgb, maps[0], maps[1], cv2.INTER_LINEAR, dst=dst, borderMode=cv2.BORDER_REPLICATE
+    )
 
 
 def remap_depth(
@@ -175,6 +182,30 @@ def remap_depth(
     """The distorted depth image of a render's depth: each pixel takes the nearest render
     pixel's depth, so no depth is mixed across a discontinuity."""
     return cv2.remap(depth, maps[0], maps[1], cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+
+
+def render_pixels_in_image(lens: Lens, render: Intrinsics) -> NDArray[np.float64]:
+    """Where (Hr, Wr, 2) each pixel centre of a ``render`` (a pinhole image from
+    :meth:`Lens.render_intrinsics`) lands in the lens's distorted image, px (the forward
+    model: the inverse of :meth:`Lens.remap_maps`' reading)."""
+    u, v = np.meshgrid(
+        np.arange(render.width, dtype=np.float64), np.arange(render.height, dtype=np.float64)
+    )
+    xy = np.column_stack([(u.ravel() - render.cx) / render.fx, (v.ravel() - render.cy) / render.fy])
+    return lens.distort_normalized(xy).reshape(render.height, render.width, 2)
+
+
+def nearest_pixels(
+    maps: tuple[NDArray[np.float32], NDArray[np.float32]],
+) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
+    """The render pixel ``(rows, cols)`` (H, W) int32 that :func:`remap_depth` gives each
+    pixel of the distorted image (found by remapping images of the row and column indices
+    with the same call, so the rounding is OpenCV's)."""
+    h = int(np.ceil(maps[1].max())) + 2
+    w = int(np.ceil(maps[0].max())) + 2
+    rows = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w)).copy()
+    cols = np.broadcast_to(np.arange(w, dtype=np.float32)[None, :], (h, w)).copy()
+    return remap_depth(rows, maps).astype(np.int32), remap_depth(cols, maps).astype(np.int32)
 
 
 def max_displacement_px(lens: Lens) -> float:
@@ -186,4 +217,11 @@ def max_displacement_px(lens: Lens) -> float:
     return float(math.sqrt(float((d * d).sum(axis=1).max())))
 
 
-__all__ = ["Lens", "max_displacement_px", "remap_depth", "remap_rgb"]
+__all__ = [
+    "Lens",
+    "max_displacement_px",
+    "nearest_pixels",
+    "remap_depth",
+    "remap_rgb",
+    "render_pixels_in_image",
+]

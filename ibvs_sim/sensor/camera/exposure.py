@@ -74,10 +74,25 @@ def row_weights(
     Row r is the average over its exposure window of the renders' linear interpolation in
     time (the interpolation at its start for a zero exposure).
     """
+    return weights_at_rows(np.arange(height), height, exposure_s, readout_s, times, t0)
+
+
+def weights_at_rows(
+    rows: NDArray[np.floating],
+    height: int,
+    exposure_s: float,
+    readout_s: float,
+    times: NDArray[np.float64],
+    t0: float,
+) -> NDArray[np.float64]:
+    """Weights (R, n) of the renders at ``times`` (n,) at image rows ``rows`` (R,), any
+    real number (a row's window starts ``rows / height * readout_s`` after ``t0``): as
+    :func:`row_weights`, for points between rows too. Each row of weights sums to 1."""
     times = np.asarray(times, dtype=np.float64)
+    rows = np.asarray(rows, dtype=np.float64).reshape(-1)
     if times.size == 1:
-        return np.ones((height, 1))
-    start = row_starts_s(height, t0, readout_s)
+        return np.ones((rows.size, 1))
+    start = t0 + rows / height * readout_s
     if exposure_s > 0.0:
         w = (_hat_integral(times, start + exposure_s) - _hat_integral(times, start)) / exposure_s
     else:
@@ -91,6 +106,16 @@ def depth_subframe(
     """Index (H,) of the render nearest each row's exposure middle (its depth row)."""
     mid = row_starts_s(height, t0, readout_s) + 0.5 * exposure_s
     return np.abs(mid[:, None] - np.asarray(times)[None, :]).argmin(axis=1)
+
+
+def row_spans(mask: NDArray[np.bool_]) -> list[tuple[int, int] | None]:
+    """For each column of ``mask`` (H, n), the rows ``(first, last + 1)`` where it is true
+    (None where it is nowhere true): the rows a render contributes to."""
+    out: list[tuple[int, int] | None] = []
+    for k in range(mask.shape[1]):
+        rows = np.flatnonzero(mask[:, k])
+        out.append(None if rows.size == 0 else (int(rows[0]), int(rows[-1]) + 1))
+    return out
 
 
 def integrate_rows(frames: list[NDArray], weights: NDArray[np.float64]) -> NDArray[np.float32]:
@@ -118,7 +143,9 @@ __all__ = [
     "frame_time_s",
     "integrate_rows",
     "pick_rows",
+    "row_spans",
     "row_starts_s",
     "row_weights",
     "subframe_times",
+    "weights_at_rows",
 ]
