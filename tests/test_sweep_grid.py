@@ -79,7 +79,7 @@ def test_a_zipped_key_moves_its_fields_together() -> None:
         ('"controller.nope" = [1]', ["grid cell", "unknown key 'controller.nope'", "alpha_high"]),
         ('"nope.x" = [1]', ["unknown key 'nope'"]),
         ('"controller.Np" = [10.5]', ["controller.Np", "integer"]),
-        ('"controller.Np" = [0]', ["Np", ">= 1"]),
+        ('"controller.Np" = [0]', ["Np", "1 to 200"]),
         ('"sensor.pixel_noise_px" = ["a"]', ["sensor.pixel_noise_px", "number"]),
         ('"sensor.pixel_noise_px" = [-1.0]', ["sensor.pixel_noise_px", ">= 0"]),
         ('"controller.alpha_high" = [400]', ["alpha_high", "alpha_max"]),
