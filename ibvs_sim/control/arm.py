@@ -171,19 +171,22 @@ class ArmState:
         """An arm state from arrays already of the right shapes, float64 and finite (the
         plant's own, every control period), without the checks of the constructor."""
         self = object.__new__(cls)
-        f = self.__dict__
-        f["jacobian"] = jacobian
-        f["joint_velocity"] = joint_velocity
-        f["speed_limits"] = speed_limits
-        f["accel_limits"] = accel_limits
-        f["manipulability"] = manipulability
-        f["manipulability_gradient"] = manipulability_gradient
-        f["manipulability_min"] = manipulability_min
-        f["manipulability_min_at_rest"] = manipulability_min_at_rest
-        f["joint_positions"] = joint_positions
-        f["position_limits"] = position_limits
-        f["jacobian_ahead"] = jacobian_ahead
-        f["lookahead_s"] = lookahead_s
+        values = (
+            jacobian,
+            joint_velocity,
+            speed_limits,
+            accel_limits,
+            manipulability,
+            manipulability_gradient,
+            manipulability_min,
+            manipulability_min_at_rest,
+            joint_positions,
+            position_limits,
+            jacobian_ahead,
+            lookahead_s,
+        )
+        for name, value in zip(_UNCHECKED_FIELDS, values, strict=True):
+            object.__setattr__(self, name, value)
         return self
 
     @functools.cached_property
@@ -447,3 +450,20 @@ def limiting_joint(
         if rate - least <= (1 - tol) * float(np.abs(gK * du_max).sum()):
             return arm.n_joints
     return -1
+
+
+#: The fields :meth:`ArmState.unchecked` sets, in its arguments' order.
+_UNCHECKED_FIELDS = (
+    "jacobian",
+    "joint_velocity",
+    "speed_limits",
+    "accel_limits",
+    "manipulability",
+    "manipulability_gradient",
+    "manipulability_min",
+    "manipulability_min_at_rest",
+    "joint_positions",
+    "position_limits",
+    "jacobian_ahead",
+    "lookahead_s",
+)

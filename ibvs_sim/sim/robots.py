@@ -172,6 +172,15 @@ class RobotSpec:
         return np.array(out, dtype=np.intp)
 
 
+#: The bodies and sites every shipped arm's MJCF names alike (``tools/make_arm_mjcf.py``).
+_MOUNT_NAMES: dict[str, str] = {
+    "base_body": "base",
+    "flange_site": "flange_site",
+    "camera_body": "camera_mount",
+    "camera_site": "camera_site",
+}
+
+
 def _ur3() -> RobotSpec:
     two_pi = 6.283185307179586
     pi = 3.141592653589793
@@ -184,10 +193,7 @@ def _ur3() -> RobotSpec:
         limited=(True, True, True, True, True, False),
         speed_limits=(pi, pi, pi, two_pi, two_pi, two_pi),
         accel_limits=(15.0,) * 6,
-        base_body="base",
-        flange_site="flange_site",
-        camera_body="camera_mount",
-        camera_site="camera_site",
+        **_MOUNT_NAMES,
         q_seed=(0.05, -1.93, -1.86, -0.34, 1.84, 0.19),
         # the wrist camera looks straight down at the default tag from 0.32 m above its face,
         # tag centred on the principal point and upright (R_tag_cam = diag(1, -1, -1)), elbow
@@ -220,10 +226,7 @@ def _ur5e() -> RobotSpec:
         limited=(True,) * 6,
         speed_limits=t.UR5E_SPEEDS,
         accel_limits=(15.0,) * 6,
-        base_body="base",
-        flange_site="flange_site",
-        camera_body="camera_mount",
-        camera_site="camera_site",
+        **_MOUNT_NAMES,
         q_seed=UR5E_Q_SEED,
         home_q=UR5E_HOME_Q,
         home_tag_pose=tuple(map(tuple, make_T(np.eye(3), UR5E_HOME_TAG))),
@@ -248,10 +251,7 @@ def _panda() -> RobotSpec:
         limited=(True,) * 7,
         speed_limits=t.PANDA_SPEEDS,
         accel_limits=t.PANDA_ACCELS,
-        base_body="base",
-        flange_site="flange_site",
-        camera_body="camera_mount",
-        camera_site="camera_site",
+        **_MOUNT_NAMES,
         q_seed=PANDA_Q_SEED,
         home_q=PANDA_HOME_Q,
         home_tag_pose=tuple(map(tuple, make_T(np.eye(3), PANDA_HOME_TAG))),

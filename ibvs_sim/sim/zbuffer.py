@@ -23,6 +23,24 @@ Box = tuple[int, int, int, int]
 ZReader = Callable[[Box], NDArray[np.float32]]
 
 
+def index_box(
+    index: object, shape: tuple[int, int]
+) -> tuple[NDArray[np.intp], NDArray[np.intp], Box] | None:
+    """``(v, u, box)`` of an index ``[v, u]`` of integer arrays that lies inside an image of
+    ``shape`` (``box = (v0, v1, u0, u1)``, the rows and columns it spans, ends excluded);
+    None for any other index (a slice, a mask, an empty or out-of-image one)."""
+    if not (isinstance(index, tuple) and len(index) == 2):
+        return None
+    v, u = (np.asarray(i) for i in index)
+    if not (v.dtype.kind in "iu" and u.dtype.kind in "iu" and v.size and u.size):
+        return None
+    h, w = shape
+    v_lo, v_hi, u_lo, u_hi = int(v.min()), int(v.max()), int(u.min()), int(u.max())
+    if v_lo < 0 or v_hi >= h or u_lo < 0 or u_hi >= w:
+        return None
+    return v, u, (v_lo, v_hi + 1, u_lo, u_hi + 1)
+
+
 class ZBufferDepth:
     """Metric planar depth of one rendered frame, read back and converted where read.
 
@@ -130,13 +148,10 @@ class ZBufferDepth:
         return out if dtype is None else out.astype(dtype)
 
     def __getitem__(self, index: object) -> NDArray[np.float32]:
-        if self._full is None and isinstance(index, tuple) and len(index) == 2:
-            v, u = (np.asarray(i) for i in index)
-            if v.dtype.kind in "iu" and u.dtype.kind in "iu" and v.size and u.size:
-                h, w = self.shape
-                v_lo, v_hi, u_lo, u_hi = int(v.min()), int(v.max()), int(u.min()), int(u.max())
-                if v_lo >= 0 and v_hi < h and u_lo >= 0 and u_hi < w:
-                    self._cover((v_lo, v_hi + 1, u_lo, u_hi + 1))
-                    _, v1, u0, _ = self._box  # type: ignore[misc]
-                    return self._convert(self._tile[v1 - 1 - v, u - u0])  # type: ignore[index]
+        hit = index_box(index, self.shape) if self._full is None else None
+        if hit is not None:
+            v, u, box = hit
+            self._cover(box)
+            _, v1, u0, _ = self._box  # type: ignore[misc]
+            return self._convert(self._tile[v1 - 1 - v, u - u0])  # type: ignore[index]
         return self.full()[index]

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from ibvs_sim.sensor.camera.gaussian import keyed_rows
 from ibvs_sim.sensor.camera.stereo import stereo_window
 from ibvs_sim.sensor.camera_config import DepthConfig
-from ibvs_sim.sim.zbuffer import Box, ZBufferDepth
+from ibvs_sim.sim.zbuffer import Box, ZBufferDepth, index_box
 
 
 @dataclass(frozen=True)
@@ -146,15 +146,12 @@ class FrameDepth:
         return out if dtype is None else out.astype(dtype)
 
     def __getitem__(self, index: object) -> NDArray[np.float32]:
-        if isinstance(index, tuple) and len(index) == 2:
-            v, u = (np.asarray(i) for i in index)
-            if v.dtype.kind in "iu" and u.dtype.kind in "iu" and v.size and u.size:
-                h, w = self.shape
-                v_lo, v_hi, u_lo, u_hi = int(v.min()), int(v.max()), int(u.min()), int(u.max())
-                if v_lo >= 0 and v_hi < h and u_lo >= 0 and u_hi < w:
-                    self._cover((v_lo, v_hi + 1, u_lo, u_hi + 1))
-                    b0, _, c0, _ = self._box  # type: ignore[misc]
-                    return self._tile[v - b0, u - c0]  # type: ignore[index]
+        hit = index_box(index, self.shape)
+        if hit is not None:
+            v, u, box = hit
+            self._cover(box)
+            b0, _, c0, _ = self._box  # type: ignore[misc]
+            return self._tile[v - b0, u - c0]  # type: ignore[index]
         return self.full()[index]
 
 
