@@ -100,6 +100,8 @@ nav:
       - control: api/control.md
       - vision: api/vision.md
       - sim: api/sim.md
+      - plant: api/plant.md
+      - sensor: api/sensor.md
       - experiment: api/experiment.md
       - plots: api/plots.md
       - record: api/record.md
