@@ -441,3 +441,25 @@ def test_the_command_line_names_exactly_the_shipped_robots() -> None:
     from ibvs_sim.sim.robots import ROBOTS
 
     assert tuple(ROBOTS) == ROBOT_NAMES
+
+
+@pytest.mark.parametrize("robot", ["ur3", "ur5e", "panda"])
+def test_every_suite_start_lies_inside_the_robots_joint_ranges(robot: str) -> None:
+    """The start configuration's joint angles, turned by whole revolutions toward the
+    middle of each joint's range, stay inside that joint's own range (a Panda joint 6
+    turned toward the middle of +-2 pi left its [-1 deg, 215 deg] range, and the joint
+    limit threw the arm at the first step)."""
+    from ibvs_sim.core.errors import ScenarioError
+    from ibvs_sim.experiment.scenario import suite_scenarios
+
+    lo, hi = ROBOTS[robot].range_array().T
+    checked = 0
+    for path in suite_scenarios().values():
+        sc = load_scenario(path, robot=robot)
+        try:
+            _, q0 = initial_state(sc)
+        except ScenarioError:  # out of this arm's reach: refused, not started
+            continue
+        assert np.all(q0 >= lo - 1e-9) and np.all(q0 <= hi + 1e-9), (path.stem, q0)
+        checked += 1
+    assert checked >= 20

@@ -92,10 +92,16 @@ def solve_joint_angles(
 
 
 def centre_revolutions(
-    q: NDArray[np.float64], q_bounds: tuple[float, float] = (-2 * np.pi, 2 * np.pi)
+    q: NDArray[np.float64],
+    q_bounds: tuple[float | NDArray[np.float64], float | NDArray[np.float64]] = (
+        -2 * np.pi,
+        2 * np.pi,
+    ),
 ) -> NDArray[np.float64]:
     """``q`` (rad) with each joint turned by whole revolutions (the same arm pose) toward
-    the middle of its range, so that it can turn as far one way as the other."""
+    the middle of its range, so that it can turn as far one way as the other; a turn that
+    would leave the range is not made. ``q_bounds``: ``(lower, upper)``, scalars or one
+    per joint (rad)."""
     q = np.asarray(q, dtype=float)
     lo, hi = q_bounds
     out = q - 2 * np.pi * np.round((q - 0.5 * (lo + hi)) / (2 * np.pi))
@@ -106,7 +112,7 @@ def initial_state(scenario: Scenario) -> tuple[NDArray[np.float64], NDArray[np.f
     """``(T_world_tag, q0)`` that make the wrist camera see the scenario's initial features.
 
     Of the equivalent joint angles (whole revolutions apart), ``q0`` is the one nearest
-    the middle of the joint ranges (:func:`centre_revolutions`).
+    the middle of each joint's own range, inside it (:func:`centre_revolutions`).
     """
     T_world_tag = target_pose(scenario.target)
     T_tag_cam = camera_pose_for_features(scenario, scenario.initial_px)
@@ -117,7 +123,8 @@ def initial_state(scenario: Scenario) -> tuple[NDArray[np.float64], NDArray[np.f
         )
     except ScenarioError as exc:
         raise ScenarioError(_unreachable(scenario, T_tag_cam, str(exc))) from exc
-    return T_world_tag, centre_revolutions(q0)
+    ranges = robot_spec(scenario.robot.model).range_array()
+    return T_world_tag, centre_revolutions(q0, (ranges[:, 0], ranges[:, 1]))
 
 
 def _unreachable(scenario: Scenario, T_tag_cam: NDArray[np.float64], why: str) -> str:
