@@ -15,7 +15,7 @@ from ibvs_sim.experiment.robust_bounds import rotation_gain
 from ibvs_sim.experiment.runner import ServoLoop, run_scenario
 from ibvs_sim.experiment.scenario import load_scenario
 from ibvs_sim.sensor.camera_config import CalibrationConfig, CameraConfig
-from ibvs_sim.studies.suite import ACCEL_TOLERANCE, SPEED_TOLERANCE, row_from_metrics
+from ibvs_sim.studies.suite import ACCEL_TOLERANCE, SPEED_TOLERANCE, task_row
 
 NO_NOISE = {"pixel_noise_px": 0.0, "depth_noise_k_per_m": 0.0, "drop_probability": 0.0}
 
@@ -145,18 +145,8 @@ def test_every_mpc_converges_within_the_bounds_with_a_calibration_20_percent_off
     with ServoLoop(sc, controller, oracle=True) as loop:
         T_err = cal.mount_error(loop._R_flange_cam())
         tr = loop.run()
-    m, c = tr.metrics(), sc.controller
-    row = row_from_metrics(
-        task=name,
-        controller=controller,
-        final_error_px=m.final_error_px,
-        settle_s=m.settle_s,
-        violation_px=m.visibility_violation_px,
-        speeds=(m.max_linear_speed, m.max_angular_speed),
-        accels=(m.max_linear_accel, m.max_angular_accel),
-        bounds=(c.v_max, c.w_max, c.a_lin_max, c.a_ang_max),
-        stall=tr.stalled,
-    )
+    c = sc.controller
+    row = task_row(tr, sc, name)  # the suite's row: its checks, on the scenario's bounds
     assert row["converged"] and not row["stalled"], row
     assert row["visibility_violation_px"] == 0.0, row
     assert max(row["accel_ratio_linear"], row["accel_ratio_angular"]) <= ACCEL_TOLERANCE, row
@@ -201,18 +191,7 @@ def test_with_the_mount_uncertainty_declared_the_true_camera_keeps_the_bounds(
     )
     sc = sc.replace(calibration=cal)
     tr = run_scenario(sc, controller, oracle=True)
-    m, c = tr.metrics(), sc.controller
-    row = row_from_metrics(
-        task=name,
-        controller=controller,
-        final_error_px=m.final_error_px,
-        settle_s=m.settle_s,
-        violation_px=m.visibility_violation_px,
-        speeds=(m.max_linear_speed, m.max_angular_speed),
-        accels=(m.max_linear_accel, m.max_angular_accel),
-        bounds=(c.v_max, c.w_max, c.a_lin_max, c.a_ang_max),
-        stall=tr.stalled,
-    )
+    row = task_row(tr, sc, name)  # the suite's row: its checks, on the scenario's bounds
     assert row["converged"] and not row["stalled"], row
     assert row["visibility_violation_px"] == 0.0, row
     assert max(row["speed_ratio_linear"], row["speed_ratio_angular"]) <= SPEED_TOLERANCE, row
