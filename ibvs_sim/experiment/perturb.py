@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ibvs_sim.core.checks import check_fields
 from ibvs_sim.core.errors import ConfigError, ScenarioError
 from ibvs_sim.core.frames import inv_T, se3_exp, transform_points
 from ibvs_sim.core.tag_geometry import corners_in_tag
@@ -41,12 +42,8 @@ class PoseNoise:
     max_tries: int = 100
 
     def __post_init__(self) -> None:
-        for name in ("sigma_t_m", "sigma_r_deg", "margin_px"):
-            v = getattr(self, name)
-            if not np.isfinite(v) or v < 0:
-                raise ConfigError(f"PoseNoise.{name}={v!r} must be a finite number >= 0")
-        if int(self.max_tries) != self.max_tries or self.max_tries < 1:
-            raise ConfigError(f"PoseNoise.max_tries={self.max_tries!r} must be a positive integer")
+        check_fields("PoseNoise", self, ("sigma_t_m", "sigma_r_deg", "margin_px"), ">= 0")
+        check_fields("PoseNoise", self, ("max_tries",), "int >= 1")
         arm = robot_spec(DEFAULT_ROBOT)  # the scenarios' robot unless they name another
         reach = camera_reach_m(arm)
         if self.sigma_t_m > reach:

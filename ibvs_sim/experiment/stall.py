@@ -27,6 +27,7 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
+from ibvs_sim.core.checks import check_fields
 from ibvs_sim.core.errors import ConfigError
 
 #: Values of the per-step arm status.
@@ -62,18 +63,10 @@ class StallConfig:
     no_progress_min_drop: float = 0.1
 
     def __post_init__(self) -> None:
-        for name in ("moving_fraction", "no_progress_min_drop"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and 0 <= v < 1):
-                raise ConfigError(f"stall.{name}={v!r} must be in [0, 1)")
-        for name in ("window_s", "converged_px", "no_progress_window_s"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ConfigError(f"stall.{name}={v!r} must be a positive number")
-        if not 0 <= self.min_progress < 1:
-            raise ConfigError(f"stall.min_progress={self.min_progress!r} must be in [0, 1)")
-        if not 0 < self.limited_fraction <= 1:
-            raise ConfigError(f"stall.limited_fraction={self.limited_fraction!r} must be in (0, 1]")
+        fractions = ("moving_fraction", "no_progress_min_drop", "min_progress")
+        check_fields("stall", self, fractions, "[0, 1)")
+        check_fields("stall", self, ("window_s", "converged_px", "no_progress_window_s"), "> 0")
+        check_fields("stall", self, ("limited_fraction",), "(0, 1]")
 
 
 class StallDetector:

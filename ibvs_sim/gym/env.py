@@ -83,6 +83,7 @@ from numpy.typing import NDArray
 
 from ibvs_sim.control.guard import checked_step
 from ibvs_sim.control.protocol import ServoController, wants_arm
+from ibvs_sim.core.checks import check_fields
 from ibvs_sim.core.errors import ConfigError, ScenarioError
 from ibvs_sim.core.extras import require_extra
 from ibvs_sim.experiment.perturb import PoseNoise, sample_initial_features
@@ -114,12 +115,9 @@ class RewardWeights:
     lost: float = 10.0
 
     def __post_init__(self) -> None:
-        for name in ("error", "action", "smoothness", "bounds", "success", "lost"):
-            v = getattr(self, name)
-            if not np.isfinite(v) or v < 0:
-                raise ConfigError(f"RewardWeights.{name}={v!r} must be a finite number >= 0")
-        if not np.isfinite(self.error_scale_px) or self.error_scale_px <= 0:
-            raise ConfigError(f"RewardWeights.error_scale_px={self.error_scale_px!r} must be > 0")
+        terms = ("error", "action", "smoothness", "bounds", "success", "lost")
+        check_fields("RewardWeights", self, terms, ">= 0")
+        check_fields("RewardWeights", self, ("error_scale_px",), "> 0")
 
 
 class ArmServoEnv(gym.Env[Any, NDArray[np.float32]]):

@@ -50,6 +50,7 @@ from mink.tasks import BaseTask, Objective
 from numpy.typing import ArrayLike, NDArray
 
 from ibvs_sim.core import small_linalg
+from ibvs_sim.core.checks import check_fields
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.frames import body_twist_between, make_T
 from ibvs_sim.sim.robots import RobotSpec
@@ -92,24 +93,10 @@ class IkConfig:
     nullspace_speed_fraction: float = 0.05
 
     def __post_init__(self) -> None:
-        for name in ("tracking_gain", "manipulability_threshold", "fd_step"):
-            v = getattr(self, name)
-            if not np.isfinite(v) or v <= 0:
-                raise ConfigError(f"ik.{name}={v!r} must be a positive number")
-        if not np.isfinite(self.manipulability_floor) or self.manipulability_floor < 0:
-            raise ConfigError(f"ik.manipulability_floor={self.manipulability_floor!r} must be >= 0")
-        if not np.isfinite(self.damping_max) or self.damping_max < 0:
-            raise ConfigError(f"ik.damping_max={self.damping_max!r} must be >= 0")
-        if not np.isfinite(self.manipulability_weight) or self.manipulability_weight < 0:
-            raise ConfigError(
-                f"ik.manipulability_weight={self.manipulability_weight!r} must be >= 0"
-            )
-        if not np.isfinite(self.nullspace_gain) or self.nullspace_gain < 0:
-            raise ConfigError(f"ik.nullspace_gain={self.nullspace_gain!r} must be >= 0")
-        if not 0 <= self.nullspace_speed_fraction <= 1:
-            raise ConfigError(
-                f"ik.nullspace_speed_fraction={self.nullspace_speed_fraction!r} must be in [0, 1]"
-            )
+        check_fields("ik", self, ("tracking_gain", "manipulability_threshold", "fd_step"), "> 0")
+        nonnegative = ("manipulability_floor", "damping_max", "manipulability_weight")
+        check_fields("ik", self, (*nonnegative, "nullspace_gain"), ">= 0")
+        check_fields("ik", self, ("nullspace_speed_fraction",), "[0, 1]")
         if not 0 < self.position_limit_gain <= 1:
             raise ConfigError(
                 f"ik.position_limit_gain={self.position_limit_gain!r} must be in (0, 1]"

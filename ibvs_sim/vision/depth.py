@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ibvs_sim.core.camera import Intrinsics
+from ibvs_sim.core.checks import check_fields
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.vision.robust import NEXT, PREV, median
 
@@ -131,20 +132,13 @@ class DepthOptions:
     corner_window_cells: float = 0.6
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.shrink < 1.0:
-            raise ConfigError(f"DepthOptions.shrink={self.shrink!r} must be in [0, 1)")
-        for name in ("min_valid_fraction", "min_inlier_fraction", "occluded_fraction"):
-            val = getattr(self, name)
-            if not 0.0 <= val <= 1.0:
-                raise ConfigError(f"DepthOptions.{name}={val!r} must be in [0, 1]")
-        for name in ("max_samples", "min_samples", "candidates", "iterations"):
-            val = getattr(self, name)
-            if int(val) != val or val < 1:
-                raise ConfigError(f"DepthOptions.{name}={val!r} must be a positive integer")
-        for name in ("inlier_floor_m", "inlier_sigmas", "occlusion_m", "corner_window_cells"):
-            val = getattr(self, name)
-            if not np.isfinite(val) or val <= 0:
-                raise ConfigError(f"DepthOptions.{name}={val!r} must be a positive number")
+        check_fields("DepthOptions", self, ("shrink",), "[0, 1)")
+        fractions = ("min_valid_fraction", "min_inlier_fraction", "occluded_fraction")
+        check_fields("DepthOptions", self, fractions, "[0, 1]")
+        counts = ("max_samples", "min_samples", "candidates", "iterations")
+        check_fields("DepthOptions", self, counts, "int >= 1")
+        sizes = ("inlier_floor_m", "inlier_sigmas", "occlusion_m", "corner_window_cells")
+        check_fields("DepthOptions", self, sizes, "> 0")
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ibvs_sim.core.checks import check_fields
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.vision.result import TagDetection
 
@@ -41,12 +42,8 @@ class NoiseConfig:
     drop_prob: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("pixel_sigma_px", "depth_k_per_m"):
-            val = getattr(self, name)
-            if not np.isfinite(val) or val < 0:
-                raise ConfigError(f"NoiseConfig.{name}={val!r} must be a finite number >= 0")
-        if not 0.0 <= self.drop_prob <= 1.0:
-            raise ConfigError(f"NoiseConfig.drop_prob={self.drop_prob!r} must be in [0, 1]")
+        check_fields("NoiseConfig", self, ("pixel_sigma_px", "depth_k_per_m"), ">= 0")
+        check_fields("NoiseConfig", self, ("drop_prob",), "[0, 1]")
 
     @property
     def is_ideal(self) -> bool:
