@@ -51,3 +51,34 @@ def test_a_command_still_imports_what_it_runs_on() -> None:
     got = json.loads(res.stdout.strip().splitlines()[-1])
     assert "test1" in got["stdout"]
     assert "mujoco" in got["heavy"]
+
+
+_FACTORY_CODE = """
+import json, sys
+from ibvs_sim.control.registry import builtin_factory
+builtin_factory({name!r})
+print(json.dumps(sorted(m for m in ("casadi", "scipy.optimize", "osqp") if m in sys.modules)))
+"""
+
+
+@pytest.mark.parametrize(
+    ("name", "loaded"),
+    [("fampc", ["osqp"]), ("ibvs", []), ("nmpc", ["casadi"])],
+)
+def test_a_controller_loads_only_its_own_solver(name: str, loaded: list[str]) -> None:
+    """The linear MPCs bring OSQP but not CasADi (nor SciPy's optimizers, needed only for
+    the rare least-violation LP); the NMPC brings CasADi."""
+    code = _FACTORY_CODE.format(name=name)
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    got = json.loads(res.stdout.strip().splitlines()[-1])
+    assert set(loaded) <= set(got)
+    assert "scipy.optimize" not in got or name == "nmpc"
+    if name != "nmpc":
+        assert "casadi" not in got
+
+
+def test_every_builtin_controller_has_a_constructor() -> None:
+    from ibvs_sim.control.registry import BUILTIN_CONTROLLERS, builtin_factory
+
+    for name in BUILTIN_CONTROLLERS:
+        assert callable(builtin_factory(name))

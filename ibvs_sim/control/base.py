@@ -21,6 +21,7 @@ from ibvs_sim.control.arm import ArmState
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.delay_compensator import DelayCompensator
 from ibvs_sim.control.output import ControlOutput
+from ibvs_sim.control.step_input import StepInput
 from ibvs_sim.control.target_motion_estimator import TargetMotionEstimate, TargetMotionEstimator
 from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.core.errors import ConfigError
@@ -205,7 +206,6 @@ class Controller(abc.ABC):
                 must lie within the speed bounds.
         """
 
-    @abc.abstractmethod
     def step(
         self,
         features: ArrayLike,
@@ -214,6 +214,10 @@ class Controller(abc.ABC):
         arm: ArmState | None = None,
     ) -> ControlOutput:
         """Command for one control period.
+
+        The sequence every built-in controller shares: parse and check the measurement,
+        carry it forward (feed-forward, delay compensation), fall back on an unusable one,
+        otherwise :meth:`_command` (a subclass may instead override the whole step).
 
         Args:
             features: Measured features (N, 2) in order p1..pN, px.
@@ -224,6 +228,20 @@ class Controller(abc.ABC):
                 Controllers that predict keep their command within the joint limits it
                 implies; the classic law ignores it.
         """
+        t0 = time.perf_counter()
+        Np = self.config.Np
+        p, Z, ref, usable = self._parse(features, depths, desired, Np)
+        p, Z, d, usable = self._feedforward_step(p, Z, ref, usable)
+        if not usable:
+            nan = math.nan
+            return self._fallback_output(
+                t0, "invalid measurement", None, (Np, 2 * self.n_points), nan, nan, nan
+            )
+        return self._command(StepInput(t0, p, Z, ref, d, arm))
+
+    def _command(self, s: StepInput) -> ControlOutput:
+        """The command of a step whose measurement ``s`` is usable."""
+        raise NotImplementedError(f"{type(self).__name__} must define step or _command")
 
     def set_applied(self, twist: ArrayLike) -> None:
         """Tell the controller which twist was realized in place of its last command.

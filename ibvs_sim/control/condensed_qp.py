@@ -26,7 +26,6 @@ import numpy as np
 import osqp
 import scipy.sparse as spa
 from numpy.typing import NDArray
-from scipy.optimize import linprog
 
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.interrupts import raise_if_interrupted
@@ -337,6 +336,8 @@ class CondensedQP:
         cost = np.zeros(self.nz)
         cost[self.nu] = 1.0
         bounds = [(None, None)] * self.nu + [(0.0, None)]
+        from scipy.optimize import linprog  # rare path: imported when first needed
+
         res = linprog(cost, A_ub=A_ub, b_ub=b_ub, bounds=bounds, method="highs")
         if res.status != 0:
             return None

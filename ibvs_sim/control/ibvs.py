@@ -12,16 +12,15 @@ and, optionally, its change into the velocity-change bounds.
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ibvs_sim.control.arm import ArmState
 from ibvs_sim.control.base import Controller
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.output import ControlOutput
 from ibvs_sim.control.prediction import HorizonPredictor
+from ibvs_sim.control.step_input import StepInput
 from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.model import interaction_matrix
@@ -91,28 +90,10 @@ class ClassicIBVS(Controller):
             return c.ibvs_gain
         return adaptive_gain(e_inf_px, c.ibvs_gain_zero, c.ibvs_gain_inf, c.ibvs_gain_slope)
 
-    def step(
-        self,
-        features: ArrayLike,
-        depths: ArrayLike,
-        desired: ArrayLike,
-        arm: ArmState | None = None,
-    ) -> ControlOutput:
-        """One step of the classic law (see :meth:`Controller.step`); ``arm`` is unused."""
-        t0 = time.perf_counter()
+    def _command(self, s: StepInput) -> ControlOutput:
+        """One step of the classic law (see :meth:`Controller.step`); ``s.arm`` is unused."""
         c = self.config
-        p, Z, ref, usable = self._parse(features, depths, desired, c.Np)
-        p, Z, d, usable = self._feedforward_step(p, Z, ref, usable)
-        if not usable:
-            return self._fallback_output(
-                t0,
-                "invalid measurement",
-                None,
-                (c.Np, 2 * self.n_points),
-                math.nan,
-                math.nan,
-                math.nan,
-            )
+        t0, p, Z, ref, d = s.t0, s.p, s.Z, s.ref, s.d
         target = ref[0]
         e = p.reshape(-1) - target  # (2N,)
         if c.ibvs_matrix == "current":

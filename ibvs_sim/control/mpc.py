@@ -56,6 +56,7 @@ from ibvs_sim.control.predictive import (
     PredictiveController,
     Solution,
 )
+from ibvs_sim.control.step_input import StepInput
 from ibvs_sim.core.camera import Intrinsics
 
 
@@ -210,13 +211,8 @@ class LinearMPC(PredictiveController):
         Y0 = self._with_target_motion(Y0, d)  # the target's estimated image motion
         return FreeResponse(Y0, G)
 
-    def _solve(
-        self,
-        free: FreeResponse,
-        ref: NDArray[np.float64],
-        alpha: float,
-        arm: ArmState | None,
-    ) -> Solution:
+    def _solve(self, free: FreeResponse, s: StepInput, alpha: float) -> Solution:
+        ref, arm = s.ref, s.arm
         box = self._velocity_box()
         arm_rows = self._arm_rows(arm, box)
         qp = self._qp_for(0 if arm_rows is None else arm.n_joints)  # type: ignore[union-attr]

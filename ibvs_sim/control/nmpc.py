@@ -46,7 +46,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ibvs_sim.control.alpha_policy import AlphaPolicy, FixedAlpha
-from ibvs_sim.control.arm import ArmState, joint_rows, n_joint_rows
+from ibvs_sim.control.arm import joint_rows, n_joint_rows
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.fampc import FuzzyAlpha
 from ibvs_sim.control.interrupts import signals_after_solve
@@ -57,6 +57,7 @@ from ibvs_sim.control.predictive import (
     PredictiveController,
     Solution,
 )
+from ibvs_sim.control.step_input import StepInput
 from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.extras import optional_module
@@ -372,13 +373,8 @@ class NonlinearMPC(PredictiveController):
         Y0 = np.asarray(self._predict(x0, self._u_prev, np.zeros(self._nu), self._d))
         return FreeResponse(Y0.reshape(self.Np, self._ny), x0)
 
-    def _solve(
-        self,
-        free: FreeResponse,
-        ref: NDArray[np.float64],
-        alpha: float,
-        arm: ArmState | None,
-    ) -> Solution:
+    def _solve(self, free: FreeResponse, s: StepInput, alpha: float) -> Solution:
+        ref, arm = s.ref, s.arm
         if arm is not None and arm.n_joints != self._n_joints:
             self._build(arm.n_joints)
             self._warm = False

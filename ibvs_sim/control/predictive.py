@@ -21,19 +21,17 @@ Subclasses fill in steps 3 and 5 and how they predict under a command
 from __future__ import annotations
 
 import abc
-import math
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from ibvs_sim.control.alpha_policy import AlphaPolicy
-from ibvs_sim.control.arm import ArmState
 from ibvs_sim.control.base import Controller
 from ibvs_sim.control.output import INJECTED_FAILURE, ControlOutput
+from ibvs_sim.control.step_input import StepInput
 
 #: The problems' output bounds sit this far inside the nominal ones (px): more than the
 #: solvers' primal tolerance, and room for the small slack an inexact penalty may leave.
@@ -80,26 +78,16 @@ class PredictiveController(Controller):
     Nc: int
     alpha_policy: AlphaPolicy
 
-    def step(
-        self,
-        features: ArrayLike,
-        depths: ArrayLike,
-        desired: ArrayLike,
-        arm: ArmState | None = None,
-    ) -> ControlOutput:
-        """One step (see the module docstring and :meth:`Controller.step`)."""
-        t0 = time.perf_counter()
-        p, Z, ref, usable = self._parse(features, depths, desired, self.Np)
-        p, Z, d, usable = self._feedforward_step(p, Z, ref, usable)
-        if not usable:
-            return self._fallback(t0, "invalid measurement", None, math.nan, math.nan, math.nan)
-        free = self._free_response(p, Z, d)
+    def _command(self, s: StepInput) -> ControlOutput:
+        """One step after the measurement (see the module docstring)."""
+        t0, ref = s.t0, s.ref
+        free = self._free_response(s.p, s.Z, s.d)
         S = float(np.abs(ref - free.Y0).sum()) / self.Np
         alpha, M = self.alpha_policy(S)
         if self._solver_fault_active():
             self._forget_solver()
             return self._fallback(t0, INJECTED_FAILURE, free, alpha, S, M)
-        sol = self._solve(free, ref, alpha, arm)
+        sol = self._solve(free, s, alpha)
         if sol.x is None:
             return self._fallback(t0, sol.status, free, alpha, S, M, sol.iterations)
         x = sol.x
@@ -136,14 +124,8 @@ class PredictiveController(Controller):
         (N, 2) px, depths (N,) m and the target-induced feature velocity ``d`` (2N,) px/s."""
 
     @abc.abstractmethod
-    def _solve(
-        self,
-        free: FreeResponse,
-        ref: NDArray[np.float64],
-        alpha: float,
-        arm: ArmState | None,
-    ) -> Solution:
-        """Solve this step's problem for the reference ``ref`` (Np, 2N) px; on failure
+    def _solve(self, free: FreeResponse, s: StepInput, alpha: float) -> Solution:
+        """Solve this step's problem for the reference ``s.ref`` (Np, 2N) px; on failure
         return ``Solution(None, reason, iterations)`` with the solver's state forgotten."""
 
     @abc.abstractmethod

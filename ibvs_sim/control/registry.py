@@ -7,6 +7,7 @@ own name as label and a colour of its own (:func:`controller_style`).
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -53,19 +54,21 @@ SUITE_CONTROLLERS = ("fampc", "mpc-l", "mpc-h", "nmpc")
 _OUTSIDE_COLOURS = ("tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
 
 
-def builtin_factory(name: str) -> Factory:
-    """The constructor of a built-in controller (imported when asked for)."""
-    from ibvs_sim.control.fampc import FuzzyAdaptiveMPC, mpc_high, mpc_low
-    from ibvs_sim.control.ibvs import ClassicIBVS
-    from ibvs_sim.control.nmpc import NonlinearMPC
+#: Where each built-in controller's constructor lives (module, attribute).
+_FACTORIES = {
+    "fampc": ("ibvs_sim.control.fampc", "FuzzyAdaptiveMPC"),
+    "mpc-l": ("ibvs_sim.control.fampc", "mpc_low"),
+    "mpc-h": ("ibvs_sim.control.fampc", "mpc_high"),
+    "ibvs": ("ibvs_sim.control.ibvs", "ClassicIBVS"),
+    "nmpc": ("ibvs_sim.control.nmpc", "NonlinearMPC"),
+}
 
-    return {
-        "fampc": FuzzyAdaptiveMPC,
-        "mpc-l": mpc_low,
-        "mpc-h": mpc_high,
-        "ibvs": ClassicIBVS,
-        "nmpc": NonlinearMPC,
-    }[name]
+
+def builtin_factory(name: str) -> Factory:
+    """The constructor of a built-in controller; only its own module is imported (the
+    NMPC's brings CasADi, the linear MPCs' OSQP and DAQP)."""
+    module, attr = _FACTORIES[name]
+    return getattr(importlib.import_module(module), attr)
 
 
 def controller_style(name: str, index: int = 0) -> tuple[str, str]:
