@@ -1,12 +1,17 @@
 """The step every predictive controller takes, once (a template method).
 
-Each control period a predictive controller (the linear MPCs, the NMPC):
+Each control period a predictive controller (the linear MPCs, the NMPC), like every
+built-in controller (:meth:`~ibvs_sim.control.base.Controller.step`):
 
 1. parses the measurement (:meth:`~ibvs_sim.control.base.Controller._parse`);
 2. carries it forward to the current step and feeds a moving target's image motion
    forward (delay compensation and feed-forward,
    :meth:`~ibvs_sim.control.base.Controller._feedforward_step`); an unusable one gives
    the safe fallback;
+
+and then, in :meth:`PredictiveController._command` (the measurement as a
+:class:`~ibvs_sim.control.step_input.StepInput`):
+
 3. predicts the free response (the features with ``u(k-1)`` held), ``Y0``;
 4. evaluates the error level ``S(k)`` of Eq. 22 on it and asks its policy for ``alpha``;
 5. solves its problem (unless a solver fault is injected), with the arm's joint rows;
