@@ -154,3 +154,57 @@ def test_cli_workspace_json_and_bad_scenario() -> None:
     )
     assert bad.returncode == 2 and bad.stderr.startswith("ibvs-sim: error:")
     assert len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_the_pandas_map_finishes_with_one_solution_per_branch_and_every_pose_reached() -> None:
+    """The redundant arm: a handful of branches (sign patterns), not one per seed, and every
+    pose of its map reproduced by Franka's modified-DH kinematics (an independent model)."""
+    from ibvs_sim.sim.dh_tables import panda_fk_camera
+
+    arm = robot_spec("panda")
+    sc = load_scenario("test1", robot="panda")
+    grid = ws.WorkspaceGrid(
+        depths_m=(0.15, 0.25, 0.4), rolls_deg=(-90.0, 0.0, 90.0), tilts_deg=(0.0, 20.0)
+    )
+    T_world_tag = target_pose(sc.target)
+    res = ws.analyse_workspace(T_world_tag, np.array(sc.robot.q_seed), grid=grid, robot=arm)
+    labels = [bm.label.split(" ", 1)[1] for bm in res.branches]
+    assert 1 < len(labels) <= 2 ** len(arm.branch_joints)
+    assert len(set(labels)) == len(labels)
+    targets = np.einsum("ij,...jk->...ik", T_world_tag, ws.grid_poses(grid))
+    rng = arm.range_array()
+    for bm in res.branches:
+        idx = np.argwhere(bm.reachable)
+        assert len(idx) > 0
+        for i in idx:
+            q = bm.q[tuple(i)]
+            err = se3_log(inv_T(panda_fk_camera(q)) @ targets[tuple(i)])
+            assert np.linalg.norm(err) < 1e-6
+            assert np.all((q >= rng[:, 0] - 1e-9) & (q <= rng[:, 1] + 1e-9))
+    # the scenario's branch reaches the reference pose from its own seed
+    q0 = solve_joint_angles(targets[0, 0, 1, 1], np.array(sc.robot.q_seed), q_bounds=rng, robot=arm)
+    np.testing.assert_allclose(res.branches[0].q_root, q0, atol=1e-6)
+
+
+def test_a_clamped_solve_stays_in_range_and_reaches_at_least_as_much() -> None:
+    """Poses of joint vectors next to a limit, seeded 0.4 rad away: holding a joint at its
+    limit never loses a pose the clipped solve reaches, and never leaves the ranges."""
+    arm = robot_spec("panda")
+    chain, r = arm_kinematics(arm), arm.range_array()
+    gen = np.random.default_rng(1)
+    n = 200
+    q_true = gen.uniform(r[:, 0] + 0.05, r[:, 1] - 0.05, size=(n, 7))
+    j, up = gen.integers(0, 7, n), gen.integers(0, 2, n).astype(bool)
+    q_true[np.arange(n), j] = np.where(up, r[j, 1] - 0.02, r[j, 0] + 0.02)
+    T = chain.camera_poses(q_true)
+    seeds = np.clip(q_true + gen.normal(0, 0.4, size=(n, 7)), r[:, 0], r[:, 1])
+    reached = {}
+    for clamp in (False, True):
+        q, err = ws.solve_batch(T, seeds, r, chain, clamp=clamp)
+        assert np.all((q >= r[:, 0]) & (q <= r[:, 1]))
+        reached[clamp] = err < 1e-6
+        # a reported reach is real
+        got = chain.camera_poses(q)
+        e = np.array([np.linalg.norm(se3_log(inv_T(got[i]) @ T[i])) for i in range(n)])
+        np.testing.assert_array_less(e[reached[clamp]], 1e-6)
+    assert reached[True].sum() >= reached[False].sum() > n // 2

@@ -24,6 +24,12 @@ camera stay above the table top.
 Poses the Newton continuation misses are retried with ``solve_joint_angles`` from the same
 seed (``exact=True``).
 
+A redundant arm (the Panda's seven joints) has a continuum of solutions: its branches are
+the sign patterns of :attr:`~ibvs_sim.sim.robots.RobotSpec.branch_joints`, one solution
+each, and its continuation holds a joint at its limit when a step would push it out while
+the other joints take up the motion (``solve_batch(..., clamp=True)``), in place of the
+retries.
+
 At each pose the manipulability ``sqrt(det(J J^T))`` of the camera Jacobian (the
 definition of :mod:`ibvs_sim.sim.ik`) and the smallest joint-limit margin (rad) are stored.
 """
@@ -142,6 +148,7 @@ def solve_batch(
     chain: ChainKinematics,
     iterations: int = 40,
     max_step: float = 0.3,
+    clamp: bool = False,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Damped Gauss-Newton for many camera poses at once.
 
@@ -152,6 +159,9 @@ def solve_batch(
         chain: The arm's kinematics (:func:`arm_kinematics`).
         iterations: Most Newton steps.
         max_step: Largest joint step per iteration (rad).
+        clamp: Hold a joint at its limit when the step would push it out and solve for
+            the others (a redundant arm then slides along its self-motion instead of
+            stopping at the clip); without, steps are only clipped.
 
     Returns:
         ``(q, err)``: joint angles (N, n) and the final pose-error norms (N,).
@@ -174,12 +184,27 @@ def solve_batch(
         if idx.size == 0:
             break
         J = chain.camera_jacobian(fr)
-        JJt = J @ np.swapaxes(J, 1, 2) + 1e-8 * np.eye(6)
-        dq = np.einsum("nji,nj->ni", J, np.linalg.solve(JJt, e[..., None])[..., 0])
+        dq = _gauss_newton_step(J, e)
+        if clamp:
+            # a joint at a limit that the step pushes further out is held, and the
+            # others take its share (a bounded solve, as least squares with bounds)
+            qi = q[idx]
+            at_lo, at_hi = qi <= q_range[:, 0], qi >= q_range[:, 1]
+            for _ in range(2):
+                held = (at_lo & (dq < 0.0)) | (at_hi & (dq > 0.0))
+                if not held.any():
+                    break
+                dq = _gauss_newton_step(J * ~held[:, None, :], e)
         scale = np.minimum(1.0, max_step / np.maximum(np.abs(dq).max(axis=1), 1e-300))
         q[idx] = np.clip(q[idx] + scale[:, None] * dq, q_range[:, 0], q_range[:, 1])
     err = np.linalg.norm(_pose_error(chain.camera_poses(q), T_base_cam), axis=1)
     return q, err
+
+
+def _gauss_newton_step(J: NDArray[np.float64], e: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``J^T (J J^T + 1e-8 I)^-1 e`` (N, n) for Jacobians (N, 6, n) and errors (N, 6)."""
+    JJt = J @ np.swapaxes(J, 1, 2) + 1e-8 * np.eye(6)
+    return np.einsum("nji,nj->ni", J, np.linalg.solve(JJt, e[..., None])[..., 0])
 
 
 # ----------------------------------------------------------------------------- poses
@@ -249,16 +274,35 @@ def find_branches(
     The solution from ``q_seed`` (unwrapped) comes first when it exists; the others come
     from ``n_seeds`` random seeds, deduplicated modulo 2 pi. ``fast`` solves them with
     :func:`solve_batch` instead of ``solve_joint_angles``.
+
+    A redundant arm (more than six joints) has a continuum of solutions, not a few
+    branches: there the random seeds are drawn inside the joint ranges and solved by the
+    clamped :func:`solve_batch`, and one solution is kept per branch sign pattern of
+    :attr:`RobotSpec.branch_joints` (the first found; ``q_seed``'s first of all).
     """
     arm = robot_spec(robot)
     out: list[NDArray[np.float64]] = []
     seeds = [] if q_seed is None else [np.asarray(q_seed, dtype=float)]
     rng = np.random.default_rng(rng_seed)
-    seeds += list(rng.uniform(-np.pi, np.pi, size=(n_seeds, arm.n_joints)))
     bounds = np.asarray(q_range, dtype=float)
+    redundant = arm.n_joints > 6
+    if redundant:
+        seeds += list(rng.uniform(bounds[:, 0], bounds[:, 1], size=(n_seeds, arm.n_joints)))
+        fast = True
+    else:
+        seeds += list(rng.uniform(-np.pi, np.pi, size=(n_seeds, arm.n_joints)))
     if fast:
         targets = np.repeat(T_base_cam[None], len(seeds), 0)
-        qs, errs = solve_batch(targets, np.array(seeds), q_range, arm_kinematics(arm))
+        qs, errs = solve_batch(
+            targets, np.array(seeds), q_range, arm_kinematics(arm), clamp=redundant
+        )
+        if redundant and q_seed is not None:  # the seed's own solution, exactly
+            try:
+                qs[0] = solve_joint_angles(T_base_cam, seeds[0], q_bounds=bounds, robot=arm)
+                errs[0] = 0.0
+            except ScenarioError:
+                errs[0] = np.inf
+    patterns: set[str] = set()
     for k, s in enumerate(seeds):
         if fast:
             if errs[k] > REACH_TOL:
@@ -272,7 +316,12 @@ def find_branches(
         if k > 0 or q_seed is None:
             w = _wrap(q)  # the same pose; kept where the range allows it
             q = np.where((w >= q_range[:, 0]) & (w <= q_range[:, 1]), w, q)
-        if all(np.abs(_wrap(q - o)).max() > 1e-3 for o in out):
+        if redundant:
+            pattern = branch_label(q, arm).split(" ", 1)[-1]
+            if pattern not in patterns:
+                patterns.add(pattern)
+                out.append(q)
+        elif all(np.abs(_wrap(q - o)).max() > 1e-3 for o in out):
             out.append(q)
     return out
 
@@ -308,7 +357,10 @@ def analyse_workspace(
         max_joint_step: Largest joint change (rad) between grid neighbours on one branch.
         clearance_m: The origins of the robot's ``clearance_bodies`` and the camera stay
             this far above z = 0.
-        exact: Retry poses the continuation misses with ``solve_joint_angles``.
+        exact: Retry poses the continuation misses with ``solve_joint_angles`` (six-joint
+            arms; a redundant arm's continuation holds joints at their limits instead,
+            :func:`solve_batch` with ``clamp``, since a bounded least-squares solve of
+            seven joints per missed pose would take minutes per branch).
         branches: Root joint angles to use instead of :func:`find_branches`.
         progress: Called with ``(done, total)`` as chains are solved.
         robot: The arm (a name in :data:`~ibvs_sim.sim.robots.ROBOTS` or a spec).
@@ -363,8 +415,9 @@ class _Setting:
     ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """Solve flat batches of targets (N, 4, 4) from seeds (N, n): ``(q, ok)``."""
         q_range = self.q_range
-        q, err = solve_batch(targets, seeds, q_range, self.chain)
-        if self.exact:
+        redundant = self.arm.n_joints > 6
+        q, err = solve_batch(targets, seeds, q_range, self.chain, clamp=redundant)
+        if self.exact and not redundant:
             bounds = np.asarray(q_range, dtype=float)
             for i in np.flatnonzero(parent_ok & (err > REACH_TOL)):
                 try:
