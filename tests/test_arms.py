@@ -22,6 +22,7 @@ from spatialmath import SE3
 
 from ibvs_sim.control.arm import SPEED_MARGIN, ArmState
 from ibvs_sim.core.frames import body_twist_between, make_T
+from ibvs_sim.experiment.reachability import plan_start
 from ibvs_sim.experiment.scenario import load_scenario, loads_scenario, with_robot
 from ibvs_sim.experiment.setup_pose import initial_state
 from ibvs_sim.sim.ik import CameraTwistIK, IkConfig
@@ -289,7 +290,8 @@ def test_the_overview_camera_frames_the_arm_at_the_suites_starts(name: str) -> N
     spec = ROBOTS[name]
     for task in ("test1", "rot_p090", "near_top", "tilt_060_30", "scale_160"):
         sc = load_scenario(task, robot=name)
-        T_tag, q0 = initial_state(sc)
+        start = plan_start(sc)  # the episode's start (a posture of the Panda's choosing)
+        T_tag, q0 = start.T_world_tag, start.q0
         model = build_scene(None, T_tag, robot=name)
         data = mujoco.MjData(model)
         set_joint_positions(model, data, q0, robot=spec)
@@ -457,7 +459,7 @@ def test_every_suite_start_lies_inside_the_robots_joint_ranges(robot: str) -> No
     for path in suite_scenarios().values():
         sc = load_scenario(path, robot=robot)
         try:
-            _, q0 = initial_state(sc)
+            q0 = plan_start(sc).q0  # the episode's start
         except ScenarioError:  # out of this arm's reach: refused, not started
             continue
         assert np.all(q0 >= lo - 1e-9) and np.all(q0 <= hi + 1e-9), (path.stem, q0)

@@ -19,7 +19,9 @@ a ratio of their bounds (largest component; linear and angular separately), whet
 stalled ('-' when the trajectory has no stall field) and whether it passes (converged,
 no violation, speed <= 1.02x and acceleration <= 1.15x the bounds; a task whose target
 moves passes on tracking instead of convergence: mean error <= 2 px from the motion's
-start, the tag in view). The last line is "N of M runs pass"."""
+start, the tag in view). A task out of the arm's reach is not run: it is listed under
+the table with the reason and counted apart. The last line is "N of M runs pass" (M:
+the runs within reach), then "; K out of reach" when there are such."""
 
 
 def register(subparsers: Any) -> None:
@@ -99,7 +101,10 @@ def _cmd_suite(args: argparse.Namespace) -> int:
         robot=args.robot,
         camera=args.camera,
     )
+    from ibvs_sim.studies.suite import out_of_reach, pass_line
+
     n = sum(1 for r in rows if r["passed"])
+    refused = sum(1 for r in rows if out_of_reach(r))
     seeded = None
     if args.seeds is not None:
         from ibvs_sim.studies.suite import seeded_suite_summary
@@ -109,7 +114,8 @@ def _cmd_suite(args: argparse.Namespace) -> int:
         out: dict[str, Any] = {
             "rows": [{k: _clean(v) for k, v in r.items()} for r in rows],
             "passed": n,
-            "runs": len(rows),
+            "runs": len(rows) - refused,
+            "out_of_reach": refused,
         }
         if seeded is not None:
             out.update(seeds=args.seeds, **seeded)
@@ -118,7 +124,7 @@ def _cmd_suite(args: argparse.Namespace) -> int:
         from ibvs_sim.studies.suite import format_seeded_suite
 
         print(format_seeded_suite(seeded))
-        print(f"{n} of {len(rows)} runs pass")
+        print(pass_line(rows))
     else:
         print(format_suite_table(rows))
     return 0

@@ -23,3 +23,9 @@ class ControllerError(ConfigError):
 
 class RenderBackendError(IbvsSimError, RuntimeError):
     """No usable OpenGL backend for offscreen rendering."""
+
+
+class OutOfReachError(ScenarioError):
+    """A task the arm cannot do: its camera path leaves the arm's joint ranges or runs the
+    arm into the table (:mod:`ibvs_sim.experiment.reachability`). The message is one line
+    naming the arm and the reason."""

@@ -74,9 +74,9 @@ from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.lens import Lens, LensBelief
 from ibvs_sim.experiment.loop_hooks import LoopHook
 from ibvs_sim.experiment.metrics import mean_pixel_error
+from ibvs_sim.experiment.reachability import plan_start
 from ibvs_sim.experiment.robust_bounds import robust_controller_config
 from ibvs_sim.experiment.scenario import Scenario
-from ibvs_sim.experiment.setup_pose import initial_state
 from ibvs_sim.experiment.stall import StallDetector
 from ibvs_sim.experiment.step_record import StepRecord, trajectory_from
 from ibvs_sim.experiment.target_motion import motion_function
@@ -163,7 +163,8 @@ class ServoLoop(ClosesOnExit):
         self.rng = np.random.default_rng(self.seed)
         self.Ts = scenario.controller.Ts
         self.robot = robot_spec(scenario.robot.model)
-        T_world_tag, q0 = initial_state(scenario)
+        start = plan_start(scenario)  # refuses a task out of the arm's reach
+        T_world_tag, q0 = start.T_world_tag, start.q0
         if target_motion is None:
             target_motion = motion_function(scenario.target.motion, T_world_tag)
         self.target_motion = target_motion

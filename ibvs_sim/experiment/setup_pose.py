@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-from ibvs_sim.core.errors import ScenarioError
+from ibvs_sim.core.errors import OutOfReachError, ScenarioError
 from ibvs_sim.core.frames import inv_T, make_T, se3_log
 from ibvs_sim.core.pose import pose_from_features
 from ibvs_sim.core.tag_geometry import corners_in_tag
@@ -84,7 +84,7 @@ def solve_joint_angles(
     err = float(np.linalg.norm(sol.fun))
     if err > REACH_TOL:
         p = np.round(T_world_cam[:3, 3], 3).tolist()
-        raise ScenarioError(
+        raise OutOfReachError(
             f"the camera pose at {p} m is out of the {arm.label}'s reach (pose error {err:.3g}); "
             "move the target (target.position_m) or change robot.q_seed"
         )
@@ -121,8 +121,10 @@ def initial_state(scenario: Scenario) -> tuple[NDArray[np.float64], NDArray[np.f
         q0 = solve_joint_angles(
             T_world_cam, np.asarray(scenario.robot.q_seed), robot=scenario.robot.model
         )
-    except ScenarioError as exc:
-        raise ScenarioError(_unreachable(scenario, T_tag_cam, str(exc))) from exc
+    except OutOfReachError as exc:
+        why = _unreachable(scenario, T_tag_cam, str(exc))
+        kind = OutOfReachError if why.endswith(str(exc)) else ScenarioError
+        raise kind(why) from exc
     ranges = robot_spec(scenario.robot.model).range_array()
     return T_world_tag, centre_revolutions(q0, (ranges[:, 0], ranges[:, 1]))
 

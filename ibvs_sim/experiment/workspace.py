@@ -248,7 +248,8 @@ def find_branches(
 
     The solution from ``q_seed`` (unwrapped) comes first when it exists; the others come
     from ``n_seeds`` random seeds, deduplicated modulo 2 pi. ``fast`` solves them with
-    :func:`solve_batch` instead of ``solve_joint_angles``.
+    :func:`solve_batch` instead of ``solve_joint_angles``. On a redundant arm a branch
+    is a class of signs, with one root each (:func:`_redundant_branches`).
     """
     arm = robot_spec(robot)
     out: list[NDArray[np.float64]] = []
@@ -256,6 +257,8 @@ def find_branches(
     rng = np.random.default_rng(rng_seed)
     seeds += list(rng.uniform(-np.pi, np.pi, size=(n_seeds, arm.n_joints)))
     bounds = np.asarray(q_range, dtype=float)
+    if arm.n_joints > 6:
+        return _redundant_branches(T_base_cam, seeds, q_seed is not None, bounds, arm)
     if fast:
         targets = np.repeat(T_base_cam[None], len(seeds), 0)
         qs, errs = solve_batch(targets, np.array(seeds), q_range, arm_kinematics(arm))
@@ -275,6 +278,36 @@ def find_branches(
         if all(np.abs(_wrap(q - o)).max() > 1e-3 for o in out):
             out.append(q)
     return out
+
+
+def _redundant_branches(
+    T_base_cam: NDArray[np.float64],
+    seeds: list[NDArray[np.float64]],
+    seeded: bool,
+    q_range: NDArray[np.float64],
+    arm: RobotSpec,
+) -> list[NDArray[np.float64]]:
+    """:func:`find_branches` of a redundant arm: its solutions of one pose form continua
+    (the self-motion), not isolated points, so a branch is a class of the signs the robot
+    names (:attr:`RobotSpec.branch_joints`), and each class gets one root, the first
+    solution found in it. The scenario's seed (first when ``seeded``) is solved by least
+    squares, the random ones together by :func:`solve_batch`."""
+    found: dict[str, NDArray[np.float64]] = {}
+    rest = seeds
+    if seeded:
+        rest = seeds[1:]
+        try:
+            q = solve_joint_angles(T_base_cam, seeds[0], q_bounds=q_range, robot=arm)
+            found[branch_label(q, arm).split(" ", 1)[1]] = q
+        except ScenarioError:
+            pass
+    if rest:
+        targets = np.repeat(T_base_cam[None], len(rest), 0)
+        qs, errs = solve_batch(targets, np.array(rest), q_range, arm_kinematics(arm))
+        for q, e in zip(qs, errs, strict=True):
+            if e <= REACH_TOL:
+                found.setdefault(branch_label(q, arm).split(" ", 1)[1], q)
+    return list(found.values())
 
 
 # ----------------------------------------------------------------------------- analysis

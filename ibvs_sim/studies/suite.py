@@ -10,6 +10,9 @@ A run *passes* when it converged (final mean error below 1 px), never left the o
 bounds (violation 0 px), and its measured speed stays within :data:`SPEED_TOLERANCE`
 and its acceleration within :data:`ACCEL_TOLERANCE` times the bounds.
 
+A task out of the arm's reach (:mod:`ibvs_sim.experiment.reachability`) is not run: its
+row says why and is counted apart, neither passed nor failed.
+
 A task whose target moves (``[target.motion]``) is judged on tracking instead of
 convergence: its row adds the tracking indices of :mod:`ibvs_sim.studies.tracking` from the
 start of the motion, and it passes when the mean tracking error is at most
@@ -25,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from ibvs_sim.control.registry import SUITE_CONTROLLERS
-from ibvs_sim.core.errors import IbvsSimError, ScenarioError
+from ibvs_sim.core.errors import IbvsSimError, OutOfReachError, ScenarioError
 from ibvs_sim.experiment.scenario import Scenario, load_scenario
 from ibvs_sim.experiment.trajectory import Trajectory
 from ibvs_sim.utils.process_pool import Progress, run_jobs
@@ -129,8 +132,15 @@ def row_from_metrics(
     return row
 
 
-def error_row(task: str, controller: str, message: str) -> dict[str, Any]:
-    """The row of a task that could not run (``error`` holds why); it does not pass."""
+def error_row(
+    task: str, controller: str, message: str, out_of_reach: bool = False
+) -> dict[str, Any]:
+    """The row of a task that could not run (``error`` holds why); it does not pass.
+
+    ``out_of_reach``: the arm cannot do the task
+    (:class:`~ibvs_sim.core.errors.OutOfReachError`); the table lists such rows apart and
+    counts them neither as passed nor as failed.
+    """
     nan = float("nan")
     row = row_from_metrics(
         task=task,
@@ -144,7 +154,13 @@ def error_row(task: str, controller: str, message: str) -> dict[str, Any]:
         stall=None,
     )
     row["error"] = message
+    row["out_of_reach"] = out_of_reach
     return row
+
+
+def out_of_reach(row: dict[str, Any]) -> bool:
+    """Whether a row is a task refused as out of the arm's reach."""
+    return bool(row.get("out_of_reach", False))
 
 
 def passes(row: dict[str, Any]) -> bool:
@@ -197,8 +213,8 @@ def run_task(
             tr = _filmed(sc, controller, orc, duration_s, Path(video) / f"{name}__{label}.mp4")
         else:
             tr = run_scenario(sc, controller, oracle=orc, duration_s=duration_s, seed=seed)
-    except IbvsSimError as exc:  # e.g. the start is out of the arm's reach: a failed row
-        row = error_row(name, label, str(exc))
+    except IbvsSimError as exc:  # e.g. out of the arm's reach: a row saying why
+        row = error_row(name, label, str(exc), isinstance(exc, OutOfReachError))
         if seed is not None:
             row["seed"] = seed
         return row
@@ -256,8 +272,8 @@ def run_suite(
     the noise seeds ``s, s + 1, ..., s + N - 1`` (``s`` the task's own seed; every
     controller meets the same ones), one row each with its ``seed``; no figures, videos or
     trajectories are written then. ``robot`` runs every task on that arm instead of its
-    own (a task out of its reach is a failed row saying so); ``camera`` runs them with that
-    camera profile.
+    own (a task out of its reach is a row saying so, :func:`out_of_reach`); ``camera`` runs
+    them with that camera profile.
     """
     from ibvs_sim.control.resolve import check_controllers
 
@@ -400,7 +416,10 @@ def format_suite_table(rows: Sequence[dict[str, Any]]) -> str:
         f"{'stall':>5} {'pass':>4}"
     )
     lines = [head, "-" * len(head)]
+    refused = [r for r in rows if out_of_reach(r)]
     for r in rows:
+        if out_of_reach(r):
+            continue
         if r.get("error"):
             msg = r["error"] if len(r["error"]) <= 90 else r["error"][:87] + "..."
             lines.append(f"{r['task']:<24} {r['controller']:<10} not run: {msg}")
@@ -413,7 +432,17 @@ def format_suite_table(rows: Sequence[dict[str, Any]]) -> str:
             f"{_f(r['accel_ratio_angular'], '6.2f')} {_yn(r['stalled']):>5} "
             f"{_yn(r['passed']):>4}"
         )
-    n = sum(1 for r in rows if r["passed"])
     lines.append(SUITE_LEGEND)
-    lines.append(f"{n} of {len(rows)} runs pass")
+    if refused:
+        lines.append("out of the arm's reach (not run, neither passed nor failed):")
+        lines.extend(f"  {r['task']:<24} {r['controller']:<10} {r['error']}" for r in refused)
+    lines.append(pass_line(rows))
     return "\n".join(lines)
+
+
+def pass_line(rows: Sequence[dict[str, Any]]) -> str:
+    """``N of M runs pass`` over the rows within reach, then how many were out of reach."""
+    n = sum(1 for r in rows if r["passed"])
+    k = sum(1 for r in rows if out_of_reach(r))
+    line = f"{n} of {len(rows) - k} runs pass"
+    return line + (f"; {k} out of reach" if k else "")
