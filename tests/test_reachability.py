@@ -172,3 +172,14 @@ def test_the_suite_lists_out_of_reach_rows_apart_and_counts_neither_way() -> Non
     assert any(line.startswith("c ") and "not run" in line for line in lines)
     apart = lines.index("out of the arm's reach (not run, neither passed nor failed):")
     assert "b is out of the Panda's reach" in lines[apart + 1]
+
+
+def test_a_half_turn_about_the_optical_axis_is_beyond_the_pandas_last_joint() -> None:
+    # rot_p180: every start posture's straight path needs joint 7 past its range
+    sc = load_scenario(ROOT / "scenarios" / "suite" / "rot_p180.toml", robot="panda")
+    with pytest.raises(OutOfReachError) as exc:
+        plan_start(sc)
+    msg = str(exc.value)
+    assert msg.startswith("rot_p180 is out of the Panda's reach") and "joint 7 at" in msg
+    needed = float(msg.split("joint 7 at ")[1].split(" deg")[0])
+    assert abs(needed) > 166.0

@@ -7,22 +7,28 @@ between them: the camera centre on the line segment, its orientation on the shor
 rotation (slerp), in steps of at most :attr:`ReachSettings.step_m` and
 :attr:`ReachSettings.step_deg`. At every step the joint angles are continued from the
 step before (damped Gauss-Newton on the arm's MuJoCo kinematics, minimum-norm steps, so
-the arm stays on the start's branch) with every joint's position range enforced: a joint
-that would leave its range is clamped at its limit and the others make up the pose. On a
-redundant arm the remaining freedom centres the joints (the null-space term of
-:mod:`ibvs_sim.sim.ik`). The task is **within reach** when every step's pose is met
-(error below :data:`~ibvs_sim.experiment.setup_pose.REACH_TOL`) and, all along, every
-moving geom of the arm stays :attr:`ReachSettings.clearance_m` clear of the table and the
-floor (MuJoCo's collision detection on the arm's own model).
+the arm stays on the start's branch), each joint kept inside its *usable range*: its
+position range less :data:`~ibvs_sim.control.arm.POSITION_MARGIN` at each end, where
+the controllers' position dampers stop it. On a redundant arm the remaining freedom
+centres the joints a little per step (as the null-space term of :mod:`ibvs_sim.sim.ik`
+does) and, where a joint would leave its usable range, the others make up the pose
+while it is clamped there. The task is **within reach** when every step's pose is met
+(error below :data:`~ibvs_sim.experiment.setup_pose.REACH_TOL`) with no joint at an end
+of its usable range, and every moving geom of the arm stays
+:attr:`ReachSettings.clearance_m` clear of the table and the floor all along (MuJoCo's
+collision detection on the arm's own model).
 
 On a redundant arm the start pose leaves one joint motion free (the self-motion), and
 where on it the arm starts decides how far each joint can turn. :func:`plan_start`
-samples start postures along that self-motion (from the least-squares solution of
-:func:`~ibvs_sim.experiment.setup_pose.initial_state`), follows the path from each, and
-starts the episode from the posture whose path keeps the largest joint-limit margin; a
-six-joint arm has one posture per branch and keeps the usual start. A task no posture
-reaches is refused with :class:`OutOfReachError`, one line naming the arm and the reason
-(the joint and the angle the goal needs, or the link that meets the table).
+keeps the least-squares start of :func:`~ibvs_sim.experiment.setup_pose.initial_state`
+when its path is within reach; otherwise it tries start postures along the self-motion
+(nearest first, then from seeds with the last joint turned across its range) and takes
+the first whose path keeps every joint :attr:`ReachSettings.keep_margin_deg` inside its
+usable range, else the one with the largest margin. A six-joint arm has one posture per
+branch and keeps its usual start. A task that no posture reaches is refused with
+:class:`~ibvs_sim.core.errors.OutOfReachError`, one line naming the arm and the reason:
+the joint and the angle the goal pose needs when continued along the path with that
+joint's range lifted, or the link that meets the table.
 
 A moving target is checked at its pose at t = 0.
 """
@@ -225,7 +231,8 @@ class ArmReach:
 
         Returns:
             ``(q, ok, joint)``: the angles, whether the pose error fell below
-            ``REACH_TOL``, and the joint clamped at its limit when it did not (-1: none).
+            ``REACH_TOL``, and a joint that had to be clamped at an end of its range on
+            the way (-1: none).
             ``free_joint``'s range is not enforced (to ask what angle a pose needs).
         """
         lo, hi = self.limits[:, 0].copy(), self.limits[:, 1].copy()
@@ -241,7 +248,7 @@ class ArmReach:
             T, J = self.pose_jacobian(q)
             e = _pose_error(T, T_goal)
             if float(np.linalg.norm(e)) < REACH_TOL * 0.1:
-                return q, True, -1
+                return q, True, clamped
             fixed = np.zeros(n, dtype=bool)
             dq = np.zeros(n)
             for _ in range(n):
@@ -267,7 +274,7 @@ class ArmReach:
             nudge = None  # centre once per pose, on its first step
         T, _ = self.pose_jacobian(q)
         ok = float(np.linalg.norm(_pose_error(T, T_goal))) < REACH_TOL
-        return q, ok, (-1 if ok else clamped)
+        return q, ok, clamped
 
     # ------------------------------------------------------------------ a path
 
@@ -297,11 +304,23 @@ class ArmReach:
             hit = self.contact(q)
             if hit is not None:
                 return PathResult(np.array(qs), frac, False, contact=hit, min_margin_rad=margin)
+            at_end = joint if joint >= 0 else self._at_end(q)
+            if at_end >= 0:  # held at the end of its usable range: the path needs it beyond
+                r = PathResult(np.array(qs), frac, False, joint=at_end, min_margin_rad=0.0)
+                r.needed_rad = self._needed(qs[-1], poses[k:], at_end)
+                return r
             margin = min(margin, self.margin(q))
             qs.append(q)
             if margin <= above:
                 return PathResult(np.array(qs), frac, False, min_margin_rad=margin, beaten=True)
         return PathResult(np.array(qs), 1.0, True, min_margin_rad=margin)
+
+    def _at_end(self, q: NDArray[np.float64]) -> int:
+        """A limited joint at an end of its usable range at ``q`` (-1: none)."""
+        lo, hi = self.limits[:, 0], self.limits[:, 1]
+        m = np.where(self.limited, np.minimum(q - lo, hi - q), np.inf)
+        j = int(np.argmin(m))
+        return j if m[j] <= 1e-9 else -1
 
     def _needed(self, q: NDArray[np.float64], poses: NDArray[np.float64], joint: int) -> float:
         """The angle (rad) ``joint`` reaches at the last of ``poses`` when its range is not
@@ -484,9 +503,14 @@ def out_of_reach_message(scenario: Scenario, reach: ArmReach, r: PathResult, pos
             f"{reach.settings.clearance_m * 1000:g} mm of the {geom.replace('_', ' ')} at {where}"
         )
     elif r.joint >= 0:
-        lo, hi = np.degrees(reach.limits[r.joint])
-        name = f"joint {r.joint + 1} ({arm.joint_names[r.joint]})"
-        rng = f"range {lo:.0f} to {hi:.0f} deg"
+        lo, hi = np.degrees(arm.position_limits()[r.joint])
+        name = f"joint {r.joint + 1}"
+        if arm.joint_names[r.joint].replace("_", "") != f"joint{r.joint + 1}":
+            name += f" ({arm.joint_names[r.joint]})"
+        rng = (
+            f"range {lo:.0f} to {hi:.0f} deg, of which the controllers keep "
+            f"{np.degrees(POSITION_MARGIN):.1f} deg at each end"
+        )
         if np.isfinite(r.needed_rad):
             why = (
                 f"the goal camera pose needs {name} at {np.degrees(r.needed_rad):.0f} deg "
