@@ -154,3 +154,23 @@ def test_cli_workspace_json_and_bad_scenario() -> None:
     )
     assert bad.returncode == 2 and bad.stderr.startswith("ibvs-sim: error:")
     assert len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_a_redundant_arm_gets_one_root_per_sign_class_each_on_the_pose() -> None:
+    # the Panda's solutions of one pose form continua: one root per class of the signs of
+    # joint 2 and joint 6 (its branch joints), the seed's first
+    from ibvs_sim.sim.dh_tables import panda_fk_camera
+
+    sc = load_scenario("test1", robot="panda")
+    T = target_pose(sc.target) @ ws.viewing_pose(0.25, 0.0, 0.0, 0.0)
+    arm = robot_spec("panda")
+    seed = np.asarray(sc.robot.q_seed)
+    roots = ws.find_branches(T, seed, arm.range_array(), robot="panda")
+    labels = [ws.branch_label(q, "panda").split(" ", 1)[1] for q in roots]
+    assert 2 <= len(roots) <= 4 and len(set(labels)) == len(labels)
+    first = solve_joint_angles(T, seed, robot="panda")
+    np.testing.assert_array_equal(roots[0], first)
+    rng = arm.range_array()
+    for q in roots:
+        assert np.linalg.norm(se3_log(inv_T(panda_fk_camera(q)) @ T)) < 1e-6
+        assert np.all(q >= rng[:, 0]) and np.all(q <= rng[:, 1])
