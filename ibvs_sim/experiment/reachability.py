@@ -424,6 +424,27 @@ def task_poses(scenario: Scenario) -> tuple[NDArray[np.float64], NDArray[np.floa
     return T0, T1
 
 
+#: Plans of the latest tasks (default settings), by what decides them: a suite runs each
+#: task once per controller.
+_PLANS: dict[tuple[object, ...], StartPlan | str] = {}
+_MAX_PLANS = 64
+
+
+def _plan_key(scenario: Scenario) -> tuple[object, ...]:
+    t = scenario.target
+    return (
+        scenario.name,
+        scenario.robot.model,
+        tuple(scenario.robot.q_seed),
+        np.asarray(scenario.initial_px, dtype=float).tobytes(),
+        np.asarray(scenario.desired_px, dtype=float).tobytes(),
+        tuple(t.position_m),
+        tuple(t.rpy_deg),
+        t.side_m,
+        repr(scenario.intrinsics),
+    )
+
+
 def plan_start(scenario: Scenario, settings: ReachSettings | None = None) -> StartPlan:
     """The episode's start (target pose, joint angles) after the reach check.
 
@@ -432,6 +453,30 @@ def plan_start(scenario: Scenario, settings: ReachSettings | None = None) -> Sta
             (module docstring); the message is one line naming the arm and the reason.
         ScenarioError: The start itself is out of reach (from :func:`initial_state`).
     """
+    key = _plan_key(scenario) if settings is None else None
+    hit = None if key is None else _PLANS.get(key)
+    if isinstance(hit, str):
+        raise OutOfReachError(hit)
+    if hit is not None:
+        return StartPlan(hit.T_world_tag.copy(), hit.q0.copy(), hit.path, hit.postures)
+    try:
+        plan = _plan_start(scenario, settings)
+    except OutOfReachError as exc:
+        if key is not None:
+            _remember(key, str(exc))
+        raise
+    if key is not None:
+        _remember(key, plan)
+    return StartPlan(plan.T_world_tag.copy(), plan.q0.copy(), plan.path, plan.postures)
+
+
+def _remember(key: tuple[object, ...], value: StartPlan | str) -> None:
+    if len(_PLANS) >= _MAX_PLANS:
+        _PLANS.pop(next(iter(_PLANS)))
+    _PLANS[key] = value
+
+
+def _plan_start(scenario: Scenario, settings: ReachSettings | None) -> StartPlan:
     T_world_tag, q_ls = initial_state(scenario)
     reach = (
         arm_reach(scenario.robot.model)
