@@ -22,7 +22,11 @@ arm moves between them without changing branch), every point of the chain back t
 reference pose was reachable too, and the origins of the robot's ``clearance_bodies`` and the
 camera stay above the table top.
 Poses the Newton continuation misses are retried with ``solve_joint_angles`` from the same
-seed (``exact=True``).
+seed (``exact=True``); on a redundant arm with the minimum-norm Gauss-Newton whose joints
+are clamped to their ranges (:meth:`ibvs_sim.experiment.reachability.ArmReach.solve`),
+which stays near the seed on the self-motion and is two orders of magnitude faster than
+the least squares there. On a redundant arm a branch is a class of the signs of its
+branch joints, with one root each (:func:`find_branches`).
 
 At each pose the manipulability ``sqrt(det(J J^T))`` of the camera Jacobian (the
 definition of :mod:`ibvs_sim.sim.ik`) and the smallest joint-limit margin (rad) are stored.
@@ -40,6 +44,7 @@ from scipy.spatial.transform import Rotation
 from ibvs_sim.core.errors import ConfigError, ScenarioError
 from ibvs_sim.core.frames import inv_T, make_T
 from ibvs_sim.core.tag_geometry import R_TAG_CV_UPRIGHT
+from ibvs_sim.experiment.reachability import ArmReach
 from ibvs_sim.experiment.setup_pose import REACH_TOL, solve_joint_angles
 from ibvs_sim.sim.kinematics import ChainKinematics, arm_kinematics, manipulability_batch
 from ibvs_sim.sim.robots import DEFAULT_ROBOT, RobotSpec, robot_spec
@@ -399,7 +404,13 @@ class _Setting:
         q, err = solve_batch(targets, seeds, q_range, self.chain)
         if self.exact:
             bounds = np.asarray(q_range, dtype=float)
+            clamped = _clamped_solver(self.arm, bounds) if self.arm.n_joints > 6 else None
             for i in np.flatnonzero(parent_ok & (err > REACH_TOL)):
+                if clamped is not None:
+                    qi, ok, _ = clamped.solve(seeds[i], targets[i])
+                    if ok:
+                        q[i], err[i] = qi, 0.0
+                    continue
                 try:
                     q[i] = solve_joint_angles(targets[i], seeds[i], q_bounds=bounds, robot=self.arm)
                     err[i] = 0.0
@@ -408,6 +419,16 @@ class _Setting:
         within = np.all((q >= q_range[:, 0] - 1e-9) & (q <= q_range[:, 1] + 1e-9), axis=1)
         continuous = np.abs(q - seeds).max(axis=1) <= self.max_joint_step
         return q, parent_ok & (err <= REACH_TOL) & within & continuous
+
+
+def _clamped_solver(arm: RobotSpec, q_range: NDArray[np.float64]) -> ArmReach:
+    """The retry solver of a redundant arm: minimum-norm Gauss-Newton from the seed with
+    each joint clamped to ``q_range`` (n, 2) rad (:meth:`ArmReach.solve`), in the base
+    frame. Least squares from the seed, as for a six-joint arm, wanders along the
+    self-motion and takes about a hundred times as long."""
+    reach = ArmReach(arm)
+    reach.limits = np.asarray(q_range, dtype=float)
+    return reach
 
 
 def _analyse_branch(
