@@ -186,25 +186,21 @@ def test_the_pandas_map_finishes_with_one_solution_per_branch_and_every_pose_rea
     np.testing.assert_allclose(res.branches[0].q_root, q0, atol=1e-6)
 
 
-def test_a_clamped_solve_stays_in_range_and_reaches_at_least_as_much() -> None:
-    """Poses of joint vectors next to a limit, seeded 0.4 rad away: holding a joint at its
-    limit never loses a pose the clipped solve reaches, and never leaves the ranges."""
+def test_a_redundant_arm_gets_one_root_per_sign_class_each_on_the_pose() -> None:
+    # the Panda's solutions of one pose form continua: one root per class of the signs of
+    # joint 2 and joint 6 (its branch joints), the seed's first
+    from ibvs_sim.sim.dh_tables import panda_fk_camera
+
+    sc = load_scenario("test1", robot="panda")
+    T = target_pose(sc.target) @ ws.viewing_pose(0.25, 0.0, 0.0, 0.0)
     arm = robot_spec("panda")
-    chain, r = arm_kinematics(arm), arm.range_array()
-    gen = np.random.default_rng(1)
-    n = 200
-    q_true = gen.uniform(r[:, 0] + 0.05, r[:, 1] - 0.05, size=(n, 7))
-    j, up = gen.integers(0, 7, n), gen.integers(0, 2, n).astype(bool)
-    q_true[np.arange(n), j] = np.where(up, r[j, 1] - 0.02, r[j, 0] + 0.02)
-    T = chain.camera_poses(q_true)
-    seeds = np.clip(q_true + gen.normal(0, 0.4, size=(n, 7)), r[:, 0], r[:, 1])
-    reached = {}
-    for clamp in (False, True):
-        q, err = ws.solve_batch(T, seeds, r, chain, clamp=clamp)
-        assert np.all((q >= r[:, 0]) & (q <= r[:, 1]))
-        reached[clamp] = err < 1e-6
-        # a reported reach is real
-        got = chain.camera_poses(q)
-        e = np.array([np.linalg.norm(se3_log(inv_T(got[i]) @ T[i])) for i in range(n)])
-        np.testing.assert_array_less(e[reached[clamp]], 1e-6)
-    assert reached[True].sum() >= reached[False].sum() > n // 2
+    seed = np.asarray(sc.robot.q_seed)
+    roots = ws.find_branches(T, seed, arm.range_array(), robot="panda")
+    labels = [ws.branch_label(q, "panda").split(" ", 1)[1] for q in roots]
+    assert 2 <= len(roots) <= 4 and len(set(labels)) == len(labels)
+    first = solve_joint_angles(T, seed, robot="panda")
+    np.testing.assert_array_equal(roots[0], first)
+    rng = arm.range_array()
+    for q in roots:
+        assert np.linalg.norm(se3_log(inv_T(panda_fk_camera(q)) @ T)) < 1e-6
+        assert np.all(q >= rng[:, 0]) and np.all(q <= rng[:, 1])
