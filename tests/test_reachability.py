@@ -183,3 +183,15 @@ def test_a_half_turn_about_the_optical_axis_is_beyond_the_pandas_last_joint() ->
     assert msg.startswith("rot_p180 is out of the Panda's reach") and "joint 7 at" in msg
     needed = float(msg.split("joint 7 at ")[1].split(" deg")[0])
     assert abs(needed) > 166.0
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("step_m", 0.0), ("postures", 2.5), ("centring", -1.0), ("iterations", "9")],
+)
+def test_settings_a_check_cannot_run_with_are_refused_in_one_line(field, value):
+    from ibvs_sim.core.errors import ConfigError
+    from ibvs_sim.experiment.reachability import ArmReach, ReachSettings
+
+    with pytest.raises(ConfigError, match=rf"^ReachSettings\.{field}="):
+        ArmReach("ur3", ReachSettings(**{field: value}))

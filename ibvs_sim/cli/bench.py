@@ -31,14 +31,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from ibvs_sim.experiment.scenario import load_scenario
 
     scenario = load_scenario(args.target or "test1")
-    res = run_bench(
-        scenario,
-        args.n,
-        oracle=not args.rendered,
-        duration_s=args.duration,
-        seed=args.seed,
-        controller=args.controller or "nmpc",
-    )
+    controller = args.controller or "nmpc"
+    res = run_bench(scenario, args.n, **_run_options(args), seed=args.seed, controller=controller)
     summary = res.summary()
     if args.save:
         res.save(args.save)
@@ -47,6 +41,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
         save_bench_plots(res, Path(args.plots))
     return cli_args.print_report(args, summary, format_summary(summary))
+
+
+def _run_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The recorded run's options both benches take: features and duration."""
+    return {"oracle": not args.rendered, "duration_s": args.duration}
 
 
 def _cmd_bench_loop(args: argparse.Namespace) -> int:
@@ -60,13 +59,7 @@ def _cmd_bench_loop(args: argparse.Namespace) -> int:
     (ctrl,) = check_controllers(
         [args.controller or "fampc"], [(scenario.controller, scenario.intrinsics)]
     )
-    res = run_loop_bench(
-        scenario,
-        ctrl.spec,
-        oracle=not args.rendered,
-        duration_s=args.duration,
-        repeat=args.repeat,
-    )
+    res = run_loop_bench(scenario, ctrl.spec, **_run_options(args), repeat=args.repeat)
     summary = res.summary()
     return cli_args.print_report(args, summary, format_loop_summary(summary))
 

@@ -45,6 +45,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
 from ibvs_sim.control.arm import POSITION_MARGIN
+from ibvs_sim.core.checks import check_fields
 from ibvs_sim.core.errors import OutOfReachError, ScenarioError
 from ibvs_sim.core.frames import so3_log
 from ibvs_sim.experiment.scenario import Scenario
@@ -92,6 +93,14 @@ class ReachSettings:
     iterations: int = 25
     keep_margin_deg: float = 5.0
     tie_margin_deg: float = 1.0
+
+
+def _check_settings(s: ReachSettings) -> None:
+    """Refuse settings a check cannot run with, in one line naming the field."""
+    check_fields("ReachSettings", s, ("step_m", "step_deg", "clearance_m"), "> 0")
+    check_fields("ReachSettings", s, ("posture_step_rad",), "> 0")
+    check_fields("ReachSettings", s, ("postures", "roll_seeds", "iterations"), "int >= 1")
+    check_fields("ReachSettings", s, ("centring", "keep_margin_deg", "tie_margin_deg"), ">= 0")
 
 
 @dataclass
@@ -148,6 +157,8 @@ class ArmReach:
 
     def __init__(self, robot: str | RobotSpec, settings: ReachSettings | None = None) -> None:
         self.arm = robot_spec(robot)
+        if settings is not None:
+            _check_settings(settings)
         self.settings = settings or ReachSettings()
         m = mujoco.MjModel.from_xml_path(self.arm.mjcf_path())
         m.geom_margin[:] = self.settings.clearance_m
