@@ -119,11 +119,46 @@ initial_px = [[380, 300], [380, 180], [260, 180], [260, 300]]
 desired_px = [[330, 250], [330, 230], [310, 230], [310, 250]]
 """
 
+#: A reachable goal whose tag then slides away from the arm at 0.1 m/s for 9 s (0.9 m).
+DRIFTING_AWAY = """
+name = "drifting_away"
+duration_s = 10.0
+[features]
+initial_px = [[380, 300], [380, 180], [260, 180], [260, 300]]
+desired_px = [[370, 290], [370, 190], [270, 190], [270, 290]]
+[target.motion]
+kind = "paper_like"
+start_s = 1.0
+lift_m = 0.0
+yaw_deg = 0.0
+velocity_m_s = [0.1, 0.0, 0.0]
+linear_duration_s = 9.0
+"""
 
-def test_out_of_reach_goal_stalls_at_the_manipulability_floor(tmp_path: Path) -> None:
-    """A goal 6x farther than the start (about 1.2 m from the tag, beyond a UR3's reach):
-    the arm stretches until the controllers' damper holds it, then the run stalls, and the
-    CLI says so."""
+
+def test_a_static_goal_out_of_reach_is_refused_before_the_episode(tmp_path: Path) -> None:
+    """A goal 6x farther than the start (about 1.2 m from the tag, beyond a UR3's reach)
+    is refused by the reach check, in one line naming the arm (exit 2)."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "far_goal.toml"
+    path.write_text(FAR_GOAL)
+    r = subprocess.run(
+        [sys.executable, "-m", "ibvs_sim.cli", "run", str(path), "--oracle", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "out of the UR3's reach" in lines[0]
+
+
+def test_a_target_leaving_the_reach_stalls_at_the_manipulability_floor(tmp_path: Path) -> None:
+    """The tag slides out of reach during the run: the arm stretches until the
+    controllers' damper holds it near the IK's threshold, the run stalls, and the CLI says
+    so."""
     import json
     import subprocess
     import sys
@@ -131,14 +166,15 @@ def test_out_of_reach_goal_stalls_at_the_manipulability_floor(tmp_path: Path) ->
     from ibvs_sim.experiment.runner import run_scenario
     from ibvs_sim.experiment.scenario import loads_scenario
 
-    sc = loads_scenario(FAR_GOAL)
+    sc = loads_scenario(DRIFTING_AWAY)
     tr = run_scenario(sc, "fampc", oracle=True)
     assert tr.stalled and tr.stall_limit() == "manipulability"
-    # the damper keeps the arm out of the IK's singular zone (where it bends the motion)
-    assert tr.manipulability.min() >= sc.ik.manipulability_threshold
-    assert tr.metrics().final_error_px > 2.0  # it did not get there
-    path = tmp_path / "far_goal.toml"
-    path.write_text(FAR_GOAL)
+    # the damper keeps the arm near the edge of the IK's singular zone: a target that
+    # keeps pulling takes it at most a little inside
+    assert tr.manipulability.min() >= 0.9 * sc.ik.manipulability_threshold
+    assert tr.metrics().final_error_px > 2.0  # it could not follow
+    path = tmp_path / "drifting_away.toml"
+    path.write_text(DRIFTING_AWAY)
     r = subprocess.run(
         [sys.executable, "-m", "ibvs_sim.cli", "run", str(path), "--oracle", "--json"],
         capture_output=True,
