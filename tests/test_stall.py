@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -136,20 +138,18 @@ linear_duration_s = 9.0
 """
 
 
+def _cli_run(tmp_path: Path, text: str) -> subprocess.CompletedProcess[str]:
+    """``ibvs-sim run FILE --oracle --json`` on a scenario written to a file."""
+    path = tmp_path / "scenario.toml"
+    path.write_text(text)
+    cmd = [sys.executable, "-m", "ibvs_sim.cli", "run", str(path), "--oracle", "--json"]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+
+
 def test_a_static_goal_out_of_reach_is_refused_before_the_episode(tmp_path: Path) -> None:
     """A goal 6x farther than the start (about 1.2 m from the tag, beyond a UR3's reach)
     is refused by the reach check, in one line naming the arm (exit 2)."""
-    import subprocess
-    import sys
-
-    path = tmp_path / "far_goal.toml"
-    path.write_text(FAR_GOAL)
-    r = subprocess.run(
-        [sys.executable, "-m", "ibvs_sim.cli", "run", str(path), "--oracle", "--json"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    r = _cli_run(tmp_path, FAR_GOAL)
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "out of the UR3's reach" in lines[0]
@@ -160,8 +160,6 @@ def test_a_target_leaving_the_reach_stalls_at_the_manipulability_floor(tmp_path:
     controllers' damper holds it near the IK's threshold, the run stalls, and the CLI says
     so."""
     import json
-    import subprocess
-    import sys
 
     from ibvs_sim.experiment.runner import run_scenario
     from ibvs_sim.experiment.scenario import loads_scenario
@@ -173,14 +171,7 @@ def test_a_target_leaving_the_reach_stalls_at_the_manipulability_floor(tmp_path:
     # keeps pulling takes it at most a little inside
     assert tr.manipulability.min() >= 0.9 * sc.ik.manipulability_threshold
     assert tr.metrics().final_error_px > 2.0  # it could not follow
-    path = tmp_path / "drifting_away.toml"
-    path.write_text(DRIFTING_AWAY)
-    r = subprocess.run(
-        [sys.executable, "-m", "ibvs_sim.cli", "run", str(path), "--oracle", "--json"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    r = _cli_run(tmp_path, DRIFTING_AWAY)
     out = json.loads(r.stdout)
     assert out["stalled"] is True and out["stall_limit"] == "manipulability"
 
