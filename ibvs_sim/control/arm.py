@@ -66,6 +66,8 @@ POSITION_MARGIN = 0.05
 #: Share of the joint acceleration limits a held twist may use for the joint velocity
 #: drift over the look-ahead time (the rest is left for the command's own changes).
 DRIFT_FRACTION = 0.5
+#: How far from the table or the floor the clearance dampers stop a link (m).
+CLEARANCE_MARGIN_M = 0.01
 _INF = 1.0e30
 #: ``d^2 I`` (6, 6) of the damped inverse.
 _DAMPING_EYE = INVERSE_DAMPING**2 * np.eye(6)
@@ -93,6 +95,10 @@ class ArmState:
         jacobian_ahead: Camera body Jacobian (6, n) at ``q + joint_velocity *
             lookahead_s``, or None (no drift rows).
         lookahead_s: The look-ahead time ``T_a`` of ``jacobian_ahead`` (s).
+        clearance_rates: Rates (k, n) of the distances of the links nearest the table
+            and the floor per joint velocity (m/s per rad/s,
+            :mod:`ibvs_sim.sim.clearance`), or None (no clearance dampers).
+        clearances: Those distances (k,) m (``inf``: a zero row), or None.
     """
 
     jacobian: NDArray[np.float64]
@@ -107,6 +113,8 @@ class ArmState:
     position_limits: NDArray[np.float64] | None = None
     jacobian_ahead: NDArray[np.float64] | None = None
     lookahead_s: float = 0.0
+    clearance_rates: NDArray[np.float64] | None = None
+    clearances: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         J = np.asarray(self.jacobian, dtype=float)
@@ -151,6 +159,17 @@ class ArmState:
                 raise ConfigError(f"position_limits must be (n, 2) [lower, upper], got {lim}")
             object.__setattr__(self, "joint_positions", q)
             object.__setattr__(self, "position_limits", lim)
+        if (self.clearance_rates is None) != (self.clearances is None):
+            raise ConfigError("clearance_rates and clearances come together")
+        if self.clearance_rates is not None:
+            C = np.asarray(self.clearance_rates, dtype=float)
+            dist = np.asarray(self.clearances, dtype=float).reshape(-1)
+            if C.ndim != 2 or C.shape[1] != n or dist.shape != (C.shape[0],):
+                raise ConfigError(f"clearance_rates must be (k, {n}) with k clearances")
+            if not np.isfinite(C).all() or np.isnan(dist).any():
+                raise ConfigError("clearance_rates must be finite and clearances numbers")
+            object.__setattr__(self, "clearance_rates", C)
+            object.__setattr__(self, "clearances", dist)
 
     @classmethod
     def unchecked(
@@ -167,6 +186,8 @@ class ArmState:
         position_limits: NDArray[np.float64] | None,
         jacobian_ahead: NDArray[np.float64] | None,
         lookahead_s: float,
+        clearance_rates: NDArray[np.float64] | None = None,
+        clearances: NDArray[np.float64] | None = None,
     ) -> ArmState:
         """An arm state from arrays already of the right shapes, float64 and finite (the
         plant's own, every control period), without the checks of the constructor."""
@@ -184,6 +205,8 @@ class ArmState:
             position_limits,
             jacobian_ahead,
             lookahead_s,
+            clearance_rates,
+            clearances,
         )
         for name, value in zip(_UNCHECKED_FIELDS, values, strict=True):
             object.__setattr__(self, name, value)
@@ -269,9 +292,10 @@ def lookahead_time(v_max: float, w_max: float, a_lin_max: float, a_ang_max: floa
     return 0.5 * max(v_max / a_lin_max, w_max / a_ang_max)
 
 
-def n_joint_rows(n: int, Nc: int) -> int:
-    """Number of rows :func:`joint_rows` makes for ``n`` joints and ``Nc`` blocks."""
-    return 2 * n * Nc + 1
+def n_joint_rows(n: int, Nc: int, clearance_rows: int = 0) -> int:
+    """Number of rows :func:`joint_rows` makes for ``n`` joints and ``Nc`` blocks (and
+    ``clearance_rows`` clearance dampers)."""
+    return 2 * n * Nc + 1 + clearance_rows
 
 
 def joint_rows(
@@ -282,6 +306,7 @@ def joint_rows(
     Nc: int,
     unit: bool = True,
     twist_max: NDArray[np.float64] | None = None,
+    clearance: bool = True,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Joint-limit rows on the scaled velocity changes ``z`` (``du = du_max * z``).
 
@@ -290,13 +315,17 @@ def joint_rows(
     (zero and loose without one), rows ``n + 1 .. 2 n`` the joint velocity drift of
     ``u(k)`` (zero and loose without ``jacobian_ahead``); with ``Nc > 1`` the next
     ``n (Nc - 1)`` rows bound the joint speeds of ``u(k+1) .. u(k+Nc-1)`` and the last
-    ``n (Nc - 1)`` their joint accelerations. The bounds always admit the command that
-    decelerates ``u_prev`` uniformly within the velocity-change bounds (and then holds
-    it), so the rows never make the problem infeasible on their own: when the arm is
-    already past a limit they ask only for that deceleration. The damper row asks for at
-    most 90 % of the change of the manipulability rate that one period's velocity
-    changes can make. With ``unit``, every row has unit norm (the QP solver sees every
-    constraint on the same scale; :func:`unit_rows`).
+    ``n (Nc - 1)`` their joint accelerations; with ``clearance`` and the arm's
+    :attr:`ArmState.clearance_rates`, one last row per near link is its clearance damper
+    on ``u(k)``, ``c K u(k) >= -(d - d_min) / T_d`` (``c`` the distance rate per joint
+    velocity, ``d`` the distance, ``d_min`` :data:`CLEARANCE_MARGIN_M`), so a link
+    approaches the table or the floor no faster than exponentially. The bounds always
+    admit the command that decelerates ``u_prev`` uniformly within the velocity-change
+    bounds (and then holds it), so the rows never make the problem infeasible on their
+    own: when the arm is already past a limit they ask only for that deceleration. The
+    damper row asks for at most 90 % of the change of the manipulability rate that one
+    period's velocity changes can make. With ``unit``, every row has unit norm (the QP
+    solver sees every constraint on the same scale; :func:`unit_rows`).
 
     Args:
         arm: The arm's state.
@@ -307,6 +336,7 @@ def joint_rows(
         unit: Scale every row to unit norm.
         twist_max: The twist bounds (6,): the damper's floor follows the speed of
             ``u_prev`` (:func:`damper_floor`); None: the full floor.
+        clearance: Append the clearance dampers (when the arm has any near link).
 
     Returns:
         ``(A, lo, hi)``: (:func:`n_joint_rows`, 6 Nc) rows and their bounds.
@@ -360,7 +390,36 @@ def joint_rows(
         A[r : r + n, 6 * j : 6 * (j + 1)] = KD
         lo[r : r + n] = -amax
         hi[r : r + n] = amax
+    if clearance and arm.clearance_rates is not None:
+        A, lo, hi = _with_clearance_rows(arm, A, lo, hi, u_prev, u_dec, du_max, Nc)
     return unit_rows(A, lo, hi) if unit else (A, lo, hi)
+
+
+def _with_clearance_rows(
+    arm: ArmState,
+    A: NDArray[np.float64],
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+    u_prev: NDArray[np.float64],
+    u_dec: NDArray[np.float64],
+    du_max: NDArray[np.float64],
+    Nc: int,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """``A, lo, hi`` with the clearance dampers of :func:`joint_rows` appended."""
+    CK = arm.clearance_rates @ arm._inverse  # (k, 6): distance rate per camera twist
+    k = CK.shape[0]
+    held, dec = CK @ u_prev, CK @ u_dec
+    dist = arm.clearances
+    with np.errstate(invalid="ignore"):
+        least = np.where(np.isfinite(dist), -(dist - CLEARANCE_MARGIN_M) / DAMPER_TIME_S, -_INF)
+    least = np.minimum(least, dec)  # the decelerating command stays admissible
+    Ac = np.zeros((k, 6 * Nc))
+    Ac[:, :6] = CK * du_max
+    return (
+        np.vstack([A, Ac]),
+        np.concatenate([lo, least - held]),
+        np.concatenate([hi, np.full(k, _INF)]),
+    )
 
 
 def unit_rows(
@@ -466,4 +525,6 @@ _UNCHECKED_FIELDS = (
     "position_limits",
     "jacobian_ahead",
     "lookahead_s",
+    "clearance_rates",
+    "clearances",
 )

@@ -106,7 +106,7 @@ class LinearMPC(PredictiveController):
         # free-flying camera, and an arm far from its limits, so that loose joint rows
         # cost the solver nothing) and with those of an arm of n joints, built when such
         # an arm first needs them (a 6-joint arm's at once).
-        self._qps: dict[int, CondensedQP] = {}
+        self._qps: dict[tuple[int, int], CondensedQP] = {}
         for n_joints in (0, 6):
             self._qp_for(n_joints)
         # the z box of one step as centre and half-widths (later blocks: [-1, 1])
@@ -117,17 +117,19 @@ class LinearMPC(PredictiveController):
 
     # QP layouts --------------------------------------------------------------------
 
-    def _qp_for(self, n_joints: int) -> CondensedQP:
-        """The QP without joint rows (0) or with those of an ``n_joints`` arm."""
-        qp = self._qps.get(n_joints)
+    def _qp_for(self, n_joints: int, clearance_rows: int = 0) -> CondensedQP:
+        """The QP without joint rows (0) or with those of an ``n_joints`` arm (and
+        ``clearance_rows`` clearance dampers)."""
+        key = (n_joints, clearance_rows)
+        qp = self._qps.get(key)
         if qp is None:
-            n_arm = n_joint_rows(n_joints, self.Nc) if n_joints else 0
+            n_arm = n_joint_rows(n_joints, self.Nc, clearance_rows) if n_joints else 0
             qp = CondensedQP(
                 self.config, self._ny, n_arm, self._D, self._y_lo, self._y_hi, self._backend
             )
             self._nominal_fill(qp)
             qp.setup()
-            self._qps[n_joints] = qp
+            self._qps[key] = qp
         return qp
 
     def _nominal_fill(self, qp: CondensedQP) -> None:
@@ -182,6 +184,10 @@ class LinearMPC(PredictiveController):
         tol = 1e-6 * rad
         need_lo = mid - rad <= lo + tol
         need_hi = mid + rad >= hi - tol
+        k = A.shape[0] - n_joint_rows(arm.n_joints, self.Nc)  # clearance dampers, last
+        if k and not (need_lo[-k:].any() or need_hi[-k:].any()):
+            # none can bind this step: the layout without them (as far from the table)
+            A, lo, hi, need_lo, need_hi = A[:-k], lo[:-k], hi[:-k], need_lo[:-k], need_hi[:-k]
         if not (need_lo.any() or need_hi.any()):
             return None
         A, lo, hi = unit_rows(A, lo, hi)
@@ -215,7 +221,11 @@ class LinearMPC(PredictiveController):
         ref, arm = s.ref, s.arm
         box = self._velocity_box()
         arm_rows = self._arm_rows(arm, box)
-        qp = self._qp_for(0 if arm_rows is None else arm.n_joints)  # type: ignore[union-attr]
+        if arm_rows is None:
+            qp = self._qp_for(0)
+        else:
+            k = arm_rows[0].shape[0] - n_joint_rows(arm.n_joints, self.Nc)  # type: ignore[union-attr]
+            qp = self._qp_for(arm.n_joints, k)  # type: ignore[union-attr]
         self._Phis = qp.fill(free.data, free.Y0, ref, alpha, box, arm_rows)
         res = qp.solve()
         iterations = res.iterations

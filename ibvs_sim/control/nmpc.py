@@ -190,6 +190,7 @@ class NonlinearMPC(PredictiveController):
         lo, hi = c.output_bounds(self.n_points)
         self._y_lo = np.tile(lo + OUTPUT_MARGIN_PX, self.Np)  # (ny Np,)
         self._y_hi = np.tile(hi - OUTPUT_MARGIN_PX, self.Np)
+        self._n_clearance = 0
         self._build(6)
         self.reset()
 
@@ -210,11 +211,14 @@ class NonlinearMPC(PredictiveController):
             ys.append(ca.vertcat(*[x[3 * i + r] for i in range(n) for r in (0, 1)]))
         return ca.vertcat(*ys)
 
-    def _build(self, n_joints: int) -> None:
+    def _build(self, n_joints: int, clearance_rows: int = 0) -> None:
         """Build the NLP (symbolic expressions, derivatives, IPOPT) with the joint rows of
-        an ``n_joints`` arm (rebuilt when an arm of another joint count arrives)."""
+        an ``n_joints`` arm and ``clearance_rows`` clearance dampers (rebuilt when an arm
+        of another joint count arrives, and with the dampers the first time a link comes
+        near the table; they then stay, as zero rows while no link is near)."""
         c, o, n = self.config, self.options, self.n_points
         self._n_joints = n_joints
+        self._n_clearance = clearance_rows
         ny, Np, Nc = self._ny, self.Np, self.Nc
         nu = 6 * Nc
         self._nu, self._nw = nu, nu + 1
@@ -224,7 +228,7 @@ class NonlinearMPC(PredictiveController):
         alpha = ca.SX.sym("alpha")
         d = ca.SX.sym("d", ny)  # target-induced feature velocity (px/s), zero without
         # joint-limit rows on z (ibvs_sim.control.arm), zero and loose without an arm
-        self._n_arm = n_joint_rows(n_joints, Nc)
+        self._n_arm = n_joint_rows(n_joints, Nc, clearance_rows)
         A_arm = ca.SX.sym("A_arm", self._n_arm, nu)
         w = ca.SX.sym("w", nu + 1)
         z, eps = w[:nu], w[nu]
@@ -375,16 +379,22 @@ class NonlinearMPC(PredictiveController):
 
     def _solve(self, free: FreeResponse, s: StepInput, alpha: float) -> Solution:
         ref, arm = s.ref, s.arm
+        near = 0 if arm is None or arm.clearance_rates is None else len(arm.clearances)
         if arm is not None and arm.n_joints != self._n_joints:
-            self._build(arm.n_joints)
+            self._build(arm.n_joints, near)
+            self._warm = False
+        elif near > self._n_clearance:
+            self._build(self._n_joints, near)
             self._warm = False
         x0, up, d = free.data, self._u_prev, self._d
         lbg, ubg = self._lbg.copy(), self._ubg.copy()
         A_arm = np.zeros((self._n_arm, self._nu))
         if arm is not None:
-            A_arm, lbg[self._r_arm :], ubg[self._r_arm :] = joint_rows(
+            rows = joint_rows(
                 arm, up, self._du_max, self.config.Ts, self.Nc, twist_max=self._twist_max
             )
+            k = rows[0].shape[0]  # without a link near: the clearance rows stay zero, loose
+            A_arm[:k], lbg[self._r_arm : self._r_arm + k], ubg[self._r_arm : self._r_arm + k] = rows
         par = np.concatenate(
             [
                 x0,

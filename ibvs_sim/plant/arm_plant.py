@@ -38,6 +38,7 @@ from ibvs_sim.core.frames import (
 from ibvs_sim.core.tag_geometry import corners_in_tag
 from ibvs_sim.plant.plant import Actuation
 from ibvs_sim.plant.state_history import StateHistory, TargetAt
+from ibvs_sim.sim.clearance import Clearance
 from ibvs_sim.sim.ik import CameraTwistIK, IkConfig
 from ibvs_sim.sim.robots import RobotSpec
 from ibvs_sim.sim.scene import CAMERA, build_scene, set_joint_positions, set_tag_pose
@@ -84,6 +85,7 @@ class ArmPlant:
         self._cam_id = model.camera(CAMERA).id
         self._tag_id = model.body(TAG_BODY).id
         self._tag_corners = corners_in_tag(tag.side_m)
+        self.clearance = Clearance(model, robot)
         c = self.ik.config
         self._m_floor = c.manipulability_floor
         self._m_floor_at_rest = min(c.manipulability_threshold, c.manipulability_floor)
@@ -185,6 +187,8 @@ class ArmPlant:
         J_ahead = ik.jacobian_at(q + qd * self.lookahead_s)[:, self._dof]
         if self._to_believed is not None:
             J, J_ahead = self._to_believed @ J, self._to_believed @ J_ahead
+        near = self.clearance.rows(self.data)
+        C, dist = (None, None) if near is None else near
         return ArmState.unchecked(
             J,
             qd,
@@ -198,6 +202,8 @@ class ArmPlant:
             position_limits=self.position_limits,
             jacobian_ahead=J_ahead,
             lookahead_s=self.lookahead_s,
+            clearance_rates=C,
+            clearances=dist,
         )
 
     # ------------------------------------------------------------------ motion
