@@ -56,6 +56,7 @@ from ibvs_sim.experiment.setup_pose import (
     solve_joint_angles,
     target_pose,
 )
+from ibvs_sim.sim.clearance import moving_bodies
 from ibvs_sim.sim.robots import RobotSpec, robot_spec
 
 
@@ -172,16 +173,8 @@ class ArmReach:
         lim = np.isfinite(self.limits).all(axis=1)
         self.mid = np.where(lim, np.nan_to_num(self.limits).mean(axis=1), 0.0)
         self.limited = lim
-        # the geoms that move with a joint after the first (the base and what turns with
-        # the first joint in place stand on the table by design)
-        second = m.joint(self.arm.joint_names[1]).bodyid[0] if self.arm.n_joints > 1 else 0
-        moving = np.zeros(m.nbody, dtype=bool)
-        for b in range(m.nbody):
-            a = b
-            while a > 0 and a != second:
-                a = m.body_parentid[a]
-            moving[b] = a == second and second > 0
-        self.moving_geom = moving[m.geom_bodyid]
+        # the geoms that move with a joint after the first
+        self.moving_geom = moving_bodies(m, self.arm)[m.geom_bodyid]
         self.world_geom = m.geom_bodyid == 0
         self._jp = np.empty((3, m.nv))
         self._jr = np.empty((3, m.nv))

@@ -29,6 +29,19 @@ from ibvs_sim.sim.robots import RobotSpec
 CLEARANCE_ROWS = 3
 
 
+def moving_bodies(model: mujoco.MjModel, robot: RobotSpec) -> NDArray[np.bool_]:
+    """Which bodies (nbody,) move with the arm's second joint and after: the base and what
+    turns with the first joint in place stand on the table by design."""
+    second = model.joint(robot.joint_names[1]).bodyid[0] if robot.n_joints > 1 else 0
+    moving = np.zeros(model.nbody, dtype=bool)
+    for b in range(model.nbody):
+        a = b
+        while a > 0 and a != second:
+            a = model.body_parentid[a]
+        moving[b] = a == second and second > 0
+    return moving
+
+
 class Clearance:
     """Distances of an arm's moving geoms to the scene's fixed geoms.
 
@@ -42,13 +55,7 @@ class Clearance:
         self.model = model
         self.reach_m = float(reach_m)
         self._dof = robot.dof_indices(model)
-        second = model.joint(robot.joint_names[1]).bodyid[0] if robot.n_joints > 1 else 0
-        moving = np.zeros(model.nbody, dtype=bool)
-        for b in range(model.nbody):
-            a = b
-            while a > 0 and a != second:
-                a = model.body_parentid[a]
-            moving[b] = a == second and second > 0
+        moving = moving_bodies(model, robot)
         arm_type = 2  # the arms' collision class: contype 2, conaffinity 1 (assets/*.xml)
         geoms = np.arange(model.ngeom)
         collides = (model.geom_contype & arm_type) > 0
@@ -139,4 +146,4 @@ class Clearance:
         return C, dist
 
 
-__all__ = ["CLEARANCE_ROWS", "Clearance"]
+__all__ = ["CLEARANCE_ROWS", "Clearance", "moving_bodies"]
