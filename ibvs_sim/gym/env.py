@@ -58,7 +58,14 @@ by :func:`ibvs_sim.experiment.perturb.sample_initial_features` (body-frame displ
 translation component ~ N(0, sigma_t^2), each rotation-vector component ~ N(0, sigma_r^2),
 redrawn until the corners lie ``margin_px`` inside the output bounds and the arm reaches
 the pose; :class:`~ibvs_sim.experiment.perturb.PoseNoise`); otherwise the scenario's
-``initial_px``. ``reset(options={"initial_px": (4, 2)})`` fixes one episode's start and
+``initial_px``. With ``reach_check`` (default), every start goes through the loop's reach
+check (:func:`ibvs_sim.experiment.reachability.plan_start`: the straight camera path to the
+goal within the joints' ranges and clear of the table, from the start posture it picks):
+a random start out of reach is drawn again (up to :data:`REACH_DRAWS` times, then a
+one-line ``ConfigError``), a given ``initial_px`` out of reach is refused in one line. It
+costs 0.05-0.3 s per reset on the UR arms and up to seconds on the Panda's hardest
+starts; ``reach_check=False`` starts from the least-squares posture unchecked, as before.
+``reset(options={"initial_px": (4, 2)})`` fixes one episode's start and
 ``options={"random_start": bool}`` overrides the default for one episode. Every draw
 (initial pose, sensor-noise seed) comes from the environment's ``np_random``, so
 ``reset(seed=s)`` reproduces an episode.
@@ -84,9 +91,10 @@ from numpy.typing import NDArray
 from ibvs_sim.control.guard import checked_step
 from ibvs_sim.control.protocol import ServoController, wants_arm
 from ibvs_sim.core.checks import check_fields
-from ibvs_sim.core.errors import ConfigError, ScenarioError
+from ibvs_sim.core.errors import ConfigError, OutOfReachError, ScenarioError
 from ibvs_sim.core.extras import require_extra
 from ibvs_sim.experiment.perturb import PoseNoise, sample_initial_features
+from ibvs_sim.experiment.reachability import plan_start
 from ibvs_sim.experiment.runner import ServoLoop
 from ibvs_sim.experiment.scenario import Scenario, load_scenario
 from ibvs_sim.experiment.setup_pose import initial_state
@@ -100,6 +108,8 @@ spaces = require_extra("gymnasium.spaces", "gym")
 ENV_ID = "ibvs_sim/UR3Servo-v0"
 #: Cameras ``render()`` can show.
 RENDER_CAMERAS = VIEW_CAMERAS
+#: Random starts drawn at most per reset until one is within the arm's reach.
+REACH_DRAWS = 20
 
 
 @dataclass(frozen=True)
@@ -145,6 +155,7 @@ class ArmServoEnv(gym.Env[Any, NDArray[np.float32]]):
         robot: Run the scenario on this arm (a key of
             :data:`~ibvs_sim.sim.robots.ROBOTS`) with its default set-up, instead of the
             scenario's own (:func:`~ibvs_sim.experiment.scenario.with_robot`).
+        reach_check: Put every start through the reach check (see the module docstring).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
@@ -167,6 +178,7 @@ class ArmServoEnv(gym.Env[Any, NDArray[np.float32]]):
         controller: str | ServoController | None = None,
         flat_obs: bool = False,
         robot: str | None = None,
+        reach_check: bool = True,
     ) -> None:
         if flat_obs and image_obs:
             raise ConfigError(
@@ -199,6 +211,7 @@ class ArmServoEnv(gym.Env[Any, NDArray[np.float32]]):
         self.image_obs = bool(image_obs)
         self.raw_action = bool(raw_action)
         self.random_start = bool(random_start)
+        self.reach_check = bool(reach_check)
         self.pose_noise = pose_noise or PoseNoise()
         self.success_px = float(success_px)
         self.lost_steps = int(lost_steps)
@@ -254,6 +267,23 @@ class ArmServoEnv(gym.Env[Any, NDArray[np.float32]]):
         self._held = False
         self._initial_px = np.asarray(sc.initial_px, dtype=np.float64)
 
+    def _start_posture(self, px: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The joint angles (n,) rad an episode from the corners ``px`` (4, 2) starts at.
+
+        Raises:
+            OutOfReachError: With :attr:`reach_check`, the start's straight camera path to
+                the goal leaves the arm's reach.
+            ScenarioError: The start itself is refused (the checks of a scenario file's
+                ``initial_px``, :mod:`ibvs_sim.experiment.task_check`).
+        """
+        sc = self.scenario
+        if np.array_equal(px, sc.initial_px):
+            return self.loop.q0
+        start = sc.replace(initial_px=px, path="")
+        if self.reach_check:
+            return plan_start(start).q0
+        return initial_state(start)[1]
+
     # ------------------------------------------------------------------ gymnasium API
 
     def reset(
@@ -269,24 +299,31 @@ class ArmServoEnv(gym.Env[Any, NDArray[np.float32]]):
             )
         rng = self.np_random
         sc = self.scenario
-        if options.get("initial_px") is not None:
+        given = options.get("initial_px") is not None
+        if given:
             px = np.asarray(options["initial_px"], dtype=np.float64)
             if px.shape != (4, 2) or not np.all(np.isfinite(px)):
                 raise ConfigError(f"options['initial_px'] must be 4 finite (u, v) pixels, got {px}")
-        elif bool(options.get("random_start", self.random_start)):
-            px = sample_initial_features(sc, rng, self.pose_noise)
-        else:
-            px = np.asarray(sc.initial_px, dtype=np.float64)
-        if np.array_equal(px, sc.initial_px):
-            q0 = self.loop.q0
-        else:
-            try:  # the same checks as a scenario file's initial_px (ibvs_sim.experiment.task_check)
-                start = sc.replace(initial_px=px, path="")
+        random = not given and bool(options.get("random_start", self.random_start))
+        for draw in range(REACH_DRAWS if random else 1):
+            if random:
+                px = sample_initial_features(sc, rng, self.pose_noise)
+            elif not given:
+                px = np.asarray(sc.initial_px, dtype=np.float64)
+            what = "reset options['initial_px']" if given else "the random start"
+            try:
+                q0 = self._start_posture(px)
+                break
+            except OutOfReachError as exc:
+                if not random:
+                    raise ConfigError(f"{what} refused: {exc}") from None
+                if draw == REACH_DRAWS - 1:
+                    raise ConfigError(
+                        f"no random start within the arm's reach in {REACH_DRAWS} draws "
+                        f"(the last: {exc}); use a smaller pose_noise or reach_check=False"
+                    ) from None
             except ScenarioError as exc:
-                given = options.get("initial_px") is not None
-                what = "reset options['initial_px']" if given else "the random start"
                 raise ConfigError(f"{what} refused: {exc}") from None
-            _, q0 = initial_state(start)
         self._initial_px = px.copy()
         self.loop.reset(seed=int(rng.integers(2**31 - 1)), q0=q0)
         self._a_prev = np.zeros(6)
