@@ -203,3 +203,23 @@ def test_a_path_that_met_the_table_now_keeps_clear_and_converges() -> None:
     acc = np.abs(np.diff(tr.twist_measured, axis=0) / dt)
     assert acc[:, :3].max() <= 1.15 * sc.controller.a_lin_max
     assert acc[:, 3:].max() <= 1.15 * sc.controller.a_ang_max
+
+
+@pytest.mark.parametrize("name", sorted(ROBOTS))
+def test_lowest_points_are_the_distances_to_a_horizontal_plane(name: str) -> None:
+    """The first test's lowest point of each arm geom (closed forms per shape) equals its
+    height above the floor plane by MuJoCo's mj_geomDistance, at random postures."""
+    arm = robot_spec(name)
+    model, data = _scene(name)
+    c = Clearance(model, arm)
+    qadr = arm.qpos_indices(model)
+    lim = arm.position_limits()
+    floor = model.geom("floor").id
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        q = rng.uniform(np.maximum(lim[:, 0], -np.pi), np.minimum(lim[:, 1], np.pi))
+        _at(model, data, qadr, q)
+        low = c._lowest(data, data.geom_xmat[c.arm_geoms])
+        for i, g in enumerate(c.arm_geoms):
+            d = mujoco.mj_geomDistance(model, data, int(g), floor, 10.0, None)
+            assert low[i] - data.geom_xpos[floor][2] == pytest.approx(d, abs=1e-9)

@@ -80,11 +80,40 @@ class Clearance:
                 lo[i], hi[i] = c - r, c + r
         self._world_lo = lo - self.reach_m
         self._world_hi = hi + self.reach_m
+        # the coefficients of _lowest's depth per arm geom (zero where they do not apply)
+        t = model.geom_type[self.arm_geoms]
+        size = model.geom_size[self.arm_geoms]
+        G = mujoco.mjtGeom
+        sphere, capsule = t == G.mjGEOM_SPHERE, t == G.mjGEOM_CAPSULE
+        cylinder, box = t == G.mjGEOM_CYLINDER, t == G.mjGEOM_BOX
+        other = ~(sphere | capsule | cylinder | box)
+        aabb = model.geom_aabb[self.arm_geoms]
+        self._box = np.where(box[:, None], size, np.where(other[:, None], aabb[:, 3:], 0.0))
+        self._offset = np.where(other[:, None], aabb[:, :3], 0.0)
+        self._half = np.where(capsule | cylinder, size[:, 1], 0.0)
+        self._round = np.where(sphere | capsule, size[:, 0], 0.0)
+        self._rim = np.where(cylinder, size[:, 0], 0.0)
         self._aabb_c = model.geom_aabb[self.arm_geoms, :3].copy()
         self._aabb_h = model.geom_aabb[self.arm_geoms, 3:].copy()
         self._clear_above = float(self._world_hi[:, 2].max())  # above it, nothing is near
         self._fromto = np.empty(6)
         self._jacp = np.empty((3, model.nv))
+
+    def _lowest(self, data: mujoco.MjData, X: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Lowest world z (a,) of each arm geom (m): exact for spheres, capsules, cylinders
+        and boxes, MuJoCo's bounding box for other shapes; ``X`` their ``geom_xmat`` rows.
+
+        With ``Rz`` the world z row of a geom's frame and ``c = |Rz_z|`` (the vertical
+        component of its axis), the depth below its centre is ``r`` (sphere), ``c h + r``
+        (capsule), ``c h + r sqrt(1 - c^2)`` (cylinder), ``|Rz| . size`` (box).
+        """
+        Rz = X[:, 6:9]
+        a = np.abs(Rz)
+        c = a[:, 2]
+        depth = np.einsum("ij,ij->i", a, self._box) - np.einsum("ij,ij->i", Rz, self._offset)
+        depth += c * self._half + self._round
+        depth += self._rim * np.sqrt(np.maximum(0.0, 1.0 - c * c))
+        return data.geom_xpos[self.arm_geoms, 2] - depth
 
     def rows(self, data: mujoco.MjData) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
         """The :data:`CLEARANCE_ROWS` nearest moving geoms' distance rates (k, n) (m/s per
@@ -96,12 +125,9 @@ class Clearance:
         """
         m = self.model
         g = self.arm_geoms
-        # the arm geoms' world boxes (MuJoCo's local boxes, centre and half-sizes, turned):
-        # first their lowest points, for the geoms that can be near at all
+        # first the arm geoms' lowest points, for the geoms that can be near at all
         X = data.geom_xmat[g]  # (a, 9), rows of R
-        Rz = X[:, 6:9]
-        low = data.geom_xpos[g, 2] + (Rz * self._aabb_c).sum(1) - (np.abs(Rz) * self._aabb_h).sum(1)
-        cand = np.flatnonzero(low <= self._clear_above)
+        cand = np.flatnonzero(self._lowest(data, X) <= self._clear_above)
         if cand.size == 0:
             return None
         R = X[cand].reshape(-1, 3, 3)
