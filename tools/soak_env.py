@@ -7,7 +7,12 @@ contexts):
 * ``recreate``: ``gymnasium.make`` + ``reset`` + a few steps + ``close`` per episode.
 
 Reports the growth of the resident set (MB, after a warm-up) and of the open file
-descriptors (every EGL context holds some, so a leaked context shows up there).
+descriptors (every EGL context holds some, so a leaked context shows up there). Before
+each reading glibc is asked to return its free memory to the system (``malloc_trim``):
+every environment's render thread allocates from its own malloc arena, and the arenas
+keep what was freed, so without the trim 150 recreated environments read 350 MB more
+and the same process 0.5 MB more after it (measured); the trim makes the reading a
+leak's, not the allocator's.
 
 Usage:
     python tools/soak_env.py [--episodes 300] [--steps 5] [--json]
@@ -16,6 +21,9 @@ Usage:
 from __future__ import annotations
 
 import argparse
+import ctypes
+import ctypes.util
+import functools
 import gc
 import json
 import os
@@ -28,8 +36,24 @@ import ibvs_sim.gym  # noqa: F401  (registers the environment)
 from ibvs_sim.sim.render import RgbdRenderer
 
 
+@functools.cache
+def _libc() -> ctypes.CDLL | None:
+    name = ctypes.util.find_library("c")
+    return None if name is None else ctypes.CDLL(name)
+
+
+def _trim() -> None:
+    """Return glibc's free memory to the system (no-op without glibc)."""
+    libc = _libc()
+    if libc is not None and hasattr(libc, "malloc_trim"):
+        libc.malloc_trim(0)
+
+
 def rss_mb() -> float:
-    """Resident set size of this process (MB)."""
+    """Resident set size of this process (MB), after collecting garbage and trimming
+    the allocator's free memory."""
+    gc.collect()
+    _trim()
     with open("/proc/self/statm") as f:
         pages = int(f.read().split()[1])
     return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
