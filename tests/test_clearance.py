@@ -223,3 +223,42 @@ def test_lowest_points_are_the_distances_to_a_horizontal_plane(name: str) -> Non
         for i, g in enumerate(c.arm_geoms):
             d = mujoco.mj_geomDistance(model, data, int(g), floor, 10.0, None)
             assert low[i] - data.geom_xpos[floor][2] == pytest.approx(d, abs=1e-9)
+
+
+@pytest.mark.parametrize("Nc", [2, 3])
+def test_with_a_longer_control_horizon_the_dampers_act_on_the_first_block(Nc: int) -> None:
+    """Nc > 1: the clearance rows come last, act on u(k) only, and are the rows of Nc = 1."""
+    arm = _arm_with_clearance(0.05)
+    u_prev = np.array([0.01, -0.02, 0.0, 0.03, 0.0, -0.01])
+    A1, lo1, hi1 = joint_rows(arm, u_prev, CFG.du_max, CFG.Ts, 1, unit=False)
+    A, lo, hi = joint_rows(arm, u_prev, CFG.du_max, CFG.Ts, Nc, unit=False)
+    assert A.shape == (n_joint_rows(6, Nc, 2), 6 * Nc)
+    assert np.array_equal(A[-2:, :6], A1[-2:])
+    assert np.all(A[-2:, 6:] == 0)
+    assert np.array_equal(lo[-2:], lo1[-2:]) and np.array_equal(hi[-2:], hi1[-2:])
+
+
+@pytest.mark.parametrize(("name", "Nc"), [("mpc-l", 1), ("mpc-l", 2), ("fampc", 2), ("nmpc", 1)])
+def test_controllers_keep_a_near_link_within_its_damper(name: str, Nc: int) -> None:
+    """A link 5 cm from the table whose distance the free command would close fast: the
+    arm-aware command keeps ``c K u >= -(d - d_min) / T_d`` (the NMPC builds its rows the
+    first time a link is near); without the link's row it would not."""
+    side = 0.065
+    P = np.array([[1, 1, 0], [1, -1, 0], [-1, -1, 0], [-1, 1, 0]]) * side / 2
+    feats = PAPER_INTRINSICS.project(P + np.array([0.03, 0.02, 0.4]))
+    desired = np.array([[380.0, 300.0], [380.0, 180.0], [260.0, 180.0], [260.0, 300.0]])
+    Z = np.full(4, 0.4)
+    cfg = ControllerConfig(Nc=Nc)
+    J = np.eye(6) * 0.5
+    base = (J, np.zeros(6), np.full(6, np.pi), np.full(6, 15.0))
+    free = make_controller(name, cfg, PAPER_INTRINSICS)
+    u_free = free.step(feats, Z, desired, arm=ArmState(*base)).twist
+    K = np.linalg.inv(J)
+    c = -(u_free @ K.T) / float(u_free @ K.T @ (u_free @ K.T)) * 0.5  # c K u_free = -0.5 m/s
+    d = 0.05
+    least = -(d - CLEARANCE_MARGIN_M) / DAMPER_TIME_S
+    near = ArmState(*base, clearance_rates=c[None, :], clearances=np.array([d]))
+    held = make_controller(name, cfg, PAPER_INTRINSICS)
+    u = held.step(feats, Z, desired, arm=near).twist
+    assert c @ K @ u_free < least  # the free command would approach too fast
+    assert c @ K @ u >= least - 1e-4  # the damped one does not

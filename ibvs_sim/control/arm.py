@@ -409,10 +409,8 @@ def _with_clearance_rows(
     CK = arm.clearance_rates @ arm._inverse  # (k, 6): distance rate per camera twist
     k = CK.shape[0]
     held, dec = CK @ u_prev, CK @ u_dec
-    dist = arm.clearances
-    with np.errstate(invalid="ignore"):
-        least = np.where(np.isfinite(dist), -(dist - CLEARANCE_MARGIN_M) / DAMPER_TIME_S, -_INF)
-    least = np.minimum(least, dec)  # the decelerating command stays admissible
+    least = -(arm.clearances - CLEARANCE_MARGIN_M) / DAMPER_TIME_S  # -inf: a zero row
+    least = np.maximum(np.minimum(least, dec), -_INF)  # the decelerating command stays admissible
     Ac = np.zeros((k, 6 * Nc))
     Ac[:, :6] = CK * du_max
     return (

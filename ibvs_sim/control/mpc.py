@@ -161,11 +161,11 @@ class LinearMPC(PredictiveController):
         self,
         arm: ArmState | None,
         box: tuple[NDArray[np.float64], NDArray[np.float64]],
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None:
+    ) -> tuple[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None, int]:
         """The joint-limit rows with the bounds the z box can reach, or None if none can
-        (``box``: :meth:`_velocity_box`)."""
+        (``box``: :meth:`_velocity_box`), and how many of them are clearance dampers."""
         if arm is None:
-            return None
+            return None, 0
         up = self._u_prev
         # rows of unit norm only when one can bind (the test does not depend on the norm)
         A, lo, hi = joint_rows(
@@ -188,10 +188,11 @@ class LinearMPC(PredictiveController):
         if k and not (need_lo[-k:].any() or need_hi[-k:].any()):
             # none can bind this step: the layout without them (as far from the table)
             A, lo, hi, need_lo, need_hi = A[:-k], lo[:-k], hi[:-k], need_lo[:-k], need_hi[:-k]
+            k = 0
         if not (need_lo.any() or need_hi.any()):
-            return None
+            return None, 0
         A, lo, hi = unit_rows(A, lo, hi)
-        return A, np.where(need_lo, lo, -QP_INF), np.where(need_hi, hi, QP_INF)
+        return (A, np.where(need_lo, lo, -QP_INF), np.where(need_hi, hi, QP_INF)), k
 
     # Controller API ----------------------------------------------------------------
 
@@ -220,12 +221,8 @@ class LinearMPC(PredictiveController):
     def _solve(self, free: FreeResponse, s: StepInput, alpha: float) -> Solution:
         ref, arm = s.ref, s.arm
         box = self._velocity_box()
-        arm_rows = self._arm_rows(arm, box)
-        if arm_rows is None:
-            qp = self._qp_for(0)
-        else:
-            k = arm_rows[0].shape[0] - n_joint_rows(arm.n_joints, self.Nc)  # type: ignore[union-attr]
-            qp = self._qp_for(arm.n_joints, k)  # type: ignore[union-attr]
+        arm_rows, k = self._arm_rows(arm, box)
+        qp = self._qp_for(0 if arm_rows is None else arm.n_joints, k)  # type: ignore[union-attr]
         self._Phis = qp.fill(free.data, free.Y0, ref, alpha, box, arm_rows)
         res = qp.solve()
         iterations = res.iterations

@@ -63,17 +63,18 @@ class Clearance:
         fixed = (model.geom_bodyid == 0) & ((model.geom_conaffinity & arm_type) > 0)
         self.world_geoms = geoms[fixed]
         # the fixed geoms' world boxes (lower and upper corners, (w, 3) each), for the
-        # pairs' first test; a plane reaches infinitely far sideways and down
-        data = mujoco.MjData(model)
-        mujoco.mj_kinematics(model, data)
+        # pairs' first test; a plane reaches infinitely far sideways and down. A geom of
+        # the world body is posed by geom_pos and geom_quat themselves.
         lo = np.empty((self.world_geoms.size, 3))
         hi = np.empty((self.world_geoms.size, 3))
+        R = np.empty(9)
         for i, w in enumerate(self.world_geoms):
-            c = data.geom_xpos[w]
+            c = model.geom_pos[w]
             if model.geom_type[w] == mujoco.mjtGeom.mjGEOM_PLANE:
                 lo[i], hi[i] = (-np.inf, -np.inf, -np.inf), (np.inf, np.inf, c[2])
             elif model.geom_type[w] == mujoco.mjtGeom.mjGEOM_BOX:
-                half = np.abs(data.geom_xmat[w].reshape(3, 3)) @ model.geom_size[w]
+                mujoco.mju_quat2Mat(R, model.geom_quat[w])
+                half = np.abs(R.reshape(3, 3)) @ model.geom_size[w]
                 lo[i], hi[i] = c - half, c + half
             else:
                 r = model.geom_rbound[w]
@@ -93,8 +94,8 @@ class Clearance:
         self._half = np.where(capsule | cylinder, size[:, 1], 0.0)
         self._round = np.where(sphere | capsule, size[:, 0], 0.0)
         self._rim = np.where(cylinder, size[:, 0], 0.0)
-        self._aabb_c = model.geom_aabb[self.arm_geoms, :3].copy()
-        self._aabb_h = model.geom_aabb[self.arm_geoms, 3:].copy()
+        self._aabb_c = aabb[:, :3]
+        self._aabb_h = aabb[:, 3:]
         self._clear_above = float(self._world_hi[:, 2].max())  # above it, nothing is near
         self._fromto = np.empty(6)
         self._jacp = np.empty((3, model.nv))
