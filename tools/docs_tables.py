@@ -69,6 +69,7 @@ UNIT_OVERRIDES: dict[str, str] = {
     "calibration.distortion": "-",
     "stall.moving_fraction": "-",
     "ik.nullspace_speed_fraction": "-",
+    "ik.joint_limit_weighting": "-",
     "stall.no_progress_min_drop": "-",
     "controller.fuzzy_s_centers": "normalized",
     "controller.fuzzy_m_centers": "normalized",

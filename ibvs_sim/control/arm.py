@@ -53,6 +53,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ibvs_sim.core import small_linalg
 from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.joint_weights import weighted_inverse
 
 #: Damping (in the units of J's singular values) of the Jacobian inverse.
 INVERSE_DAMPING = 1.0e-6
@@ -115,6 +116,7 @@ class ArmState:
     lookahead_s: float = 0.0
     clearance_rates: NDArray[np.float64] | None = None
     clearances: NDArray[np.float64] | None = None
+    joint_weights: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         J = np.asarray(self.jacobian, dtype=float)
@@ -188,6 +190,7 @@ class ArmState:
         lookahead_s: float,
         clearance_rates: NDArray[np.float64] | None = None,
         clearances: NDArray[np.float64] | None = None,
+        joint_weights: NDArray[np.float64] | None = None,
     ) -> ArmState:
         """An arm state from arrays already of the right shapes, float64 and finite (the
         plant's own, every control period), without the checks of the constructor."""
@@ -207,6 +210,7 @@ class ArmState:
             lookahead_s,
             clearance_rates,
             clearances,
+            joint_weights,
         )
         for name, value in zip(_UNCHECKED_FIELDS, values, strict=True):
             object.__setattr__(self, name, value)
@@ -245,7 +249,7 @@ class ArmState:
 
     @functools.cached_property
     def _inverse(self) -> NDArray[np.float64]:
-        return _damped_inverse(self.jacobian)
+        return _damped_inverse(self.jacobian, self.joint_weights)
 
     @functools.cached_property
     def _drift(self) -> NDArray[np.float64] | None:
@@ -253,7 +257,7 @@ class ArmState:
         look-ahead (rad/s per m/s), or None without ``jacobian_ahead``."""
         if self.jacobian_ahead is None:
             return None
-        return _damped_inverse(self.jacobian_ahead) - self._inverse
+        return _damped_inverse(self.jacobian_ahead, self.joint_weights) - self._inverse
 
     @functools.cached_property
     def _drift_bound(self) -> NDArray[np.float64]:
@@ -280,9 +284,14 @@ class ArmState:
         return self._inverse.copy()
 
 
-def _damped_inverse(J: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``J^T (J J^T + d^2 I)^-1`` (n, 6), finite at a singularity."""
-    return J.T @ small_linalg.inv(J @ J.T + _DAMPING_EYE)
+def _damped_inverse(
+    J: NDArray[np.float64], weights: NDArray[np.float64] | None = None
+) -> NDArray[np.float64]:
+    """``J^T (J J^T + d^2 I)^-1`` (n, 6), finite at a singularity; with joint weights
+    ``w`` the weighted least-norm map ``W^-1 J^T (J W^-1 J^T + d^2 I)^-1``."""
+    if weights is None:
+        return J.T @ small_linalg.inv(J @ J.T + _DAMPING_EYE)
+    return weighted_inverse(J, weights, INVERSE_DAMPING)
 
 
 def lookahead_time(v_max: float, w_max: float, a_lin_max: float, a_ang_max: float) -> float:
@@ -525,4 +534,5 @@ _UNCHECKED_FIELDS = (
     "lookahead_s",
     "clearance_rates",
     "clearances",
+    "joint_weights",
 )

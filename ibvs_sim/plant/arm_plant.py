@@ -189,6 +189,7 @@ class ArmPlant:
             J, J_ahead = self._to_believed @ J, self._to_believed @ J_ahead
         near = self.clearance.rows(self.data)
         C, dist = (None, None) if near is None else near
+        w = ik.joint_weights(q)
         return ArmState.unchecked(
             J,
             qd,
@@ -204,6 +205,7 @@ class ArmPlant:
             lookahead_s=self.lookahead_s,
             clearance_rates=C,
             clearances=dist,
+            joint_weights=None if w is None else w[self._dof],
         )
 
     # ------------------------------------------------------------------ motion

@@ -53,6 +53,7 @@ from ibvs_sim.core import small_linalg
 from ibvs_sim.core.checks import check_fields
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.frames import body_twist_between, make_T
+from ibvs_sim.core.joint_weights import JointLimitWeights, weighted_inverse
 from ibvs_sim.sim.robots import RobotSpec
 
 
@@ -73,6 +74,11 @@ class IkConfig:
             (a redundant arm only; 0 turns it off).
         nullspace_speed_fraction: Largest joint speed of that centring, as a fraction
             of each joint's speed limit.
+        joint_limit_weighting: On a redundant arm, add to the centring the null-space
+            part of the twist's weighted least-norm motion
+            (:mod:`ibvs_sim.core.joint_weights`), so the joints near a range end move
+            least, and give the controllers' joint rows the same map; False (default):
+            the minimum-norm motion.
         manipulability_floor: Floor of the controllers' manipulability damper
             (:mod:`ibvs_sim.control.arm`) for a camera at its speed bound: they keep the
             arm above it, so the IK's own singularity terms (below
@@ -91,6 +97,7 @@ class IkConfig:
     manipulability_floor: float = 0.0125
     nullspace_gain: float = 1.0
     nullspace_speed_fraction: float = 0.05
+    joint_limit_weighting: bool = False
 
     def __post_init__(self) -> None:
         check_fields("ik", self, ("tracking_gain", "manipulability_threshold", "fd_step"), "> 0")
@@ -214,6 +221,12 @@ class CameraTwistIK:
             accel_limits=dict(zip(names, robot.accel_limit_array(), strict=True)),
         )
 
+    def joint_weights(self, q: ArrayLike) -> NDArray[np.float64] | None:
+        """The joint-limit weights (nv,) at ``q`` (rad) that the null-space term uses, or
+        None where it does not weight (a six-joint arm, or weighting off)."""
+        w = self._posture.weights
+        return None if w is None else w(np.asarray(q, dtype=float))
+
     def _manipulability_at(self, q: NDArray[np.float64]) -> float:
         return manipulability(self.jacobian_at(q))
 
@@ -328,7 +341,7 @@ class CameraTwistIK:
         if w > 0:
             tasks.append(self._manip)
         if self._posture.active:
-            self._posture.update(q, J, dt)
+            self._posture.update(q, J, dt, xi)
             tasks.append(self._posture)
         if self._direct is not None and not self._posture.active:
             qd_free = self._direct.solve(
@@ -530,23 +543,41 @@ class _NullSpacePosture(BaseTask):
         self.cap = config.nullspace_speed_fraction * vmax
         self.mid = np.zeros(nv)
         self.limited = np.zeros(nv, dtype=bool)
+        lower, upper = np.full(nv, -np.inf), np.full(nv, np.inf)
         for j in range(model.njnt):
             if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE and model.jnt_limited[j]:
                 dof = model.jnt_dofadr[j]
                 self.mid[dof] = 0.5 * (model.jnt_range[j, 0] + model.jnt_range[j, 1])
                 self.limited[dof] = True
+                lower[dof], upper[dof] = model.jnt_range[j]
+        #: The joint-limit weights of the weighted least-norm motion (None: minimum norm).
+        self.weights = (
+            JointLimitWeights(lower, upper)
+            if self.active and config.joint_limit_weighting
+            else None
+        )
         self._H = np.zeros((nv, nv))
         self.c = np.zeros(nv)
         self.velocity = np.zeros(nv)
 
-    def update(self, q: NDArray[np.float64], J: NDArray[np.float64], dt: float) -> None:
-        """Set the term for joint angles ``q`` (rad), camera Jacobian ``J`` (6, nv)."""
+    def update(
+        self,
+        q: NDArray[np.float64],
+        J: NDArray[np.float64],
+        dt: float,
+        xi: NDArray[np.float64],
+    ) -> None:
+        """Set the term for joint angles ``q`` (rad), camera Jacobian ``J`` (6, nv) and
+        the commanded twist ``xi`` (6,)."""
         n = np.linalg.svd(J)[2][-1]  # right singular vector of the smallest singular value
         N = np.outer(n, n)
         qd = N @ np.where(self.limited, -self.gain * (q - self.mid), 0.0)
         with np.errstate(divide="ignore"):
             s = float(np.min(np.where(np.abs(qd) > 0, self.cap / np.abs(qd), np.inf)))
         self.velocity = qd * min(1.0, s)
+        if self.weights is not None:
+            # the null-space part of the weighted least-norm motion of xi
+            self.velocity = self.velocity + N @ (weighted_inverse(J, self.weights(q)) @ xi)
         self._H = N
         self.c = -self.velocity * dt
 
