@@ -173,3 +173,34 @@ def test_the_scenario_key_turns_it_on_and_a_panda_run_converges_with_it(tmp_path
     assert passes(row), row
     with pytest.raises(ScenarioError, match=r"ik\.joint_limit_weighting.*true or false"):
         loads_scenario(src + "\n[ik]\njoint_limit_weighting = 1\n")
+
+
+def test_with_a_hand_eye_error_the_rows_and_the_ik_map_a_twist_to_the_same_joints() -> None:
+    """The rows see the believed camera frame (``J_b = A J``, ``A`` the adjoint of the
+    mount error) and the IK the true one (``xi = A^-1 xi_b``): the weighted map gives
+    the same joint velocities either way, ``K_w(A J) xi_b = K_w(J) A^-1 xi_b``."""
+    from ibvs_sim.core.frames import adjoint, make_T, so3_exp
+
+    rng = np.random.default_rng(3)
+    model, q0 = _panda_start()
+    ik = CameraTwistIK.for_robot(model, PANDA, WEIGHTED)
+    for _ in range(5):
+        q = np.clip(q0 + rng.normal(scale=0.3, size=7), *_ranges())
+        J = ik.jacobian_at(q)
+        w = ik.joint_weights(q)
+        A = adjoint(
+            make_T(so3_exp(rng.normal(scale=0.02, size=3)), rng.normal(scale=0.003, size=3))
+        )
+        xi_b = rng.normal(scale=0.1, size=6)
+        vmax, amax = PANDA.speed_limit_array(), PANDA.accel_limit_array()
+        believed = ArmState(A @ J, np.zeros(7), vmax, amax, joint_weights=w)
+        true = weighted_inverse(J, w) @ np.linalg.solve(A, xi_b)
+        assert np.allclose(believed.inverse() @ xi_b, true, rtol=1e-7, atol=1e-9)
+
+
+@pytest.mark.parametrize("bad", [np.ones(6), np.r_[np.ones(6), 0.0], np.r_[np.ones(6), np.nan]])
+def test_an_arm_state_refuses_bad_joint_weights(bad: np.ndarray) -> None:
+    J = np.random.default_rng(0).normal(size=(6, 7))
+    v = PANDA.speed_limit_array()
+    with pytest.raises(ConfigError, match="joint_weights must be 7 positive finite numbers"):
+        ArmState(J, np.zeros(7), v, PANDA.accel_limit_array(), joint_weights=bad)

@@ -100,6 +100,9 @@ class ArmState:
             and the floor per joint velocity (m/s per rad/s,
             :mod:`ibvs_sim.sim.clearance`), or None (no clearance dampers).
         clearances: Those distances (k,) m (``inf``: a zero row), or None.
+        joint_weights: Weights (n,) of a redundant arm's weighted least-norm motion
+            (:mod:`ibvs_sim.core.joint_weights`): the rows then map a twist to the joints
+            by ``W^-1 J^T (J W^-1 J^T + d^2 I)^-1``; None: by the damped pseudo-inverse.
     """
 
     jacobian: NDArray[np.float64]
@@ -161,6 +164,11 @@ class ArmState:
                 raise ConfigError(f"position_limits must be (n, 2) [lower, upper], got {lim}")
             object.__setattr__(self, "joint_positions", q)
             object.__setattr__(self, "position_limits", lim)
+        if self.joint_weights is not None:
+            w = np.asarray(self.joint_weights, dtype=float).reshape(-1)
+            if w.shape != (n,) or not np.isfinite(w).all() or np.any(w <= 0):
+                raise ConfigError(f"joint_weights must be {n} positive finite numbers")
+            object.__setattr__(self, "joint_weights", w)
         if (self.clearance_rates is None) != (self.clearances is None):
             raise ConfigError("clearance_rates and clearances come together")
         if self.clearance_rates is not None:
