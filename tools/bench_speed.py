@@ -151,7 +151,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--throughput", action="store_true", help="gym, FAMPC step and sweep too")
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
-    res = measure({"ref": args.ref, "new": args.new}, args.repeat, args.rendered, args.throughput)
+    roots = {"ref": args.ref.resolve(), "new": args.new.resolve()}
+    for name, root in roots.items():
+        if not (root / ".venv" / "bin" / "ibvs-sim").exists():
+            p.error(f"--{name} {str(root)!r} has no .venv/bin/ibvs-sim (make its venv first)")
+    res = measure(roots, args.repeat, args.rendered, args.throughput)
     ratios = {}  # how many times faster the new checkout is, by medians
     for k, n in res["new"].items():
         r = res["ref"][k]["median"]

@@ -48,6 +48,8 @@ _DAQP_STATUS = {
 }
 _RHO0 = 0.1  # OSQP's default initial ADMM step size
 _OSQP_INF = float(osqp.constant("OSQP_INFTY"))
+#: ``np.add.reduce``: what ``ndarray.sum`` calls, without its Python wrapper.
+_add_reduce = np.add.reduce
 
 
 def _osqp_ext(solver: osqp.OSQP) -> Any:
@@ -187,7 +189,7 @@ class CondensedQP:
         w = self._w
         H = Phis.T @ Phis
         H *= 2.0 * w
-        H[np.diag_indices(nu)] += (2.0 * alpha * alpha) * self._D * self._D
+        H.flat[:: nu + 1] += (2.0 * alpha * alpha) * self._D * self._D  # the diagonal
         self.P[:nu, :nu] = H
         self.q[:nu] = (2.0 * w) * (Phis.T @ e0)
         self.A[:nyp, :nu] = Phis
@@ -207,8 +209,8 @@ class CondensedQP:
         # Reachable range of every output row over the z box; unreachable bounds drop.
         a = Phis * zlo
         b = Phis * zhi
-        reach_lo = np.minimum(a, b).sum(axis=1)
-        reach_hi = np.maximum(a, b).sum(axis=1)
+        reach_lo = _add_reduce(np.minimum(a, b), axis=1)  # a.sum(axis=1) without its wrapper
+        reach_hi = _add_reduce(np.maximum(a, b), axis=1)
         y0 = Y0.reshape(-1)
         lo = self._y_lo - y0
         hi = self._y_hi - y0

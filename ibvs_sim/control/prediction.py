@@ -101,11 +101,23 @@ def _check_horizons(Np: int, Nc: int) -> tuple[int, int]:
     return int(Np), int(Nc)
 
 
+_EYES: dict[int, NDArray[np.float64]] = {}
+
+
+def _eye(b: int) -> NDArray[np.float64]:
+    """``np.eye(b)``, made once per size (read only)."""
+    eye = _EYES.get(b)
+    if eye is None:
+        eye = _EYES[b] = np.eye(b)
+        eye.flags.writeable = False
+    return eye
+
+
 def _batched_powers(X: NDArray[np.float64], count: int) -> NDArray[np.float64]:
     """``[I, X, X^2, ..., X^(count-1)]`` (count, N, b, b) by repeated doubling."""
     n, b, _ = X.shape
     P = np.empty((count, n, b, b))
-    P[0] = np.eye(b)
+    P[0] = _eye(b)
     if count == 1:
         return P
     P[1] = X
