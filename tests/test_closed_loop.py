@@ -14,7 +14,7 @@ import pytest
 from ibvs_sim.experiment.runner import ServoLoop, run_scenario
 from ibvs_sim.experiment.scenario import load_scenario
 from ibvs_sim.experiment.setup_pose import initial_state
-from ibvs_sim.experiment.summary import RUN_KEYS, WINDOWS_CUT_KEY
+from ibvs_sim.experiment.summary import JOINTS_KEY, RUN_KEYS, WINDOWS_CUT_KEY
 from ibvs_sim.sensor.stage import WrappingStage
 from ibvs_sim.sim.render import RgbdRenderer
 from ibvs_sim.sim.scene import CAMERA, build_scene, set_joint_positions
@@ -107,7 +107,7 @@ def test_cli_json_agrees_with_the_recorded_trajectory(tmp_path: Path) -> None:
         check=True,
     )
     summary = json.loads(r.stdout)
-    assert tuple(summary) == (*RUN_KEYS, WINDOWS_CUT_KEY)
+    assert tuple(summary) == (*RUN_KEYS, WINDOWS_CUT_KEY, JOINTS_KEY)
     assert summary[WINDOWS_CUT_KEY] == ["itae", "mse"]  # 4 s < 10 s, and < RT + 5 s
     d = np.load(npz)
     t, f, desired = d["t"], d["features_true"], d["desired"]

@@ -13,7 +13,7 @@ import pytest
 
 from ibvs_sim.cli import main
 from ibvs_sim.experiment.metrics import MetricSettings, cut_windows
-from ibvs_sim.experiment.summary import RUN_KEYS, WINDOWS_CUT_KEY
+from ibvs_sim.experiment.summary import JOINTS_KEY, RUN_KEYS, WINDOWS_CUT_KEY
 from ibvs_sim.studies.episode import RUN_LEGEND
 
 
@@ -79,7 +79,7 @@ def test_a_short_run_warns_which_window_it_cuts(capsys: pytest.CaptureFixture[st
     assert main(["run", "test2", "--oracle", "--duration", "3", "--json"]) == 0
     out, err = capsys.readouterr()
     summary = json.loads(out)
-    assert tuple(summary) == (*RUN_KEYS, WINDOWS_CUT_KEY)
+    assert tuple(summary) == (*RUN_KEYS, WINDOWS_CUT_KEY, JOINTS_KEY)
     assert summary[WINDOWS_CUT_KEY] == ["itae", "mse"]
     warnings = err.strip().splitlines()
     assert len(warnings) == 2 and all(w.startswith("ibvs-sim: warning: ") for w in warnings)

@@ -21,7 +21,7 @@ from ibvs_sim.cli.episode_options import (
 def _cmd_run(args: argparse.Namespace) -> int:
     from ibvs_sim.control.resolve import check_controllers
     from ibvs_sim.experiment.scenario import load_scenario
-    from ibvs_sim.experiment.summary import WINDOWS_CUT_KEY, windows_cut
+    from ibvs_sim.experiment.summary import JOINTS_KEY, WINDOWS_CUT_KEY, joints, windows_cut
     from ibvs_sim.studies.episode import run_job, run_table, window_warnings
 
     check_video(args.video)
@@ -45,7 +45,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     for line in window_warnings({ctrl.name: tr}):
         sys.stderr.write(f"ibvs-sim: {line}\n")
     if args.json:
-        print(json.dumps({**summary, WINDOWS_CUT_KEY: list(windows_cut(tr))}))
+        jm = joints(tr)
+        print(
+            json.dumps(
+                {
+                    **summary,
+                    WINDOWS_CUT_KEY: list(windows_cut(tr)),
+                    JOINTS_KEY: None if jm is None else jm.as_dict(),
+                }
+            )
+        )
     else:
         print(run_table(tr, summary))
         for label, path in (("plots", plots), ("recording", args.record), ("video", args.video)):

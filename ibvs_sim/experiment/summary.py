@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.experiment.joint_motion import JointMotion, joint_motion
 from ibvs_sim.experiment.metrics import cut_windows
 from ibvs_sim.experiment.trajectory import Trajectory
 
@@ -31,6 +33,10 @@ RUN_KEYS = (
 #: The key ``ibvs-sim run --json`` adds after :data:`RUN_KEYS`: the indices whose window
 #: the run cut short (see :func:`windows_cut`).
 WINDOWS_CUT_KEY = "windows_cut"
+
+#: The key ``ibvs-sim run --json`` adds last: the joints' measured motion against the
+#: arm's limits (:func:`joints`).
+JOINTS_KEY = "joints"
 
 #: Keys of a ``compare --json`` entry: the ``run`` keys, the settling time and the
 #: command jitter near the goal.
@@ -63,3 +69,16 @@ def windows_cut(tr: Trajectory) -> dict[str, float]:
     """The indices (``"itae"``, ``"mse"``) whose window ends after the run, with the time
     (s) that window ends (see :func:`ibvs_sim.experiment.metrics.cut_windows`)."""
     return cut_windows(float(tr.meta["sim_time_s"]), tr.metrics().rt_s)
+
+
+def joints(tr: Trajectory) -> JointMotion | None:
+    """The joints' measured motion of a trajectory against its arm's limits
+    (:mod:`ibvs_sim.experiment.joint_motion`), or None when it has no arm or too few
+    steps."""
+    robot = tr.meta.get("robot")
+    if robot is None or len(tr.t) < 3:
+        return None
+    try:
+        return joint_motion(tr.q, tr.t, robot)
+    except ConfigError:
+        return None

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 from ibvs_sim.experiment.metrics import MetricSettings
 from ibvs_sim.experiment.paper import TABLE5
 from ibvs_sim.experiment.scenario import Scenario
-from ibvs_sim.experiment.summary import run_summary, windows_cut
+from ibvs_sim.experiment.summary import joints, run_summary, windows_cut
 from ibvs_sim.experiment.trajectory import Trajectory
 from ibvs_sim.utils.progress import ProgressBar
 
@@ -135,7 +135,8 @@ _BOUNDS = {
 RUN_LEGEND = (
     "e(t) = mean corner error (px); RT: e stays within 5 % of e(0) from then on; "
     "settling: e stays < 1 px; ITAE = integral of t e dt; MSE: mean squared coordinate "
-    "error; speeds: largest twist component; paper: real UR3 (Table 5)"
+    "error; speeds: largest twist component; joints: the largest period-average speed "
+    "and its change per period over the arm's limits; paper: real UR3 (Table 5)"
 )
 
 
@@ -164,6 +165,19 @@ def run_table(tr: Trajectory, summary: dict[str, Any]) -> str:
         rows.append(f"{label:<26} {_fmt(v, nd):>9}  {unit:<8} {ref:>13}")
     stall = "no" if not summary["stalled"] else f"yes ({summary['stall_limit'] or 'arm limits'})"
     rows.append(f"{'stalled':<26} {stall:>9}")
+    jm = joints(tr)
+    if jm is not None:
+        rows += [
+            f"{'joint speed / limit':<26} {_fmt(jm.speed_ratio, 2):>9}  {'-':<8} "
+            f"{'(' + str(jm.speed_joint) + ')':>13}",
+            f"{'joint accel. / limit':<26} {_fmt(jm.accel_ratio, 2):>9}  {'-':<8} "
+            f"{'(' + str(jm.accel_joint) + ')':>13}",
+        ]
+        if jm.margin_joint is not None:
+            rows.append(
+                f"{'nearest joint range end':<26} {_fmt(jm.margin_deg, 1):>9}  {'deg':<8} "
+                f"{'(' + jm.margin_joint + ')':>13}"
+            )
     rows.append(RUN_LEGEND)
     return "\n".join(rows)
 
