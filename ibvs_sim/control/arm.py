@@ -70,9 +70,6 @@ DRIFT_FRACTION = 0.5
 #: How far from the table or the floor the clearance dampers stop a link (m).
 CLEARANCE_MARGIN_M = 0.01
 _INF = 1.0e30
-#: What ``ndarray.max`` and ``ndarray.sum`` call, without their Python wrappers.
-_max_reduce = np.maximum.reduce
-_add_reduce = np.add.reduce
 #: ``d^2 I`` (6, 6) of the damped inverse.
 _DAMPING_EYE = INVERSE_DAMPING**2 * np.eye(6)
 
@@ -363,7 +360,7 @@ def joint_rows(
     """
     n = arm.n_joints
     M = arm._block0  # K; g K; K_a - K: joint velocity, manipulability rate, drift per twist
-    peak = float(_max_reduce(np.abs(u_prev) / du_max))  # .max() without its wrapper
+    peak = float(small_linalg.max_reduce(np.abs(u_prev) / du_max))  # .max() without its wrapper
     u_dec = (1.0 - min(1.0, 1.0 / peak)) * u_prev if peak > 0 else u_prev * 0.0
     held, dec = (M @ np.array([u_prev, u_dec]).T).T  # the held and decelerated command
     amax = arm.accel_limits * Ts
@@ -396,7 +393,7 @@ def joint_rows(
         np.subtract(hi0, held, out=hi[: 2 * n + 1])
     if arm.has_damper:
         rate = damper_rate(arm, twist_speed(u_prev, twist_max))
-        lo[n] = min(rate - held[n], 0.9 * float(_add_reduce(np.abs(A[n, :6]))))
+        lo[n] = min(rate - held[n], 0.9 * float(small_linalg.add_reduce(np.abs(A[n, :6]))))
         hi[n] = _INF
     # later blocks (u held after the deceleration admits them: speed rows at dec, change 0)
     KD = A[:n, :6]  # joint velocity per unit z of one block

@@ -25,7 +25,7 @@ from ibvs_sim.control.step_input import StepInput
 from ibvs_sim.control.target_motion_estimator import TargetMotionEstimate, TargetMotionEstimator
 from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.core.errors import ConfigError
-from ibvs_sim.core.small_linalg import clip
+from ibvs_sim.core.small_linalg import all_true, clip, max_reduce
 
 
 class Controller(abc.ABC):
@@ -312,13 +312,13 @@ class Controller(abc.ABC):
             z = z.reshape(n)
         d = np.asarray(desired, dtype=float)
         if d.size == 2 * n:
-            ref = np.broadcast_to(d.reshape(1, 2 * n), (Np, 2 * n))
+            ref = d.reshape(1, 2 * n).repeat(Np, axis=0)
         elif d.size == 2 * n * Np:
             ref = d.reshape(Np, 2 * n)
         else:
             raise ConfigError(f"desired must have shape ({n}, 2) or ({Np}, {n}, 2), got {d.shape}")
-        ok = bool(np.isfinite(p).all() and np.isfinite(z).all() and (z > 0.0).all())
-        ok = ok and bool(np.isfinite(ref).all())
+        ok = all_true(np.isfinite(p)) and all_true(np.isfinite(z)) and all_true(z > 0.0)
+        ok = ok and all_true(np.isfinite(ref))
         return p, z, ref, ok
 
     def _decelerate(self) -> NDArray[np.float64]:
@@ -394,7 +394,7 @@ class Controller(abc.ABC):
         up = self._u_prev
         du = clip(u_raw - up, self._neg_du_max, self._du_max)
         u = clip(up + du, self._neg_twist_max, self._twist_max)
-        return u, float(np.abs(u - u_raw).max())
+        return u, float(max_reduce(np.abs(u - u_raw), axis=None))
 
 
 __all__ = ["Controller"]

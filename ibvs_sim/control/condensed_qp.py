@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from ibvs_sim.control.config import ControllerConfig
 from ibvs_sim.control.interrupts import raise_if_interrupted
 from ibvs_sim.control.prediction import stack_phi
+from ibvs_sim.core.small_linalg import add_reduce
 
 #: Infinity of OSQP and DAQP (bounds at or beyond it are absent).
 QP_INF = 1.0e30
@@ -48,8 +49,6 @@ _DAQP_STATUS = {
 }
 _RHO0 = 0.1  # OSQP's default initial ADMM step size
 _OSQP_INF = float(osqp.constant("OSQP_INFTY"))
-#: ``np.add.reduce``: what ``ndarray.sum`` calls, without its Python wrapper.
-_add_reduce = np.add.reduce
 
 
 def _osqp_ext(solver: osqp.OSQP) -> Any:
@@ -209,8 +208,8 @@ class CondensedQP:
         # Reachable range of every output row over the z box; unreachable bounds drop.
         a = Phis * zlo
         b = Phis * zhi
-        reach_lo = _add_reduce(np.minimum(a, b), axis=1)  # a.sum(axis=1) without its wrapper
-        reach_hi = _add_reduce(np.maximum(a, b), axis=1)
+        reach_lo = add_reduce(np.minimum(a, b), axis=1)  # a.sum(axis=1) without its wrapper
+        reach_hi = add_reduce(np.maximum(a, b), axis=1)
         y0 = Y0.reshape(-1)
         lo = self._y_lo - y0
         hi = self._y_hi - y0

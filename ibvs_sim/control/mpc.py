@@ -58,9 +58,7 @@ from ibvs_sim.control.predictive import (
 )
 from ibvs_sim.control.step_input import StepInput
 from ibvs_sim.core.camera import Intrinsics
-
-#: ``ndarray.any`` without its Python wrapper.
-_any = np.logical_or.reduce
+from ibvs_sim.core.small_linalg import any_true
 
 
 class LinearMPC(PredictiveController):
@@ -192,7 +190,7 @@ class LinearMPC(PredictiveController):
             # none can bind this step: the layout without them (as far from the table)
             A, lo, hi, need_lo, need_hi = A[:-k], lo[:-k], hi[:-k], need_lo[:-k], need_hi[:-k]
             k = 0
-        if not (_any(need_lo) or _any(need_hi)):
+        if not (any_true(need_lo) or any_true(need_hi)):
             return None, 0
         A, lo, hi = unit_rows(A, lo, hi)
         return (A, np.where(need_lo, lo, -QP_INF), np.where(need_hi, hi, QP_INF)), k

@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ibvs_sim.core.camera import Intrinsics
 from ibvs_sim.core.errors import ConfigError
+from ibvs_sim.core.small_linalg import add_reduce, max_reduce
 
 #: Series used for ``Psi_i`` over the whole horizon when ``||A_J||_1 Np Ts`` is at most this.
 _HORIZON_SERIES_MAX_NORM = 1.0
@@ -102,6 +103,16 @@ def _check_horizons(Np: int, Nc: int) -> tuple[int, int]:
 
 
 _EYES: dict[int, NDArray[np.float64]] = {}
+_ONES: dict[int, NDArray[np.float64]] = {}
+
+
+def _ones(n: int) -> NDArray[np.float64]:
+    """``np.ones(n)``, made once per size (read only)."""
+    ones = _ONES.get(n)
+    if ones is None:
+        ones = _ONES[n] = np.ones(n)
+        ones.flags.writeable = False
+    return ones
 
 
 def _eye(b: int) -> NDArray[np.float64]:
@@ -200,10 +211,10 @@ class _FastJacobians:
         iz = 1.0 / Z
         if self.propagate_depth:
             iz2 = iz * iz
-            cols = (np.ones(n), iz, ub, vb, ub * iz, vb * iz, ub * vb, ub * ub, vb * vb)
+            cols = (_ones(n), iz, ub, vb, ub * iz, vb * iz, ub * vb, ub * ub, vb * vb)
             cols += (iz2, ub * iz2, vb * iz2, Z, ub * Z, vb * Z)
         else:
-            cols = (np.ones(n), iz, ub, vb, ub * iz, vb * iz, ub * vb, ub * ub, vb * vb)
+            cols = (_ones(n), iz, ub, vb, ub * iz, vb * iz, ub * vb, ub * ub, vb * vb)
         phi = np.array(cols).T  # (N, nphi)
         B = (phi @ self._L).reshape(n, nb, 6)
         A = (phi @ (u @ self._T).reshape(self._nphi, nb * nb)).reshape(n, nb, nb)
@@ -254,7 +265,7 @@ class HorizonPredictor:
         """``e^{A Ts}`` and ``int_0^Ts e^{A t} dt`` (N, nb, nb) of blocks ``A`` (N, nb, nb)."""
         Ts = self.Ts
         X = A_blocks * Ts
-        if float(np.abs(X).sum(axis=1).max()) <= _STEP_SERIES_MAX_NORM:
+        if float(max_reduce(add_reduce(np.abs(X), axis=1), axis=None)) <= _STEP_SERIES_MAX_NORM:
             P = _batched_powers(X, _STEP_SERIES_ORDER + 1)
             S = (self._scoef @ P.reshape(P.shape[0], -1)).reshape(X.shape)
             return self._eye + X @ S, Ts * S
@@ -270,7 +281,7 @@ class HorizonPredictor:
             force: ``"horizon-series"``, ``"step-series"`` or ``"expm"`` to choose the
                 evaluation (tests); by default the cheapest accurate one.
         """
-        norm = float(np.abs(A_blocks).sum(axis=1).max()) * self.Ts
+        norm = float(max_reduce(add_reduce(np.abs(A_blocks), axis=1), axis=None)) * self.Ts
         path = force
         if path is None:
             if norm * self.Np <= _HORIZON_SERIES_MAX_NORM:

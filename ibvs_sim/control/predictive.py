@@ -37,6 +37,7 @@ from ibvs_sim.control.alpha_policy import AlphaPolicy
 from ibvs_sim.control.base import Controller
 from ibvs_sim.control.output import INJECTED_FAILURE, ControlOutput
 from ibvs_sim.control.step_input import StepInput
+from ibvs_sim.core.small_linalg import add_reduce
 
 #: The problems' output bounds sit this far inside the nominal ones (px): more than the
 #: solvers' primal tolerance, and room for the small slack an inexact penalty may leave.
@@ -87,7 +88,7 @@ class PredictiveController(Controller):
         """One step after the measurement (see the module docstring)."""
         t0, ref = s.t0, s.ref
         free = self._free_response(s.p, s.Z, s.d)
-        S = float(np.abs(ref - free.Y0).sum()) / self.Np
+        S = float(add_reduce(np.abs(ref - free.Y0), axis=None)) / self.Np
         alpha, M = self.alpha_policy(S)
         if self._solver_fault_active():
             self._forget_solver()

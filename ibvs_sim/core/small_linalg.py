@@ -22,6 +22,12 @@ _det = _umath_linalg.det
 
 #: ``np.clip(a, lo, hi)`` (the ufunc it calls).
 clip = np._core.umath.clip
+_and_reduce = np.logical_and.reduce
+_or_reduce = np.logical_or.reduce
+#: ``a.sum(axis=...)`` and ``a.max(axis=...)``: the reductions those methods call, without
+#: their Python wrappers (pass ``axis=None`` for the whole array).
+add_reduce = np.add.reduce
+max_reduce = np.maximum.reduce
 
 
 def inv(a: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -39,4 +45,14 @@ def det(a: NDArray[np.float64]) -> NDArray[np.float64] | float:
     return _det(a, signature="d->d")
 
 
-__all__ = ["clip", "det", "inv", "solve"]
+def all_true(a: NDArray[np.bool_]) -> bool:
+    """``bool(a.all())`` of a boolean array of any shape."""
+    return bool(_and_reduce(a, axis=None))
+
+
+def any_true(a: NDArray[np.bool_]) -> bool:
+    """``bool(a.any())`` of a boolean array of any shape."""
+    return bool(_or_reduce(a, axis=None))
+
+
+__all__ = ["add_reduce", "all_true", "any_true", "clip", "det", "inv", "max_reduce", "solve"]
