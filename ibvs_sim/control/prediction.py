@@ -15,6 +15,7 @@ Two forms of the same prediction ``Y = F_k x(k) + G_k u(k-1) + Phi_k U + Gamma_k
 
 from __future__ import annotations
 
+import functools
 from math import factorial
 
 import numpy as np
@@ -102,26 +103,21 @@ def _check_horizons(Np: int, Nc: int) -> tuple[int, int]:
     return int(Np), int(Nc)
 
 
-_EYES: dict[int, NDArray[np.float64]] = {}
-_ONES: dict[int, NDArray[np.float64]] = {}
+def _frozen(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    a.flags.writeable = False
+    return a
 
 
-def _ones(n: int) -> NDArray[np.float64]:
-    """``np.ones(n)``, made once per size (read only)."""
-    ones = _ONES.get(n)
-    if ones is None:
-        ones = _ONES[n] = np.ones(n)
-        ones.flags.writeable = False
-    return ones
-
-
+@functools.cache
 def _eye(b: int) -> NDArray[np.float64]:
     """``np.eye(b)``, made once per size (read only)."""
-    eye = _EYES.get(b)
-    if eye is None:
-        eye = _EYES[b] = np.eye(b)
-        eye.flags.writeable = False
-    return eye
+    return _frozen(np.eye(b))
+
+
+@functools.cache
+def _ones(n: int) -> NDArray[np.float64]:
+    """``np.ones(n)``, made once per size (read only)."""
+    return _frozen(np.ones(n))
 
 
 def _batched_powers(X: NDArray[np.float64], count: int) -> NDArray[np.float64]:
