@@ -204,3 +204,24 @@ def test_an_arm_state_refuses_bad_joint_weights(bad: np.ndarray) -> None:
     v = PANDA.speed_limit_array()
     with pytest.raises(ConfigError, match="joint_weights must be 7 positive finite numbers"):
         ArmState(J, np.zeros(7), v, PANDA.accel_limit_array(), joint_weights=bad)
+
+
+def test_the_weighting_works_without_the_centring() -> None:
+    """``nullspace_gain = 0`` turns the centring off, not the weighting: the term's
+    null-space velocity is then the weighted share alone."""
+    model, q0 = _panda_start()
+    q = q0.copy()
+    q[6] = PANDA.range_array()[6, 1] - 0.15
+    xi = np.array([0.01, -0.006, 0.004, 0.02, -0.01, 0.016])
+    ik = CameraTwistIK.for_robot(
+        model, PANDA, IkConfig(joint_limit_weighting=True, nullspace_gain=0)
+    )
+    assert ik.joint_weights(q) is not None
+    ik.solve(q, xi, 0.04)
+    J = ik.jacobian_at(q)
+    n = np.linalg.svd(J)[2][-1]
+    expected = n * (n @ (weighted_inverse(J, ik.joint_weights(q)) @ xi))
+    assert np.linalg.norm(expected) > 1e-4
+    assert np.allclose(ik._posture.velocity, expected, atol=1e-12)
+    off = CameraTwistIK.for_robot(model, PANDA, IkConfig(nullspace_gain=0))
+    assert off.joint_weights(q) is None and not off._posture.active

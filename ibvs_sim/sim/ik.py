@@ -538,7 +538,8 @@ class _NullSpacePosture(BaseTask):
 
     def __init__(self, model: mujoco.MjModel, vmax: NDArray[np.float64], config: IkConfig) -> None:
         nv = model.nv
-        self.active = nv > 6 and config.nullspace_gain > 0 and config.nullspace_speed_fraction > 0
+        redundant = nv > 6
+        centring = config.nullspace_gain > 0 and config.nullspace_speed_fraction > 0
         self.gain = config.nullspace_gain
         self.cap = config.nullspace_speed_fraction * vmax
         self.mid = np.zeros(nv)
@@ -552,10 +553,11 @@ class _NullSpacePosture(BaseTask):
                 lower[dof], upper[dof] = model.jnt_range[j]
         #: The joint-limit weights of the weighted least-norm motion (None: minimum norm).
         self.weights = (
-            JointLimitWeights(lower, upper)
-            if self.active and config.joint_limit_weighting
-            else None
+            JointLimitWeights(lower, upper) if redundant and config.joint_limit_weighting else None
         )
+        #: Whether the term is in the IK's QP (a redundant arm with centring or weights);
+        #: without centring (gain or speed fraction 0) its centring share is zero.
+        self.active = redundant and (centring or self.weights is not None)
         self._H = np.zeros((nv, nv))
         self.c = np.zeros(nv)
         self.velocity = np.zeros(nv)
