@@ -106,3 +106,18 @@ def test_run_json_reports_the_joints() -> None:
     }
     assert out["speed_joint"] in ROBOTS["panda"].joint_names
     assert 0 < out["speed_ratio"] <= 1.0 and 0 < out["margin_deg"] < 360
+
+
+def test_a_suite_row_carries_the_runs_joint_motion() -> None:
+    from pathlib import Path
+
+    from ibvs_sim.experiment.runner import run_scenario
+    from ibvs_sim.studies.suite import run_task
+
+    path = Path(__file__).resolve().parents[1] / "scenarios" / "suite" / "scale_160.toml"
+    row = run_task(str(path), "fampc", True, duration_s=2.0, robot="ur5e")
+    tr = run_scenario(load_scenario(str(path), robot="ur5e"), "fampc", oracle=True, duration_s=2.0)
+    jm = joint_motion(tr.q, tr.t, "ur5e")
+    assert row["joint_speed_ratio"] == jm.speed_ratio > 0
+    assert row["joint_accel_ratio"] == jm.accel_ratio
+    assert row["joint_margin_deg"] == jm.margin_deg

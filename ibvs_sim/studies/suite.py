@@ -4,7 +4,9 @@ A suite is a folder of scenario files (the shipped one is ``scenarios/suite``). 
 runs with each controller; a row holds the run's indices (:mod:`ibvs_sim.experiment.metrics`, on the
 exact features and the measured camera twist) and the ratios of the measured speed and
 acceleration to their bounds, linear and angular separately (the bounds are per
-component, so a ratio is the largest component over its bound).
+component, so a ratio is the largest component over its bound), and what the run asked
+of the joints (``joint_speed_ratio``, ``joint_accel_ratio``, ``joint_margin_deg``:
+:mod:`ibvs_sim.experiment.joint_motion`), reported, not judged.
 
 A run *passes* when it converged (final mean error below 1 px), never left the output
 bounds (violation 0 px), and its measured speed stays within :data:`SPEED_TOLERANCE`
@@ -30,6 +32,7 @@ from typing import Any
 from ibvs_sim.control.registry import SUITE_CONTROLLERS
 from ibvs_sim.core.errors import IbvsSimError, OutOfReachError, ScenarioError
 from ibvs_sim.experiment.scenario import Scenario, load_scenario
+from ibvs_sim.experiment.summary import joints
 from ibvs_sim.experiment.trajectory import Trajectory
 from ibvs_sim.utils.process_pool import Progress, run_jobs
 
@@ -79,6 +82,11 @@ def task_row(tr: Trajectory, scenario: Scenario, task: str) -> dict[str, Any]:
         stall=tr.stalled,
         converged_px=1.0,
     )
+    jm = joints(tr)
+    if jm is not None:  # what the run asked of the joints, against the arm's limits
+        row["joint_speed_ratio"] = jm.speed_ratio
+        row["joint_accel_ratio"] = jm.accel_ratio
+        row["joint_margin_deg"] = jm.margin_deg if math.isfinite(jm.margin_deg) else None
     if scenario.target.motion.moving:
         from ibvs_sim.studies.tracking import tracking_metrics, tracking_window_start
 
