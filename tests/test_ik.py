@@ -98,6 +98,34 @@ def test_unrealizable_twist_is_scaled_keeping_its_direction(model: mujoco.MjMode
     assert scaled >= 5
 
 
+def test_the_held_twist_is_what_the_period_realizes(model: mujoco.MjModel) -> None:
+    """``last_twist_held`` is the camera's twist over the period with ``qd`` held (the
+    forward kinematics, an independent model), to the Newton step's O(dt^2); the start
+    twist ``J qd`` (``last_twist_realized``) is off by the step's own O(dt)."""
+    ik = _ik_limited(model, accel=1e6)
+    rng = np.random.default_rng(9)
+    checked = 0
+    for _ in range(30):
+        q = np.asarray(DEFAULT_Q) + rng.uniform(-0.5, 0.5, 6)
+        if manipulability(_jacobian(model, q)) < 2 * ik.config.manipulability_threshold:
+            continue
+        xi = rng.uniform(-3, 3, 6)
+        ik.reset()
+        qd = ik.solve(q, xi, DT)
+        if ik.last_scale >= 1:
+            continue
+        checked += 1
+        over = body_twist_between(fk_camera(q), fk_camera(q + qd * DT), DT)
+        err_held = np.linalg.norm(ik.last_twist_held - over)
+        err_start = np.linalg.norm(ik.last_twist_realized - over)
+        assert err_held <= 3e-2 * np.linalg.norm(over)  # the O(dt^2) left at the joint limits
+        assert err_held < 0.5 * err_start
+        assert np.allclose(
+            ik.last_twist_held, ik.last_scale * xi, rtol=0, atol=1e-6 * np.abs(xi).max()
+        )
+    assert checked >= 5
+
+
 def test_joint_acceleration_limit_holds(model: mujoco.MjModel) -> None:
     """A twist step from rest is taken in steps of at most a_max Ts per joint."""
     ik = _ik_limited(model, accel=5.0)

@@ -402,7 +402,7 @@ class ServoLoop(ClosesOnExit):
         a = self.plant.act(twist_cv, self.Ts)
         if a.scaled and self._set_applied is not None:
             # the arm moves slower than commanded: the next step starts from what it does
-            self._set_applied(a.twist_realized)
+            self._set_applied(a.twist_realized if a.twist_held is None else a.twist_held)
         self.k += 1
         return a
 

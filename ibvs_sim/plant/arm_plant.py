@@ -225,13 +225,14 @@ class ArmPlant:
         applied = self.servo.step(qdot, dt)
         if timer is not None:
             timer.mark(PHYSICS)
-        realized = ik.last_twist_realized
+        realized, held = ik.last_twist_realized, ik.last_twist_held
         if self._to_believed is not None:
-            realized = self._to_believed @ realized
+            realized, held = self._to_believed @ realized, self._to_believed @ held
         return Actuation(
             qdot=applied,
             twist_measured=body_twist_between(T0, self.camera_pose(), dt),
             twist_realized=realized,
+            twist_held=held,
             scale=ik.last_scale,
             limiting_joint=ik.last_limiting_joint,
             manipulability=ik.last_manipulability,

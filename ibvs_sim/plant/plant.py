@@ -29,6 +29,9 @@ class Actuation:
         limiting_joint: Joint whose limit set the scale (-1: none).
         manipulability: Manipulability of the camera Jacobian at the period's start
             (nan for a plant without joints).
+        twist_held: Twist the plant meant the period to realize (6,): for the arm, the
+            one its IK's hold-over correction aims the period at (``twist_realized`` less
+            that correction); None: ``twist_realized``.
     """
 
     qdot: NDArray[np.float64]
@@ -37,6 +40,7 @@ class Actuation:
     scale: float = 1.0
     limiting_joint: int = -1
     manipulability: float = float("nan")
+    twist_held: NDArray[np.float64] | None = None
 
     @property
     def scaled(self) -> bool:

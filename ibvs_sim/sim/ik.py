@@ -294,6 +294,7 @@ class CameraTwistIK:
         self.last_scale = 1.0
         self.last_limiting_joint = -1
         self.last_twist_realized = np.zeros(6)
+        self.last_twist_held = np.zeros(6)
 
     @property
     def scaled(self) -> bool:
@@ -315,7 +316,9 @@ class CameraTwistIK:
         Only when no uniform scaling meets the acceleration limits (the last joint
         velocity is far off the new direction) is the QP solved again with every limit,
         which bends the direction. :attr:`last_scale`, :attr:`last_limiting_joint` and
-        :attr:`last_twist_realized` report the outcome.
+        :attr:`last_twist_realized` (``J(q) qd`` at the period's start) and
+        :attr:`last_twist_held` (the twist the period realizes: the target of the
+        hold-over correction) report the outcome.
 
         Args:
             q: Current joint positions (nq,), rad.
@@ -353,11 +356,15 @@ class CameraTwistIK:
         s, joint = uniform_scale(qd_free, self._qd_prev, self._vmax, self._amax * dt)
         if s is not None:
             qd = s * qd_free
+            # what holding qd over the period moves the camera by, per second (the
+            # correction below makes the period realize it instead of drifting from it)
+            held = J @ qd
             qd = self._hold_over_period(q, qd, dt, J, mu)
             # the correction is O(dt): it may nudge a joint that was at its limit
             s2, j2 = uniform_scale(qd, self._qd_prev, self._vmax, self._amax * dt)
             if s2 is not None and s2 < 1.0:
                 qd, s, joint = qd * s2, s * s2, j2
+                held = held * s2
         else:
             self._accel.qd_prev = self._qd_prev
             self.configuration.update(q)
@@ -369,6 +376,8 @@ class CameraTwistIK:
         # The limits hold to solver precision; make them exact.
         qd = small_linalg.clip(qd, self._neg_vmax, self._vmax)
         realized = J @ qd
+        if s is None:
+            held = realized  # no correction on this path: the twist at the start it is
         if s is not None:
             self.last_scale = float(s)
         else:
@@ -376,6 +385,7 @@ class CameraTwistIK:
             self.last_scale = 1.0 if nxi == 0.0 else float(np.clip(realized @ xi / nxi, 0.0, 1.0))
         self.last_limiting_joint = joint
         self.last_twist_realized = realized
+        self.last_twist_held = held
         self._qd_prev = qd
         return qd
 
