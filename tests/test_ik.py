@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import mujoco
 import numpy as np
 import pytest
@@ -72,19 +74,27 @@ def _ik_limited(model: mujoco.MjModel, accel: float = 15.0) -> CameraTwistIK:
     return CameraTwistIK(model, CAMERA_SITE, limits, IkConfig(), accel_limits=acc)
 
 
-def test_unrealizable_twist_is_scaled_keeping_its_direction(model: mujoco.MjModel) -> None:
-    """Too fast for the joints: the realized twist is s xi (same direction), s reported."""
-    ik = _ik_limited(model, accel=1e6)
-    vmax = UR3.speed_limit_array()
-    rng = np.random.default_rng(4)
-    scaled = 0
-    for _ in range(20):
+def _fast_twist_solves(
+    model: mujoco.MjModel, ik: CameraTwistIK, seed: int, draws: int
+) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """``(q, xi, qd)``: the IK's solves of random twists up to 3 m/s, rad/s (mostly too
+    fast for the joints) at random angles near the default pose, away from singularities."""
+    rng = np.random.default_rng(seed)
+    for _ in range(draws):
         q = np.asarray(DEFAULT_Q) + rng.uniform(-0.5, 0.5, 6)
         if manipulability(_jacobian(model, q)) < 2 * ik.config.manipulability_threshold:
             continue
         xi = rng.uniform(-3, 3, 6)
         ik.reset()
-        qd = ik.solve(q, xi, DT)
+        yield q, xi, ik.solve(q, xi, DT)
+
+
+def test_unrealizable_twist_is_scaled_keeping_its_direction(model: mujoco.MjModel) -> None:
+    """Too fast for the joints: the realized twist is s xi (same direction), s reported."""
+    ik = _ik_limited(model, accel=1e6)
+    vmax = UR3.speed_limit_array()
+    scaled = 0
+    for q, xi, qd in _fast_twist_solves(model, ik, seed=4, draws=20):
         assert np.all(np.abs(qd) <= vmax + 1e-12)
         s = ik.last_scale
         if s < 1:
@@ -103,15 +113,8 @@ def test_the_held_twist_is_what_the_period_realizes(model: mujoco.MjModel) -> No
     forward kinematics, an independent model), to the Newton step's O(dt^2); the start
     twist ``J qd`` (``last_twist_realized``) is off by the step's own O(dt)."""
     ik = _ik_limited(model, accel=1e6)
-    rng = np.random.default_rng(9)
     checked = 0
-    for _ in range(30):
-        q = np.asarray(DEFAULT_Q) + rng.uniform(-0.5, 0.5, 6)
-        if manipulability(_jacobian(model, q)) < 2 * ik.config.manipulability_threshold:
-            continue
-        xi = rng.uniform(-3, 3, 6)
-        ik.reset()
-        qd = ik.solve(q, xi, DT)
+    for q, xi, qd in _fast_twist_solves(model, ik, seed=9, draws=30):
         if ik.last_scale >= 1:
             continue
         checked += 1

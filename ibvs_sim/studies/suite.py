@@ -84,9 +84,9 @@ def task_row(tr: Trajectory, scenario: Scenario, task: str) -> dict[str, Any]:
     )
     jm = joints(tr)
     if jm is not None:  # what the run asked of the joints, against the arm's limits
-        row["joint_speed_ratio"] = jm.speed_ratio
-        row["joint_accel_ratio"] = jm.accel_ratio
-        row["joint_margin_deg"] = jm.margin_deg if math.isfinite(jm.margin_deg) else None
+        j = jm.as_dict()
+        for key in ("speed_ratio", "accel_ratio", "margin_deg"):
+            row[f"joint_{key}"] = j[key]
     if scenario.target.motion.moving:
         from ibvs_sim.studies.tracking import tracking_metrics, tracking_window_start
 
