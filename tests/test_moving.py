@@ -209,3 +209,29 @@ def test_cli_track_json() -> None:
     assert out["scenario"] == "moving" and out["controller"] == "fampc"
     tm = out["tracking"]
     assert tm["window_start_s"] == 3.0 and tm["samples"] == 50 and tm["in_view"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "needs"),
+    [
+        (["--duration", "2"], "over 3.04 s"),  # the motion starts at 3 s
+        (["--duration", "3"], "over 3.04 s"),  # the last sample is at 2.96 s
+        (["--duration", "5", "--start", "6"], "over 6.04 s"),
+        (["--duration", "2", "--compare-feedforward"], "over 3.04 s"),
+    ],
+)
+def test_cli_track_refuses_a_window_after_the_run_before_running(
+    argv: list[str], needs: str, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
+    """A tracking window that starts after the run's last sample is refused in one line,
+    before the episode is run (it used to fail only after the whole run)."""
+    import ibvs_sim.studies.episode
+    from ibvs_sim.cli import main
+
+    def forbidden(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the episode ran before the window was checked")
+
+    monkeypatch.setattr(ibvs_sim.studies.episode, "run_job", forbidden)
+    assert main(["track", "--oracle", *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "tracking window starts" in err[0] and needs in err[0], err

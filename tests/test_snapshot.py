@@ -34,6 +34,36 @@ def test_render_scenario_shows_its_initial_features(tmp_path: Path, capsys) -> N
     np.testing.assert_allclose(det.corners_px, info["tag_corners_px"], atol=1.0)
 
 
+@pytest.mark.parametrize("robot", ["ur5e", "panda"])
+def test_render_a_scenario_on_another_robot(tmp_path: Path, capsys, robot: str) -> None:
+    """--robot puts the task's start on that arm: its wrist camera sees the task's features."""
+    sc = load_scenario("test2")
+    info = _render(tmp_path, capsys, "--scenario", "test2", "--robot", robot)
+    assert info["robot"] == robot and info["scenario"] == "test2"
+    np.testing.assert_allclose(info["tag_corners_px"], sc.initial_px, atol=1.5)
+    rgb = cv2.cvtColor(cv2.imread(info["rgb_png"]), cv2.COLOR_BGR2RGB)
+    det = detect_tag(rgb, None, Intrinsics(**info["intrinsics"]))
+    assert det.corners_px is not None
+    np.testing.assert_allclose(det.corners_px, info["tag_corners_px"], atol=1.0)
+
+
+@pytest.mark.parametrize("robot", ["ur3", "ur5e", "panda"])
+def test_render_a_robots_default_scene(tmp_path: Path, capsys, robot: str) -> None:
+    """Without a scenario, --robot renders the arm at its home posture, which looks straight
+    down at its default tag: a square tag centred on the principal point."""
+    info = _render(tmp_path, capsys, "--robot", robot)
+    assert info["robot"] == robot and info["scenario"] is None
+    px = np.asarray(info["tag_corners_px"])
+    k = info["intrinsics"]
+    np.testing.assert_allclose(px.mean(axis=0), [k["cx"], k["cy"]], atol=1.0)
+    sides = np.linalg.norm(px - np.roll(px, 1, axis=0), axis=1)
+    np.testing.assert_allclose(sides, sides.mean(), rtol=1e-3)
+    rgb = cv2.cvtColor(cv2.imread(info["rgb_png"]), cv2.COLOR_BGR2RGB)
+    det = detect_tag(rgb, None, Intrinsics(**k))
+    assert det.corners_px is not None
+    np.testing.assert_allclose(det.corners_px, px, atol=1.0)
+
+
 def test_render_overview_camera_and_bad_camera(tmp_path: Path, capsys) -> None:
     info = _render(tmp_path, capsys, "--camera", "overview")
     assert info["camera"] == "overview" and Path(info["rgb_png"]).name == "overview_rgb.png"

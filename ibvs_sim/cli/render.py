@@ -18,10 +18,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
     if args.scenario is not None:
         from ibvs_sim.experiment.scenario import load_scenario
 
-        scenario = load_scenario(args.scenario)
+        scenario = load_scenario(args.scenario, robot=args.robot)
     twist = None if args.camera_twist is None else tuple(args.camera_twist)
     info = render_snapshot(
-        Path(args.out), scenario=scenario, camera=args.camera, camera_twist=twist
+        Path(args.out), scenario=scenario, camera=args.camera, camera_twist=twist, robot=args.robot
     )
     if args.json:
         print(json.dumps(info))
@@ -33,7 +33,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
         lo, hi = info["depth_range_m"]
         print(f"depth colour bar: {lo:.3f} to {hi:.3f} m")
         print(
-            f"camera '{info['camera']}': {k['width']}x{k['height']} px, "
+            f"camera '{info['camera']}' ({info['robot']}): {k['width']}x{k['height']} px, "
             f"fx={k['fx']:.2f} fy={k['fy']:.2f} cx={k['cx']:.2f} cy={k['cy']:.2f}"
         )
         print(f"tag corners (px): {info['tag_corners_px']}")
@@ -54,6 +54,14 @@ def register(sub: Any) -> None:
         default=None,
         help="render this scenario's start (built-in name or TOML path; default: the "
         "default scene)",
+    )
+    p.add_argument(
+        "--robot",
+        type=cli_args.robot_name,
+        default=None,
+        metavar="NAME",
+        help=f"this arm ({', '.join(cli_args.ROBOT_NAMES)}): the scenario on it with its own "
+        "default set-up, or without --scenario its default scene at its home posture",
     )
     p.add_argument(
         "--camera",

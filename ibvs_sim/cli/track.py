@@ -14,6 +14,23 @@ from ibvs_sim.cli.episode_options import run_options
 # command line ------------------------------------------------------------------------
 
 
+def _window_start(args: argparse.Namespace, scenario: Any) -> float:
+    """The tracking window's start (s), refused before any run when the run ends before it."""
+    from ibvs_sim.core.errors import ConfigError
+    from ibvs_sim.studies.tracking import tracking_window_start
+
+    start = tracking_window_start(scenario) if args.start is None else float(args.start)
+    duration = scenario.duration_s if args.duration is None else float(args.duration)
+    last = duration - scenario.controller.Ts  # the time of the run's last sample
+    if start > last + 1e-9:
+        raise ConfigError(
+            f"the tracking window starts at {start:g} s but the run's last sample is at "
+            f"{last:g} s: give a --duration over {start + scenario.controller.Ts:g} s or an "
+            "earlier --start"
+        )
+    return start
+
+
 def _cmd_compare_feedforward(args: argparse.Namespace, scenario: Any) -> int:
     from ibvs_sim.control.protocol import uses_feedforward
     from ibvs_sim.control.resolve import resolve_controller
@@ -24,7 +41,6 @@ def _cmd_compare_feedforward(args: argparse.Namespace, scenario: Any) -> int:
         compare_entry,
         format_feedforward_table,
         tracking_metrics,
-        tracking_window_start,
         with_feedforward,
     )
 
@@ -35,7 +51,7 @@ def _cmd_compare_feedforward(args: argparse.Namespace, scenario: Any) -> int:
             f"controller {name!r} has no feed-forward to compare (see uses_feedforward in "
             "'Your own controller')"
         )
-    start = tracking_window_start(scenario) if args.start is None else args.start
+    start = _window_start(args, scenario)
     size = (scenario.intrinsics.width, scenario.intrinsics.height)
     out: dict[str, Any] = {"scenario": scenario.name, "controller": name}
     for label, on in (("without", False), ("with", True)):
@@ -66,10 +82,11 @@ def _cmd_track(args: argparse.Namespace) -> int:
     from ibvs_sim.experiment.scenario import load_scenario
     from ibvs_sim.plots.tracking import save_tracking_plots
     from ibvs_sim.studies.episode import run_job
-    from ibvs_sim.studies.tracking import tracking_metrics, tracking_window_start
+    from ibvs_sim.studies.tracking import tracking_metrics
 
     scenario = load_scenario(args.scenario, robot=args.robot, camera=args.camera)
     check_controllers([args.controller], [(scenario.controller, scenario.intrinsics)])
+    start = _window_start(args, scenario)
     if args.compare_feedforward:
         return _cmd_compare_feedforward(args, scenario)
     tr, summary = run_job(
@@ -78,7 +95,6 @@ def _cmd_track(args: argparse.Namespace) -> int:
         **run_options(args),
         plots=Path(args.plots) if args.plots else None,
     )
-    start = tracking_window_start(scenario) if args.start is None else args.start
     tm = tracking_metrics(tr, start, (scenario.intrinsics.width, scenario.intrinsics.height))
     if args.plots:
         save_tracking_plots(tr, start, args.plots)

@@ -27,6 +27,7 @@ import numpy as np
 from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.frames import inv_T, transform_points
 from ibvs_sim.sim.render import RgbdRenderer, intrinsics_from_model
+from ibvs_sim.sim.robots import DEFAULT_ROBOT, robot_spec
 from ibvs_sim.sim.scene import (
     VIEW_CAMERAS,
     build_scene,
@@ -146,6 +147,7 @@ def render_snapshot(
     scenario: Scenario | None = None,
     camera: str = "wrist",
     camera_twist: tuple[float, ...] | None = None,
+    robot: str | None = None,
 ) -> dict[str, Any]:
     """Render a view and write its RGB and depth PNGs into ``out_dir``.
 
@@ -156,6 +158,9 @@ def render_snapshot(
         camera: "wrist" or "overview".
         camera_twist: ``(vx, vy, vz, wx, wy, wz)`` of the wrist camera during the frame
             (m/s, rad/s, OpenCV camera frame); None: still.
+        robot: The default scene's arm (a name in :data:`~ibvs_sim.sim.robots.ROBOTS`), at
+            its home posture over its default tag; None: the default robot. Ignored with a
+            scenario, which names its own.
 
     Returns:
         A JSON-ready summary: file paths, the view and MuJoCo camera name, its intrinsics
@@ -166,18 +171,22 @@ def render_snapshot(
         raise ConfigError(f"camera {camera!r}; valid: {', '.join(VIEW_CAMERAS)}")
     if scenario is None:
         tag = tag or TagSpec()
-        model = build_scene(tag)
+        arm = robot_spec(DEFAULT_ROBOT if robot is None else robot)
+        model = build_scene(tag, arm.home_tag_pose_array(), robot=arm)
         data = mujoco.MjData(model)
-        reset_scene(model, data)
+        reset_scene(model, data, robot=arm)
+        name = "default scene" if arm.name == DEFAULT_ROBOT else f"{arm.name}'s default scene"
     else:
         model, data, tag = _scenario_scene(scenario)
+        arm, name = robot_spec(scenario.robot.model), scenario.name
     cam = VIEW_CAMERAS[camera]
     camera_cfg = scenario.camera if scenario is not None else None
     formed = camera_twist is not None or (camera_cfg is not None and not camera_cfg.is_ideal)
     if formed and camera != "wrist":
         raise ConfigError("--camera-twist and a scenario's [camera] apply to the wrist view only")
     if formed:
-        return _formed_snapshot(out_dir, model, data, tag, scenario, camera_twist)
+        info = _formed_snapshot(out_dir, model, data, tag, scenario, camera_twist, name)
+        return {**info, "robot": arm.name}
     with RgbdRenderer(model, cam) as renderer:
         rgb, depth = renderer.render(data)
         T_world_cam = renderer.T_world_cam(data)
@@ -187,7 +196,6 @@ def render_snapshot(
     cv2.imwrite(str(rgb_path), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
     import matplotlib.pyplot as plt
 
-    name = scenario.name if scenario is not None else "default scene"
     fig = depth_figure(depth, f"{name}: {camera} camera depth")
     fig.savefig(depth_path)
     plt.close(fig)
@@ -196,6 +204,7 @@ def render_snapshot(
         "rgb_png": str(rgb_path),
         "depth_png": str(depth_path),
         "scenario": None if scenario is None else scenario.name,
+        "robot": arm.name,
         "view": camera,
         "camera": cam,
         "intrinsics": asdict(K),
@@ -229,8 +238,10 @@ def _formed_snapshot(
     tag: TagSpec,
     scenario: Scenario | None,
     camera_twist: tuple[float, ...] | None,
+    name: str,
 ) -> dict[str, Any]:
-    """The wrist view formed by the scenario's camera while it moves at ``camera_twist``."""
+    """The wrist view formed by the scenario's camera while it moves at ``camera_twist``
+    (``name``: the scene's, for the depth figure's title)."""
     from ibvs_sim.core.frames import T_world_cv_from_mjcam
     from ibvs_sim.core.lens import Lens
     from ibvs_sim.sensor.camera.formation import FrameFormer
@@ -271,7 +282,6 @@ def _formed_snapshot(
     np.save(npy_path, depth)
     import matplotlib.pyplot as plt
 
-    name = scenario.name if scenario is not None else "default scene"
     fig = depth_figure(depth, f"{name}: wrist camera depth ({camera_cfg.profile})")
     fig.savefig(depth_path)
     plt.close(fig)
