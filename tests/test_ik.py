@@ -224,3 +224,39 @@ def test_manipulability_term_keeps_the_arm_away_from_a_wrist_singularity(
     # With the term, manipulability is never lower and ends well away from zero.
     assert np.all(aware >= plain - 1e-12)
     assert aware[-1] > 0.15 * cfg.manipulability_threshold
+
+
+@pytest.mark.parametrize("robot", ["ur3", "panda"])
+@pytest.mark.parametrize("solver", ["osqp", "quadprog"])
+def test_every_installed_qp_backend_gives_the_active_set_solution(robot: str, solver: str) -> None:
+    """The IK through another qpsolvers backend (mink's path) solves the same QP as DAQP
+    called directly: the same joint velocities, slow twists and ones the limits scale.
+    (OSQP with its own 1e-3 tolerance left the camera 1.2 px short after 3 s on the Panda.)"""
+    import qpsolvers
+
+    if solver not in qpsolvers.available_solvers:
+        pytest.skip(f"{solver} is not installed")
+    arm = robot_spec(robot)
+    scene = build_scene(robot=arm)
+    ref = CameraTwistIK.for_robot(scene, arm, IkConfig())
+    other = CameraTwistIK.for_robot(scene, arm, IkConfig(solver=solver))
+    rng = np.random.default_rng(11)
+    scaled = 0
+    for _ in range(25):
+        q = np.asarray(arm.home_q) + rng.uniform(-0.4, 0.4, arm.n_joints)
+        xi = rng.uniform(-1, 1, 6) * rng.choice([0.1, 3.0])
+        ref.reset()
+        other.reset()
+        qd_ref = ref.solve(q, xi, DT)
+        scaled += ref.scaled
+        np.testing.assert_allclose(other.solve(q, xi, DT), qd_ref, atol=1e-6)
+    assert scaled > 0  # the limits bound some of the draws
+
+
+def test_an_unknown_qp_backend_is_refused() -> None:
+    from ibvs_sim.core.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="ik.solver='nope' is not an installed"):
+        IkConfig(solver="nope")
+    with pytest.raises(ConfigError, match="damping"):
+        IkConfig(damping=-1.0)

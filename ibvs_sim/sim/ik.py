@@ -39,12 +39,14 @@ The solver keeps its own ``MjData`` (inside ``mink.Configuration``), never the s
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import mink
 import mujoco
 import numpy as np
+import qpsolvers
 from mink.limits import Constraint
 from mink.tasks import BaseTask, Objective
 from numpy.typing import ArrayLike, NDArray
@@ -55,6 +57,14 @@ from ibvs_sim.core.errors import ConfigError
 from ibvs_sim.core.frames import body_twist_between, make_T
 from ibvs_sim.core.joint_weights import JointLimitWeights, weighted_inverse
 from ibvs_sim.sim.robots import RobotSpec
+
+
+#: Settings passed to an iterative qpsolvers backend, so that its solution has the
+#: precision of the active-set ones (daqp, quadprog); OSQP's own tolerance (1e-3) leaves
+#: the camera's twist visibly off its command.
+SOLVER_SETTINGS: dict[str, dict[str, float | bool]] = {
+    "osqp": {"eps_abs": 1e-9, "eps_rel": 0.0, "max_iter": 20000, "raise_error": False},
+}
 
 
 @dataclass(frozen=True)
@@ -68,7 +78,9 @@ class IkConfig:
         damping: Constant Levenberg-Marquardt damping (keeps the QP strictly convex).
         damping_max: Extra damping ``mu`` at a singularity (same units as ``lam``).
         position_limit_gain: mink's configuration-limit gain in (0, 1].
-        solver: qpsolvers backend.
+        solver: qpsolvers backend, one that is installed (``daqp``, the default, is
+            called directly; ``quadprog``, ``osqp`` (with tolerance 1e-9) go through mink
+            and give the same joint velocities).
         fd_step: Finite-difference step (rad) of the manipulability gradient.
         nullspace_gain: ``k`` (1/s) of the joint centring in the Jacobian's null space
             (a redundant arm only; 0 turns it off).
@@ -101,12 +113,17 @@ class IkConfig:
 
     def __post_init__(self) -> None:
         check_fields("ik", self, ("tracking_gain", "manipulability_threshold", "fd_step"), "> 0")
-        nonnegative = ("manipulability_floor", "damping_max", "manipulability_weight")
+        nonnegative = ("manipulability_floor", "damping", "damping_max", "manipulability_weight")
         check_fields("ik", self, (*nonnegative, "nullspace_gain"), ">= 0")
         check_fields("ik", self, ("nullspace_speed_fraction",), "[0, 1]")
         if not 0 < self.position_limit_gain <= 1:
             raise ConfigError(
                 f"ik.position_limit_gain={self.position_limit_gain!r} must be in (0, 1]"
+            )
+        if self.solver not in qpsolvers.available_solvers:
+            raise ConfigError(
+                f"ik.solver={self.solver!r} is not an installed qpsolvers backend; installed: "
+                f"{', '.join(sorted(qpsolvers.available_solvers))}"
             )
 
 
@@ -420,15 +437,20 @@ class CameraTwistIK:
     def _solve_qp(
         self, tasks: list[BaseTask], dt: float, damping: float, limits: list[mink.Limit]
     ) -> NDArray[np.float64]:
-        return mink.solve_ik(
-            self.configuration,
-            tasks,
-            dt,
-            solver=self.config.solver,
-            damping=damping,
-            limits=limits,
-            safety_break=False,
-        )
+        solver = self.config.solver
+        with warnings.catch_warnings():
+            # qpsolvers warns on every call that a sparse solver gets dense matrices
+            warnings.filterwarnings("ignore", message="Converted matrix .* to scipy.sparse")
+            return mink.solve_ik(
+                self.configuration,
+                tasks,
+                dt,
+                solver=solver,
+                damping=damping,
+                limits=limits,
+                safety_break=False,
+                **SOLVER_SETTINGS.get(solver, {}),
+            )
 
 
 class _Kinematics:
