@@ -256,7 +256,7 @@ def test_every_installed_qp_backend_gives_the_active_set_solution(robot: str, so
 def test_an_unknown_qp_backend_is_refused() -> None:
     from ibvs_sim.core.errors import ConfigError
 
-    with pytest.raises(ConfigError, match="ik.solver='nope' is not an installed"):
+    with pytest.raises(ConfigError, match=r"ik\.solver='nope' is not an installed"):
         IkConfig(solver="nope")
     with pytest.raises(ConfigError, match="damping"):
         IkConfig(damping=-1.0)

@@ -58,7 +58,6 @@ from ibvs_sim.core.frames import body_twist_between, make_T
 from ibvs_sim.core.joint_weights import JointLimitWeights, weighted_inverse
 from ibvs_sim.sim.robots import RobotSpec
 
-
 #: Settings passed to an iterative qpsolvers backend, so that its solution has the
 #: precision of the active-set ones (daqp, quadprog); OSQP's own tolerance (1e-3) leaves
 #: the camera's twist visibly off its command.
