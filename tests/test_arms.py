@@ -137,6 +137,63 @@ def test_the_panda_null_space_centres_its_joints_and_leaves_the_camera_twist() -
     assert np.all(np.abs(null) <= (1 - SPEED_MARGIN) * spec.speed_limit_array() + 1e-3)
 
 
+def _log_manipulability_gradient(ik: CameraTwistIK, q: np.ndarray, h: float = 1e-6) -> np.ndarray:
+    """Central differences of ``log sqrt(det(J J^T))`` (numpy's determinant)."""
+
+    def log_m(qq: np.ndarray) -> float:
+        J = ik.jacobian_at(qq)
+        return 0.5 * math.log(np.linalg.det(J @ J.T))
+
+    return np.array([(log_m(q + h * e) - log_m(q - h * e)) / (2 * h) for e in np.eye(q.size)])
+
+
+def test_the_panda_null_space_ascends_the_manipulability_and_leaves_the_camera_twist() -> None:
+    """With ``nullspace_manipulability_gain`` the null-space velocity is
+    ``n n^T k_m grad log M`` (capped), the camera still moves by its twist, and holding
+    the camera still the self-motion raises ``M`` at every period."""
+    model, q0 = _panda_start()
+    spec = ROBOTS["panda"]
+    k_m = 0.5
+    cfg = IkConfig(nullspace_gain=0.0, nullspace_manipulability_gain=k_m)
+    on = CameraTwistIK.for_robot(model, spec, cfg)
+    off = CameraTwistIK.for_robot(model, spec, IkConfig(nullspace_gain=0.0))
+    xi = np.array([0.01, -0.006, 0.004, 0.02, -0.01, 0.016])
+    qd_on, qd_off = on.solve(q0, xi, 0.04), off.solve(q0, xi, 0.04)
+    J = on.jacobian_at(q0)
+    n = np.linalg.svd(J)[2][-1]
+    target = n * (n @ (k_m * _log_manipulability_gradient(on, q0)))
+    cap = cfg.nullspace_speed_fraction * spec.speed_limit_array()
+    expected = target * min(1.0, float(np.min(cap / np.abs(target))))
+    assert np.linalg.norm(expected) > 1e-3
+    assert np.allclose(on._posture.velocity, expected, atol=1e-4 * np.abs(expected).max())
+    assert np.allclose(n @ (qd_on - qd_off), n @ expected, atol=2e-3)
+    fk = spec.camera_kinematics
+    realized = body_twist_between(fk(q0, None), fk(q0 + qd_on * 0.04, None), 0.04)
+    assert np.allclose(realized, xi, rtol=0, atol=2e-5)
+    # the camera held still: the arm moves through its self-motion toward larger M
+    q, ms = q0.copy(), []
+    T0 = fk(q0, None)
+    for _ in range(40):
+        q = q + on.solve(q, np.zeros(6), 0.04) * 0.04
+        ms.append(on.last_manipulability)
+    assert np.all(np.diff(ms) > 0) and ms[-1] > 1.02 * ms[0]
+    assert np.linalg.norm(body_twist_between(T0, fk(q, None), 1.0)) < 1e-3
+
+
+def test_a_six_joint_arm_has_no_null_space_to_ascend() -> None:
+    """The UR arms have no self-motion: the gain changes no solve (bit-identical)."""
+    for name in ("ur3", "ur5e"):
+        spec = ROBOTS[name]
+        model = build_scene(robot=spec)
+        on = CameraTwistIK.for_robot(model, spec, IkConfig(nullspace_manipulability_gain=2.0))
+        off = CameraTwistIK.for_robot(model, spec)
+        rng = np.random.default_rng(3)
+        for _ in range(10):
+            q = np.asarray(spec.home_q) + rng.uniform(-0.3, 0.3, 6)
+            xi = rng.uniform(-0.2, 0.2, 6)
+            assert np.array_equal(on.solve(q, xi, 0.04), off.solve(q, xi, 0.04))
+
+
 def test_the_joint_rows_map_is_the_pseudo_inverse_and_bounds_the_ik_joint_speeds() -> None:
     """The MPC and NMPC rows map a twist to the Panda's joints by the damped
     pseudo-inverse (numpy's minimum-norm one to 1e-6); the IK adds only a null-space

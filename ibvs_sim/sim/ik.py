@@ -85,6 +85,9 @@ class IkConfig:
             (a redundant arm only; 0 turns it off).
         nullspace_speed_fraction: Largest joint speed of that centring, as a fraction
             of each joint's speed limit.
+        nullspace_manipulability_gain: ``k_m`` (1/s) of the ascent of ``log M`` in the
+            same null space, added to the centring before its speed cap (a redundant arm
+            only; 0, the default, leaves it out).
         joint_limit_weighting: On a redundant arm, add to the centring the null-space
             part of the twist's weighted least-norm motion
             (:mod:`ibvs_sim.core.joint_weights`), so the joints near a range end move
@@ -108,12 +111,15 @@ class IkConfig:
     manipulability_floor: float = 0.0125
     nullspace_gain: float = 1.0
     nullspace_speed_fraction: float = 0.05
+    nullspace_manipulability_gain: float = 0.0
     joint_limit_weighting: bool = False
 
     def __post_init__(self) -> None:
         check_fields("ik", self, ("tracking_gain", "manipulability_threshold", "fd_step"), "> 0")
         nonnegative = ("manipulability_floor", "damping", "damping_max", "manipulability_weight")
-        check_fields("ik", self, (*nonnegative, "nullspace_gain"), ">= 0")
+        check_fields(
+            "ik", self, (*nonnegative, "nullspace_gain", "nullspace_manipulability_gain"), ">= 0"
+        )
         check_fields("ik", self, ("nullspace_speed_fraction",), "[0, 1]")
         if not 0 < self.position_limit_gain <= 1:
             raise ConfigError(
@@ -360,7 +366,10 @@ class CameraTwistIK:
         if w > 0:
             tasks.append(self._manip)
         if self._posture.active:
-            self._posture.update(q, J, dt, xi)
+            grad = None
+            if self._posture.manipulability_gain > 0 and m > 0:
+                grad = self.manipulability_gradient(q, m) / m
+            self._posture.update(q, J, dt, xi, grad)
             tasks.append(self._posture)
         if self._direct is not None and not self._posture.active:
             qd_free = self._direct.solve(
@@ -570,8 +579,10 @@ class _NullSpacePosture(BaseTask):
     def __init__(self, model: mujoco.MjModel, vmax: NDArray[np.float64], config: IkConfig) -> None:
         nv = model.nv
         redundant = nv > 6
-        centring = config.nullspace_gain > 0 and config.nullspace_speed_fraction > 0
+        speed = config.nullspace_speed_fraction > 0
+        centring = speed and (config.nullspace_gain > 0 or config.nullspace_manipulability_gain > 0)
         self.gain = config.nullspace_gain
+        self.manipulability_gain = config.nullspace_manipulability_gain if speed else 0.0
         self.cap = config.nullspace_speed_fraction * vmax
         self.mid = np.zeros(nv)
         self.limited = np.zeros(nv, dtype=bool)
@@ -599,12 +610,17 @@ class _NullSpacePosture(BaseTask):
         J: NDArray[np.float64],
         dt: float,
         xi: NDArray[np.float64],
+        log_m_gradient: NDArray[np.float64] | None = None,
     ) -> None:
-        """Set the term for joint angles ``q`` (rad), camera Jacobian ``J`` (6, nv) and
-        the commanded twist ``xi`` (6,)."""
+        """Set the term for joint angles ``q`` (rad), camera Jacobian ``J`` (6, nv), the
+        commanded twist ``xi`` (6,) and the gradient (nv,) of ``log M`` at ``q`` (1/rad;
+        used where the manipulability gain is positive)."""
         n = np.linalg.svd(J)[2][-1]  # right singular vector of the smallest singular value
         N = np.outer(n, n)
-        qd = N @ np.where(self.limited, -self.gain * (q - self.mid), 0.0)
+        target = np.where(self.limited, -self.gain * (q - self.mid), 0.0)
+        if self.manipulability_gain > 0 and log_m_gradient is not None:
+            target = target + self.manipulability_gain * log_m_gradient
+        qd = N @ target
         with np.errstate(divide="ignore"):
             s = float(np.min(np.where(np.abs(qd) > 0, self.cap / np.abs(qd), np.inf)))
         self.velocity = qd * min(1.0, s)
