@@ -14,6 +14,7 @@ import math
 import os
 import re
 import tempfile
+import tomllib
 import warnings
 from pathlib import Path
 from unittest import mock
@@ -335,3 +336,144 @@ def test_every_key_set_to_an_extreme_runs_or_is_refused_in_one_line(
 def _index(path: Path, line: int) -> int:
     """The position of a line among the file's assignments (what ``mutate`` counts)."""
     return [i for _, i, _ in _assignments(path)].index(line)
+
+
+# valid values of every documented key, on every arm ------------------------------------
+#
+# The mutants above are mostly malformed. Here every key of every ``[table]`` gets a value
+# of its own type near its default (scaled numbers, flipped switches, the allowed names
+# of a string), one to three keys at a time on a random arm: a user's plausible setting.
+# Each must run a short oracle episode with finite results or be refused in one line.
+
+
+def _valid_choices() -> dict[str, tuple]:
+    """The allowed values of the string (and mixed) keys, from the code's own lists."""
+    import qpsolvers
+
+    from ibvs_sim.control import config as ctl
+    from ibvs_sim.experiment.scenario import FEATURE_SOURCES
+    from ibvs_sim.experiment.target_motion import MOTION_KINDS
+    from ibvs_sim.sensor.camera_config import DEPTH_MODELS, PROFILE_NAMES
+    from ibvs_sim.sim.robots import ROBOTS
+    from ibvs_sim.vision.backends import BACKENDS
+
+    return {
+        "controller.qp_solver": ctl.QP_SOLVERS,
+        "controller.ibvs_matrix": ctl.IBVS_MATRICES,
+        "controller.feedforward": ctl.FEEDFORWARD_SWITCH,
+        "controller.feedforward_model": ctl.FEEDFORWARD_MODELS,
+        "robot.model": tuple(ROBOTS),
+        "sensor.source": FEATURE_SOURCES,
+        "sensor.detector": tuple(BACKENDS),
+        "target.motion.kind": MOTION_KINDS,
+        "camera.profile": PROFILE_NAMES,
+        "camera.depth.model": DEPTH_MODELS,
+        "camera.frame_rate_hz": (15.0, 30.0, 60.0),
+        "ik.solver": tuple(sorted(qpsolvers.available_solvers)),
+    }
+
+
+def _documented_keys() -> list[tuple[str, object]]:
+    """(dotted key, default) of every scalar or array key of every scenario table."""
+    from ibvs_sim.control.config import ControllerConfig
+    from ibvs_sim.experiment.scenario import RobotConfig, SensorConfig, TargetConfig
+    from ibvs_sim.experiment.stall import StallConfig
+    from ibvs_sim.experiment.target_motion import TargetMotionConfig
+    from ibvs_sim.sensor.camera_config import CalibrationConfig, CameraConfig, DepthConfig
+    from ibvs_sim.sim.ik import IkConfig
+
+    tables = {
+        "target": TargetConfig, "target.motion": TargetMotionConfig, "sensor": SensorConfig,
+        "robot": RobotConfig, "controller": ControllerConfig, "ik": IkConfig,
+        "stall": StallConfig, "camera": CameraConfig, "camera.depth": DepthConfig,
+        "calibration": CalibrationConfig,
+    }  # fmt: skip
+    keys = []
+    for section, cls in tables.items():
+        default = cls()
+        for f in dataclasses.fields(cls):
+            value = getattr(default, f.name)
+            if not dataclasses.is_dataclass(value) and f"{section}.{f.name}" != "robot.q_seed":
+                keys.append((f"{section}.{f.name}", value))
+    return keys
+
+
+VALID_CHOICES = _valid_choices()
+DOCUMENTED_KEYS = _documented_keys()
+SCALES = (0.0, 0.25, 0.5, 0.9, 1.1, 2.0, 4.0)
+
+
+@st.composite
+def _valid_edit(draw) -> tuple[str, object] | None:
+    key, default = draw(st.sampled_from(DOCUMENTED_KEYS))
+    if key in VALID_CHOICES:
+        return key, draw(st.sampled_from(VALID_CHOICES[key]))
+    if isinstance(default, bool):
+        return key, not default
+    if isinstance(default, int):
+        return key, draw(st.integers(max(0, default - 2), 2 * default + 2))
+    if isinstance(default, float):
+        if default == 0.0:
+            return key, draw(st.sampled_from([0.001, 0.01, 0.1, 0.5]))
+        return key, default * draw(st.sampled_from(SCALES))
+    if isinstance(default, tuple) and default and all(type(x) is float for x in default):
+        return key, [x * draw(st.sampled_from(SCALES[2:])) for x in default]
+    return None  # a key without a plain value of its own (e.g. a distortion left unset)
+
+
+def _toml_value(x: object) -> str:
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    if isinstance(x, (int, float)):
+        return repr(x)
+    if isinstance(x, str):
+        return json.dumps(x)
+    return "[" + ", ".join(_toml_value(e) for e in x) + "]"  # type: ignore[union-attr]
+
+
+def _toml_text(raw: dict, prefix: str = "") -> str:
+    plain = [f"{k} = {_toml_value(v)}" for k, v in raw.items() if not isinstance(v, dict)]
+    text = "\n".join(plain) + "\n"
+    for k, v in raw.items():
+        if isinstance(v, dict):
+            text += f"\n[{prefix}{k}]\n" + _toml_text(v, f"{prefix}{k}.")
+    return text
+
+
+@settings(
+    max_examples=int(os.environ.get("IBVS_SIM_FUZZ_EXAMPLES", "30")),
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+@given(
+    st.sampled_from(list(VALID_CHOICES["robot.model"])),
+    st.lists(_valid_edit(), min_size=1, max_size=3),
+)
+def test_valid_values_of_every_key_run_on_every_arm_or_are_refused_in_one_line(
+    robot: str, edits: list
+) -> None:
+    raw = tomllib.loads(builtin_scenarios()["test2"].read_text())
+    raw["robot"] = {"model": robot}  # the arm's own default set-up (no seed of the UR3's)
+    for edit in edits:
+        if edit is not None:
+            _set(raw, tuple(edit[0].split(".")), edit[1])
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "valid.toml"
+        path.write_text(_toml_text(raw))
+        rc, out, err = _cli(["run", str(path), "--oracle", "--duration", "0.4", "--json"])
+    if rc == 2 and err.startswith(f"ibvs-sim: error: {raw['name']} is out of"):
+        assert err.count("\n") == 1, err  # a task out of the arm's reach goes by its name
+        return
+    _assert_ran_or_refused(rc, out, err, path)
+    if rc == 0:
+        assert math.isfinite(json.loads(out)["final_error_px"])
+
+
+def test_the_valid_value_fuzz_covers_every_key() -> None:
+    """Every documented key has a way to get a valid value (a new key needs one here)."""
+    keys = {k for k, _ in DOCUMENTED_KEYS}
+    plain = {
+        k for k, d in DOCUMENTED_KEYS
+        if isinstance(d, (bool, int, float)) or (isinstance(d, tuple) and d)
+    }  # fmt: skip
+    assert keys - plain - set(VALID_CHOICES) <= {"calibration.distortion"}
