@@ -208,3 +208,23 @@ def test_a_suite_off_a_terminal_reports_its_progress_in_lines(capsys) -> None:
         "suite: 1/2 runs (50 %)",
         "suite: 2/2 runs (100 %)",
     ]
+
+
+def test_a_moving_task_whose_window_the_duration_cuts_is_refused_before_any_run(
+    monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
+    """A moving task is judged on its tracking window: a --duration that ends before the
+    target starts to move is refused in one line naming the task, before the suite runs
+    (it used to fail after the runs, losing every row)."""
+    import ibvs_sim.studies.suite as suite_mod
+    from ibvs_sim.cli import main
+
+    def forbidden(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the suite ran before the window was checked")
+
+    monkeypatch.setattr(suite_mod, "run_jobs", forbidden)
+    argv = ["suite", "--tasks", "rot_p045", "move_turn_only", "--oracle", "--duration", "1"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("ibvs-sim: error: move_turn_only: "), err
+    assert "--duration over 3.04 s" in err[0]

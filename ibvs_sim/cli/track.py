@@ -16,19 +16,9 @@ from ibvs_sim.cli.episode_options import run_options
 
 def _window_start(args: argparse.Namespace, scenario: Any) -> float:
     """The tracking window's start (s), refused before any run when the run ends before it."""
-    from ibvs_sim.core.errors import ConfigError
-    from ibvs_sim.studies.tracking import tracking_window_start
+    from ibvs_sim.studies.tracking import checked_window_start
 
-    start = tracking_window_start(scenario) if args.start is None else float(args.start)
-    duration = scenario.duration_s if args.duration is None else float(args.duration)
-    last = duration - scenario.controller.Ts  # the time of the run's last sample
-    if start > last + 1e-9:
-        raise ConfigError(
-            f"the tracking window starts at {start:g} s but the run's last sample is at "
-            f"{last:g} s: give a --duration over {start + scenario.controller.Ts:g} s or an "
-            "earlier --start"
-        )
-    return start
+    return checked_window_start(scenario, args.start, args.duration)
 
 
 def _cmd_compare_feedforward(args: argparse.Namespace, scenario: Any) -> int:

@@ -284,10 +284,14 @@ def run_suite(
     them with that camera profile.
     """
     from ibvs_sim.control.resolve import check_controllers
+    from ibvs_sim.studies.tracking import checked_window_start
 
     controllers = list(controllers)
     scenarios = [load_scenario(f, robot=robot, camera=camera) for f in files]
     check_controllers(controllers, [(sc.controller, sc.intrinsics) for sc in scenarios])
+    for sc in scenarios:  # a moving task is judged on tracking: its window must be run
+        if sc.target.motion.moving:
+            checked_window_start(sc, duration_s=duration_s)
     offsets: list[int | None] = [None] if seeds is None else list(range(seeds))
     jobs = [
         (

@@ -52,6 +52,29 @@ def tracking_window_start(scenario: Scenario) -> float:
     return float(m.start_s) if m.moving else 0.0
 
 
+def checked_window_start(
+    scenario: Scenario, start_s: float | None = None, duration_s: float | None = None
+) -> float:
+    """The tracking window's start (s; ``start_s``, or :func:`tracking_window_start`),
+    checked before a run of ``duration_s`` (s; None: the scenario's) has a sample in it.
+
+    Raises:
+        ConfigError: The run's last sample comes before the window starts (one line that
+            names the scenario and the duration that would do).
+    """
+    start = tracking_window_start(scenario) if start_s is None else float(start_s)
+    Ts = scenario.controller.Ts
+    duration = scenario.duration_s if duration_s is None else float(duration_s)
+    last = duration - Ts  # the time of the run's last sample
+    if start > last + 1e-9:
+        raise ConfigError(
+            f"{scenario.name}: the tracking window starts at {start:g} s but the run's last "
+            f"sample is at {last:g} s: give a --duration over {start + Ts:g} s or an "
+            "earlier --start"
+        )
+    return start
+
+
 def tracking_metrics(
     tr: Trajectory, start_s: float, image_size: tuple[int, int] = (640, 480)
 ) -> TrackingMetrics:
