@@ -54,7 +54,7 @@ EXTERNAL: dict[str, set[str]] = {
     "utils": {"numpy", "scipy", "tqdm", "matplotlib"},
     "control": {"numpy", "scipy", "osqp", "daqp", "casadi", "skfuzzy"},
     "vision": {"numpy", "scipy", "cv2", "pupil_apriltags"},
-    "sim": {"numpy", "scipy", "mujoco", "mink", "daqp"},
+    "sim": {"numpy", "scipy", "mujoco", "mink", "qpsolvers", "daqp"},
     "plant": {"numpy", "mujoco"},
     "sensor": {"numpy", "mujoco"},
     "experiment": {"numpy", "scipy", "mujoco"},
