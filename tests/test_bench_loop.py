@@ -7,6 +7,7 @@ import dataclasses
 import json
 
 import numpy as np
+import pytest
 
 from ibvs_sim.bench.loop import run_loop_bench
 from ibvs_sim.cli.main import main
@@ -53,3 +54,30 @@ def test_cli_bench_refuses_two_scenarios(capsys) -> None:
     assert main(["bench", "test1", "test2"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "bench loop SCENARIO" in err[0]
+
+
+def test_both_benches_run_on_the_named_arm(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    """``--robot`` times the loop and the controllers on that arm: the recorded problems
+    carry the Panda's seven-joint states, and both reports name the arm."""
+    import ibvs_sim.bench.controllers as bench
+
+    recorded = []
+    record = bench.record_states
+
+    def keep(*args: object, **kwargs: object) -> bench.RecordedStates:
+        recorded.append(record(*args, **kwargs))
+        return recorded[-1]
+
+    monkeypatch.setattr(bench, "record_states", keep)
+    argv = ["bench", "test2", "--robot", "panda", "--duration", "0.2", "--n", "10", "--json"]
+    assert main(argv) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["robot"] == "panda" and s["fampc"]["ok"] == 10
+    (states,) = recorded
+    assert states.robot == "panda" and states.arms is not None
+    assert {a.n_joints for a in states.arms} == {7}
+    argv = ["bench", "loop", "test2", "--robot", "ur5e", "--duration", "0.2", "--repeat", "1"]
+    assert main([*argv, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["robot"] == "ur5e"
+    assert main(argv) == 0
+    assert capsys.readouterr().out.startswith("test2 on the ur5e, fampc")

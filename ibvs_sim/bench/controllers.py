@@ -62,6 +62,7 @@ class RecordedStates:
         scenario: Scenario name.
         oracle: Whether the run used exact projections instead of rendering.
         arms: The arm's state at each step (K,), or None (a free-flying camera).
+        robot: The arm's name (None: not recorded).
     """
 
     features: NDArray[np.float64]
@@ -71,6 +72,7 @@ class RecordedStates:
     scenario: str
     oracle: bool
     arms: tuple[ArmState, ...] | None = None
+    robot: str | None = None
 
     def __len__(self) -> int:
         return int(self.features.shape[0])
@@ -100,6 +102,7 @@ def record_states(
         scenario=scenario.name,
         oracle=bool(tr.meta["oracle"]),
         arms=tuple(a for a, keep in zip(arms, ok, strict=True) if keep),
+        robot=scenario.robot.model,
     )
 
 
@@ -153,6 +156,7 @@ class BenchResult:
         """The ``bench --json`` object."""
         out: dict[str, Any] = {
             "scenario": self.states.scenario,
+            "robot": self.states.robot,
             "oracle": self.states.oracle,
             "n": self.n,
             "states": len(self.states),
@@ -345,12 +349,17 @@ def run_bench(
     return solve_sequence(states, n, ctrls, scenario.controller)
 
 
+def _on(s: dict[str, Any]) -> str:
+    """ "on the ROBOT " for a summary that names its arm (older saved ones do not)."""
+    return f"on the {s['robot']} " if s.get("robot") else ""
+
+
 def format_summary(s: dict[str, Any]) -> str:
     """Text table of a summary."""
     src = "exact projections" if s["oracle"] else "rendered features"
     lines = [
         f"{s['n']} solves per controller over {s['states']} states of a {s['scenario']} run "
-        f"({src}), ms per solve:",
+        f"{_on(s)}({src}), ms per solve:",
         f"{'controller':<10} {'mean':>8} {'median':>8} {'p99':>8} {'max':>8} {'ok':>6}",
     ]
     names = s["controllers"]

@@ -41,6 +41,7 @@ class LoopBench:
         stages: Seconds per stage (periods, len(STAGES)) over every counted run.
         floor: Seconds of the physics alone per period (periods,).
         runs: Number of runs counted.
+        robot: The arm's name.
     """
 
     scenario: str
@@ -50,12 +51,14 @@ class LoopBench:
     stages: NDArray[np.float64]
     floor: NDArray[np.float64]
     runs: int
+    robot: str
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready statistics (ms) per stage, for the whole period and the floor."""
         total = self.stages.sum(axis=1)
         out: dict[str, Any] = {
             "scenario": self.scenario,
+            "robot": self.robot,
             "controller": self.controller,
             "oracle": self.oracle,
             "Ts": self.Ts,
@@ -113,6 +116,7 @@ def run_loop_bench(
             stages=np.concatenate(tables),
             floor=floor,
             runs=len(tables),
+            robot=scenario.robot.model,
         )
 
 
@@ -135,7 +139,8 @@ def format_loop_summary(s: dict[str, Any]) -> str:
     """The summary as a text table."""
     src = "oracle" if s["oracle"] else "rendered"
     lines = [
-        f"{s['scenario']}, {s['controller']}, {src} features: {s['periods']} periods of "
+        f"{s['scenario']} on the {s['robot']}, {s['controller']}, {src} features: "
+        f"{s['periods']} periods of "
         f"{1e3 * s['Ts']:g} ms over {s['runs']} run(s)",
         f"{'stage':<12} {'median':>8} {'p90':>8} {'p99':>8} {'mean':>8}  ms per period",
     ]

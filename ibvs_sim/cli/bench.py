@@ -30,7 +30,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from ibvs_sim.bench.controllers import format_summary, run_bench
     from ibvs_sim.experiment.scenario import load_scenario
 
-    scenario = load_scenario(args.target or "test1")
+    scenario = load_scenario(args.target or "test1", robot=args.robot)
     controller = args.controller or "nmpc"
     res = run_bench(scenario, args.n, **_run_options(args), seed=args.seed, controller=controller)
     summary = res.summary()
@@ -53,7 +53,7 @@ def _cmd_bench_loop(args: argparse.Namespace) -> int:
     from ibvs_sim.control.resolve import check_controllers
     from ibvs_sim.experiment.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario or "test1")
+    scenario = load_scenario(args.scenario or "test1", robot=args.robot)
     if args.seed is not None:
         scenario = scenario.replace(seed=args.seed)
     (ctrl,) = check_controllers(
@@ -101,4 +101,5 @@ def register(subparsers: Any) -> None:
         "--rendered", action="store_true", help="record from rendered features (default: exact)"
     )
     cli_args.add_seed(p, "sensor-noise seed of the recording")
+    cli_args.add_robot_option(p)
     p.set_defaults(func=_cmd_bench)
