@@ -522,3 +522,33 @@ def test_every_suite_start_lies_inside_the_robots_joint_ranges(robot: str) -> No
         assert np.all(q0 >= lo - 1e-9) and np.all(q0 <= hi + 1e-9), (path.stem, q0)
         checked += 1
     assert checked >= 20
+
+
+def test_the_pandas_direct_qp_is_minks_qp_bit_for_bit() -> None:
+    """With the null-space term the Panda's IK calls DAQP directly, as the UR arms' does;
+    its joint velocities are mink's own path's to the last bit, near singularities (the
+    manipulability term on) and away from them, with and without the opt-in terms."""
+    spec = ROBOTS["panda"]
+    model = build_scene(robot=spec)
+    rng = np.random.default_rng(21)
+    lo, hi = spec.range_array().T
+    configs = [
+        IkConfig(),
+        IkConfig(joint_limit_weighting=True),
+        IkConfig(nullspace_manipulability_gain=0.5),
+        IkConfig(manipulability_threshold=0.05),  # the manipulability term often on
+    ]
+    singular = 0
+    for cfg in configs:
+        direct = CameraTwistIK.for_robot(model, spec, cfg)
+        through_mink = CameraTwistIK.for_robot(model, spec, cfg)
+        through_mink._direct = None
+        assert direct._direct is not None
+        for _ in range(15):
+            q = lo + (hi - lo) * rng.uniform(0.05, 0.95, 7)
+            xi = rng.uniform(-0.3, 0.3, 6)
+            qd = direct.solve(q, xi, 0.04)
+            assert np.array_equal(qd, through_mink.solve(q, xi, 0.04))
+            assert direct.last_scale == through_mink.last_scale
+            singular += direct.last_term_weight > 0
+    assert singular > 0  # some draws had the manipulability term on

@@ -371,9 +371,17 @@ class CameraTwistIK:
                 grad = self.manipulability_gradient(q, m) / m
             self._posture.update(q, J, dt, xi, grad)
             tasks.append(self._posture)
-        if self._direct is not None and not self._posture.active:
+        if self._direct is not None:
+            posture = self._posture
             qd_free = self._direct.solve(
-                q, J, self._twist.displacement, self._manip.c, w > 0, dt, mu
+                q,
+                J,
+                self._twist.displacement,
+                self._manip.c,
+                w > 0,
+                dt,
+                mu,
+                (posture._H, posture.c) if posture.active else None,
             )
         else:
             self.configuration.update(q)
@@ -490,10 +498,12 @@ class _Kinematics:
 
 
 class _DirectQP:
-    """The IK's first QP (the twist task, the linear term, the position limits) as mink
-    builds it, solved by DAQP called directly: the same arithmetic as ``mink.solve_ik``
-    with the ``daqp`` backend of qpsolvers, without rebuilding the constraint matrix and
-    the task objects every step. Only for arms of hinge and slide joints.
+    """The IK's first QP (the twist task, the linear term, the null-space term, the
+    position limits) as mink builds it, solved by DAQP called directly: the same
+    arithmetic as ``mink.solve_ik`` with the ``daqp`` backend of qpsolvers (its dense
+    objectives summed in the tasks' order, then added), without rebuilding the
+    constraint matrix and the task objects every step. Only for arms of hinge and slide
+    joints.
     """
 
     def __init__(self, limit: mink.ConfigurationLimit, tracking_gain: float, nv: int) -> None:
@@ -539,10 +549,12 @@ class _DirectQP:
         with_linear: bool,
         dt: float,
         damping: float,
+        posture: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
     ) -> NDArray[np.float64]:
         """Joint velocities (nv,) rad/s: the QP in the step ``dq`` of the module docstring
         at ``q``, ``J`` the Jacobian, the twist task's ``displacement`` (6,), the linear
-        term's ``linear`` (nv,) when ``with_linear``.
+        term's ``linear`` (nv,) when ``with_linear``, the null-space term's objective
+        ``(H, c)`` when given (:class:`_NullSpacePosture`, after the linear term).
 
         Raises:
             mink.NoSolutionFound: DAQP found no solution.
@@ -554,9 +566,15 @@ class _DirectQP:
         H = W.T @ W
         c = -(weighted_error @ W)
         H.flat[self._diag] += damping + 0.0
+        # the dense objectives, summed in the tasks' order before they are added (mink)
+        dense: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
         if with_linear:
-            H += self._zeros
-            c += linear
+            dense = (self._zeros, linear)
+        if posture is not None:
+            dense = posture if dense is None else (dense[0] + posture[0], dense[1] + posture[1])
+        if dense is not None:
+            H += dense[0]
+            c += dense[1]
         # position limits: -gain (q - lower) <= dq <= gain (upper - q), rows +I and -I
         qi = q[self._idx]
         h = self._h
