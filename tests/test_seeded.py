@@ -117,3 +117,13 @@ def test_compare_seeds_bad_input_is_one_line(
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("ibvs-sim: error: ") and needle in err[0], err
+
+
+def test_without_fampc_the_first_controller_is_the_reference(capsys) -> None:
+    """``--reference`` defaults to fampc where it runs, else to the first controller (it
+    used to refuse a --reference the user never gave)."""
+    out = _compare_json(capsys, "--controllers", "ibvs", "mpc-h")
+    assert out["reference"] == "ibvs" and set(out["paired"]) == {"mpc-h"}
+    assert main(["compare", "test2", "--oracle", "--duration", DUR, "--seeds", "2",
+                 "--controllers", "mpc-h", "fampc", "--json"]) == 0  # fmt: skip
+    assert json.loads(capsys.readouterr().out)["reference"] == "fampc"

@@ -100,3 +100,11 @@ def test_ctrl_c_drops_the_queued_suite_runs(monkeypatch: pytest.MonkeyPatch) -> 
     with pytest.raises(KeyboardInterrupt):
         suite.run_suite(files, ["fampc", "mpc-l"], oracle=True, workers=2)
     assert calls == [(False, True)]
+
+
+def test_suite_seeds_without_fampc_pair_with_the_first_controller(capsys: Any) -> None:
+    argv = ["suite", "--oracle", "--tasks", "test2", "--controllers", "mpc-h", "ibvs"]
+    assert main([*argv, "--seeds", "2", "--duration", "0.4", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out["paired"]["test2"]) == {"ibvs"}
+    assert {pr["reference"] for pr in out["paired"]["test2"].values()} == {"mpc-h"}

@@ -198,10 +198,23 @@ def add_seeds_and_reference(parser: argparse.ArgumentParser, seeds_help: str) ->
     parser.add_argument(
         "--reference",
         type=controller_spec,
-        default="fampc",
+        default=None,
         metavar="SPEC",
-        help="with --seeds: the controller the others are paired with (default: fampc)",
+        help="with --seeds: the controller the others are paired with (default: fampc, or "
+        "the first controller where fampc is not run)",
     )
+
+
+#: The paired tests' reference when ``--reference`` is not given and it is run.
+DEFAULT_REFERENCE = "fampc"
+
+
+def reference_spec(args: argparse.Namespace, specs: list[str]) -> str:
+    """``--reference``, or its default among the run controllers' ``specs``: fampc, else
+    the first one."""
+    if args.reference is not None:
+        return str(args.reference)
+    return DEFAULT_REFERENCE if DEFAULT_REFERENCE in specs else specs[0]
 
 
 def print_report(args: argparse.Namespace, info: Any, text: str) -> int:

@@ -91,7 +91,7 @@ def _cmd_compare_seeds(args: argparse.Namespace) -> int:
         cli_args.controller_set(args), [(scenario.controller, scenario.intrinsics)]
     )
     names = {c.spec: c.name for c in ctrls}
-    reference = resolve_controller(args.reference)
+    reference = resolve_controller(cli_args.reference_spec(args, list(names)))
     if reference.spec not in names:
         raise ConfigError(
             f"--reference {args.reference!r} is not compared; choose one of {', '.join(names)}"

@@ -83,9 +83,10 @@ def _cmd_suite(args: argparse.Namespace) -> int:
         from ibvs_sim.control.resolve import resolve_controller
 
         specs = cli_args.controller_set(args)
-        if args.reference not in specs:
+        reference = cli_args.reference_spec(args, specs)
+        if reference not in specs:
             raise ConfigError(
-                f"--reference {args.reference!r} is not among the controllers {' '.join(specs)}"
+                f"--reference {reference!r} is not among the controllers {' '.join(specs)}"
             )
     rows = run_suite(
         files,
@@ -109,7 +110,7 @@ def _cmd_suite(args: argparse.Namespace) -> int:
     if args.seeds is not None:
         from ibvs_sim.studies.suite import seeded_suite_summary
 
-        seeded = seeded_suite_summary(rows, resolve_controller(args.reference).name)
+        seeded = seeded_suite_summary(rows, resolve_controller(reference).name)
     if args.json:
         out: dict[str, Any] = {
             "rows": [{k: _clean(v) for k, v in r.items()} for r in rows],
