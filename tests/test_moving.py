@@ -235,3 +235,28 @@ def test_cli_track_refuses_a_window_after_the_run_before_running(
     assert main(["track", "--oracle", *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "tracking window starts" in err[0] and needs in err[0], err
+
+
+def test_cli_track_records_and_films_the_tracked_episode(tmp_path: Path, capsys) -> None:
+    """``track --record/--video``: the recording holds the tracked run (its tracking
+    indices recomputed from it are the printed ones) and the video its frames; with
+    ``--compare-feedforward`` (two episodes) they are refused in one line."""
+    pytest.importorskip("rerun")
+    import imageio.v3 as iio
+
+    from ibvs_sim.cli import main
+    from ibvs_sim.record.replay import read_recording
+
+    rrd, mp4 = tmp_path / "t.rrd", tmp_path / "t.mp4"
+    argv = ["track", "--oracle", "--duration", "3.4", "--robot", "ur5e", "--json"]
+    assert main([*argv, "--record", str(rrd), "--video", str(mp4)]) == 0
+    tm = json.loads(capsys.readouterr().out)["tracking"]
+    ep = read_recording(rrd).episodes["fampc"]
+    assert ep.status == "completed" and ep.n_steps == 85
+    assert ep.trajectory.meta["robot"] == "ur5e"
+    again = tracking_metrics(ep.trajectory, tm["window_start_s"]).as_dict()
+    assert again == pytest.approx(tm)
+    assert iio.imread(mp4, index=None).shape[0] == 85  # every frame decoded
+    assert main(["track", "--oracle", "--compare-feedforward", "--record", str(rrd)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not with --compare-feedforward" in err[0]

@@ -56,6 +56,11 @@ def add_episode_args(p: argparse.ArgumentParser) -> None:
     cli_args.add_seed(p, "sensor-noise seed (default: the scenario's)")
     cli_args.add_duration(p)
     cli_args.add_json_and_plots(p, "write PNG figures into DIR")
+    add_record_and_video(p)
+
+
+def add_record_and_video(p: argparse.ArgumentParser) -> None:
+    """``--record FILE.rrd`` and ``--video FILE.mp4`` of an episode."""
     p.add_argument(
         "--record",
         type=cli_args.output_rrd,

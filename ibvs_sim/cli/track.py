@@ -9,7 +9,13 @@ from pathlib import Path
 from typing import Any
 
 from ibvs_sim.cli import args as cli_args
-from ibvs_sim.cli.episode_options import run_options
+from ibvs_sim.cli.episode_options import (
+    add_record_and_video,
+    check_video,
+    recording,
+    run_options,
+    video_file,
+)
 
 # command line ------------------------------------------------------------------------
 
@@ -69,22 +75,32 @@ def _cmd_compare_feedforward(args: argparse.Namespace, scenario: Any) -> int:
 
 def _cmd_track(args: argparse.Namespace) -> int:
     from ibvs_sim.control.resolve import check_controllers
+    from ibvs_sim.core.errors import ConfigError
     from ibvs_sim.experiment.scenario import load_scenario
     from ibvs_sim.plots.tracking import save_tracking_plots
     from ibvs_sim.studies.episode import run_job
     from ibvs_sim.studies.tracking import tracking_metrics
 
+    if args.compare_feedforward and (args.record or args.video):
+        raise ConfigError("--record and --video film one episode; not with --compare-feedforward")
+    check_video(args.video)
     scenario = load_scenario(args.scenario, robot=args.robot, camera=args.camera)
-    check_controllers([args.controller], [(scenario.controller, scenario.intrinsics)])
+    (ctrl,) = check_controllers([args.controller], [(scenario.controller, scenario.intrinsics)])
     start = _window_start(args, scenario)
     if args.compare_feedforward:
         return _cmd_compare_feedforward(args, scenario)
-    tr, summary = run_job(
-        scenario,
-        args.controller,
-        **run_options(args),
-        plots=Path(args.plots) if args.plots else None,
-    )
+    with (
+        recording(args.record, [ctrl.name]) as rec,
+        video_file(args.video, [ctrl.name], scenario) as video,
+    ):
+        tr, summary = run_job(
+            scenario,
+            ctrl.spec,
+            **run_options(args),
+            plots=Path(args.plots) if args.plots else None,
+            recording=rec,
+            video=video,
+        )
     tm = tracking_metrics(tr, start, (scenario.intrinsics.width, scenario.intrinsics.height))
     if args.plots:
         save_tracking_plots(tr, start, args.plots)
@@ -98,8 +114,13 @@ def _cmd_track(args: argparse.Namespace) -> int:
         for k, v in tm.as_dict().items():
             if k not in ("window_start_s", "samples"):
                 print(f"{k:>24}: {v}")
-        if args.plots:
-            print(f"{'plots':>24}: {args.plots}")
+        for label, path in (
+            ("plots", args.plots),
+            ("recording", args.record),
+            ("video", args.video),
+        ):
+            if path:
+                print(f"{label:>24}: {path}")
     return 0
 
 
@@ -127,6 +148,7 @@ def register(subparsers: Any) -> None:
         help="run without and with the target-motion feed-forward and print both side by side",
     )
     cli_args.add_json_and_plots(p, "write PNG figures into DIR")
+    add_record_and_video(p)
     cli_args.add_robot_option(p)
     cli_args.add_camera_option(p)
     p.set_defaults(func=_cmd_track)
