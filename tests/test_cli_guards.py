@@ -76,6 +76,7 @@ def a_file(tmp_path: Path) -> Path:
         (["compare", "--oracle", "--record", "{tmp}/x.npz"], "--record"),
         (["replay", "{tmp}/x.rrd", "--plots", "{file}"], "--plots"),
         (["track", "--oracle", "--plots", "{file}"], "--plots"),
+        (["track", "--oracle", "--record", "{tmp}/missing/x.rrd"], "--record"),
         (["bench", "--plots", "{file}"], "--plots"),
         (["bench", "--save", "{tmp}/missing/b.npz"], "--save"),
         (["sweep", "example", "--out", "{file}"], "--out"),

@@ -84,10 +84,11 @@ def test_run_video_has_one_frame_per_step_of_both_views(tmp_path: Path, capsys) 
 
 def test_bad_video_paths_are_refused_before_the_run(tmp_path: Path, capsys) -> None:
     for bad in (tmp_path / "run.avi", tmp_path / "missing" / "run.mp4", tmp_path):
-        argv = ["run", "--oracle", "--duration", "0.2", "--video", str(bad)]
-        assert main(argv) == 2
-        err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and err[0].startswith("ibvs-sim: error: video file")
+        for command in ("run", "track"):
+            argv = [command, "--oracle", "--duration", "3.2", "--video", str(bad)]
+            assert main(argv) == 2
+            err = capsys.readouterr().err.strip().splitlines()
+            assert len(err) == 1 and err[0].startswith("ibvs-sim: error: video file")
     assert main(["replay", str(tmp_path / "none.rrd"), "--video", "x.gif"]) == 2
     assert "must end in .mp4" in capsys.readouterr().err
     assert not list(tmp_path.glob("*.mp4"))
