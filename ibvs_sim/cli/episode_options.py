@@ -1,4 +1,4 @@
-"""Options and outputs shared by ``ibvs-sim run`` and ``ibvs-sim compare``: the episode
+"""Options and outputs shared by ``ibvs-sim run``, ``compare`` and ``track``: the episode
 arguments, the ``--record`` file and the ``--video`` file."""
 
 from __future__ import annotations
@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 from contextlib import AbstractContextManager, nullcontext
+from pathlib import Path
 from typing import Any
 
 from ibvs_sim.cli import args as cli_args
@@ -46,6 +47,25 @@ def video_file(
     from ibvs_sim.video.writer import VideoComposer
 
     return VideoComposer(path, controllers, fps=1.0 / scenario.controller.Ts)
+
+
+def run_recorded(args: argparse.Namespace, scenario: Any, ctrl: Any) -> tuple[Any, dict[str, Any]]:
+    """One episode of the resolved controller ``ctrl`` with the command line's episode
+    options, ``--plots``, ``--record`` and ``--video``: ``(trajectory, summary)``."""
+    from ibvs_sim.studies.episode import run_job
+
+    with (
+        recording(args.record, [ctrl.name]) as rec,
+        video_file(args.video, [ctrl.name], scenario) as video,
+    ):
+        return run_job(
+            scenario,
+            ctrl.spec,
+            **run_options(args),
+            plots=Path(args.plots) if args.plots else None,
+            recording=rec,
+            video=video,
+        )
 
 
 def add_episode_args(p: argparse.ArgumentParser) -> None:

@@ -9,37 +9,20 @@ from pathlib import Path
 from typing import Any
 
 from ibvs_sim.cli import args as cli_args
-from ibvs_sim.cli.episode_options import (
-    add_episode_args,
-    check_video,
-    recording,
-    run_options,
-    video_file,
-)
+from ibvs_sim.cli.episode_options import add_episode_args, check_video, run_recorded
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from ibvs_sim.control.resolve import check_controllers
     from ibvs_sim.experiment.scenario import load_scenario
     from ibvs_sim.experiment.summary import JOINTS_KEY, WINDOWS_CUT_KEY, joints, windows_cut
-    from ibvs_sim.studies.episode import run_job, run_table, window_warnings
+    from ibvs_sim.studies.episode import run_table, window_warnings
 
     check_video(args.video)
     scenario = load_scenario(args.scenario, robot=args.robot, camera=args.camera)
     (ctrl,) = check_controllers([args.controller], [(scenario.controller, scenario.intrinsics)])
     plots = Path(args.plots) if args.plots else None
-    with (
-        recording(args.record, [ctrl.name]) as rec,
-        video_file(args.video, [ctrl.name], scenario) as video,
-    ):
-        tr, summary = run_job(
-            scenario,
-            ctrl.spec,
-            **run_options(args),
-            plots=plots,
-            recording=rec,
-            video=video,
-        )
+    tr, summary = run_recorded(args, scenario, ctrl)
     if args.save:
         tr.save(args.save)
     for line in window_warnings({ctrl.name: tr}):

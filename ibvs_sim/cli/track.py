@@ -12,9 +12,8 @@ from ibvs_sim.cli import args as cli_args
 from ibvs_sim.cli.episode_options import (
     add_record_and_video,
     check_video,
-    recording,
     run_options,
-    video_file,
+    run_recorded,
 )
 
 # command line ------------------------------------------------------------------------
@@ -78,7 +77,6 @@ def _cmd_track(args: argparse.Namespace) -> int:
     from ibvs_sim.core.errors import ConfigError
     from ibvs_sim.experiment.scenario import load_scenario
     from ibvs_sim.plots.tracking import save_tracking_plots
-    from ibvs_sim.studies.episode import run_job
     from ibvs_sim.studies.tracking import tracking_metrics
 
     if args.compare_feedforward and (args.record or args.video):
@@ -89,18 +87,7 @@ def _cmd_track(args: argparse.Namespace) -> int:
     start = _window_start(args, scenario)
     if args.compare_feedforward:
         return _cmd_compare_feedforward(args, scenario)
-    with (
-        recording(args.record, [ctrl.name]) as rec,
-        video_file(args.video, [ctrl.name], scenario) as video,
-    ):
-        tr, summary = run_job(
-            scenario,
-            ctrl.spec,
-            **run_options(args),
-            plots=Path(args.plots) if args.plots else None,
-            recording=rec,
-            video=video,
-        )
+    tr, summary = run_recorded(args, scenario, ctrl)
     tm = tracking_metrics(tr, start, (scenario.intrinsics.width, scenario.intrinsics.height))
     if args.plots:
         save_tracking_plots(tr, start, args.plots)
