@@ -381,7 +381,7 @@ class CameraTwistIK:
                 w > 0,
                 dt,
                 mu,
-                (posture._H, posture.c) if posture.active else None,
+                posture.objective if posture.active else None,
             )
         else:
             self.configuration.update(q)
@@ -648,9 +648,14 @@ class _NullSpacePosture(BaseTask):
         self._H = N
         self.c = -self.velocity * dt
 
+    @property
+    def objective(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(H, c)`` in the step ``dq`` (set by :meth:`update`)."""
+        return self._H, self.c
+
     def compute_qp_objective(self, configuration: mink.Configuration) -> Objective:
         del configuration
-        return Objective(self._H, self.c)
+        return Objective(*self.objective)
 
 
 class _AccelerationLimit(mink.Limit):
