@@ -234,8 +234,8 @@ def test_every_installed_qp_backend_gives_the_active_set_solution(robot: str, so
     (OSQP with its own 1e-3 tolerance left the camera 1.2 px short after 3 s on the Panda.)"""
     import qpsolvers
 
-    if solver not in qpsolvers.available_solvers:
-        pytest.skip(f"{solver} is not installed")
+    # osqp is a dependency, quadprog a test one: both must be there
+    assert solver in qpsolvers.available_solvers
     arm = robot_spec(robot)
     scene = build_scene(robot=arm)
     ref = CameraTwistIK.for_robot(scene, arm, IkConfig())

@@ -241,7 +241,6 @@ def test_cli_track_records_and_films_the_tracked_episode(tmp_path: Path, capsys)
     """``track --record/--video``: the recording holds the tracked run (its tracking
     indices recomputed from it are the printed ones) and the video its frames; with
     ``--compare-feedforward`` (two episodes) they are refused in one line."""
-    pytest.importorskip("rerun")
     import imageio.v3 as iio
 
     from ibvs_sim.cli import main

@@ -64,6 +64,16 @@ def test_render_a_robots_default_scene(tmp_path: Path, capsys, robot: str) -> No
     np.testing.assert_allclose(det.corners_px, px, atol=1.0)
 
 
+def test_render_a_moving_camera_on_another_robot(tmp_path: Path, capsys) -> None:
+    """The formed (moving-camera) view takes --robot too: the Panda's default scene with
+    the camera still through the exposure shows the still view's corners."""
+    still = _render(tmp_path / "still", capsys, "--robot", "panda")
+    info = _render(tmp_path / "formed", capsys, "--robot", "panda", "--camera-twist",
+                   "0", "0", "0", "0", "0", "0")  # fmt: skip
+    assert info["robot"] == "panda" and "depth_npy" in info
+    np.testing.assert_allclose(info["tag_corners_px"], still["tag_corners_px"], atol=1e-6)
+
+
 def test_render_overview_camera_and_bad_camera(tmp_path: Path, capsys) -> None:
     info = _render(tmp_path, capsys, "--camera", "overview")
     assert info["camera"] == "overview" and Path(info["rgb_png"]).name == "overview_rgb.png"
