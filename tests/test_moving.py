@@ -235,6 +235,7 @@ def test_cli_track_refuses_a_window_after_the_run_before_running(
     assert main(["track", "--oracle", *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "tracking window starts" in err[0] and needs in err[0], err
+    assert err[0].endswith("or an earlier --start")
 
 
 def test_cli_track_records_and_films_the_tracked_episode(tmp_path: Path, capsys) -> None:

@@ -227,4 +227,4 @@ def test_a_moving_task_whose_window_the_duration_cuts_is_refused_before_any_run(
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("ibvs-sim: error: move_turn_only: "), err
-    assert "--duration over 3.04 s" in err[0]
+    assert err[0].endswith("--duration over 3.04 s")  # the suite has no --start

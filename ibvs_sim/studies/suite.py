@@ -291,7 +291,7 @@ def run_suite(
     check_controllers(controllers, [(sc.controller, sc.intrinsics) for sc in scenarios])
     for sc in scenarios:  # a moving task is judged on tracking: its window must be run
         if sc.target.motion.moving:
-            checked_window_start(sc, duration_s=duration_s)
+            checked_window_start(sc, duration_s=duration_s, start_option=False)
     offsets: list[int | None] = [None] if seeds is None else list(range(seeds))
     jobs = [
         (

@@ -53,10 +53,15 @@ def tracking_window_start(scenario: Scenario) -> float:
 
 
 def checked_window_start(
-    scenario: Scenario, start_s: float | None = None, duration_s: float | None = None
+    scenario: Scenario,
+    start_s: float | None = None,
+    duration_s: float | None = None,
+    *,
+    start_option: bool = True,
 ) -> float:
     """The tracking window's start (s; ``start_s``, or :func:`tracking_window_start`),
-    checked before a run of ``duration_s`` (s; None: the scenario's) has a sample in it.
+    checked before a run of ``duration_s`` (s; None: the scenario's) has a sample in it
+    (``start_option``: the command has ``--start``, which the message then offers).
 
     Raises:
         ConfigError: The run's last sample comes before the window starts (one line that
@@ -69,8 +74,8 @@ def checked_window_start(
     if start > last + 1e-9:
         raise ConfigError(
             f"{scenario.name}: the tracking window starts at {start:g} s but the run's last "
-            f"sample is at {last:g} s: give a --duration over {start + Ts:g} s or an "
-            "earlier --start"
+            f"sample is at {last:g} s: give a --duration over {start + Ts:g} s"
+            + (" or an earlier --start" if start_option else "")
         )
     return start
 
